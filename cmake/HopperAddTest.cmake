@@ -1,0 +1,22 @@
+# hopper_add_test(<name> SOURCES a.cpp [b.cpp ...] LIBS <targets...> [LABELS unit|slow ...] [TIMEOUT s])
+#
+# One GoogleTest executable registered with ctest under <name>. The shared test main
+# (tests/test_main.cpp) prints and honours the seed (HOPPER_TEST_SEED) and installs a log sink.
+# Label "unit" marks tests that also run in the sanitizer build; "slow" marks long physics runs.
+function(hopper_add_test name)
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE hopper_test_main ${T_LIBS} GTest::gtest GTest::gmock)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES
+    WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
+    ENVIRONMENT "HOPPER_SOURCE_DIR=${CMAKE_SOURCE_DIR};HOPPER_BINARY_DIR=${CMAKE_BINARY_DIR}")
+  if(T_LABELS)
+    set_tests_properties(${name} PROPERTIES LABELS "${T_LABELS}")
+  endif()
+  if(T_TIMEOUT)
+    set_tests_properties(${name} PROPERTIES TIMEOUT ${T_TIMEOUT})
+  else()
+    set_tests_properties(${name} PROPERTIES TIMEOUT 600)
+  endif()
+endfunction()

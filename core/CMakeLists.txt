@@ -1,0 +1,19 @@
+# hopperflow::core — errors, logging, TOML configuration, safe outputs, HDF5 helpers, provenance.
+add_library(hopperflow_core
+  src/config.cpp
+  src/h5.cpp
+  src/log.cpp
+  src/output.cpp
+  src/provenance.cpp)
+add_library(hopperflow::core ALIAS hopperflow_core)
+add_dependencies(hopperflow_core hopper_git_info)
+target_include_directories(hopperflow_core PUBLIC include PRIVATE ${HOPPER_GENERATED_DIR})
+target_include_directories(hopperflow_core SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
+target_link_libraries(hopperflow_core PUBLIC ${HDF5_C_LIBRARIES} PkgConfig::TOMLPLUSPLUS nlohmann_json::nlohmann_json fmt::fmt)
+target_compile_definitions(hopperflow_core PUBLIC ${HDF5_C_DEFINITIONS})
+target_compile_definitions(hopperflow_core PRIVATE
+  HOPPER_VERSION="${PROJECT_VERSION}"
+  HOPPER_EIGEN_VERSION="${Eigen3_VERSION}"
+  HOPPER_OPENCV_VERSION="${OpenCV_VERSION}"
+  HOPPER_CERES_VERSION="${Ceres_VERSION}"
+  HOPPER_GSL_VERSION="${GSL_VERSION}")

@@ -1,0 +1,1 @@
+# Tests of sim: hopper_add_test(<name> SOURCES ... LIBS ... LABELS unit)

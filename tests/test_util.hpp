@@ -1,0 +1,103 @@
+// Helpers shared by the test suites: the seed, paths to the source tree and a scratch
+// directory, a log capture, and running the hopper binary.
+#pragma once
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/log.hpp"
+
+namespace hopper::test {
+
+// The seed of this test run (printed by the test main; HOPPER_TEST_SEED overrides it).
+std::uint64_t Seed();
+
+inline std::string SourceDir() {
+  const char* s = std::getenv("HOPPER_SOURCE_DIR");
+  return s ? s : ".";
+}
+inline std::string BinaryDir() {
+  const char* s = std::getenv("HOPPER_BINARY_DIR");
+  return s ? s : ".";
+}
+// Path of the hopper executable in the build tree.
+inline std::string HopperExe() { return BinaryDir() + "/apps/hopper"; }
+
+// A fresh, empty scratch directory under the build tree, removed when the object dies.
+class ScratchDir {
+ public:
+  explicit ScratchDir(const std::string& name) {
+    path_ = std::filesystem::path(BinaryDir()) / "test_scratch" / name;
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~ScratchDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  std::string operator/(const std::string& file) const { return (path_ / file).string(); }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// Captures log messages while alive (restores the previous sink afterwards).
+class LogCapture {
+ public:
+  LogCapture() {
+    previous_ = SetLogSink([this](LogLevel level, std::string_view m) { messages.emplace_back(level, std::string(m)); });
+  }
+  ~LogCapture() { SetLogSink(previous_); }
+  bool Contains(const std::string& text) const {
+    for (const auto& [l, m] : messages)
+      if (m.find(text) != std::string::npos) return true;
+    return false;
+  }
+  std::vector<std::pair<LogLevel, std::string>> messages;
+
+ private:
+  LogSink previous_;
+};
+
+// Result of running a command: exit status and what it wrote to stdout and stderr.
+struct CommandResult {
+  int status = -1;
+  std::string out, err;
+};
+
+// Runs `args` (a shell command line, already quoted) with stdout/stderr captured to files.
+inline CommandResult RunCommand(const std::string& args) {
+  static int counter = 0;
+  const std::string base = BinaryDir() + "/test_scratch/cmd" + std::to_string(::getpid()) + "_" + std::to_string(counter++);
+  std::filesystem::create_directories(BinaryDir() + "/test_scratch");
+  const std::string command = args + " >" + base + ".out 2>" + base + ".err";
+  const int raw = std::system(command.c_str());
+  CommandResult r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  auto slurp = [](const std::string& p) {
+    std::string s;
+    if (FILE* f = std::fopen(p.c_str(), "rb")) {
+      char buf[4096];
+      std::size_t n;
+      while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) s.append(buf, n);
+      std::fclose(f);
+    }
+    return s;
+  };
+  r.out = slurp(base + ".out");
+  r.err = slurp(base + ".err");
+  std::remove((base + ".out").c_str());
+  std::remove((base + ".err").c_str());
+  return r;
+}
+// Runs the hopper binary with the given arguments.
+inline CommandResult RunHopper(const std::string& args) { return RunCommand(HopperExe() + " " + args); }
+
+}  // namespace hopper::test
