@@ -1,5 +1,9 @@
-# hopperflow::cg — coarse-graining (kernel, grid, time averaging) shared by sim/ and exp/.
-add_library(hopperflow_cg INTERFACE)
+# hopperflow::cg — coarse-graining (kernel, grid, time averaging), outlet profiles and the
+# transition height; shared by sim/ and exp/ so both fields are computed the same way.
+add_library(hopperflow_cg STATIC
+  src/kernel.cpp
+  src/coarse_graining.cpp
+  src/fields_io.cpp)
 add_library(hopperflow::cg ALIAS hopperflow_cg)
-target_include_directories(hopperflow_cg INTERFACE include)
-target_link_libraries(hopperflow_cg INTERFACE hopperflow::core)
+target_include_directories(hopperflow_cg PUBLIC include)
+target_link_libraries(hopperflow_cg PUBLIC hopperflow::core PRIVATE GSL::gsl)
