@@ -1,0 +1,151 @@
+// Stateless contact-force kernels of the 2D DEM solver: Hertz normal force with viscous damping
+// derived from the restitution coefficient, Mindlin tangential spring with Cundall–Strack history
+// and the Coulomb cap (DESIGN.md §2; LIGGGHTS `hertz` + `tangential history`).
+//
+// Depends on <cmath> only and takes plain structs, so every law can be unit-tested one call at a
+// time. All quantities SI: m, m/s, kg, N, Pa. 2D: the tangent is a single direction t = (-n_y, n_x)
+// and the tangential spring δ_t, the tangential velocity v_t and the force F_t are scalars along it.
+//
+// Equations (one contact with overlap δ_n > 0, effective radius R*, effective mass m*):
+//   S_n = 2 E* sqrt(R* δ_n)             S_t = 8 G* sqrt(R* δ_n)
+//   β   = ln e / sqrt(ln² e + π²)        (β < 0 for e < 1, β = 0 for e = 1)
+//   γ_n = −2 sqrt(5/6) β sqrt(S_n m*)    γ_t = −2 sqrt(5/6) β sqrt(S_t m*)
+//   F_n = 4/3 E* sqrt(R*) δ_n^{3/2} + γ_n v_n,  clamped to F_n ≥ 0 (no cohesion)
+//   δ_t ← δ_t + v_t dt                    (spring grows from the start of the contact)
+//   F_t = −S_t δ_t − γ_t v_t;  if |F_t| > μ F_n:  F_t = μ F_n sign(F_t),  δ_t = −F_t / S_t
+// The last line is the Cundall–Strack truncation (Cundall & Strack 1979; Luding 2008, Granular
+// Matter 10:235, eq. 17): while sliding, the stored spring alone holds exactly the sliding force,
+// so when sliding stops the grain sticks with that force and no spurious elastic jump.
+// v_n > 0 while the grains approach; v_t is the relative tangential velocity of the contact points.
+//
+//   hopper::sim::HertzMindlinParams p = hopper::sim::FromMaterial(1e9, 0.3, 0.9, 0.5);
+//   hopper::sim::PairGeometry g{.overlap_m = 1e-6, .v_n_m_s = 0.1, .v_t_m_s = 0.0,
+//                               .r_star_m = 5e-4, .m_star_kg = 1.6e-5};
+//   double spring_m = 0.0;
+//   hopper::sim::ContactForce f = hopper::sim::HertzMindlinForce(p, g, 1e-6, &spring_m);
+#pragma once
+
+#include <cmath>
+
+namespace hopper::sim {
+
+// Material-derived coefficients of one interaction (grain–grain or grain–wall).
+struct HertzMindlinParams {
+  double e_star_Pa = 0.0;  // effective Young's modulus E* (1/E* = Σ (1−ν²)/E)
+  double g_star_Pa = 0.0;  // effective shear modulus G* (1/G* = Σ 2(2−ν)(1+ν)/E)
+  double beta = 0.0;       // ln e / sqrt(ln² e + π²), dimensionless, ≤ 0
+  double mu = 0.0;         // Coulomb friction coefficient, dimensionless, ≥ 0
+  double restitution = 1.0;  // e, kept for reporting; the kernels use beta
+  double tangential_ratio = 0.0;  // sqrt(S_t / S_n) = sqrt(4 G* / E*), so γ_t = ratio · γ_n
+};
+
+// Kinematics of one contact, as the kernels need it.
+struct PairGeometry {
+  double overlap_m = 0.0;  // δ_n > 0 when touching
+  double v_n_m_s = 0.0;    // normal relative velocity, positive while approaching
+  double v_t_m_s = 0.0;    // tangential relative velocity of the contact points along t
+  double r_star_m = 0.0;   // effective radius R*
+  double m_star_kg = 0.0;  // effective mass m*
+};
+
+// Result of one kernel call: F_n along n (on grain i, from j towards i), F_t along t.
+struct ContactForce {
+  double f_n_N = 0.0;
+  double f_t_N = 0.0;
+  bool sliding = false;  // true when the Coulomb cap was applied
+};
+
+inline constexpr double kSqrtFiveSixths = 0.91287092917527685576;  // sqrt(5/6)
+inline constexpr double kKernelPi = 3.14159265358979323846;
+
+// β(e) = ln e / sqrt(ln² e + π²); e in (0, 1].
+inline double DampingBeta(double restitution) {
+  const double l = std::log(restitution);
+  return l / std::sqrt(l * l + kKernelPi * kKernelPi);
+}
+
+// Hertz elastic force 4/3 E* sqrt(R*) δ^{3/2} (N) for δ ≥ 0; zero otherwise.
+inline double HertzElasticForce_N(double e_star_Pa, double r_star_m, double overlap_m) {
+  if (overlap_m <= 0.0) return 0.0;
+  return (4.0 / 3.0) * e_star_Pa * std::sqrt(r_star_m) * overlap_m * std::sqrt(overlap_m);
+}
+
+// Normal force only (frictionless model): Hertz + viscous damping, clamped at ≥ 0.
+inline ContactForce HertzNormalForce(const HertzMindlinParams& p, const PairGeometry& g) {
+  ContactForce out;
+  if (g.overlap_m <= 0.0) return out;
+  const double a = std::sqrt(g.r_star_m * g.overlap_m);  // contact half-width scale sqrt(R* δ)
+  const double s_n = 2.0 * p.e_star_Pa * a;
+  const double gamma_n = -2.0 * kSqrtFiveSixths * p.beta * std::sqrt(s_n * g.m_star_kg);
+  // 4/3 E* sqrt(R*) δ^{3/2} = 2/3 S_n δ
+  const double f_n = (2.0 / 3.0) * s_n * g.overlap_m + gamma_n * g.v_n_m_s;
+  out.f_n_N = f_n > 0.0 ? f_n : 0.0;
+  return out;
+}
+
+// Full Hertz–Mindlin force. `spring_m` is the tangential history δ_t of this contact: it is
+// advanced by v_t dt, used, and truncated at the Coulomb limit. The caller zeroes it when the
+// contact ends (overlap ≤ 0); this function also does so and returns zero force in that case.
+inline ContactForce HertzMindlinForce(const HertzMindlinParams& p, const PairGeometry& g, double dt_s,
+                                      double* spring_m) {
+  ContactForce out;
+  if (g.overlap_m <= 0.0) {
+    *spring_m = 0.0;
+    return out;
+  }
+  const double a = std::sqrt(g.r_star_m * g.overlap_m);
+  const double s_n = 2.0 * p.e_star_Pa * a;
+  const double s_t = 8.0 * p.g_star_Pa * a;
+  // γ_t = −2 sqrt(5/6) β sqrt(S_t m*) = γ_n sqrt(S_t/S_n): one square root less per contact.
+  const double gamma_n = -2.0 * kSqrtFiveSixths * p.beta * std::sqrt(s_n * g.m_star_kg);
+  const double gamma_t = p.tangential_ratio * gamma_n;
+  double f_n = (2.0 / 3.0) * s_n * g.overlap_m + gamma_n * g.v_n_m_s;
+  if (f_n < 0.0) f_n = 0.0;
+  out.f_n_N = f_n;
+
+  double spring = *spring_m + g.v_t_m_s * dt_s;
+  double f_t = -s_t * spring - gamma_t * g.v_t_m_s;
+  const double f_max = p.mu * f_n;
+  if (std::fabs(f_t) > f_max) {
+    // Cundall–Strack: cap at the Coulomb limit and rewrite the spring so that S_t δ_t = −F_t.
+    f_t = f_t > 0.0 ? f_max : -f_max;
+    spring = -f_t / s_t;
+    out.sliding = true;
+  }
+  *spring_m = spring;
+  out.f_t_N = f_t;
+  return out;
+}
+
+// Plate friction as a Coulomb-capped, critically damped anchor spring per grain (per unit mass,
+// 2D vector). Returns the acceleration (m/s²) and updates the anchor displacement (m).
+//   a_trial = −ω_p² s − 2 ω_p v,  s ← s + v dt first;  if |a_trial| > μ_p g_n: cap, s = −a/ω_p².
+// A grain at rest is held by the spring (no creep; the anchor stretch under the full Coulomb load
+// is μ_p g_n / ω_p², sub-nanometre for the default ω_p), a sliding grain feels exactly μ_p g_n
+// against its velocity, and the transition has no chatter because the spring is damped.
+struct PlateAccel {
+  double ax_m_s2 = 0.0;
+  double ay_m_s2 = 0.0;
+};
+inline PlateAccel PlateFrictionAccel(double mu_p_g_n_m_s2, double omega_p_rad_s, double vx_m_s, double vy_m_s,
+                                     double dt_s, double* anchor_x_m, double* anchor_y_m) {
+  double sx = *anchor_x_m + vx_m_s * dt_s;
+  double sy = *anchor_y_m + vy_m_s * dt_s;
+  const double k = omega_p_rad_s * omega_p_rad_s;
+  const double c = 2.0 * omega_p_rad_s;
+  double ax = -k * sx - c * vx_m_s;
+  double ay = -k * sy - c * vy_m_s;
+  const double a2 = ax * ax + ay * ay;
+  if (a2 > mu_p_g_n_m_s2 * mu_p_g_n_m_s2) {
+    const double scale = mu_p_g_n_m_s2 / std::sqrt(a2);
+    ax *= scale;
+    ay *= scale;
+    sx = -ax / k;
+    sy = -ay / k;
+  }
+  *anchor_x_m = sx;
+  *anchor_y_m = sy;
+  return {ax, ay};
+}
+
+}  // namespace hopper::sim

@@ -1,0 +1,216 @@
+// The 2D DEM engine: grains (Particles), static walls (Wall), Hertz–Mindlin contacts with
+// Cundall–Strack history, optional plate friction, velocity-Verlet integration in double precision,
+// cell-list + Verlet-list neighbour search, OpenMP over `threads`, and observers.
+//
+// Integration (velocity Verlet, one step of dt):
+//   v ← v + ½ dt (F/m + g);  ω ← ω + ½ dt T/I;  x ← x + dt v
+//   F, T ← contact forces at the new positions (and half-step velocities, as LIGGGHTS does)
+//   v ← v + ½ dt (F/m + g);  ω ← ω + ½ dt T/I
+// Gravity g = (gravity_x, gravity_y) acts as a body acceleration (the in-plane component for the
+// inclined hopper). Neighbour search: a half Verlet list of pairs closer than r_i + r_j + skin,
+// built from a cell list, rebuilt when a grain has moved more than skin/2 since the last build;
+// at each rebuild grains are sorted by cell for cache locality. Tangential springs are keyed by
+// the grain ids (min id, max id), so they survive rebuilds and sorting, and are zeroed when a
+// contact opens. Forces use Newton's third law; with several threads each thread accumulates into
+// its own buffer and the buffers are summed in thread order: results are bit-identical for the
+// same inputs and thread count.
+//
+// "Model only what a scene needs": the contact model (registry keyword), friction on/off, plate
+// friction on/off, monodisperse/polydisperse and contact recording are chosen once per run and
+// select a template instantiation of the force loop (std::visit), so unused features cost nothing.
+//
+// Safety: Step()/Run() return a StepStatus (not an exception) naming the step and the grain for
+// non-finite values, an overlap beyond `max_overlap_fraction` of the smaller radius, and a grain
+// leaving `domain`. The constructor throws InputError for invalid options and for dt above the
+// stable bound (StableTimeStep_s) unless `allow_large_time_step` is set; the message gives the bound.
+//
+// Usage:
+//   hopper::sim::World world;
+//   world.particles.Add(0.05, 0.10, 1e-3, 7800.0);
+//   world.walls.push_back({0.0, 0.0, 0.1, 0.0});
+//   hopper::sim::SolverOptions opt;
+//   opt.time_step_s = 1e-6; opt.gravity_y_m_s2 = -2.536; opt.threads = 2;
+//   opt.domain = {-0.01, 0.11, -0.1, 0.5};
+//   hopper::sim::Solver solver(std::move(world), opt);
+//   solver.AddObserver(&my_observer);                  // OnStart / AfterStep / OnFinish
+//   hopper::sim::StepStatus s = solver.Run(100000);    // or solver.Step() in a loop
+//   if (!s.ok()) { /* s.message names step and grain; exit 3 */ }
+//   // in an observer's AfterStep: solver.MoveGrain(i, x, y, vx, vy) re-injects grain i.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "sim/contact/hertz_mindlin_kernel.hpp"
+#include "sim/contact/model_registry.hpp"
+#include "sim/material.hpp"
+#include "sim/particles.hpp"
+#include "sim/wall.hpp"
+
+namespace hopper::sim {
+
+class Solver;
+
+// Lifecycle hooks (STYLE.md §10). Observers are owned by the caller and registered on the solver;
+// they run in registration order. They may read everything and may call MoveGrain / RequestStop.
+class Observer {
+ public:
+  virtual ~Observer() = default;
+  virtual void OnStart(Solver& solver) {}
+  virtual void AfterStep(Solver& solver) {}
+  virtual void OnFinish(Solver& solver) {}
+};
+
+// Axis-aligned box that grains must stay in (m).
+struct Box {
+  double x_min_m = -1e300, x_max_m = 1e300;
+  double y_min_m = -1e300, y_max_m = 1e300;
+};
+
+// Plate friction (off by default): each grain is pressed on the lower plate with m g_n
+// (g_n = g cos(inclination)); an effective coefficient μ_p opposes its in-plane velocity, with a
+// stiff critically damped anchor spring of angular frequency ω_p = 2π / (spring_period_steps dt)
+// as regularisation near v = 0 (see PlateFrictionAccel). It acts on translation only, not on the
+// in-plane spin (drilling friction of a point contact is neglected).
+struct PlateFriction {
+  bool enabled = false;
+  double mu_p = 0.0;                    // effective plate friction coefficient
+  double normal_accel_m_s2 = 0.0;       // g cos(inclination), e.g. 9.8 cos 15° = 9.466
+  double spring_period_steps = 50.0;    // anchor-spring period in time steps (≥ 10 for stability)
+};
+
+struct SolverOptions {
+  double time_step_s = 1e-6;
+  double gravity_x_m_s2 = 0.0, gravity_y_m_s2 = 0.0;
+  std::string contact_model = "hertz_mindlin";  // registry keyword (model_registry.hpp)
+  Material grain_material;                      // grains (E, ν)
+  Material wall_material;                       // walls and baffles (E, ν)
+  double restitution = 0.9;                     // grain–grain e
+  double friction = 0.5;                        // grain–grain μ
+  double wall_restitution = 0.9;                // grain–wall e
+  double wall_friction = 0.5;                   // grain–wall and grain–baffle μ_w
+  PlateFriction plate;
+  double skin_m = 0.0;                 // Verlet skin; 0 → 0.2 × the largest radius
+  int threads = 1;                     // OpenMP threads of this solver (≥ 1)
+  Box domain;                          // a grain outside it stops the run (status kEscaped)
+  double max_overlap_fraction = 0.1;   // overlap / smaller radius above which the run stops
+  double impact_speed_m_s = 1.0;       // expected impact speed for the time-step rule
+  bool allow_large_time_step = false;  // accept dt above StableTimeStep_s (warns instead)
+  bool sort_grains = true;             // sort grains by cell at each rebuild (cache locality)
+
+  // Checks every field; on failure writes "key = value violates rule" to *why.
+  bool Validate(std::string* why) const;
+};
+
+struct World {
+  Particles particles;
+  std::vector<Wall> walls;
+};
+
+enum class StepCode { kOk, kNonFinite, kExcessiveOverlap, kEscaped, kStopped };
+const char* ToString(StepCode code);
+
+struct StepStatus {
+  StepCode code = StepCode::kOk;
+  std::int64_t step = 0;        // step at which it happened
+  std::uint32_t grain_id = 0;   // the grain concerned (kNonFinite, kExcessiveOverlap, kEscaped)
+  double value = 0.0;           // overlap fraction, or offending coordinate
+  std::string message;          // full sentence naming step, grain and value
+  bool ok() const { return code == StepCode::kOk; }
+};
+
+// One contact of the last recorded force evaluation (for contact-stress coarse-graining).
+// Force is the force ON grain i (index), acting at the contact point; grain j feels the opposite.
+struct ContactRecord {
+  std::uint32_t i = 0;          // index of grain i at the time of recording
+  std::int32_t j = -1;          // index of grain j, or −1 − wall_index for a wall contact
+  double x_m = 0.0, y_m = 0.0;  // contact point
+  double fx_N = 0.0, fy_N = 0.0;
+  double nx = 0.0, ny = 0.0;    // unit normal, from j (or the wall) towards i
+  double overlap_m = 0.0;
+  bool is_wall() const { return j < 0; }
+  int wall_index() const { return -1 - j; }
+};
+
+class Solver {
+ public:
+  // Validates options (InputError naming the key on failure, and for dt above the stable bound).
+  Solver(World world, SolverOptions options);
+  ~Solver();
+  Solver(const Solver&) = delete;
+  Solver& operator=(const Solver&) = delete;
+
+  void AddObserver(Observer* observer);
+
+  // Advances one step (runs OnStart first if the run has not started); then AfterStep observers.
+  StepStatus Step();
+  // Runs up to n steps, stopping at the first non-ok status or RequestStop(); calls OnFinish at the end.
+  StepStatus Run(std::int64_t n_steps);
+  // Calls OnStart / OnFinish explicitly (Run does this itself).
+  void Start();
+  void Finish();
+  // An observer asks the run to stop after the current step (status kStopped with this reason).
+  void RequestStop(const std::string& reason);
+
+  // Re-injection: places grain `index` at (x, y) with velocity (vx, vy) and zero spin, drops its
+  // contact and plate history and forces a neighbour-list rebuild before the next force evaluation.
+  // Indices stay valid until the next Step() (rebuilds may sort grains; use particles().id).
+  void MoveGrain(std::size_t index, double x_m, double y_m, double vx_m_s, double vy_m_s);
+
+  // Records the contact list during the next force evaluation (i.e. the next Step()).
+  void RequestContacts();
+  // Contacts of the last evaluation that recorded them; contacts_step() says which step that was.
+  const std::vector<ContactRecord>& contacts() const { return contacts_; }
+  std::int64_t contacts_step() const { return contacts_step_; }
+
+  const Particles& particles() const { return particles_; }
+  const std::vector<Wall>& walls() const { return walls_; }
+  const SolverOptions& options() const { return options_; }
+  ContactModelKind model() const { return model_; }
+  std::int64_t step() const { return step_; }
+  double time_s() const { return static_cast<double>(step_) * options_.time_step_s; }
+  double stable_time_step_s() const { return stable_dt_s_; }
+  std::int64_t rebuild_count() const { return rebuild_count_; }
+
+  // Measurements.
+  double KineticEnergy_J() const { return particles_.KineticEnergy_J(); }
+  // Largest overlap (m) and overlap/smaller-radius of the last force evaluation (grains and walls).
+  double max_overlap_m() const { return max_overlap_m_; }
+  double max_overlap_fraction() const { return max_overlap_fraction_; }
+  // Number of touching partners (grains + walls) of every grain at the current positions.
+  std::vector<int> ContactsPerGrain() const;
+  // Index of the grain with this id (linear search; for tests and rare look-ups).
+  std::size_t IndexOfId(std::uint32_t id) const;
+  // Tangential spring δ_t (m) of the grain pair with these ids (0 if none), for tests.
+  double TangentialSpring_m(std::uint32_t id_a, std::uint32_t id_b) const;
+  double WallTangentialSpring_m(std::uint32_t id, int wall) const;
+
+ private:
+  struct Impl;
+  void EnsureNeighbours();
+  void Rebuild();
+  void ComputeForces();
+
+  SolverOptions options_;
+  Particles particles_;
+  std::vector<Wall> walls_;
+  ContactModelKind model_ = ContactModelKind::kHertzMindlin;
+  std::vector<Observer*> observers_;
+  std::unique_ptr<Impl> impl_;
+  std::vector<ContactRecord> contacts_;
+  std::int64_t contacts_step_ = -1;
+  std::int64_t step_ = 0;
+  std::int64_t rebuild_count_ = 0;
+  double stable_dt_s_ = 0.0;
+  double max_overlap_m_ = 0.0;
+  double max_overlap_fraction_ = 0.0;
+  bool started_ = false;
+  bool finished_ = false;
+  bool stop_requested_ = false;
+  std::string stop_reason_;
+};
+
+}  // namespace hopper::sim

@@ -1,0 +1,852 @@
+// The 2D DEM engine (see sim/solver.hpp for the equations and the usage).
+//
+// Layout of the hot data (all flat arrays, no allocation inside a step):
+//   - half Verlet list in CSR form: pairs of grain i are pair_j_[pair_start_[i] .. pair_start_[i+1]),
+//     every j > i, with the tangential spring in pair_spring_ at the same position;
+//   - wall candidates per grain in CSR form (wall_start_, wall_index_, wall_spring_);
+//   - the grains are split into `threads` contiguous chunks balanced by pair count. A thread
+//     accumulates forces on grains of its own chunk directly into Particles::fx_N/fy_N/torque_N_m;
+//     forces on partners j beyond its chunk go to its private spill buffer, which the owning thread
+//     adds after a barrier in thread order. The summation order is fixed: bit-identical results
+//     for the same inputs and thread count.
+// A pair spring is a scalar along t = (−n_y, n_x), n from j to i, for the pair (i, j) as listed.
+// Across a rebuild springs are keyed by (lower id, higher id) and stored in the orientation
+// "i = lower id", so that sorting the grains (which may swap i and j) cannot flip their sign.
+#include "sim/solver.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <type_traits>
+#include <utility>
+#include <variant>
+
+#include <fmt/format.h>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace hopper::sim {
+
+const char* ToString(StepCode code) {
+  switch (code) {
+    case StepCode::kOk: return "ok";
+    case StepCode::kNonFinite: return "non_finite";
+    case StepCode::kExcessiveOverlap: return "excessive_overlap";
+    case StepCode::kEscaped: return "escaped";
+    case StepCode::kStopped: return "stopped";
+  }
+  return "unknown";
+}
+
+bool SolverOptions::Validate(std::string* why) const {
+  auto fail = [&](std::string s) {
+    *why = std::move(s);
+    return false;
+  };
+  if (!(time_step_s > 0.0) || !std::isfinite(time_step_s))
+    return fail(fmt::format("time_step_s = {} violates 0 < dt < inf", time_step_s));
+  if (!std::isfinite(gravity_x_m_s2) || !std::isfinite(gravity_y_m_s2))
+    return fail(fmt::format("gravity = ({}, {}) m/s^2 must be finite", gravity_x_m_s2, gravity_y_m_s2));
+  ContactModelKind kind;
+  if (!ParseContactModel(contact_model, &kind))
+    return fail(fmt::format("contact_model = \"{}\" is not one of: {}", contact_model, ContactModelNames()));
+  if (!ValidateMaterial(grain_material, "grain_material", why)) return false;
+  if (!ValidateMaterial(wall_material, "wall_material", why)) return false;
+  if (!ValidateContact(restitution, friction, "grain-grain", why)) return false;
+  if (!ValidateContact(wall_restitution, wall_friction, "grain-wall", why)) return false;
+  if (kind == ContactModelKind::kHertzFrictionless && (friction != 0.0 || wall_friction != 0.0))
+    return fail(fmt::format("contact_model = \"hertz_frictionless\" needs friction = 0 and wall_friction = 0 "
+                            "(got {} and {})",
+                            friction, wall_friction));
+  if (plate.enabled) {
+    if (!(plate.mu_p >= 0.0) || !std::isfinite(plate.mu_p))
+      return fail(fmt::format("plate.mu_p = {} violates 0 <= mu_p < inf", plate.mu_p));
+    if (!(plate.normal_accel_m_s2 >= 0.0) || !std::isfinite(plate.normal_accel_m_s2))
+      return fail(fmt::format("plate.normal_accel_m_s2 = {} violates >= 0", plate.normal_accel_m_s2));
+    if (!(plate.spring_period_steps >= 10.0))
+      return fail(fmt::format("plate.spring_period_steps = {} violates >= 10 (stability of the anchor spring)",
+                              plate.spring_period_steps));
+  }
+  if (!(skin_m >= 0.0) || !std::isfinite(skin_m)) return fail(fmt::format("skin_m = {} violates >= 0", skin_m));
+  if (threads < 1) return fail(fmt::format("threads = {} violates threads >= 1", threads));
+  if (!(domain.x_min_m < domain.x_max_m) || !(domain.y_min_m < domain.y_max_m))
+    return fail(fmt::format("domain = [{}, {}] x [{}, {}] m is empty", domain.x_min_m, domain.x_max_m,
+                            domain.y_min_m, domain.y_max_m));
+  if (!(max_overlap_fraction > 0.0 && max_overlap_fraction <= 1.0))
+    return fail(fmt::format("max_overlap_fraction = {} violates 0 < f <= 1", max_overlap_fraction));
+  if (!(impact_speed_m_s > 0.0) || !std::isfinite(impact_speed_m_s))
+    return fail(fmt::format("impact_speed_m_s = {} violates > 0", impact_speed_m_s));
+  return true;
+}
+
+namespace {
+
+// Contact laws selected once per run (STYLE.md §2). Each names whether it has a tangential
+// force (and hence rotation and history) and evaluates the shared header kernel.
+struct HertzMindlinLaw {
+  static constexpr bool kTangential = true;
+  static ContactForce Evaluate(const HertzMindlinParams& p, const PairGeometry& g, double dt, double* spring) {
+    return HertzMindlinForce(p, g, dt, spring);
+  }
+};
+struct HertzFrictionlessLaw {
+  static constexpr bool kTangential = false;
+  static ContactForce Evaluate(const HertzMindlinParams& p, const PairGeometry& g, double, double*) {
+    return HertzNormalForce(p, g);
+  }
+};
+using ContactLaw = std::variant<HertzMindlinLaw, HertzFrictionlessLaw>;
+
+template <bool B>
+using Flag = std::integral_constant<bool, B>;
+using FlagVariant = std::variant<Flag<false>, Flag<true>>;
+FlagVariant ToFlag(bool b) { return b ? FlagVariant(Flag<true>{}) : FlagVariant(Flag<false>{}); }
+
+inline std::uint64_t PairKey(std::uint32_t a, std::uint32_t b) {
+  return a < b ? (std::uint64_t{a} << 32) | b : (std::uint64_t{b} << 32) | a;
+}
+inline std::uint64_t WallKey(std::uint32_t id, std::uint32_t wall) { return (std::uint64_t{id} << 32) | wall; }
+
+struct KeyValue {
+  std::uint64_t key;
+  double value;
+  bool operator<(const KeyValue& o) const { return key < o.key; }
+};
+
+double LookUp(const std::vector<KeyValue>& table, std::uint64_t key) {
+  auto it = std::lower_bound(table.begin(), table.end(), KeyValue{key, 0.0});
+  return (it != table.end() && it->key == key) ? it->value : 0.0;
+}
+
+// First problem found by one thread (lowest index wins inside a thread; threads merged in order).
+struct Problem {
+  std::size_t index = std::numeric_limits<std::size_t>::max();
+  double value = 0.0;
+};
+
+}  // namespace
+
+struct Solver::Impl {
+  ContactLaw law;
+  HertzMindlinParams grain_grain, grain_wall;
+  bool mono = true;          // one radius and one mass for every grain
+  double mono_r_star = 0.0, mono_m_star = 0.0;
+  double skin = 0.0;
+  double plate_omega = 0.0;  // anchor-spring angular frequency ω_p (rad/s)
+  double plate_mu_g = 0.0;   // μ_p g_n (m/s²)
+
+  // Neighbour data.
+  std::vector<std::uint32_t> pair_start, pair_j;
+  std::vector<double> pair_spring;
+  std::vector<std::uint32_t> wall_start, wall_index;
+  std::vector<double> wall_spring;
+  std::vector<double> x_ref, y_ref;         // positions at the last rebuild
+  std::vector<double> anchor_x, anchor_y;   // plate-friction anchor springs
+  std::vector<std::uint8_t> moved;          // grains re-injected since the last rebuild
+  bool need_rebuild = true;
+
+  // Threads: chunk boundaries [chunk[t], chunk[t+1]) and spill ranges [chunk[t+1], spill_end[t]).
+  int threads = 1;
+  std::vector<std::size_t> chunk, spill_end;
+  std::vector<std::vector<double>> spill;   // per thread: 3 values (fx, fy, torque) per spilled grain
+  std::vector<std::vector<ContactRecord>> records;
+  std::vector<double> thread_max_overlap, thread_max_fraction;
+  std::vector<Problem> thread_overlap_problem, thread_position_problem;
+  std::vector<double> thread_max_disp2;
+
+  // Scratch for rebuilds.
+  std::vector<std::uint32_t> cell_of, cell_start, cell_items, order;
+  std::vector<KeyValue> old_pairs, old_walls;
+  bool record_next = false;
+};
+
+Solver::Solver(World world, SolverOptions options)
+    : options_(std::move(options)), particles_(std::move(world.particles)), walls_(std::move(world.walls)),
+      impl_(std::make_unique<Impl>()) {
+  std::string why;
+  if (!options_.Validate(&why)) throw InputError("solver options: " + why);
+  const std::size_t n = particles_.size();
+  Particles& p = particles_;
+  for (auto* v : {&p.y_m, &p.vx_m_s, &p.vy_m_s, &p.omega_rad_s, &p.fx_N, &p.fy_N, &p.torque_N_m, &p.radius_m,
+                  &p.mass_kg, &p.inv_mass, &p.inertia_kg_m2, &p.inv_inertia})
+    if (v->size() != n) throw InputError(fmt::format("particles: arrays of unequal length ({} vs {})", v->size(), n));
+  if (p.id.size() != n) throw InputError("particles: id array of unequal length");
+  double r_min = std::numeric_limits<double>::infinity(), r_max = 0.0, m_min = r_min;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(p.radius_m[i] > 0.0) || !(p.mass_kg[i] > 0.0))
+      throw InputError(fmt::format("grain {}: radius_m = {} and mass_kg = {} must be > 0", p.id[i], p.radius_m[i],
+                                   p.mass_kg[i]));
+    const Box& b = options_.domain;
+    if (!(p.x_m[i] >= b.x_min_m && p.x_m[i] <= b.x_max_m && p.y_m[i] >= b.y_min_m && p.y_m[i] <= b.y_max_m))
+      throw InputError(fmt::format("grain {}: position ({}, {}) m is outside the domain [{}, {}] x [{}, {}] m",
+                                   p.id[i], p.x_m[i], p.y_m[i], b.x_min_m, b.x_max_m, b.y_min_m, b.y_max_m));
+    if (!std::isfinite(p.vx_m_s[i]) || !std::isfinite(p.vy_m_s[i]) || !std::isfinite(p.omega_rad_s[i]))
+      throw InputError(fmt::format("grain {}: velocity is not finite", p.id[i]));
+    r_min = std::min(r_min, p.radius_m[i]);
+    r_max = std::max(r_max, p.radius_m[i]);
+    m_min = std::min(m_min, p.mass_kg[i]);
+  }
+  for (std::size_t w = 0; w < walls_.size(); ++w) {
+    const Wall& s = walls_[w];
+    if (!std::isfinite(s.x0_m) || !std::isfinite(s.y0_m) || !std::isfinite(s.x1_m) || !std::isfinite(s.y1_m))
+      throw InputError(fmt::format("wall {}: end points must be finite", w));
+  }
+  ParseContactModel(options_.contact_model, &model_);
+  Impl& m = *impl_;
+  m.grain_grain = FromMaterials(options_.grain_material, options_.grain_material, options_.restitution,
+                                options_.friction);
+  m.grain_wall = FromMaterials(options_.grain_material, options_.wall_material, options_.wall_restitution,
+                               options_.wall_friction);
+  const bool frictionless = model_ == ContactModelKind::kHertzFrictionless ||
+                            (options_.friction == 0.0 && options_.wall_friction == 0.0);
+  if (frictionless)
+    m.law = HertzFrictionlessLaw{};
+  else
+    m.law = HertzMindlinLaw{};
+  m.mono = n > 0;
+  for (std::size_t i = 1; i < n; ++i)
+    if (p.radius_m[i] != p.radius_m[0] || p.mass_kg[i] != p.mass_kg[0]) m.mono = false;
+  if (m.mono) {
+    m.mono_r_star = 0.5 * p.radius_m[0];
+    m.mono_m_star = 0.5 * p.mass_kg[0];
+  }
+  m.skin = options_.skin_m > 0.0 ? options_.skin_m : 0.2 * r_max;
+  if (options_.plate.enabled) {
+    m.plate_omega = 2.0 * 3.14159265358979323846 / (options_.plate.spring_period_steps * options_.time_step_s);
+    m.plate_mu_g = options_.plate.mu_p * options_.plate.normal_accel_m_s2;
+  }
+  m.threads = options_.threads;
+  m.anchor_x.assign(n, 0.0);
+  m.anchor_y.assign(n, 0.0);
+  m.moved.assign(n, 0);
+
+  // Time-step rule: grain–grain at the smallest grains, and grain–wall (R* = r, m* = m).
+  if (n > 0) {
+    const double v = options_.impact_speed_m_s;
+    const double dt_gg = StableTimeStep_s(m.grain_grain, r_min, m_min, v);
+    const double dt_gw = walls_.empty() ? dt_gg : HertzContactTime_s(m.grain_wall, r_min, m_min, v) / kStepsPerContact;
+    stable_dt_s_ = std::min(dt_gg, dt_gw);
+    if (options_.time_step_s > stable_dt_s_) {
+      const std::string msg = fmt::format(
+          "time_step_s = {:.4g} exceeds the stable bound {:.4g} s (Hertz contact time at impact speed {} m/s "
+          "divided by {}; grain radius {} m)",
+          options_.time_step_s, stable_dt_s_, v, kStepsPerContact, r_min);
+      if (!options_.allow_large_time_step) throw InputError(msg + "; lower the time step or allow it explicitly");
+      LogWarning("{} (allowed by the caller)", msg);
+    }
+  }
+}
+
+Solver::~Solver() = default;
+
+void Solver::AddObserver(Observer* observer) {
+  HOPPER_CHECK(observer != nullptr);
+  observers_.push_back(observer);
+}
+
+void Solver::Start() {
+  if (started_) return;
+  started_ = true;
+  EnsureNeighbours();
+  ComputeForces();
+  for (Observer* o : observers_) o->OnStart(*this);
+}
+
+void Solver::Finish() {
+  if (finished_) return;
+  finished_ = true;
+  for (Observer* o : observers_) o->OnFinish(*this);
+}
+
+void Solver::RequestStop(const std::string& reason) {
+  stop_requested_ = true;
+  stop_reason_ = reason;
+}
+
+void Solver::RequestContacts() { impl_->record_next = true; }
+
+void Solver::MoveGrain(std::size_t index, double x, double y, double vx, double vy) {
+  HOPPER_CHECK(index < particles_.size()) << "index " << index;
+  Particles& p = particles_;
+  p.x_m[index] = x;
+  p.y_m[index] = y;
+  p.vx_m_s[index] = vx;
+  p.vy_m_s[index] = vy;
+  p.omega_rad_s[index] = 0.0;
+  p.fx_N[index] = 0.0;
+  p.fy_N[index] = 0.0;
+  p.torque_N_m[index] = 0.0;
+  impl_->anchor_x[index] = 0.0;
+  impl_->anchor_y[index] = 0.0;
+  impl_->moved[index] = 1;
+  impl_->need_rebuild = true;
+}
+
+std::size_t Solver::IndexOfId(std::uint32_t id) const {
+  for (std::size_t i = 0; i < particles_.size(); ++i)
+    if (particles_.id[i] == id) return i;
+  return particles_.size();
+}
+
+double Solver::TangentialSpring_m(std::uint32_t id_a, std::uint32_t id_b) const {
+  const std::size_t a = IndexOfId(id_a), b = IndexOfId(id_b);
+  if (a >= particles_.size() || b >= particles_.size() || impl_->pair_start.empty()) return 0.0;
+  const std::size_t i = std::min(a, b), j = std::max(a, b);
+  for (std::uint32_t k = impl_->pair_start[i]; k < impl_->pair_start[i + 1]; ++k)
+    if (impl_->pair_j[k] == j) {
+      // stored in the orientation of the pair (i, j); report it for "id_a first"
+      return particles_.id[i] == id_a ? impl_->pair_spring[k] : -impl_->pair_spring[k];
+    }
+  return 0.0;
+}
+
+double Solver::WallTangentialSpring_m(std::uint32_t id, int wall) const {
+  const std::size_t i = IndexOfId(id);
+  if (i >= particles_.size() || impl_->wall_start.empty()) return 0.0;
+  for (std::uint32_t k = impl_->wall_start[i]; k < impl_->wall_start[i + 1]; ++k)
+    if (impl_->wall_index[k] == static_cast<std::uint32_t>(wall)) return impl_->wall_spring[k];
+  return 0.0;
+}
+
+std::vector<int> Solver::ContactsPerGrain() const {
+  const Particles& p = particles_;
+  std::vector<int> count(p.size(), 0);
+  const Impl& m = *impl_;
+  if (m.pair_start.size() != p.size() + 1) return count;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) {
+      const std::uint32_t j = m.pair_j[k];
+      const double dx = p.x_m[i] - p.x_m[j], dy = p.y_m[i] - p.y_m[j], rs = p.radius_m[i] + p.radius_m[j];
+      if (dx * dx + dy * dy < rs * rs) {
+        ++count[i];
+        ++count[j];
+      }
+    }
+    for (std::uint32_t k = m.wall_start[i]; k < m.wall_start[i + 1]; ++k) {
+      double cx, cy;
+      ClosestPointOnWall(walls_[m.wall_index[k]], p.x_m[i], p.y_m[i], &cx, &cy);
+      const double dx = p.x_m[i] - cx, dy = p.y_m[i] - cy;
+      if (dx * dx + dy * dy < p.radius_m[i] * p.radius_m[i]) ++count[i];
+    }
+  }
+  return count;
+}
+
+void Solver::EnsureNeighbours() {
+  if (impl_->need_rebuild) Rebuild();
+}
+
+void Solver::Rebuild() {
+  Impl& m = *impl_;
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  ++rebuild_count_;
+  m.need_rebuild = false;
+
+  // 1. Carry the tangential springs by grain-id key (dropping those of re-injected grains).
+  m.old_pairs.clear();
+  m.old_walls.clear();
+  if (m.pair_start.size() == n + 1) {
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) {
+        const double s = m.pair_spring[k];
+        const std::uint32_t j = m.pair_j[k];
+        if (s == 0.0 || m.moved[i] || m.moved[j]) continue;
+        // orientation "i = lower id"
+        m.old_pairs.push_back({PairKey(p.id[i], p.id[j]), p.id[i] < p.id[j] ? s : -s});
+      }
+      for (std::uint32_t k = m.wall_start[i]; k < m.wall_start[i + 1]; ++k)
+        if (m.wall_spring[k] != 0.0 && !m.moved[i])
+          m.old_walls.push_back({WallKey(p.id[i], m.wall_index[k]), m.wall_spring[k]});
+    }
+  }
+  std::sort(m.old_pairs.begin(), m.old_pairs.end());
+  std::sort(m.old_walls.begin(), m.old_walls.end());
+  std::fill(m.moved.begin(), m.moved.end(), 0);
+
+  // 2. Cell list over the current extent of the grains.
+  double r_max = 0.0, x_lo = 1e300, x_hi = -1e300, y_lo = 1e300, y_hi = -1e300;
+  for (std::size_t i = 0; i < n; ++i) {
+    r_max = std::max(r_max, p.radius_m[i]);
+    x_lo = std::min(x_lo, p.x_m[i]);
+    x_hi = std::max(x_hi, p.x_m[i]);
+    y_lo = std::min(y_lo, p.y_m[i]);
+    y_hi = std::max(y_hi, p.y_m[i]);
+  }
+  if (n == 0) x_lo = x_hi = y_lo = y_hi = 0.0;
+  double cell = 2.0 * r_max + m.skin;
+  if (!(cell > 0.0)) cell = 1.0;
+  // Keep the grid at most ~4 cells per grain (a stray grain far away must not blow up memory).
+  const double max_cells = 4.0 * static_cast<double>(n) + 64.0;
+  while (((x_hi - x_lo) / cell + 1.0) * ((y_hi - y_lo) / cell + 1.0) > max_cells) cell *= 2.0;
+  const auto ncx = static_cast<std::size_t>((x_hi - x_lo) / cell) + 1;
+  const auto ncy = static_cast<std::size_t>((y_hi - y_lo) / cell) + 1;
+  const std::size_t ncell = ncx * ncy;
+  m.cell_of.resize(n);
+  m.cell_start.assign(ncell + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto cx = std::min(static_cast<std::size_t>((p.x_m[i] - x_lo) / cell), ncx - 1);
+    const auto cy = std::min(static_cast<std::size_t>((p.y_m[i] - y_lo) / cell), ncy - 1);
+    m.cell_of[i] = static_cast<std::uint32_t>(cy * ncx + cx);
+    ++m.cell_start[m.cell_of[i] + 1];
+  }
+  for (std::size_t c = 0; c < ncell; ++c) m.cell_start[c + 1] += m.cell_start[c];
+  m.order.resize(n);
+  {
+    std::vector<std::uint32_t> fill(m.cell_start.begin(), m.cell_start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) m.order[fill[m.cell_of[i]]++] = static_cast<std::uint32_t>(i);
+  }
+
+  // 3. Sort grains by cell (counting sort, stable: deterministic) and carry per-grain state along.
+  if (options_.sort_grains) {
+    p.Reorder(m.order);
+    std::vector<double> s(n);
+    for (std::size_t k = 0; k < n; ++k) s[k] = m.anchor_x[m.order[k]];
+    m.anchor_x.swap(s);
+    s.resize(n);
+    for (std::size_t k = 0; k < n; ++k) s[k] = m.anchor_y[m.order[k]];
+    m.anchor_y.swap(s);
+    std::vector<std::uint32_t> cells(n);
+    for (std::size_t k = 0; k < n; ++k) cells[k] = m.cell_of[m.order[k]];
+    m.cell_of.swap(cells);
+    for (std::size_t k = 0; k < n; ++k) m.order[k] = static_cast<std::uint32_t>(k);
+  }
+  m.cell_items = m.order;  // grains listed cell by cell
+
+  // 4. Half Verlet list: pairs (i, j), j > i, closer than r_i + r_j + skin.
+  m.pair_start.assign(n + 1, 0);
+  m.pair_j.clear();
+  m.pair_spring.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    m.pair_start[i] = static_cast<std::uint32_t>(m.pair_j.size());
+    const std::size_t c = m.cell_of[i];
+    const std::size_t cx = c % ncx, cy = c / ncx;
+    for (std::size_t yy = (cy > 0 ? cy - 1 : 0); yy <= std::min(cy + 1, ncy - 1); ++yy) {
+      for (std::size_t xx = (cx > 0 ? cx - 1 : 0); xx <= std::min(cx + 1, ncx - 1); ++xx) {
+        const std::size_t cc = yy * ncx + xx;
+        for (std::uint32_t q = m.cell_start[cc]; q < m.cell_start[cc + 1]; ++q) {
+          const std::uint32_t j = m.cell_items[q];
+          if (j <= i) continue;
+          const double dx = p.x_m[i] - p.x_m[j], dy = p.y_m[i] - p.y_m[j];
+          const double cut = p.radius_m[i] + p.radius_m[j] + m.skin;
+          if (dx * dx + dy * dy < cut * cut) m.pair_j.push_back(j);
+        }
+      }
+    }
+    // ascending partners: forward, cache-friendly access in the force loop
+    std::sort(m.pair_j.begin() + m.pair_start[i], m.pair_j.end());
+  }
+  m.pair_start[n] = static_cast<std::uint32_t>(m.pair_j.size());
+  m.pair_spring.assign(m.pair_j.size(), 0.0);
+  if (!m.old_pairs.empty()) {
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) {
+        const std::uint32_t j = m.pair_j[k];
+        const double s = LookUp(m.old_pairs, PairKey(p.id[i], p.id[j]));
+        m.pair_spring[k] = p.id[i] < p.id[j] ? s : -s;
+      }
+  }
+
+  // 5. Wall candidates per grain.
+  m.wall_start.assign(n + 1, 0);
+  m.wall_index.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    m.wall_start[i] = static_cast<std::uint32_t>(m.wall_index.size());
+    const double cut = p.radius_m[i] + m.skin;
+    for (std::size_t w = 0; w < walls_.size(); ++w) {
+      double cx, cy;
+      ClosestPointOnWall(walls_[w], p.x_m[i], p.y_m[i], &cx, &cy);
+      const double dx = p.x_m[i] - cx, dy = p.y_m[i] - cy;
+      if (dx * dx + dy * dy < cut * cut) m.wall_index.push_back(static_cast<std::uint32_t>(w));
+    }
+  }
+  m.wall_start[n] = static_cast<std::uint32_t>(m.wall_index.size());
+  m.wall_spring.assign(m.wall_index.size(), 0.0);
+  if (!m.old_walls.empty())
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t k = m.wall_start[i]; k < m.wall_start[i + 1]; ++k)
+        m.wall_spring[k] = LookUp(m.old_walls, WallKey(p.id[i], m.wall_index[k]));
+
+  m.x_ref = p.x_m;
+  m.y_ref = p.y_m;
+
+  // 6. Thread chunks balanced by work (pairs + walls + one per grain), and their spill ranges.
+  const int t_count = m.threads;
+  m.chunk.assign(t_count + 1, n);
+  m.chunk[0] = 0;
+  const double total = static_cast<double>(m.pair_j.size() + m.wall_index.size() + n);
+  {
+    int t = 1;
+    for (std::size_t i = 0; i < n && t < t_count; ++i) {
+      const double done = static_cast<double>(m.pair_start[i] + m.wall_start[i] + i);
+      while (t < t_count && done >= total * t / t_count) m.chunk[t++] = i;
+    }
+  }
+  m.spill_end.assign(t_count, 0);
+  m.spill.resize(t_count);
+  for (int t = 0; t < t_count; ++t) {
+    std::size_t end = m.chunk[t + 1];
+    for (std::size_t i = m.chunk[t]; i < m.chunk[t + 1]; ++i)
+      for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) end = std::max<std::size_t>(end, m.pair_j[k] + 1);
+    m.spill_end[t] = end;
+    m.spill[t].assign(3 * (end - m.chunk[t + 1]), 0.0);
+  }
+  m.records.resize(t_count);
+  m.thread_max_overlap.assign(t_count, 0.0);
+  m.thread_max_fraction.assign(t_count, 0.0);
+  m.thread_overlap_problem.assign(t_count, Problem{});
+  m.thread_position_problem.assign(t_count, Problem{});
+  m.thread_max_disp2.assign(t_count, 0.0);
+}
+
+void Solver::ComputeForces() {
+  Impl& m = *impl_;
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  const double dt = options_.time_step_s;
+  const double overlap_limit = options_.max_overlap_fraction;
+  const bool record = m.record_next;
+  m.record_next = false;
+  const std::vector<Wall>& walls = walls_;
+
+  auto run = [&](auto law, auto mono_flag, auto plate_flag, auto record_flag) {
+    using Law = decltype(law);
+    constexpr bool kMono = decltype(mono_flag)::value;
+    constexpr bool kPlate = decltype(plate_flag)::value;
+    constexpr bool kRecord = decltype(record_flag)::value;
+    constexpr bool kTangential = Law::kTangential;
+    const HertzMindlinParams gg = m.grain_grain, gw = m.grain_wall;
+    const double mono_r_star = m.mono_r_star, mono_m_star = m.mono_m_star;
+    const double plate_omega = m.plate_omega, plate_mu_g = m.plate_mu_g;
+    double* __restrict fx = p.fx_N.data();
+    double* __restrict fy = p.fy_N.data();
+    double* __restrict tq = p.torque_N_m.data();
+    const double* __restrict x = p.x_m.data();
+    const double* __restrict y = p.y_m.data();
+    const double* __restrict vx = p.vx_m_s.data();
+    const double* __restrict vy = p.vy_m_s.data();
+    const double* __restrict om = p.omega_rad_s.data();
+    const double* __restrict rad = p.radius_m.data();
+    const double* __restrict mass = p.mass_kg.data();
+    const std::uint32_t* __restrict pstart = m.pair_start.data();
+    const std::uint32_t* __restrict pj = m.pair_j.data();
+    double* __restrict spring = m.pair_spring.data();
+    const std::uint32_t* __restrict wstart = m.wall_start.data();
+    const std::uint32_t* __restrict widx = m.wall_index.data();
+    double* __restrict wspring = m.wall_spring.data();
+    const int t_count = m.threads;
+
+#pragma omp parallel num_threads(t_count)
+    {
+      const int t = omp_get_thread_num();
+      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+      double* __restrict sp = m.spill[t].data();
+      const std::size_t spill_n = m.spill[t].size();
+      std::fill(sp, sp + spill_n, 0.0);
+      for (std::size_t i = begin; i < end; ++i) fx[i] = fy[i] = tq[i] = 0.0;
+      std::vector<ContactRecord>& rec = m.records[t];
+      if constexpr (kRecord) rec.clear();
+      double max_overlap = 0.0, max_fraction = 0.0;
+      Problem overlap_problem;
+
+      for (std::size_t i = begin; i < end; ++i) {
+        const double xi = x[i], yi = y[i], vxi = vx[i], vyi = vy[i], ri = rad[i];
+        const double wi = kTangential ? om[i] : 0.0;
+        double fxi = 0.0, fyi = 0.0, tqi = 0.0;
+        // Grain–grain pairs (Newton's third law).
+        for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
+          const std::uint32_t j = pj[k];
+          const double dx = xi - x[j], dy = yi - y[j];
+          const double r2 = dx * dx + dy * dy;
+          const double rj = kMono ? ri : rad[j];
+          const double rs = ri + rj;
+          if (r2 >= rs * rs) {
+            if constexpr (kTangential) spring[k] = 0.0;  // contact open: forget the spring
+            continue;
+          }
+          const double r = std::sqrt(r2);
+          const double inv_r = 1.0 / r;
+          const double nx = dx * inv_r, ny = dy * inv_r;  // from j to i
+          PairGeometry g;
+          g.overlap_m = rs - r;
+          const double dvx = vxi - vx[j], dvy = vyi - vy[j];
+          g.v_n_m_s = -(dvx * nx + dvy * ny);
+          if constexpr (kTangential) g.v_t_m_s = -dvx * ny + dvy * nx - ri * wi - rj * om[j];
+          if constexpr (kMono) {
+            g.r_star_m = mono_r_star;
+            g.m_star_kg = mono_m_star;
+          } else {
+            g.r_star_m = ri * rj / rs;
+            g.m_star_kg = mass[i] * mass[j] / (mass[i] + mass[j]);
+          }
+          const ContactForce f = Law::Evaluate(gg, g, dt, kTangential ? &spring[k] : nullptr);
+          // F on i = F_n n + F_t t, t = (−n_y, n_x)
+          const double cfx = f.f_n_N * nx - f.f_t_N * ny;
+          const double cfy = f.f_n_N * ny + f.f_t_N * nx;
+          fxi += cfx;
+          fyi += cfy;
+          if (j < end) {
+            fx[j] -= cfx;
+            fy[j] -= cfy;
+          } else {
+            sp[3 * (j - end)] -= cfx;
+            sp[3 * (j - end) + 1] -= cfy;
+          }
+          if constexpr (kTangential) {
+            tqi -= ri * f.f_t_N;
+            if (j < end)
+              tq[j] -= rj * f.f_t_N;
+            else
+              sp[3 * (j - end) + 2] -= rj * f.f_t_N;
+          }
+          const double fraction = g.overlap_m / (kMono ? ri : std::min(ri, rj));
+          if (g.overlap_m > max_overlap) max_overlap = g.overlap_m;
+          if (fraction > max_fraction) {
+            max_fraction = fraction;
+            if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
+          }
+          if constexpr (kRecord) {
+            ContactRecord c;
+            c.i = static_cast<std::uint32_t>(i);
+            c.j = static_cast<std::int32_t>(j);
+            const double arm = ri - 0.5 * g.overlap_m;
+            c.x_m = xi - arm * nx;
+            c.y_m = yi - arm * ny;
+            c.fx_N = cfx;
+            c.fy_N = cfy;
+            c.nx = nx;
+            c.ny = ny;
+            c.overlap_m = g.overlap_m;
+            rec.push_back(c);
+          }
+        }
+        // Grain–wall contacts (wall: infinite mass and radius, R* = r_i, m* = m_i).
+        for (std::uint32_t k = wstart[i]; k < wstart[i + 1]; ++k) {
+          double cx, cy;
+          ClosestPointOnWall(walls[widx[k]], xi, yi, &cx, &cy);
+          const double dx = xi - cx, dy = yi - cy;
+          const double r2 = dx * dx + dy * dy;
+          if (r2 >= ri * ri) {
+            if constexpr (kTangential) wspring[k] = 0.0;
+            continue;
+          }
+          const double r = std::sqrt(r2);
+          const double inv_r = 1.0 / r;
+          const double nx = dx * inv_r, ny = dy * inv_r;
+          PairGeometry g;
+          g.overlap_m = ri - r;
+          g.v_n_m_s = -(vxi * nx + vyi * ny);
+          if constexpr (kTangential) g.v_t_m_s = -vxi * ny + vyi * nx - ri * wi;
+          g.r_star_m = ri;
+          g.m_star_kg = mass[i];
+          const ContactForce f = Law::Evaluate(gw, g, dt, kTangential ? &wspring[k] : nullptr);
+          const double cfx = f.f_n_N * nx - f.f_t_N * ny;
+          const double cfy = f.f_n_N * ny + f.f_t_N * nx;
+          fxi += cfx;
+          fyi += cfy;
+          if constexpr (kTangential) tqi -= ri * f.f_t_N;
+          const double fraction = g.overlap_m / ri;
+          if (g.overlap_m > max_overlap) max_overlap = g.overlap_m;
+          if (fraction > max_fraction) {
+            max_fraction = fraction;
+            if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
+          }
+          if constexpr (kRecord) {
+            ContactRecord c;
+            c.i = static_cast<std::uint32_t>(i);
+            c.j = -1 - static_cast<std::int32_t>(widx[k]);
+            c.x_m = cx;
+            c.y_m = cy;
+            c.fx_N = cfx;
+            c.fy_N = cfy;
+            c.nx = nx;
+            c.ny = ny;
+            c.overlap_m = g.overlap_m;
+            rec.push_back(c);
+          }
+        }
+        if constexpr (kPlate) {
+          const PlateAccel a =
+              PlateFrictionAccel(plate_mu_g, plate_omega, vxi, vyi, dt, &m.anchor_x[i], &m.anchor_y[i]);
+          fxi += mass[i] * a.ax_m_s2;
+          fyi += mass[i] * a.ay_m_s2;
+        }
+        fx[i] += fxi;
+        fy[i] += fyi;
+        if constexpr (kTangential) tq[i] += tqi;
+      }
+      m.thread_max_overlap[t] = max_overlap;
+      m.thread_max_fraction[t] = max_fraction;
+      m.thread_overlap_problem[t] = overlap_problem;
+
+#pragma omp barrier
+      // Add the spills of lower threads into this chunk, in thread order (fixed summation order).
+      for (int s = 0; s < t; ++s) {
+        const std::size_t s_begin = m.chunk[s + 1], s_end = m.spill_end[s];
+        const std::size_t lo = std::max(s_begin, begin), hi = std::min(s_end, end);
+        const double* ss = m.spill[s].data();
+        for (std::size_t i = lo; i < hi; ++i) {
+          fx[i] += ss[3 * (i - s_begin)];
+          fy[i] += ss[3 * (i - s_begin) + 1];
+          tq[i] += ss[3 * (i - s_begin) + 2];
+        }
+      }
+    }
+  };
+  std::visit(run, m.law, ToFlag(m.mono), ToFlag(options_.plate.enabled), ToFlag(record));
+
+  max_overlap_m_ = 0.0;
+  max_overlap_fraction_ = 0.0;
+  for (int t = 0; t < m.threads; ++t) {
+    max_overlap_m_ = std::max(max_overlap_m_, m.thread_max_overlap[t]);
+    max_overlap_fraction_ = std::max(max_overlap_fraction_, m.thread_max_fraction[t]);
+  }
+  if (record) {
+    contacts_.clear();
+    for (int t = 0; t < m.threads; ++t) contacts_.insert(contacts_.end(), m.records[t].begin(), m.records[t].end());
+    contacts_step_ = step_;
+  }
+}
+
+StepStatus Solver::Step() {
+  if (!started_) Start();
+  Impl& m = *impl_;
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  const double dt = options_.time_step_s, half = 0.5 * dt;
+  const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
+  const Box box = options_.domain;
+  const bool rotation = std::holds_alternative<HertzMindlinLaw>(m.law);
+  StepStatus status;
+
+  // 1. Half kick and drift; track the displacement since the last rebuild and the domain.
+  {
+    double* __restrict x = p.x_m.data();
+    double* __restrict y = p.y_m.data();
+    double* __restrict vx = p.vx_m_s.data();
+    double* __restrict vy = p.vy_m_s.data();
+    double* __restrict om = p.omega_rad_s.data();
+    const double* __restrict fx = p.fx_N.data();
+    const double* __restrict fy = p.fy_N.data();
+    const double* __restrict tq = p.torque_N_m.data();
+    const double* __restrict im = p.inv_mass.data();
+    const double* __restrict ii = p.inv_inertia.data();
+    const double* __restrict xr = m.x_ref.data();
+    const double* __restrict yr = m.y_ref.data();
+#pragma omp parallel num_threads(m.threads)
+    {
+      const int t = omp_get_thread_num();
+      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+      double max_d2 = 0.0;
+      Problem bad;
+      for (std::size_t i = begin; i < end; ++i) {
+        vx[i] += half * (fx[i] * im[i] + gx);
+        vy[i] += half * (fy[i] * im[i] + gy);
+        if (rotation) om[i] += half * tq[i] * ii[i];
+        x[i] += dt * vx[i];
+        y[i] += dt * vy[i];
+        const double ddx = x[i] - xr[i], ddy = y[i] - yr[i];
+        const double d2 = ddx * ddx + ddy * ddy;
+        max_d2 = d2 > max_d2 ? d2 : max_d2;
+        // also false for NaN
+        if (!(x[i] >= box.x_min_m && x[i] <= box.x_max_m && y[i] >= box.y_min_m && y[i] <= box.y_max_m) &&
+            bad.index > n)
+          bad.index = i;
+      }
+      m.thread_max_disp2[t] = max_d2;
+      m.thread_position_problem[t] = bad;
+    }
+  }
+  ++step_;
+  double max_d2 = 0.0;
+  for (int t = 0; t < m.threads; ++t) {
+    max_d2 = std::max(max_d2, m.thread_max_disp2[t]);
+    const std::size_t i = m.thread_position_problem[t].index;
+    if (i < n && status.ok()) {
+      status.step = step_;
+      status.grain_id = p.id[i];
+      if (!std::isfinite(p.x_m[i]) || !std::isfinite(p.y_m[i]) || !std::isfinite(p.vx_m_s[i]) ||
+          !std::isfinite(p.vy_m_s[i])) {
+        status.code = StepCode::kNonFinite;
+        status.value = p.x_m[i];
+        status.message = fmt::format("step {}: grain {} has a non-finite position or velocity "
+                                     "(x = {}, y = {}, vx = {}, vy = {})",
+                                     step_, p.id[i], p.x_m[i], p.y_m[i], p.vx_m_s[i], p.vy_m_s[i]);
+      } else {
+        status.code = StepCode::kEscaped;
+        status.value = p.x_m[i] < box.x_min_m || p.x_m[i] > box.x_max_m ? p.x_m[i] : p.y_m[i];
+        status.message = fmt::format("step {}: grain {} left the domain at ({}, {}) m (domain [{}, {}] x [{}, {}] m)",
+                                     step_, p.id[i], p.x_m[i], p.y_m[i], box.x_min_m, box.x_max_m, box.y_min_m,
+                                     box.y_max_m);
+      }
+    }
+  }
+  if (!status.ok()) return status;
+  const double half_skin = 0.5 * m.skin;
+  if (max_d2 > half_skin * half_skin) m.need_rebuild = true;
+  EnsureNeighbours();
+
+  // 2. Forces at the new positions.
+  ComputeForces();
+
+  // 3. Second half kick.
+  {
+    double* __restrict vx = p.vx_m_s.data();
+    double* __restrict vy = p.vy_m_s.data();
+    double* __restrict om = p.omega_rad_s.data();
+    const double* __restrict fx = p.fx_N.data();
+    const double* __restrict fy = p.fy_N.data();
+    const double* __restrict tq = p.torque_N_m.data();
+    const double* __restrict im = p.inv_mass.data();
+    const double* __restrict ii = p.inv_inertia.data();
+#pragma omp parallel num_threads(m.threads)
+    {
+      const int t = omp_get_thread_num();
+      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+      for (std::size_t i = begin; i < end; ++i) {
+        vx[i] += half * (fx[i] * im[i] + gx);
+        vy[i] += half * (fy[i] * im[i] + gy);
+        if (rotation) om[i] += half * tq[i] * ii[i];
+      }
+    }
+  }
+
+  // 4. Overlap check.
+  for (int t = 0; t < m.threads; ++t) {
+    const Problem& q = m.thread_overlap_problem[t];
+    if (q.index < n) {
+      status.code = StepCode::kExcessiveOverlap;
+      status.step = step_;
+      status.grain_id = p.id[q.index];
+      status.value = q.value;
+      status.message = fmt::format("step {}: grain {} overlaps by {:.3g} of its radius (limit {}); the time step "
+                                   "is too large or the grains too soft for this impact",
+                                   step_, p.id[q.index], q.value, options_.max_overlap_fraction);
+      return status;
+    }
+  }
+
+  for (Observer* o : observers_) o->AfterStep(*this);
+  if (stop_requested_) {
+    status.code = StepCode::kStopped;
+    status.step = step_;
+    status.message = fmt::format("step {}: stopped: {}", step_, stop_reason_);
+  }
+  return status;
+}
+
+StepStatus Solver::Run(std::int64_t n_steps) {
+  Start();
+  StepStatus status;
+  for (std::int64_t k = 0; k < n_steps; ++k) {
+    status = Step();
+    if (!status.ok()) break;
+  }
+  Finish();
+  return status;
+}
+
+}  // namespace hopper::sim
