@@ -7,9 +7,11 @@
 //   phi_c, v_c = values at x_c (linear interpolation between cell centres);
 //   normalised forms phi/phi_c and v/v_c against x/R, which collapse for different outlets.
 // Janda's forms: v/v_c = sqrt(1 - (x/R)^2), phi/phi_c = (1 - (x/R)^2)^(1/nu).
-// nu is estimated by weighted least squares through the origin (GSL gsl_fit_wmul) of
-// ln(phi/phi_c) = (1/nu) ln(1 - (x/R)^2) on the cells with |x/R| <= max_abs_x_over_R, weights
-// from the standard errors of phi (unweighted when they are missing); se(nu) = se(1/nu) nu^2.
+// nu is estimated by weighted linear least squares (GSL gsl_fit_wlinear) of
+// ln phi = ln phi_c + (1/nu) ln(1 - (x/R)^2) on the cells with |x/R| <= max_abs_x_over_R,
+// weights 1/se(ln phi)^2 = (phi/se(phi))^2 (unweighted gsl_fit_linear when errors are missing);
+// phi_c is fitted too, so the noise of the centre cell does not bias nu. se(nu) = se(1/nu) nu^2,
+// scaled by sqrt(chi2/dof) when that exceeds 1.
 //
 // Transition height H_Tr (mass flow far up, funnel flow near the outlet): on an XY grid of
 // square cells (5 mm in the source study), downward speeds V = -v_y in the column whose centre
@@ -48,7 +50,8 @@ struct JandaFit {
   bool ok = false;
   std::string message;   // why not ok
   double nu = 0.0, nu_se = 0.0;
-  double chi2_per_dof = 0.0;       // of the phi fit (NaN when unweighted)
+  double phi_c = 0.0, phi_c_se = 0.0;  // fitted centre value
+  double chi2_per_dof = 0.0;       // of the ln phi fit (NaN when unweighted)
   int points = 0;
   double v_rms_deviation = 0.0;    // rms of v/v_c - sqrt(1 - (x/R)^2) over the same cells
 };
