@@ -8,7 +8,7 @@ add_library(hopperflow_sim STATIC
   src/solver.cpp)
 add_library(hopperflow::sim ALIAS hopperflow_sim)
 target_include_directories(hopperflow_sim PUBLIC include)
-target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg OpenMP::OpenMP_CXX fmt::fmt)
+target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg OpenMP::OpenMP_CXX fmt::fmt GSL::gsl)
 # sqrt without errno handling compiles to one instruction in the contact loop.
 target_compile_options(hopperflow_sim PRIVATE -fno-math-errno)
 include(${CMAKE_CURRENT_SOURCE_DIR}/scene.cmake OPTIONAL)

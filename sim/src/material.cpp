@@ -4,10 +4,117 @@
 #include <cmath>
 
 #include <fmt/format.h>
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_odeiv2.h>
+#include <gsl/gsl_roots.h>
+
+#include "core/error.hpp"
 
 namespace hopper::sim {
 
-HertzMindlinParams FromMaterials(const Material& a, const Material& b, double restitution, double mu) {
+const char* ToString(RestitutionMapping mapping) {
+  return mapping == RestitutionMapping::kHertzExact ? "hertz_exact" : "linear_spring";
+}
+
+bool ParseRestitutionMapping(const std::string& keyword, RestitutionMapping* mapping) {
+  if (keyword == "hertz_exact") {
+    *mapping = RestitutionMapping::kHertzExact;
+    return true;
+  }
+  if (keyword == "linear_spring") {
+    *mapping = RestitutionMapping::kLinearSpring;
+    return true;
+  }
+  return false;
+}
+
+namespace {
+
+// x'' = −x^{3/2} − c x^{1/4} x' with c = sqrt(3/2) d (see material.hpp).
+int DampedHertzRhs(double /*s*/, const double y[], double dydt[], void* params) {
+  const double c = *static_cast<const double*>(params);
+  const double x = y[0] > 0.0 ? y[0] : 0.0;
+  double f = x * std::sqrt(x) + c * std::sqrt(std::sqrt(x)) * y[1];
+  if (f < 0.0) f = 0.0;  // no cohesion
+  dydt[0] = y[1];
+  dydt[1] = -f;
+  return GSL_SUCCESS;
+}
+
+double RestitutionFromDamping(double d) {
+  if (d <= 0.0) return 1.0;
+  double c = std::sqrt(1.5) * d;
+  gsl_odeiv2_system system = {DampedHertzRhs, nullptr, 2, &c};
+  gsl_odeiv2_driver* driver = gsl_odeiv2_driver_alloc_y_new(&system, gsl_odeiv2_step_rk8pd, 1e-4, 1e-12, 1e-12);
+  double s = 0.0, y[2] = {0.0, 1.0};
+  const double ds = 1e-3;  // dimensionless contact time is O(3)
+  double e = 0.0;
+  for (int k = 0; k < 200000; ++k) {
+    const double prev_y[2] = {y[0], y[1]};
+    const double prev_s = s;
+    const int status = gsl_odeiv2_driver_apply(driver, &s, prev_s + ds, y);
+    HOPPER_CHECK(status == GSL_SUCCESS) << "GSL ODE status " << status;
+    const double force = (y[0] > 0.0 ? y[0] * std::sqrt(y[0]) + c * std::sqrt(std::sqrt(y[0])) * y[1] : -1.0);
+    if (force <= 0.0 && y[1] < 0.0) {
+      // The force vanished inside this interval: refine by bisection on the interval's start.
+      double lo = 0.0, hi = ds;
+      double ylo[2] = {prev_y[0], prev_y[1]};
+      for (int it = 0; it < 60; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        double yy[2] = {ylo[0], ylo[1]};
+        double ss = prev_s + lo;
+        gsl_odeiv2_driver_reset(driver);
+        gsl_odeiv2_driver_apply(driver, &ss, prev_s + mid, yy);
+        const double fm = yy[0] > 0.0 ? yy[0] * std::sqrt(yy[0]) + c * std::sqrt(std::sqrt(yy[0])) * yy[1] : -1.0;
+        if (fm > 0.0) {
+          lo = mid;
+          ylo[0] = yy[0];
+          ylo[1] = yy[1];
+        } else {
+          hi = mid;
+          e = -yy[1];
+        }
+      }
+      if (e == 0.0) e = -y[1];
+      break;
+    }
+  }
+  gsl_odeiv2_driver_free(driver);
+  return e;
+}
+
+}  // namespace
+
+double HertzRestitutionOfBeta(double beta) { return RestitutionFromDamping(-2.0 * kSqrtFiveSixths * beta); }
+
+double HertzBetaForRestitution(double restitution) {
+  HOPPER_CHECK(restitution > 0.0 && restitution <= 1.0) << "e = " << restitution;
+  if (restitution >= 1.0) return 0.0;
+  struct Target {
+    double e;
+  } target{restitution};
+  gsl_function f;
+  f.function = [](double beta, void* p) { return HertzRestitutionOfBeta(beta) - static_cast<Target*>(p)->e; };
+  f.params = &target;
+  // e(β) decreases monotonically from 1 at β = 0. The linear-spring β is not enough damping for
+  // Hertz (it rebounds with more than e), so start the bracket there and widen it until e(lo) < e.
+  double lo = DampingBeta(restitution), hi = 0.0;
+  for (int it = 0; it < 60 && HertzRestitutionOfBeta(lo) >= restitution; ++it) lo *= 1.5;
+  gsl_root_fsolver* solver = gsl_root_fsolver_alloc(gsl_root_fsolver_brent);
+  gsl_root_fsolver_set(solver, &f, lo, hi);
+  double beta = 0.5 * (lo + hi);
+  for (int it = 0; it < 200; ++it) {
+    gsl_root_fsolver_iterate(solver);
+    beta = gsl_root_fsolver_root(solver);
+    const double a = gsl_root_fsolver_x_lower(solver), b = gsl_root_fsolver_x_upper(solver);
+    if (gsl_root_test_interval(a, b, 1e-13, 0.0) == GSL_SUCCESS) break;
+  }
+  gsl_root_fsolver_free(solver);
+  return beta;
+}
+
+HertzMindlinParams FromMaterials(const Material& a, const Material& b, double restitution, double mu,
+                                 RestitutionMapping mapping) {
   HertzMindlinParams p;
   const double inv_e = (1.0 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus_Pa +
                        (1.0 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus_Pa;
@@ -15,16 +122,18 @@ HertzMindlinParams FromMaterials(const Material& a, const Material& b, double re
                        2.0 * (2.0 - b.poisson_ratio) * (1.0 + b.poisson_ratio) / b.youngs_modulus_Pa;
   p.e_star_Pa = 1.0 / inv_e;
   p.g_star_Pa = 1.0 / inv_g;
-  p.beta = DampingBeta(restitution);
+  p.beta = mapping == RestitutionMapping::kHertzExact ? HertzBetaForRestitution(restitution)
+                                                      : DampingBeta(restitution);
   p.mu = mu;
   p.restitution = restitution;
   p.tangential_ratio = std::sqrt(4.0 * p.g_star_Pa / p.e_star_Pa);
   return p;
 }
 
-HertzMindlinParams FromMaterial(double youngs_modulus_Pa, double poisson_ratio, double restitution, double mu) {
+HertzMindlinParams FromMaterial(double youngs_modulus_Pa, double poisson_ratio, double restitution, double mu,
+                                RestitutionMapping mapping) {
   const Material m{youngs_modulus_Pa, poisson_ratio};
-  return FromMaterials(m, m, restitution, mu);
+  return FromMaterials(m, m, restitution, mu, mapping);
 }
 
 double HertzMaxOverlap_m(const HertzMindlinParams& p, double r_star_m, double m_star_kg, double impact_speed_m_s) {

@@ -197,9 +197,9 @@ Solver::Solver(World world, SolverOptions options)
   ParseContactModel(options_.contact_model, &model_);
   Impl& m = *impl_;
   m.grain_grain = FromMaterials(options_.grain_material, options_.grain_material, options_.restitution,
-                                options_.friction);
+                                options_.friction, options_.restitution_mapping);
   m.grain_wall = FromMaterials(options_.grain_material, options_.wall_material, options_.wall_restitution,
-                               options_.wall_friction);
+                               options_.wall_friction, options_.restitution_mapping);
   const bool frictionless = model_ == ContactModelKind::kHertzFrictionless ||
                             (options_.friction == 0.0 && options_.wall_friction == 0.0);
   if (frictionless)

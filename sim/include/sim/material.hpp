@@ -19,6 +19,26 @@
 
 namespace hopper::sim {
 
+// How the damping coefficient β of the kernels is obtained from the restitution coefficient e.
+//   kHertzExact   (default): β is chosen so that a head-on Hertz impact with the damping law of
+//                 hertz_mindlin_kernel.hpp (γ_n ∝ δ^{1/4}, F_n clamped ≥ 0) rebounds with exactly e.
+//                 The restitution of that law depends on β only (not on v, m*, R*, E*): with
+//                 δ = δ₀ x and t = t₀ s it reads x'' = −x^{3/2} − sqrt(3/2) d x^{1/4} x', x(0) = 0,
+//                 x'(0) = 1, d = −2 sqrt(5/6) β, and e = −x' when the force first vanishes (after
+//                 which the clamped force is zero and the grains separate at constant speed). We
+//                 integrate it with GSL's rk8pd and invert e(β) with GSL's Brent solver.
+//   kLinearSpring: β = ln e / sqrt(ln² e + π²), the formula of DESIGN.md §2 and LIGGGHTS, exact for a
+//                 linear spring only; with Hertz it rebounds with more than e (e = 0.3 → 0.397,
+//                 0.6 → 0.632, 0.9 → 0.902; docs/model.md). Kept to compare with LIGGGHTS runs.
+enum class RestitutionMapping { kHertzExact, kLinearSpring };
+const char* ToString(RestitutionMapping mapping);
+bool ParseRestitutionMapping(const std::string& keyword, RestitutionMapping* mapping);
+
+// Restitution of a head-on Hertz impact with damping coefficient β ≤ 0 (integrated as above).
+double HertzRestitutionOfBeta(double beta);
+// Inverse of HertzRestitutionOfBeta for e ∈ (0, 1]; accurate to 1e-10 in e.
+double HertzBetaForRestitution(double restitution);
+
 // Elastic constants of one material.
 struct Material {
   double youngs_modulus_Pa = 1.0e9;
@@ -31,9 +51,11 @@ inline constexpr double kStepsPerContact = 40.0;
 inline constexpr double kHertzDurationConstant = 2.9432;
 
 // Contact coefficients between two materials with restitution e ∈ (0, 1] and friction μ ≥ 0.
-HertzMindlinParams FromMaterials(const Material& a, const Material& b, double restitution, double mu);
+HertzMindlinParams FromMaterials(const Material& a, const Material& b, double restitution, double mu,
+                                 RestitutionMapping mapping = RestitutionMapping::kHertzExact);
 // Same material on both sides.
-HertzMindlinParams FromMaterial(double youngs_modulus_Pa, double poisson_ratio, double restitution, double mu);
+HertzMindlinParams FromMaterial(double youngs_modulus_Pa, double poisson_ratio, double restitution, double mu,
+                                RestitutionMapping mapping = RestitutionMapping::kHertzExact);
 
 // Elastic Hertz contact duration (s) of a head-on impact at relative normal speed v.
 double HertzContactTime_s(const HertzMindlinParams& p, double r_star_m, double m_star_kg, double impact_speed_m_s);

@@ -92,6 +92,9 @@ struct SolverOptions {
   double friction = 0.5;                        // grain–grain μ
   double wall_restitution = 0.9;                // grain–wall e
   double wall_friction = 0.5;                   // grain–wall and grain–baffle μ_w
+  // How β follows from e (material.hpp): "hertz_exact" (default, rebounds with e) or
+  // "linear_spring" (DESIGN.md §2 / LIGGGHTS formula).
+  RestitutionMapping restitution_mapping = RestitutionMapping::kHertzExact;
   PlateFriction plate;
   double skin_m = 0.0;                 // Verlet skin; 0 → 0.2 × the largest radius
   int threads = 1;                     // OpenMP threads of this solver (≥ 1)

@@ -8,7 +8,9 @@
 //
 // Equations (one contact with overlap δ_n > 0, effective radius R*, effective mass m*):
 //   S_n = 2 E* sqrt(R* δ_n)             S_t = 8 G* sqrt(R* δ_n)
-//   β   = ln e / sqrt(ln² e + π²)        (β < 0 for e < 1, β = 0 for e = 1)
+//   β   = damping coefficient from e: ln e / sqrt(ln² e + π²) in DESIGN.md §2 (exact for a linear
+//         spring); material.hpp by default uses the β that makes this Hertz law rebound with e
+//         exactly (β < 0 for e < 1, β = 0 for e = 1)
 //   γ_n = −2 sqrt(5/6) β sqrt(S_n m*)    γ_t = −2 sqrt(5/6) β sqrt(S_t m*)
 //   F_n = 4/3 E* sqrt(R*) δ_n^{3/2} + γ_n v_n,  clamped to F_n ≥ 0 (no cohesion)
 //   δ_t ← δ_t + v_t dt                    (spring grows from the start of the contact)
@@ -58,7 +60,7 @@ struct ContactForce {
 inline constexpr double kSqrtFiveSixths = 0.91287092917527685576;  // sqrt(5/6)
 inline constexpr double kKernelPi = 3.14159265358979323846;
 
-// β(e) = ln e / sqrt(ln² e + π²); e in (0, 1].
+// Linear-spring β(e) = ln e / sqrt(ln² e + π²); e in (0, 1] (see material.hpp for the Hertz-exact one).
 inline double DampingBeta(double restitution) {
   const double l = std::log(restitution);
   return l / std::sqrt(l * l + kKernelPi * kKernelPi);
