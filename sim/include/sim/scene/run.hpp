@@ -1,0 +1,85 @@
+// Running a scene end to end and writing its results.
+//
+// Hopper scene: fill and settle with the outlet closed (filling.hpp), open the outlet, run
+// `duration_s` with FlowCounter + Reinjector (+ TrajectoryRecorder), then estimate Q ± σ_Q over
+// the detected steady window (flow_stats.hpp). Status, in order of precedence:
+//   "failed"      numerical failure (NaN, overlap blow-up, escape): step_status names step and grain;
+//   "clogged"     the flow stopped (clog_time_s, arch); no Q is reported;
+//   "steady"      Q ± σ_Q valid;
+//   "not_steady" / "too_short"  the run ended before a steady window could be measured.
+// Grains scene: the explicit grains run `duration_s` in free space / against the scene's walls;
+// status "completed" (or "failed"); final_particles holds the end state.
+//
+// Results files (WriteResultsJson / WriteResultsH5) hold Q (grains/s and g/s) with σ, status,
+// N, kinetic energy, max overlap, contacts per grain, warm-up time, wall time, particle-steps per
+// second, the fill report, the time series and the provenance.
+//
+//   hopper::sim::RunOptions opt;  opt.provenance = prov;
+//   hopper::sim::RunResult r = hopper::sim::RunScene(scene, opt);
+//   hopper::sim::WriteResultsJson("out/results.json", scene, r, /*force=*/false);
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/provenance.hpp"
+#include "sim/scene/filling.hpp"
+#include "sim/scene/flow_stats.hpp"
+#include "sim/scene/observers.hpp"
+#include "sim/scene/scene.hpp"
+#include "sim/solver.hpp"
+
+namespace hopper::sim {
+
+struct RunOptions {
+  int threads = 0;                        // 0: the scene's run.threads (0 there: all cores)
+  bool allow_large_time_step = false;     // accept dt above the engine's stable bound
+  std::optional<double> duration_s;       // overrides time.duration_s
+  std::string trajectory_write_path;      // "" = no trajectory, else H5MD written here ...
+  std::string trajectory_final_name;      // ... and referred to by this name in the XDMF text
+  Provenance provenance;
+  // Called every few thousand steps with (simulated time done, total) of the current phase.
+  std::function<void(const std::string& phase, double done_s, double total_s)> progress;
+  bool skip_settling = false;             // benchmarks only
+};
+
+struct RunResult {
+  std::string status;
+  std::string message;
+  StepStatus step_status;
+  FillReport fill;
+  FlowRateEstimate flow;
+  bool clogged = false;
+  double clog_time_s = 0, clog_detected_s = 0;
+  Arch arch;
+  std::int64_t grains = 0, steps = 0;
+  double dt_s = 0, simulated_s = 0;
+  double mean_grain_mass_kg = 0;
+  double kinetic_energy_J = 0;           // at the end
+  double mean_kinetic_energy_J = 0;      // over the steady window (hopper, steady only)
+  double max_overlap_m = 0, max_overlap_d = 0;  // over the run
+  double contacts_per_grain = 0;         // at the end
+  double wall_s = 0;                     // flow phase (after filling)
+  double particle_steps_per_s = 0;       // grains × steps / wall_s of the flow phase
+  std::int64_t reinjected = 0, reinjection_failures = 0;
+  std::vector<TimeSample> samples;
+  std::vector<Crossing> crossings;
+  Particles final_particles;
+  std::string xdmf_text;                 // when a trajectory was written
+  std::int64_t trajectory_frames = 0;
+};
+
+RunResult RunScene(const Scene& scene, const RunOptions& options);
+
+nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance);
+void WriteResultsJson(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);
+void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);
+// The time series (time, cumulative count, kinetic energy, max overlap) as CSV.
+void WriteSeriesCsv(const std::string& path, const RunResult& r, const Provenance& provenance, bool force);
+
+}  // namespace hopper::sim

@@ -1,0 +1,142 @@
+// The scene: everything a simulation run needs, parsed from one TOML file in one place
+// (sim/src/scene/scene.cpp) and converted to SI right there. Every key, its unit, default and
+// rule is listed in docs/scene.md.
+//
+// Two kinds of scene:
+//   kind = "hopper"  the quasi-2D hopper of DESIGN.md §1: side walls at x = 0 and x = W, two
+//                    horizontal baffles at y = H_b of length W_B leaving a central outlet D
+//                    (W = D + 2 W_B), filled to a pile height, with periodic re-injection;
+//   kind = "grains"  explicit grains (inline [[grain]] tables or a CSV file) in free space or
+//                    against explicit wall segments ([[wall]]), to check the contact law on two
+//                    or three grains.
+//
+// Coordinates: x horizontal (0 at the left side wall), y up the inclined plane (0 at the bottom
+// of the box); gravity points to −y with magnitude g* = 9.8 sin(inclination) m/s² unless
+// gravity_m_s2 is given.
+//
+//   hopper::sim::Scene scene = hopper::sim::LoadScene("data_samples/scenes/quick.toml");
+//   double dt_s = scene.time.step_s;   // resolved ("auto" -> rule of ResolveTimeStep)
+//
+// Units: SI everywhere in these structs (m, s, kg, Pa, m/s, rad/s).
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/config.hpp"
+
+namespace hopper::sim {
+
+enum class SceneKind { kHopper, kGrains };
+const char* ToString(SceneKind kind);
+
+struct HopperGeometry {
+  double outlet_m = 0.018;         // D
+  double baffle_length_m = 0.030;  // W_B
+  double width_m = 0.078;          // W = D + 2 W_B
+  double height_m = 0.450;         // H, height of the side walls
+  double baffle_height_m = 0.025;  // H_b, the outlet line is y = H_b
+  double fill_height_m = 0.400;    // H_p, target height of the pile top above y = 0
+  // Centre and edges of the outlet.
+  double OutletLeft_m() const { return baffle_length_m; }
+  double OutletRight_m() const { return baffle_length_m + outlet_m; }
+};
+
+struct GrainMaterial {
+  double diameter_m = 0.002;         // mean diameter d
+  double size_spread = 0.0;          // diameters uniform in d (1 ± size_spread)
+  double density_kg_m3 = 7800.0;
+  double youngs_modulus_Pa = 1.0e9;
+  double poisson_ratio = 0.3;
+  double MinDiameter_m() const { return diameter_m * (1.0 - size_spread); }
+  double MaxDiameter_m() const { return diameter_m * (1.0 + size_spread); }
+};
+
+struct ContactParams {
+  double friction = 0.5;        // μ grain–grain
+  double wall_friction = 0.5;   // μ_w grain–wall and grain–baffle
+  double restitution = 0.9;     // e (normal, grain–grain and grain–wall)
+  double plate_friction = 0.0;  // μ_p against the lower glass plate (0 = off)
+  double plate_friction_velocity_m_s = 1e-3;  // regularisation speed of the plate friction
+};
+
+struct TimeParams {
+  bool step_auto = true;
+  double step_s = 0.0;               // resolved time step
+  double auto_steps_per_contact = 50;  // "auto": dt = t_c(impact_speed) / auto_steps_per_contact
+  double impact_speed_m_s = 1.0;     // expected impact speed of the time-step rule
+  double duration_s = 5.0;           // simulated time after filling
+  double warmup_min_s = 0.5;         // earliest start of the steady window
+  double sample_interval_s = 0.01;   // time series of the cumulative count (bin width)
+  double trajectory_interval_s = 0.0;  // 0 = no trajectory file
+  double stable_bound_s = 0.0;       // the engine's bound StableTimeStep_s (filled by ResolveTimeStep)
+};
+
+struct FillParams {
+  double lattice_gap = 0.05;   // gap between lattice sites, as a fraction of the largest d
+  double jitter = 0.02;        // random shift of each site, as a fraction of the largest d
+  double packing_fraction = 0.82;  // area fraction assumed for the settled pile (sets N)
+  double settle_max_s = 1.0;   // upper bound of the settling time with the outlet closed
+  double settle_speed_m_s = 0.01;  // settled when the rms grain speed is below this
+  std::int64_t grains = 0;     // explicit N (0 = from fill height and packing fraction)
+};
+
+struct ReinjectParams {
+  double below_m = 0.0;             // grains with y < below_m are re-injected
+  double speed_m_s = 0.05;          // downward speed given to a re-injected grain
+  double interval_s = 1e-3;         // how often the observer looks for grains to re-inject
+};
+
+struct ClogParams {
+  double no_flow_s = 1.0;  // no crossing for this long while grains sit above the outlet -> clogged
+  bool stop_on_clog = true;
+};
+
+struct NeighbourParams {
+  double skin_d = 0.2;  // neighbour-list skin as a fraction of the largest d
+};
+
+struct ExplicitGrain {
+  double x_m = 0, y_m = 0, vx_m_s = 0, vy_m_s = 0, omega_rad_s = 0, diameter_m = 0;
+};
+struct WallSegment {
+  double x0_m = 0, y0_m = 0, x1_m = 0, y1_m = 0;
+};
+
+struct Scene {
+  std::string path;         // file the scene came from
+  std::string text;         // its full text (provenance)
+  std::string name;         // [scene] name, for outputs
+  SceneKind kind = SceneKind::kHopper;
+  HopperGeometry geometry;
+  GrainMaterial grains;
+  ContactParams contact;
+  double inclination_deg = 15.0;
+  double gravity_m_s2 = 0.0;  // in-plane gravity g* (from the inclination unless given)
+  TimeParams time;
+  FillParams fill;
+  ReinjectParams reinject;
+  ClogParams clog;
+  NeighbourParams neighbour;
+  std::uint64_t seed = 1;
+  int threads = 0;  // 0 = OpenMP default
+  // kind = "grains" only:
+  std::vector<ExplicitGrain> explicit_grains;
+  std::vector<WallSegment> walls;
+};
+
+// Parses and validates a scene file (InputError "file:line: key = value violates rule").
+Scene LoadScene(const std::string& path);
+// Same from TOML text; `name` is used in messages.
+Scene ParseScene(const std::string& text, const std::string& name);
+
+// Time-step rule. The engine refuses dt above its bound StableTimeStep_s = t_c(v)/40
+// (sim/material.hpp: t_c the Hertz contact duration of the two smallest grains meeting at the
+// impact speed v). "auto" takes dt = t_c(v)/auto_steps_per_contact (default 50, i.e. 0.8 of the
+// bound: 1.0e-6 s for the 2 mm steel beads of the source study at v = 1 m/s).
+// Sets time.stable_bound_s and, for "auto", time.step_s. Called by ParseScene.
+void ResolveTimeStep(Scene* scene);
+
+}  // namespace hopper::sim

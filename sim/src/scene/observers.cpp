@@ -1,0 +1,201 @@
+// Flow counter with clog detection, re-injection and trajectory recording (see observers.hpp).
+#include "sim/scene/observers.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <limits>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace hopper::sim {
+namespace {
+
+std::int64_t EverySteps(double interval_s, double dt_s) {
+  return std::max<std::int64_t>(1, std::llround(interval_s / dt_s));
+}
+
+}  // namespace
+
+Arch FindArch(const Scene& scene, const Particles& p) {
+  const HopperGeometry& g = scene.geometry;
+  const double d = scene.grains.diameter_m;
+  const double tol = 0.01 * d;
+  const double y_max = g.baffle_height_m + 3 * g.outlet_m + 2 * d;
+  const double x_lo = g.OutletLeft_m() - 3 * g.outlet_m, x_hi = g.OutletRight_m() + 3 * g.outlet_m;
+  std::vector<std::size_t> band;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (p.y_m[i] >= g.baffle_height_m && p.y_m[i] <= y_max && p.x_m[i] >= x_lo && p.x_m[i] <= x_hi) band.push_back(i);
+  const std::size_t m = band.size();
+  const Wall left{0.0, g.baffle_height_m, g.OutletLeft_m(), g.baffle_height_m};
+  const Wall right{g.OutletRight_m(), g.baffle_height_m, g.width_m, g.baffle_height_m};
+  const auto touches = [&](const Wall& w, std::size_t i) {
+    double qx, qy;
+    ClosestPointOnWall(w, p.x_m[i], p.y_m[i], &qx, &qy);
+    return std::hypot(p.x_m[i] - qx, p.y_m[i] - qy) <= p.radius_m[i] + tol;
+  };
+  // Breadth-first search from every grain on the left baffle; the first right-baffle grain
+  // reached closes the shortest chain.
+  std::vector<int> parent(m, -2);
+  std::deque<std::size_t> queue;
+  for (std::size_t a = 0; a < m; ++a)
+    if (touches(left, band[a]) && p.x_m[band[a]] >= g.OutletLeft_m() - d) parent[a] = -1, queue.push_back(a);
+  Arch arch;
+  while (!queue.empty()) {
+    const std::size_t a = queue.front();
+    queue.pop_front();
+    const std::size_t i = band[a];
+    if (touches(right, i) && p.x_m[i] <= g.OutletRight_m() + d) {
+      for (int k = static_cast<int>(a); k >= 0; k = parent[k]) {
+        const std::size_t j = band[k];
+        arch.ids.push_back(p.id[j]);
+        arch.x_m.push_back(p.x_m[j]);
+        arch.y_m.push_back(p.y_m[j]);
+        arch.height_m = std::max(arch.height_m, p.y_m[j] - g.baffle_height_m);
+      }
+      std::reverse(arch.ids.begin(), arch.ids.end());
+      std::reverse(arch.x_m.begin(), arch.x_m.end());
+      std::reverse(arch.y_m.begin(), arch.y_m.end());
+      arch.span_m = std::abs(arch.x_m.back() - arch.x_m.front());
+      arch.found = true;
+      return arch;
+    }
+    for (std::size_t b = 0; b < m; ++b) {
+      if (parent[b] != -2) continue;
+      const std::size_t j = band[b];
+      if (std::hypot(p.x_m[i] - p.x_m[j], p.y_m[i] - p.y_m[j]) <= p.radius_m[i] + p.radius_m[j] + tol) {
+        parent[b] = static_cast<int>(a);
+        queue.push_back(b);
+      }
+    }
+  }
+  return arch;
+}
+
+FlowCounter::FlowCounter(const Scene& scene, double dt_s)
+    : scene_(scene), check_every_(EverySteps(1e-5, dt_s)), sample_every_(EverySteps(scene.time.sample_interval_s, dt_s)) {}
+
+void FlowCounter::OnStart(Solver& solver) {
+  const Particles& p = solver.particles();
+  std::uint32_t max_id = 0;
+  for (std::uint32_t id : p.id) max_id = std::max(max_id, id);
+  previous_y_.assign(p.size() ? max_id + 1 : 0, 0.0);
+  for (std::size_t i = 0; i < p.size(); ++i) previous_y_[p.id[i]] = p.y_m[i];
+  start_time_s_ = last_down_s_ = solver.time_s();
+  Sample(solver);
+}
+
+void FlowCounter::Sample(Solver& solver) {
+  samples_.push_back({solver.time_s(), net_, solver.KineticEnergy_J(), solver.max_overlap_m()});
+}
+
+void FlowCounter::AfterStep(Solver& solver) {
+  const std::int64_t step = solver.step();
+  if (step % check_every_ == 0 && !clogged_) {
+    const Particles& p = solver.particles();
+    const double line = scene_.geometry.baffle_height_m;
+    const double jump = scene_.grains.diameter_m;
+    const double t = solver.time_s();
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      double& prev = previous_y_[p.id[i]];
+      const double y = p.y_m[i];
+      if (std::abs(y - prev) < jump) {
+        if (prev >= line && y < line) {
+          crossings_.push_back({t, +1});
+          net_ += 1;
+          last_down_s_ = t;
+        } else if (prev < line && y >= line) {
+          crossings_.push_back({t, -1});
+          net_ -= 1;
+        }
+      }
+      prev = y;
+    }
+    max_overlap_m_ = std::max(max_overlap_m_, solver.max_overlap_m());
+    if (t - last_down_s_ >= scene_.clog.no_flow_s) {
+      const HopperGeometry& g = scene_.geometry;
+      bool grains_above = false;
+      for (std::size_t i = 0; i < p.size() && !grains_above; ++i)
+        grains_above = p.y_m[i] >= line && p.y_m[i] < line + 3 * g.outlet_m && p.x_m[i] >= g.OutletLeft_m() &&
+                       p.x_m[i] <= g.OutletRight_m();
+      if (grains_above) {
+        clogged_ = true;
+        clog_time_s_ = last_down_s_;
+        clog_detected_s_ = t;
+        arch_ = FindArch(scene_, p);
+        LogInfo("{}: clogged: no grain passed the outlet since t = {:.4f} s ({} s); arch of {} grains", scene_.path,
+                clog_time_s_, scene_.clog.no_flow_s, arch_.ids.size());
+        if (scene_.clog.stop_on_clog) solver.RequestStop(fmt::format("clogged at t = {:.4f} s", clog_time_s_));
+      }
+    }
+  }
+  if (step % sample_every_ == 0) Sample(solver);
+}
+
+Reinjector::Reinjector(const Scene& scene, double dt_s)
+    : scene_(scene), every_(EverySteps(scene.reinject.interval_s, dt_s)), rng_(scene.seed ^ 0x9e3779b97f4a7c15ull) {}
+
+double Reinjector::ColumnTop(const Particles& p, std::size_t skip, double x, double r) const {
+  double top = -std::numeric_limits<double>::infinity();
+  for (std::size_t j = 0; j < p.size(); ++j) {
+    if (j == skip) continue;
+    const double reach = r + p.radius_m[j];
+    const double dx = p.x_m[j] - x;
+    if (std::abs(dx) >= reach) continue;
+    top = std::max(top, p.y_m[j] + std::sqrt(reach * reach - dx * dx));
+  }
+  return top;
+}
+
+void Reinjector::AfterStep(Solver& solver) {
+  if (solver.step() % every_ != 0) return;
+  const HopperGeometry& g = scene_.geometry;
+  const double gap = 0.05 * scene_.grains.diameter_m;
+  const std::size_t n = solver.particles().size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Particles& p = solver.particles();
+    if (p.y_m[i] >= scene_.reinject.below_m) continue;
+    const double r = p.radius_m[i];
+    std::uniform_real_distribution<double> pick_x(r, g.width_m - r);
+    bool placed = false;
+    for (int attempt = 0; attempt < 20 && !placed; ++attempt) {
+      const double x = pick_x(rng_);
+      const double y = std::max(ColumnTop(p, i, x, r), g.baffle_height_m + r) + gap;
+      if (y > g.height_m - r) continue;
+      solver.MoveGrain(i, x, y, 0.0, -scene_.reinject.speed_m_s);
+      placed = true;
+    }
+    if (placed) {
+      ++reinjected_;
+    } else if (failures_++ == 0) {
+      LogWarning("{}: no free spot below the top of the box (y < {} mm) to re-inject grain {}; the pile is too high",
+                 scene_.path, g.height_m * 1e3, p.id[i]);
+    }
+  }
+}
+
+TrajectoryRecorder::TrajectoryRecorder(H5mdWriter* writer, double interval_s, double dt_s)
+    : writer_(writer), every_(EverySteps(interval_s, dt_s)) {}
+
+void TrajectoryRecorder::OnStart(Solver& solver) { Write(solver); }
+
+void TrajectoryRecorder::AfterStep(Solver& solver) {
+  if (solver.step() % every_ == 0) Write(solver);
+}
+
+void TrajectoryRecorder::Write(Solver& solver) {
+  const Particles& p = solver.particles();
+  const std::size_t n = p.size();
+  x_.assign(n, 0.0), y_.assign(n, 0.0), vx_.assign(n, 0.0), vy_.assign(n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t id = p.id[i];
+    HOPPER_CHECK(id < n) << "grain ids must be 0..N-1, got " << id;
+    x_[id] = p.x_m[i], y_[id] = p.y_m[i], vx_[id] = p.vx_m_s[i], vy_[id] = p.vy_m_s[i];
+  }
+  writer_->WriteFrame(solver.step(), solver.time_s(), x_, y_, vx_, vy_);
+}
+
+}  // namespace hopper::sim

@@ -1,0 +1,311 @@
+// Running a scene (fill, open, flow with counting and re-injection) and writing the results.
+// Statuses and file contents are described in sim/include/sim/scene/run.hpp.
+#include "sim/scene/run.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include "core/error.hpp"
+#include "core/h5.hpp"
+#include "core/log.hpp"
+#include "core/output.hpp"
+#include "core/units.hpp"
+
+namespace hopper::sim {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+// Runs `steps` steps in chunks, reporting progress; returns the first non-ok status.
+StepStatus RunChunked(Solver& solver, std::int64_t steps, const RunOptions& options, const std::string& phase) {
+  const double total_s = static_cast<double>(steps) * solver.options().time_step_s;
+  const std::int64_t chunk = std::max<std::int64_t>(1000, steps / 200);
+  const std::int64_t first = solver.step();
+  StepStatus status;
+  solver.Start();
+  while (solver.step() - first < steps) {
+    const std::int64_t n = std::min(chunk, steps - (solver.step() - first));
+    for (std::int64_t k = 0; k < n; ++k) {
+      status = solver.Step();
+      if (!status.ok()) break;
+    }
+    if (options.progress) options.progress(phase, static_cast<double>(solver.step() - first) * solver.options().time_step_s, total_s);
+    if (!status.ok()) break;
+  }
+  solver.Finish();
+  return status;
+}
+
+double MeanContacts(const Solver& solver) {
+  const std::vector<int> c = solver.ContactsPerGrain();
+  if (c.empty()) return 0.0;
+  double sum = 0;
+  for (int v : c) sum += v;
+  return sum / static_cast<double>(c.size());
+}
+
+}  // namespace
+
+RunResult RunScene(const Scene& scene, const RunOptions& options) {
+  RunResult r;
+  SolverOptions solver_options = MakeSolverOptions(scene, options.threads, options.allow_large_time_step);
+  r.dt_s = solver_options.time_step_s;
+  const double duration_s = options.duration_s.value_or(scene.time.duration_s);
+  const std::int64_t steps = std::max<std::int64_t>(1, std::llround(duration_s / r.dt_s));
+
+  World world;
+  if (scene.kind == SceneKind::kHopper) {
+    if (options.progress) options.progress("filling", 0.0, scene.fill.settle_max_s);
+    world = FillHopper(scene, solver_options, &r.fill, options.skip_settling);
+  } else {
+    for (const ExplicitGrain& g : scene.explicit_grains)
+      world.particles.Add(g.x_m, g.y_m, 0.5 * g.diameter_m, scene.grains.density_kg_m3, g.vx_m_s, g.vy_m_s, g.omega_rad_s);
+    for (const WallSegment& w : scene.walls) world.walls.push_back({w.x0_m, w.y0_m, w.x1_m, w.y1_m});
+  }
+  r.grains = static_cast<std::int64_t>(world.particles.size());
+  double mass = 0;
+  for (double m : world.particles.mass_kg) mass += m;
+  r.mean_grain_mass_kg = r.grains > 0 ? mass / static_cast<double>(r.grains) : 0.0;
+
+  std::vector<double> radius_by_id(world.particles.size());
+  for (std::size_t i = 0; i < world.particles.size(); ++i) radius_by_id[world.particles.id[i]] = world.particles.radius_m[i];
+
+  Solver solver(std::move(world), solver_options);
+  std::unique_ptr<FlowCounter> counter;
+  std::unique_ptr<Reinjector> reinjector;
+  std::unique_ptr<H5mdWriter> writer;
+  std::unique_ptr<TrajectoryRecorder> recorder;
+  if (scene.kind == SceneKind::kHopper) {
+    counter = std::make_unique<FlowCounter>(scene, r.dt_s);
+    reinjector = std::make_unique<Reinjector>(scene, r.dt_s);
+    solver.AddObserver(counter.get());
+    solver.AddObserver(reinjector.get());
+  }
+  if (!options.trajectory_write_path.empty()) {
+    std::vector<double> box = scene.kind == SceneKind::kHopper
+                                  ? std::vector<double>{scene.geometry.width_m, scene.geometry.height_m}
+                                  : std::vector<double>{0.0, 0.0};
+    writer = std::make_unique<H5mdWriter>(options.trajectory_write_path, options.trajectory_final_name, options.provenance,
+                                          radius_by_id, box);
+    const double interval = scene.time.trajectory_interval_s > 0 ? scene.time.trajectory_interval_s : duration_s / 100;
+    recorder = std::make_unique<TrajectoryRecorder>(writer.get(), interval, r.dt_s);
+    solver.AddObserver(recorder.get());
+  }
+
+  const auto start = std::chrono::steady_clock::now();
+  r.step_status = RunChunked(solver, steps, options, "flow");
+  r.wall_s = Seconds(start);
+  r.steps = solver.step();
+  r.simulated_s = solver.time_s();
+  r.particle_steps_per_s = r.wall_s > 0 ? static_cast<double>(r.grains) * static_cast<double>(r.steps) / r.wall_s : 0.0;
+  r.kinetic_energy_J = solver.KineticEnergy_J();
+  r.contacts_per_grain = MeanContacts(solver);
+  r.final_particles = solver.particles();
+  r.max_overlap_m = counter ? std::max(counter->max_overlap_m(), solver.max_overlap_m()) : solver.max_overlap_m();
+  r.max_overlap_d = r.max_overlap_m / scene.grains.diameter_m;
+  if (writer) {
+    writer->Close();
+    r.xdmf_text = writer->XdmfText();
+    r.trajectory_frames = writer->frames();
+  }
+
+  const bool failed = !r.step_status.ok() && r.step_status.code != StepCode::kStopped;
+  if (counter) {
+    r.samples = counter->samples();
+    r.crossings = counter->crossings();
+    r.reinjected = reinjector->reinjected();
+    r.reinjection_failures = reinjector->failures();
+    r.clogged = counter->clogged();
+    r.clog_time_s = counter->clog_time_s();
+    r.clog_detected_s = counter->clog_detected_s();
+    r.arch = counter->arch();
+  }
+  if (failed) {
+    r.status = "failed";
+    r.message = r.step_status.message;
+  } else if (scene.kind == SceneKind::kGrains) {
+    r.status = "completed";
+  } else if (r.clogged) {
+    r.status = "clogged";
+    r.flow.status = FlowStatus::kClogged;
+    r.message = fmt::format("no grain passed the outlet from t = {:.4f} s to t = {:.4f} s (clogging.no_flow_s = {} s); {}",
+                            r.clog_time_s, r.clog_detected_s, scene.clog.no_flow_s,
+                            r.arch.found ? fmt::format("arch of {} grains spanning {:.2f} mm", r.arch.ids.size(), MToMm(r.arch.span_m))
+                                         : std::string("arch not identified"));
+  } else {
+    r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
+    r.status = ToString(r.flow.status);
+    r.message = r.flow.message;
+    if (r.flow.status == FlowStatus::kSteady) {
+      double sum = 0;
+      int count = 0;
+      for (const TimeSample& s : r.samples)
+        if (s.time_s >= r.flow.warmup_s) sum += s.kinetic_energy_J, ++count;
+      r.mean_kinetic_energy_J = count ? sum / count : 0.0;
+    }
+  }
+  return r;
+}
+
+nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance) {
+  using nlohmann::json;
+  json j;
+  j["scene"] = scene.name;
+  j["kind"] = ToString(scene.kind);
+  j["status"] = r.status;
+  j["message"] = r.message;
+  j["grains"] = r.grains;
+  j["steps"] = r.steps;
+  j["dt_s"] = r.dt_s;
+  j["simulated_s"] = r.simulated_s;
+  j["threads"] = MakeSolverOptions(scene, 0, false).threads;
+  const bool steady = r.status == "steady";
+  const double to_g_s = r.mean_grain_mass_kg / kGram_kg;
+  j["Q_grains_per_s"] = steady ? json(r.flow.rate_per_s) : json(nullptr);
+  j["Q_se_grains_per_s"] = steady ? json(r.flow.rate_se_per_s) : json(nullptr);
+  j["Q_g_per_s"] = steady ? json(r.flow.rate_per_s * to_g_s) : json(nullptr);
+  j["Q_se_g_per_s"] = steady ? json(r.flow.rate_se_per_s * to_g_s) : json(nullptr);
+  j["Q_naive_se_grains_per_s"] = steady ? json(r.flow.naive_se_per_s) : json(nullptr);
+  j["warmup_s"] = steady ? json(r.flow.warmup_s) : json(nullptr);
+  j["steady_bins"] = r.flow.bins_used;
+  j["bin_s"] = scene.time.sample_interval_s;
+  j["blocking_level"] = r.flow.blocking_level;
+  j["net_crossings"] = r.flow.net_crossings;
+  j["clogged"] = r.clogged;
+  if (r.clogged) {
+    j["clog_time_s"] = r.clog_time_s;
+    j["clog_detected_s"] = r.clog_detected_s;
+    json arch;
+    arch["found"] = r.arch.found;
+    arch["ids"] = r.arch.ids;
+    std::vector<double> x_mm, y_mm;
+    for (double x : r.arch.x_m) x_mm.push_back(MToMm(x));
+    for (double y : r.arch.y_m) y_mm.push_back(MToMm(y));
+    arch["x_mm"] = x_mm;
+    arch["y_mm"] = y_mm;
+    arch["span_mm"] = MToMm(r.arch.span_m);
+    arch["height_above_outlet_mm"] = MToMm(r.arch.height_m);
+    j["arch"] = arch;
+  }
+  j["kinetic_energy_J"] = r.kinetic_energy_J;
+  j["mean_kinetic_energy_J"] = r.mean_kinetic_energy_J;
+  j["max_overlap_m"] = r.max_overlap_m;
+  j["max_overlap_d"] = r.max_overlap_d;
+  j["contacts_per_grain"] = r.contacts_per_grain;
+  j["wall_s"] = r.wall_s;
+  j["particle_steps_per_s"] = r.particle_steps_per_s;
+  j["reinjected"] = r.reinjected;
+  j["reinjection_failures"] = r.reinjection_failures;
+  j["mean_grain_mass_kg"] = r.mean_grain_mass_kg;
+  if (scene.kind == SceneKind::kHopper) {
+    json f;
+    f["grains"] = r.fill.grains;
+    f["settled"] = r.fill.settled;
+    f["settle_time_s"] = r.fill.settle_time_s;
+    f["settle_steps"] = r.fill.settle_steps;
+    f["rms_speed_m_s"] = r.fill.rms_speed_m_s;
+    f["max_overlap_m"] = r.fill.max_overlap_m;
+    f["max_overlap_d"] = r.fill.max_overlap_d;
+    f["pile_height_mm"] = MToMm(r.fill.pile_height_m);
+    f["wall_s"] = r.fill.wall_s;
+    j["fill"] = f;
+    json g;
+    g["outlet_mm"] = MToMm(scene.geometry.outlet_m);
+    g["baffle_length_mm"] = MToMm(scene.geometry.baffle_length_m);
+    g["width_mm"] = MToMm(scene.geometry.width_m);
+    g["height_mm"] = MToMm(scene.geometry.height_m);
+    g["baffle_height_mm"] = MToMm(scene.geometry.baffle_height_m);
+    g["fill_height_mm"] = MToMm(scene.geometry.fill_height_m);
+    g["gravity_m_s2"] = scene.gravity_m_s2;
+    g["diameter_mm"] = MToMm(scene.grains.diameter_m);
+    j["geometry"] = g;
+  }
+  j["provenance"] = ToJson(provenance);
+  return j;
+}
+
+void WriteResultsJson(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force) {
+  WriteJsonAtomic(path, ResultsToJson(scene, r, provenance), force);
+}
+
+void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force) {
+  AtomicOutput out(path, force);
+  {
+    H5File f = H5File::Create(out.temp_path());
+    const hid_t id = f.id();
+    WriteProvenance(id, provenance);
+    H5EnsureGroup(id, "/results");
+    H5SetAttribute(id, "/results", "status", r.status);
+    H5SetAttribute(id, "/results", "message", r.message);
+    const bool steady = r.status == "steady";
+    const double nan = std::nan("");
+    const auto scalar = [&](const std::string& name, double v, const std::string& unit) {
+      H5WriteDoubles(id, "/results/" + name, {v}, {1}, unit);
+    };
+    const double to_g_s = r.mean_grain_mass_kg / kGram_kg;
+    scalar("Q_grains_per_s", steady ? r.flow.rate_per_s : nan, "1/s");
+    scalar("Q_se_grains_per_s", steady ? r.flow.rate_se_per_s : nan, "1/s");
+    scalar("Q_g_per_s", steady ? r.flow.rate_per_s * to_g_s : nan, "g/s");
+    scalar("Q_se_g_per_s", steady ? r.flow.rate_se_per_s * to_g_s : nan, "g/s");
+    scalar("warmup_s", steady ? r.flow.warmup_s : nan, "s");
+    scalar("clog_time_s", r.clogged ? r.clog_time_s : nan, "s");
+    scalar("kinetic_energy_J", r.kinetic_energy_J, "J");
+    scalar("mean_kinetic_energy_J", r.mean_kinetic_energy_J, "J");
+    scalar("max_overlap_m", r.max_overlap_m, "m");
+    scalar("contacts_per_grain", r.contacts_per_grain, "1");
+    scalar("wall_s", r.wall_s, "s");
+    scalar("particle_steps_per_s", r.particle_steps_per_s, "1/s");
+    scalar("dt_s", r.dt_s, "s");
+    scalar("simulated_s", r.simulated_s, "s");
+    scalar("fill_max_overlap_m", r.fill.max_overlap_m, "m");
+    H5WriteInts(id, "/results/grains", {r.grains}, {1});
+    H5WriteInts(id, "/results/steps", {r.steps}, {1});
+    H5WriteInts(id, "/results/reinjected", {r.reinjected}, {1});
+    const std::size_t n = r.samples.size();
+    std::vector<double> t(n), c(n), ke(n), ov(n);
+    for (std::size_t i = 0; i < n; ++i) t[i] = r.samples[i].time_s, c[i] = r.samples[i].cumulative,
+                                        ke[i] = r.samples[i].kinetic_energy_J, ov[i] = r.samples[i].max_overlap_m;
+    H5WriteDoubles(id, "/series/time_s", t, {n}, "s");
+    H5WriteDoubles(id, "/series/cumulative_crossings", c, {n}, "1");
+    H5WriteDoubles(id, "/series/kinetic_energy_J", ke, {n}, "J");
+    H5WriteDoubles(id, "/series/max_overlap_m", ov, {n}, "m");
+    std::vector<double> ct;
+    std::vector<std::int64_t> cs;
+    for (const Crossing& x : r.crossings) ct.push_back(x.time_s), cs.push_back(x.sign);
+    H5WriteDoubles(id, "/crossings/time_s", ct, {ct.size()}, "s");
+    H5WriteInts(id, "/crossings/sign", cs, {cs.size()});
+    const Particles& p = r.final_particles;
+    const std::size_t m = p.size();
+    std::vector<double> xy(2 * m), v(2 * m), rad(m);
+    std::vector<std::int64_t> ids(m);
+    for (std::size_t i = 0; i < m; ++i) {
+      xy[2 * i] = p.x_m[i], xy[2 * i + 1] = p.y_m[i];
+      v[2 * i] = p.vx_m_s[i], v[2 * i + 1] = p.vy_m_s[i];
+      rad[i] = p.radius_m[i], ids[i] = p.id[i];
+    }
+    H5WriteDoubles(id, "/final/position_m", xy, {m, 2}, "m");
+    H5WriteDoubles(id, "/final/velocity_m_s", v, {m, 2}, "m/s");
+    H5WriteDoubles(id, "/final/radius_m", rad, {m}, "m");
+    H5WriteInts(id, "/final/id", ids, {m});
+    f.Close();
+  }
+  out.Commit();
+}
+
+void WriteSeriesCsv(const std::string& path, const RunResult& r, const Provenance& provenance, bool force) {
+  CsvTable t;
+  t.comments = ToCsvComments(provenance);
+  t.comments.push_back("time series of the flow phase: net outlet crossings since the outlet opened");
+  t.columns = {"time_s", "cumulative_crossings", "kinetic_energy_J", "max_overlap_m"};
+  for (const TimeSample& s : r.samples)
+    t.rows.push_back({CsvNumber(s.time_s), CsvNumber(s.cumulative), CsvNumber(s.kinetic_energy_J), CsvNumber(s.max_overlap_m)});
+  WriteCsvAtomic(path, t, force);
+}
+
+}  // namespace hopper::sim

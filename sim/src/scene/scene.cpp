@@ -1,0 +1,278 @@
+// Scene parsing: the one place where a scene TOML is read, validated and converted to SI.
+// Every key is documented in docs/scene.md (unit, default, rule); messages are
+// "file:line: table.key = value violates rule" (core/config.hpp).
+#include "sim/scene/scene.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "core/error.hpp"
+#include "core/units.hpp"
+#include "sim/material.hpp"
+
+namespace hopper::sim {
+
+const char* ToString(SceneKind kind) { return kind == SceneKind::kHopper ? "hopper" : "grains"; }
+
+void ResolveTimeStep(Scene* scene) {
+  const GrainMaterial& g = scene->grains;
+  const HertzMindlinParams p = FromMaterial(g.youngs_modulus_Pa, g.poisson_ratio, scene->contact.restitution, scene->contact.friction);
+  const double r_min_m = 0.5 * g.MinDiameter_m();
+  const double m_min_kg = SphereMass_kg(g.MinDiameter_m(), g.density_kg_m3);
+  const double v = scene->time.impact_speed_m_s;
+  scene->time.stable_bound_s = StableTimeStep_s(p, r_min_m, m_min_kg, v);
+  if (scene->time.step_auto)
+    scene->time.step_s = HertzContactTime_s(p, 0.5 * r_min_m, 0.5 * m_min_kg, v) / scene->time.auto_steps_per_contact;
+}
+
+namespace {
+
+// Splits one CSV line at commas (no quoting: grain tables are plain numbers).
+std::vector<std::string> SplitCsv(const std::string& line) {
+  std::vector<std::string> cells;
+  std::string cell;
+  std::istringstream ss(line);
+  while (std::getline(ss, cell, ',')) {
+    const auto b = cell.find_first_not_of(" \t\r");
+    const auto e = cell.find_last_not_of(" \t\r");
+    cells.push_back(b == std::string::npos ? "" : cell.substr(b, e - b + 1));
+  }
+  return cells;
+}
+
+// Reads explicit grains from CSV with header x_mm,y_mm[,vx_m_s,vy_m_s,omega_rad_s],diameter_mm.
+std::vector<ExplicitGrain> ReadGrainsCsv(const std::string& path, double default_diameter_m) {
+  std::ifstream in(path);
+  if (!in) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
+  std::string line;
+  int line_no = 0;
+  std::vector<std::string> header;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    header = SplitCsv(line);
+    break;
+  }
+  if (header.empty()) throw InputError(fmt::format("{}: no header line found (expected x_mm,y_mm,...)", path));
+  const std::vector<std::string> known = {"x_mm", "y_mm", "vx_m_s", "vy_m_s", "omega_rad_s", "diameter_mm"};
+  std::vector<int> column(known.size(), -1);
+  for (std::size_t c = 0; c < header.size(); ++c) {
+    bool found = false;
+    for (std::size_t k = 0; k < known.size(); ++k)
+      if (header[c] == known[k]) column[k] = static_cast<int>(c), found = true;
+    if (!found)
+      throw InputError(fmt::format("{}:{}: unknown column \"{}\"; expected x_mm, y_mm, vx_m_s, vy_m_s, omega_rad_s, diameter_mm",
+                                   path, line_no, header[c]));
+  }
+  if (column[0] < 0 || column[1] < 0) throw InputError(fmt::format("{}:{}: columns x_mm and y_mm are required", path, line_no));
+  std::vector<ExplicitGrain> grains;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::vector<std::string> cells = SplitCsv(line);
+    if (cells.size() != header.size())
+      throw InputError(fmt::format("{}:{}: {} cells, expected {} (as in the header)", path, line_no, cells.size(), header.size()));
+    double v[6] = {0, 0, 0, 0, 0, default_diameter_m * 1e3};
+    for (std::size_t k = 0; k < known.size(); ++k) {
+      if (column[k] < 0) continue;
+      const std::string& text = cells[column[k]];
+      char* end = nullptr;
+      v[k] = std::strtod(text.c_str(), &end);
+      if (text.empty() || *end != '\0' || !std::isfinite(v[k]))
+        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", path, line_no, known[k], text));
+    }
+    if (!(v[5] > 0))
+      throw InputError(fmt::format("{}:{}: column \"diameter_mm\": {} violates diameter_mm > 0", path, line_no, v[5]));
+    grains.push_back({MmToM(v[0]), MmToM(v[1]), v[2], v[3], v[4], MmToM(v[5])});
+  }
+  return grains;
+}
+
+Scene Parse(const ConfigFile& file) {
+  Scene s;
+  s.path = file.path();
+  s.text = file.text();
+  const ConfigTable root = file.Root();
+
+  const ConfigTable meta = root.Table("scene");
+  s.name = meta.String("name", std::filesystem::path(file.path()).stem().string());
+  const std::string kind = meta.Choice("kind", "hopper", {"hopper", "grains"});
+  s.kind = kind == "hopper" ? SceneKind::kHopper : SceneKind::kGrains;
+
+  // Grains and material.
+  const ConfigTable grains = root.Table("grains");
+  s.grains.diameter_m = MmToM(grains.Double("diameter_mm", 2.0));
+  grains.Check("diameter_mm", s.grains.diameter_m > 0 && s.grains.diameter_m < 1.0, "0 < diameter_mm < 1000");
+  s.grains.size_spread = grains.Double("size_spread", 0.0);
+  grains.Check("size_spread", s.grains.size_spread >= 0 && s.grains.size_spread <= 0.5, "0 <= size_spread <= 0.5");
+  s.grains.density_kg_m3 = grains.Double("density_kg_m3", 7800.0);
+  grains.Check("density_kg_m3", s.grains.density_kg_m3 > 0, "density_kg_m3 > 0");
+  s.grains.youngs_modulus_Pa = grains.Double("youngs_modulus_Pa", 1.0e9);
+  grains.Check("youngs_modulus_Pa", s.grains.youngs_modulus_Pa > 0, "youngs_modulus_Pa > 0");
+  s.grains.poisson_ratio = grains.Double("poisson_ratio", 0.3);
+  grains.Check("poisson_ratio", s.grains.poisson_ratio > -1 && s.grains.poisson_ratio < 0.5, "-1 < poisson_ratio < 0.5");
+  const double d = s.grains.diameter_m;
+
+  // Contact.
+  const ConfigTable contact = root.Table("contact");
+  s.contact.friction = contact.Double("friction", 0.5);
+  contact.Check("friction", s.contact.friction >= 0 && s.contact.friction <= 10, "0 <= friction <= 10");
+  s.contact.wall_friction = contact.Double("wall_friction", s.contact.friction);
+  contact.Check("wall_friction", s.contact.wall_friction >= 0 && s.contact.wall_friction <= 10, "0 <= wall_friction <= 10");
+  s.contact.restitution = contact.Double("restitution", 0.9);
+  contact.Check("restitution", s.contact.restitution > 0 && s.contact.restitution <= 1, "0 < restitution <= 1");
+  s.contact.plate_friction = contact.Double("plate_friction", 0.0);
+  contact.Check("plate_friction", s.contact.plate_friction >= 0 && s.contact.plate_friction <= 10, "0 <= plate_friction <= 10");
+  s.contact.plate_friction_velocity_m_s = contact.Double("plate_friction_velocity_m_s", 1e-3);
+  contact.Check("plate_friction_velocity_m_s", s.contact.plate_friction_velocity_m_s > 0, "plate_friction_velocity_m_s > 0");
+
+  // Gravity: inclination or an explicit in-plane g*.
+  const ConfigTable gravity = root.Table("gravity");
+  if (gravity.Has("gravity_m_s2") && gravity.Has("inclination_deg"))
+    gravity.Check("gravity_m_s2", false, "give either gravity_m_s2 or inclination_deg, not both");
+  s.inclination_deg = gravity.Double("inclination_deg", 15.0);
+  gravity.Check("inclination_deg", s.inclination_deg >= 0 && s.inclination_deg <= 90, "0 <= inclination_deg <= 90");
+  s.gravity_m_s2 = gravity.Has("gravity_m_s2") ? gravity.Double("gravity_m_s2") : InPlaneGravity_m_s2(s.inclination_deg);
+  gravity.Check("gravity_m_s2", s.gravity_m_s2 >= 0 && s.gravity_m_s2 <= 100, "0 <= gravity_m_s2 <= 100");
+  if (gravity.Has("gravity_m_s2")) s.inclination_deg = std::asin(std::min(1.0, s.gravity_m_s2 / kGravity_m_s2)) * 180.0 / kPi;
+
+  // Time.
+  const ConfigTable time = root.Table("time");
+  const std::optional<double> step = time.DoubleOrWord("step_s", "auto", std::nullopt);
+  s.time.step_auto = !step.has_value();
+  if (step) {
+    s.time.step_s = *step;
+    time.Check("step_s", s.time.step_s > 0 && s.time.step_s < 1e-2, "0 < step_s < 0.01 (or \"auto\")");
+  }
+  s.time.auto_steps_per_contact = time.Double("auto_steps_per_contact", 50.0);
+  time.Check("auto_steps_per_contact", s.time.auto_steps_per_contact >= kStepsPerContact,
+             fmt::format("auto_steps_per_contact >= {} (the engine's bound)", kStepsPerContact));
+  s.time.impact_speed_m_s = time.Double("impact_speed_m_s", 1.0);
+  time.Check("impact_speed_m_s", s.time.impact_speed_m_s > 0 && s.time.impact_speed_m_s <= 100, "0 < impact_speed_m_s <= 100");
+  s.time.duration_s = time.Double("duration_s", s.kind == SceneKind::kHopper ? 5.0 : 0.01);
+  time.Check("duration_s", s.time.duration_s > 0 && s.time.duration_s <= 1e4, "0 < duration_s <= 10000");
+  s.time.warmup_min_s = time.Double("warmup_min_s", std::min(0.5, 0.2 * s.time.duration_s));
+  time.Check("warmup_min_s", s.time.warmup_min_s >= 0 && s.time.warmup_min_s < s.time.duration_s, "0 <= warmup_min_s < duration_s");
+  s.time.sample_interval_s = time.Double("sample_interval_s", 0.01);
+  time.Check("sample_interval_s", s.time.sample_interval_s > 0 && s.time.sample_interval_s <= s.time.duration_s,
+             "0 < sample_interval_s <= duration_s");
+  s.time.trajectory_interval_s = time.Double("trajectory_interval_s", 0.0);
+  time.Check("trajectory_interval_s", s.time.trajectory_interval_s >= 0, "trajectory_interval_s >= 0 (0 = no trajectory)");
+
+  // Run.
+  const ConfigTable run = root.Table("run");
+  const std::int64_t seed = run.Int("seed", 1);
+  run.Check("seed", seed >= 0, "seed >= 0");
+  s.seed = static_cast<std::uint64_t>(seed);
+  const std::int64_t threads = run.Int("threads", 0);
+  run.Check("threads", threads >= 0 && threads <= 1024, "0 <= threads <= 1024 (0 = all cores)");
+  s.threads = static_cast<int>(threads);
+
+  const ConfigTable neighbour = root.Table("neighbour");
+  s.neighbour.skin_d = neighbour.Double("skin_d", 0.2);
+  neighbour.Check("skin_d", s.neighbour.skin_d > 0 && s.neighbour.skin_d <= 2, "0 < skin_d <= 2");
+
+  if (s.kind == SceneKind::kHopper) {
+    const ConfigTable g = root.Table("geometry");
+    const bool has_d = g.Has("outlet_mm"), has_w = g.Has("width_mm");
+    const bool has_wb_mm = g.Has("baffle_length_mm"), has_wb_d = g.Has("baffle_length_d");
+    if (has_wb_mm && has_wb_d) g.Check("baffle_length_d", false, "give baffle_length_mm or baffle_length_d, not both");
+    const bool has_wb = has_wb_mm || has_wb_d;
+    if (has_d && has_w && has_wb)
+      g.Check("width_mm", false, "give two of outlet_mm, baffle_length_mm (or _d), width_mm (W = D + 2 W_B)");
+    double outlet_m = MmToM(g.Double("outlet_mm", 18.0));
+    double baffle_m = has_wb_d ? g.Double("baffle_length_d") * d : MmToM(g.Double("baffle_length_mm", 15.0 * MToMm(d)));
+    if (has_w) {
+      const double width_m = MmToM(g.Double("width_mm"));
+      if (has_wb && !has_d) {
+        outlet_m = width_m - 2 * baffle_m;
+        g.Check("width_mm", outlet_m > 0, "width_mm > 2 baffle length (the outlet D = W - 2 W_B must be positive)");
+      } else {
+        baffle_m = 0.5 * (width_m - outlet_m);
+        g.Check("width_mm", baffle_m >= 0, "width_mm >= outlet_mm");
+      }
+    }
+    g.Check("outlet_mm", outlet_m > 0, "outlet_mm > 0");
+    g.Check("outlet_mm", outlet_m > s.grains.MaxDiameter_m(), "outlet_mm > largest grain diameter");
+    g.Check(has_wb_d ? "baffle_length_d" : "baffle_length_mm", baffle_m >= 0, "baffle length >= 0");
+    s.geometry.outlet_m = outlet_m;
+    s.geometry.baffle_length_m = baffle_m;
+    s.geometry.width_m = outlet_m + 2 * baffle_m;
+    s.geometry.height_m = MmToM(g.Double("height_mm", 450.0));
+    s.geometry.baffle_height_m = MmToM(g.Double("baffle_height_mm", 25.0));
+    g.Check("baffle_height_mm", s.geometry.baffle_height_m > 2 * s.grains.MaxDiameter_m(), "baffle_height_mm > 2 d (room to fall out)");
+    s.geometry.fill_height_m = MmToM(g.Double("fill_height_mm", 400.0));
+    g.Check("fill_height_mm", s.geometry.fill_height_m > s.geometry.baffle_height_m + 2 * d,
+            "fill_height_mm > baffle_height_mm + 2 d");
+    g.Check("height_mm", s.geometry.height_m > s.geometry.fill_height_m + 2 * d, "height_mm > fill_height_mm + 2 d");
+
+    const ConfigTable fill = root.Table("fill");
+    s.fill.lattice_gap = fill.Double("lattice_gap", 0.05);
+    fill.Check("lattice_gap", s.fill.lattice_gap >= 0.01 && s.fill.lattice_gap <= 1.0, "0.01 <= lattice_gap <= 1");
+    s.fill.jitter = fill.Double("jitter", 0.02);
+    fill.Check("jitter", s.fill.jitter >= 0 && s.fill.jitter < 0.5 * s.fill.lattice_gap, "0 <= jitter < lattice_gap / 2 (no overlap)");
+    s.fill.packing_fraction = fill.Double("packing_fraction", 0.82);
+    fill.Check("packing_fraction", s.fill.packing_fraction > 0.1 && s.fill.packing_fraction < 0.907,
+               "0.1 < packing_fraction < 0.907 (hexagonal close packing)");
+    s.fill.settle_max_s = fill.Double("settle_max_s", 1.0);
+    fill.Check("settle_max_s", s.fill.settle_max_s > 0, "settle_max_s > 0");
+    s.fill.settle_speed_m_s = fill.Double("settle_speed_m_s", 0.01);
+    fill.Check("settle_speed_m_s", s.fill.settle_speed_m_s > 0, "settle_speed_m_s > 0");
+    s.fill.grains = fill.Int("grains", 0);
+    fill.Check("grains", s.fill.grains >= 0 && s.fill.grains <= 100000000, "0 <= grains <= 1e8 (0 = from fill_height_mm)");
+
+    const ConfigTable re = root.Table("reinject");
+    s.reinject.below_m = MmToM(re.Double("below_mm", 0.0));
+    re.Check("below_mm", s.reinject.below_m < s.geometry.baffle_height_m - d, "below_mm < baffle_height_mm - d");
+    s.reinject.speed_m_s = re.Double("speed_m_s", 0.05);
+    re.Check("speed_m_s", s.reinject.speed_m_s >= 0 && s.reinject.speed_m_s <= 1, "0 <= speed_m_s <= 1");
+    s.reinject.interval_s = re.Double("interval_s", 1e-3);
+    re.Check("interval_s", s.reinject.interval_s > 0, "interval_s > 0");
+
+    const ConfigTable clog = root.Table("clogging");
+    s.clog.no_flow_s = clog.Double("no_flow_s", 1.0);
+    clog.Check("no_flow_s", s.clog.no_flow_s > 0, "no_flow_s > 0");
+    s.clog.stop_on_clog = clog.Bool("stop_on_clog", true);
+  } else {
+    for (const ConfigTable& t : root.TableArray("grain")) {
+      ExplicitGrain grain;
+      grain.x_m = MmToM(t.Double("x_mm"));
+      grain.y_m = MmToM(t.Double("y_mm"));
+      grain.vx_m_s = t.Double("vx_m_s", 0.0);
+      grain.vy_m_s = t.Double("vy_m_s", 0.0);
+      grain.omega_rad_s = t.Double("omega_rad_s", 0.0);
+      grain.diameter_m = MmToM(t.Double("diameter_mm", MToMm(d)));
+      t.Check("diameter_mm", grain.diameter_m > 0, "diameter_mm > 0");
+      s.explicit_grains.push_back(grain);
+    }
+    if (meta.Has("grains_file")) {
+      std::filesystem::path p = meta.String("grains_file");
+      if (p.is_relative()) p = std::filesystem::path(file.path()).parent_path() / p;
+      for (const ExplicitGrain& g : ReadGrainsCsv(p.string(), d)) s.explicit_grains.push_back(g);
+    }
+    if (s.explicit_grains.empty())
+      root.Check("grain", false, "a grains scene needs at least one [[grain]] or scene.grains_file");
+    for (const ConfigTable& t : root.TableArray("wall")) {
+      const std::vector<double> from = t.DoubleArray("from_mm"), to = t.DoubleArray("to_mm");
+      t.Check("from_mm", from.size() == 2, "from_mm = [x, y]");
+      t.Check("to_mm", to.size() == 2, "to_mm = [x, y]");
+      t.Check("to_mm", std::hypot(to[0] - from[0], to[1] - from[1]) > 0, "to_mm != from_mm (a segment of positive length)");
+      s.walls.push_back({MmToM(from[0]), MmToM(from[1]), MmToM(to[0]), MmToM(to[1])});
+    }
+  }
+
+  ResolveTimeStep(&s);
+  file.RejectUnknownKeys();
+  return s;
+}
+
+}  // namespace
+
+Scene LoadScene(const std::string& path) { return Parse(ConfigFile::Load(path)); }
+Scene ParseScene(const std::string& text, const std::string& name) { return Parse(ConfigFile::FromString(text, name)); }
+
+}  // namespace hopper::sim
