@@ -9,6 +9,14 @@ add_library(hopperflow_sim STATIC
 add_library(hopperflow::sim ALIAS hopperflow_sim)
 target_include_directories(hopperflow_sim PUBLIC include)
 target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg OpenMP::OpenMP_CXX fmt::fmt GSL::gsl)
-# sqrt without errno handling compiles to one instruction in the contact loop.
-target_compile_options(hopperflow_sim PRIVATE -fno-math-errno)
+# sqrt without errno handling compiles to one instruction, and without trapping math the branch-free
+# contact kernels (selects around divisions) vectorise. Neither changes any result: no code here
+# reads errno or floating-point exception flags.
+target_compile_options(hopperflow_sim PRIVATE -fno-math-errno -fno-trapping-math)
+# Optional instruction set for the engine, e.g. -DHOPPER_SIM_MARCH=x86-64-v3 (AVX2 + FMA); empty by
+# default so that the build runs on any x86-64. docs/model.md gives the speed with and without it.
+set(HOPPER_SIM_MARCH "" CACHE STRING "Optional -march= value for the DEM engine (empty: compiler default)")
+if(HOPPER_SIM_MARCH)
+  target_compile_options(hopperflow_sim PRIVATE -march=${HOPPER_SIM_MARCH})
+endif()
 include(${CMAKE_CURRENT_SOURCE_DIR}/scene.cmake OPTIONAL)

@@ -139,8 +139,11 @@ struct Solver::Impl {
   double plate_mu_g = 0.0;   // μ_p g_n (m/s²)
 
   // Neighbour data.
-  std::vector<std::uint32_t> pair_start, pair_j;
+  std::vector<std::uint32_t> pair_start, pair_i, pair_j;
   std::vector<double> pair_spring;
+  std::vector<double> pair_fx, pair_fy, pair_ft;  // force on i of every listed pair (last evaluation)
+  std::vector<double> pair_overlap;                // r_i + r_j − |x_i − x_j| (negative: apart)
+  std::vector<double> inv_radius;                  // 1/r per grain (overlap fraction)
   std::vector<std::uint32_t> wall_start, wall_index;
   std::vector<double> wall_spring;
   std::vector<double> x_ref, y_ref;         // positions at the last rebuild
@@ -441,6 +444,15 @@ void Solver::Rebuild() {
   }
   m.pair_start[n] = static_cast<std::uint32_t>(m.pair_j.size());
   m.pair_spring.assign(m.pair_j.size(), 0.0);
+  m.pair_i.resize(m.pair_j.size());
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) m.pair_i[k] = static_cast<std::uint32_t>(i);
+  m.pair_fx.assign(m.pair_j.size(), 0.0);
+  m.pair_fy.assign(m.pair_j.size(), 0.0);
+  m.pair_ft.assign(m.pair_j.size(), 0.0);
+  m.pair_overlap.assign(m.pair_j.size(), 0.0);
+  m.inv_radius.resize(n);
+  for (std::size_t i = 0; i < n; ++i) m.inv_radius[i] = 1.0 / p.radius_m[i];
   if (!m.old_pairs.empty()) {
     for (std::size_t i = 0; i < n; ++i)
       for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) {
@@ -502,6 +514,54 @@ void Solver::Rebuild() {
   m.thread_max_disp2.assign(t_count, 0.0);
 }
 
+namespace {
+
+// Pass A of the force evaluation: every listed pair of one thread's range, contact or not, through
+// the branch-free kernel; the force on i is stored per pair. No scatter and no branches, so the
+// compiler vectorises it (square roots and divisions dominate the cost of a contact).
+template <typename Law, bool kMono>
+void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_star, double dt, const double* __restrict x,
+                const double* __restrict y, const double* __restrict vx, const double* __restrict vy,
+                const double* __restrict om, const double* __restrict rad, const double* __restrict mass,
+                const double* __restrict inv_rad, const std::uint32_t* __restrict pi, const std::uint32_t* __restrict pj,
+                double* __restrict spring, double* __restrict pfx, double* __restrict pfy, double* __restrict pft,
+                double* __restrict pov, std::size_t k0, std::size_t k1) {
+  constexpr bool kTangential = Law::kTangential;
+  const double mono_r = 2.0 * mono_r_star;
+  for (std::size_t k = k0; k < k1; ++k) {
+    const std::uint32_t i = pi[k], j = pj[k];
+    const double dx = x[i] - x[j], dy = y[i] - y[j];
+    double r2 = dx * dx + dy * dy;
+    r2 = r2 > 1e-300 ? r2 : 1e-300;  // coincident centres: finite, arbitrary normal
+    const double ri = kMono ? mono_r : rad[i];
+    const double rj = kMono ? mono_r : rad[j];
+    const double r = std::sqrt(r2);
+    const double inv_r = 1.0 / r;
+    const double nx = dx * inv_r, ny = dy * inv_r;  // from j to i
+    PairGeometry g;
+    g.overlap_m = ri + rj - r;
+    const double dvx = vx[i] - vx[j], dvy = vy[i] - vy[j];
+    g.v_n_m_s = -(dvx * nx + dvy * ny);
+    // contact-point velocity of i relative to j along t = (−n_y, n_x): (v_i − v_j)·t − r_i ω_i − r_j ω_j
+    g.v_t_m_s = kTangential ? -dvx * ny + dvy * nx - ri * om[i] - rj * om[j] : 0.0;
+    if constexpr (kMono) {
+      g.r_star_m = mono_r_star;
+      g.m_star_kg = mono_m_star;
+    } else {
+      g.r_star_m = ri * rj / (ri + rj);
+      g.m_star_kg = mass[i] * mass[j] / (mass[i] + mass[j]);
+    }
+    const ContactForce f = Law::Evaluate(gg, g, dt, spring + k);
+    // F on i = F_n n + F_t t
+    pfx[k] = f.f_n_N * nx - f.f_t_N * ny;
+    pfy[k] = f.f_n_N * ny + f.f_t_N * nx;
+    if constexpr (kTangential) pft[k] = f.f_t_N;
+    pov[k] = g.overlap_m;  // the maximum is taken in pass B (a max reduction here blocks vectorisation)
+  }
+}
+
+}  // namespace
+
 void Solver::ComputeForces() {
   Impl& m = *impl_;
   Particles& p = particles_;
@@ -519,7 +579,6 @@ void Solver::ComputeForces() {
     constexpr bool kRecord = decltype(record_flag)::value;
     constexpr bool kTangential = Law::kTangential;
     const HertzMindlinParams gg = m.grain_grain, gw = m.grain_wall;
-    const double mono_r_star = m.mono_r_star, mono_m_star = m.mono_m_star;
     const double plate_omega = m.plate_omega, plate_mu_g = m.plate_mu_g;
     double* __restrict fx = p.fx_N.data();
     double* __restrict fy = p.fy_N.data();
@@ -533,7 +592,9 @@ void Solver::ComputeForces() {
     const double* __restrict mass = p.mass_kg.data();
     const std::uint32_t* __restrict pstart = m.pair_start.data();
     const std::uint32_t* __restrict pj = m.pair_j.data();
-    double* __restrict spring = m.pair_spring.data();
+    const double* __restrict pfx = m.pair_fx.data();
+    const double* __restrict pfy = m.pair_fy.data();
+    const double* __restrict pft = m.pair_ft.data();
     const std::uint32_t* __restrict wstart = m.wall_start.data();
     const std::uint32_t* __restrict widx = m.wall_index.data();
     double* __restrict wspring = m.wall_spring.data();
@@ -543,49 +604,36 @@ void Solver::ComputeForces() {
     {
       const int t = omp_get_thread_num();
       const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+      double max_overlap = 0.0, max_fraction = 0.0;
+      PairForces<Law, kMono>(gg, m.mono_r_star, m.mono_m_star, dt, x, y, vx, vy, om, rad, mass, m.inv_radius.data(),
+                             m.pair_i.data(), pj, m.pair_spring.data(), m.pair_fx.data(), m.pair_fy.data(),
+                             m.pair_ft.data(), m.pair_overlap.data(), pstart[begin], pstart[end]);
+      const double* __restrict pov = m.pair_overlap.data();
+      const double* __restrict inv_rad = m.inv_radius.data();
+      Problem overlap_problem;
+
+      // Pass B: accumulate per grain (Newton's third law), walls and plate friction.
       double* __restrict sp = m.spill[t].data();
       const std::size_t spill_n = m.spill[t].size();
       std::fill(sp, sp + spill_n, 0.0);
       for (std::size_t i = begin; i < end; ++i) fx[i] = fy[i] = tq[i] = 0.0;
       std::vector<ContactRecord>& rec = m.records[t];
       if constexpr (kRecord) rec.clear();
-      double max_overlap = 0.0, max_fraction = 0.0;
-      Problem overlap_problem;
 
       for (std::size_t i = begin; i < end; ++i) {
         const double xi = x[i], yi = y[i], vxi = vx[i], vyi = vy[i], ri = rad[i];
         const double wi = kTangential ? om[i] : 0.0;
         double fxi = 0.0, fyi = 0.0, tqi = 0.0;
-        // Grain–grain pairs (Newton's third law).
         for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
           const std::uint32_t j = pj[k];
-          const double dx = xi - x[j], dy = yi - y[j];
-          const double r2 = dx * dx + dy * dy;
-          const double rj = kMono ? ri : rad[j];
-          const double rs = ri + rj;
-          if (r2 >= rs * rs) {
-            if constexpr (kTangential) spring[k] = 0.0;  // contact open: forget the spring
-            continue;
+          const double cfx = pfx[k], cfy = pfy[k];
+          const double d = pov[k];
+          if (d > max_overlap) max_overlap = d;
+          const double frac = d * (kMono ? inv_rad[i] : std::max(inv_rad[i], inv_rad[j]));
+          if (frac > max_fraction) {
+            max_fraction = frac;
+            if (frac > overlap_limit && overlap_problem.index > n) overlap_problem = {i, frac};
           }
-          const double r = std::sqrt(r2);
-          const double inv_r = 1.0 / r;
-          const double nx = dx * inv_r, ny = dy * inv_r;  // from j to i
-          PairGeometry g;
-          g.overlap_m = rs - r;
-          const double dvx = vxi - vx[j], dvy = vyi - vy[j];
-          g.v_n_m_s = -(dvx * nx + dvy * ny);
-          if constexpr (kTangential) g.v_t_m_s = -dvx * ny + dvy * nx - ri * wi - rj * om[j];
-          if constexpr (kMono) {
-            g.r_star_m = mono_r_star;
-            g.m_star_kg = mono_m_star;
-          } else {
-            g.r_star_m = ri * rj / rs;
-            g.m_star_kg = mass[i] * mass[j] / (mass[i] + mass[j]);
-          }
-          const ContactForce f = Law::Evaluate(gg, g, dt, kTangential ? &spring[k] : nullptr);
-          // F on i = F_n n + F_t t, t = (−n_y, n_x)
-          const double cfx = f.f_n_N * nx - f.f_t_N * ny;
-          const double cfy = f.f_n_N * ny + f.f_t_N * nx;
           fxi += cfx;
           fyi += cfy;
           if (j < end) {
@@ -596,31 +644,31 @@ void Solver::ComputeForces() {
             sp[3 * (j - end) + 1] -= cfy;
           }
           if constexpr (kTangential) {
-            tqi -= ri * f.f_t_N;
+            const double ft = pft[k];
+            const double rj = kMono ? ri : rad[j];
+            tqi -= ri * ft;
             if (j < end)
-              tq[j] -= rj * f.f_t_N;
+              tq[j] -= rj * ft;
             else
-              sp[3 * (j - end) + 2] -= rj * f.f_t_N;
-          }
-          const double fraction = g.overlap_m / (kMono ? ri : std::min(ri, rj));
-          if (g.overlap_m > max_overlap) max_overlap = g.overlap_m;
-          if (fraction > max_fraction) {
-            max_fraction = fraction;
-            if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
+              sp[3 * (j - end) + 2] -= rj * ft;
           }
           if constexpr (kRecord) {
-            ContactRecord c;
-            c.i = static_cast<std::uint32_t>(i);
-            c.j = static_cast<std::int32_t>(j);
-            const double arm = ri - 0.5 * g.overlap_m;
-            c.x_m = xi - arm * nx;
-            c.y_m = yi - arm * ny;
-            c.fx_N = cfx;
-            c.fy_N = cfy;
-            c.nx = nx;
-            c.ny = ny;
-            c.overlap_m = g.overlap_m;
-            rec.push_back(c);
+            const double dx = xi - x[j], dy = yi - y[j];
+            const double r = std::sqrt(dx * dx + dy * dy);
+            if (d > 0.0) {
+              ContactRecord c;
+              c.i = static_cast<std::uint32_t>(i);
+              c.j = static_cast<std::int32_t>(j);
+              c.nx = dx / r;
+              c.ny = dy / r;
+              const double arm = ri - 0.5 * d;  // middle of the overlap
+              c.x_m = xi - arm * c.nx;
+              c.y_m = yi - arm * c.ny;
+              c.fx_N = cfx;
+              c.fy_N = cfy;
+              c.overlap_m = d;
+              rec.push_back(c);
+            }
           }
         }
         // Grain–wall contacts (wall: infinite mass and radius, R* = r_i, m* = m_i).
@@ -639,10 +687,10 @@ void Solver::ComputeForces() {
           PairGeometry g;
           g.overlap_m = ri - r;
           g.v_n_m_s = -(vxi * nx + vyi * ny);
-          if constexpr (kTangential) g.v_t_m_s = -vxi * ny + vyi * nx - ri * wi;
+          g.v_t_m_s = kTangential ? -vxi * ny + vyi * nx - ri * wi : 0.0;
           g.r_star_m = ri;
           g.m_star_kg = mass[i];
-          const ContactForce f = Law::Evaluate(gw, g, dt, kTangential ? &wspring[k] : nullptr);
+          const ContactForce f = Law::Evaluate(gw, g, dt, &wspring[k]);
           const double cfx = f.f_n_N * nx - f.f_t_N * ny;
           const double cfy = f.f_n_N * ny + f.f_t_N * nx;
           fxi += cfx;
@@ -650,15 +698,13 @@ void Solver::ComputeForces() {
           if constexpr (kTangential) tqi -= ri * f.f_t_N;
           const double fraction = g.overlap_m / ri;
           if (g.overlap_m > max_overlap) max_overlap = g.overlap_m;
-          if (fraction > max_fraction) {
-            max_fraction = fraction;
-            if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
-          }
+          if (fraction > max_fraction) max_fraction = fraction;
+          if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
           if constexpr (kRecord) {
             ContactRecord c;
             c.i = static_cast<std::uint32_t>(i);
             c.j = -1 - static_cast<std::int32_t>(widx[k]);
-            c.x_m = cx;
+            c.x_m = cx;  // on the wall surface
             c.y_m = cy;
             c.fx_N = cfx;
             c.fy_N = cfy;

@@ -72,50 +72,54 @@ inline double HertzElasticForce_N(double e_star_Pa, double r_star_m, double over
   return (4.0 / 3.0) * e_star_Pa * std::sqrt(r_star_m) * overlap_m * std::sqrt(overlap_m);
 }
 
+// The kernels are written without branches (selects only), so that the solver's pair loop, which
+// calls them once per listed pair, contact or not, compiles to vector instructions. A pair that
+// does not touch (overlap ≤ 0) gives exactly zero force and, for the Mindlin law, a zeroed spring.
+
 // Normal force only (frictionless model): Hertz + viscous damping, clamped at ≥ 0.
 inline ContactForce HertzNormalForce(const HertzMindlinParams& p, const PairGeometry& g) {
-  ContactForce out;
-  if (g.overlap_m <= 0.0) return out;
-  const double a = std::sqrt(g.r_star_m * g.overlap_m);  // contact half-width scale sqrt(R* δ)
+  const double overlap = g.overlap_m > 0.0 ? g.overlap_m : 0.0;
+  const double a = std::sqrt(g.r_star_m * overlap);  // sqrt(R* δ)
   const double s_n = 2.0 * p.e_star_Pa * a;
   const double gamma_n = -2.0 * kSqrtFiveSixths * p.beta * std::sqrt(s_n * g.m_star_kg);
   // 4/3 E* sqrt(R*) δ^{3/2} = 2/3 S_n δ
-  const double f_n = (2.0 / 3.0) * s_n * g.overlap_m + gamma_n * g.v_n_m_s;
+  const double f_n = (2.0 / 3.0) * s_n * overlap + gamma_n * g.v_n_m_s;
+  ContactForce out;
   out.f_n_N = f_n > 0.0 ? f_n : 0.0;
   return out;
 }
 
 // Full Hertz–Mindlin force. `spring_m` is the tangential history δ_t of this contact: it is
-// advanced by v_t dt, used, and truncated at the Coulomb limit. The caller zeroes it when the
-// contact ends (overlap ≤ 0); this function also does so and returns zero force in that case.
+// advanced by v_t dt, used, and truncated at the Coulomb limit. When the pair does not touch
+// (overlap ≤ 0) the force is zero and the spring is reset to zero (the contact is forgotten).
 inline ContactForce HertzMindlinForce(const HertzMindlinParams& p, const PairGeometry& g, double dt_s,
                                       double* spring_m) {
-  ContactForce out;
-  if (g.overlap_m <= 0.0) {
-    *spring_m = 0.0;
-    return out;
-  }
-  const double a = std::sqrt(g.r_star_m * g.overlap_m);
+  const bool touching = g.overlap_m > 0.0;
+  const double overlap = touching ? g.overlap_m : 0.0;
+  const double a = std::sqrt(g.r_star_m * overlap);
   const double s_n = 2.0 * p.e_star_Pa * a;
   const double s_t = 8.0 * p.g_star_Pa * a;
   // γ_t = −2 sqrt(5/6) β sqrt(S_t m*) = γ_n sqrt(S_t/S_n): one square root less per contact.
   const double gamma_n = -2.0 * kSqrtFiveSixths * p.beta * std::sqrt(s_n * g.m_star_kg);
   const double gamma_t = p.tangential_ratio * gamma_n;
-  double f_n = (2.0 / 3.0) * s_n * g.overlap_m + gamma_n * g.v_n_m_s;
-  if (f_n < 0.0) f_n = 0.0;
-  out.f_n_N = f_n;
+  double f_n = (2.0 / 3.0) * s_n * overlap + gamma_n * g.v_n_m_s;
+  f_n = f_n > 0.0 ? f_n : 0.0;
 
-  double spring = *spring_m + g.v_t_m_s * dt_s;
-  double f_t = -s_t * spring - gamma_t * g.v_t_m_s;
+  double spring = touching ? *spring_m + g.v_t_m_s * dt_s : 0.0;
+  const double f_trial = -s_t * spring - gamma_t * g.v_t_m_s;
   const double f_max = p.mu * f_n;
-  if (std::fabs(f_t) > f_max) {
-    // Cundall–Strack: cap at the Coulomb limit and rewrite the spring so that S_t δ_t = −F_t.
-    f_t = f_t > 0.0 ? f_max : -f_max;
-    spring = -f_t / s_t;
-    out.sliding = true;
-  }
+  const double f_abs = f_trial < 0.0 ? -f_trial : f_trial;
+  const bool sliding = f_abs > f_max;
+  // Cundall–Strack: cap at the Coulomb limit and rewrite the spring so that S_t δ_t = −F_t.
+  const double f_capped = f_trial > 0.0 ? f_max : -f_max;
+  const double f_t = sliding ? f_capped : f_trial;
+  const double s_t_safe = touching ? s_t : 1.0;  // sliding implies touching; avoids 0/0 in unused lanes
+  spring = sliding ? -f_t / s_t_safe : spring;
   *spring_m = spring;
+  ContactForce out;
+  out.f_n_N = f_n;
   out.f_t_N = f_t;
+  out.sliding = sliding;
   return out;
 }
 
