@@ -83,7 +83,7 @@ LIGGGHTS_BIN="$(command -v liggghts || command -v lmp_auto || command -v lmp_mpi
 declare -A LIGGGHTS_RATE=()
 
 # run_liggghts NAME RANKS DATA WARMUP STEPS: runs the deck, leaves NAME.log / NAME.stdout /
-# NAME.dump in $OUT and sets LOOP_S and ATOMS from the last "Loop time" line.
+# NAME.dump in $OUT and sets LOOP_S and ATOMS from the "Loop time" line of the timed run.
 run_liggghts() {
   local name=$1 np=$2 data=$3 warm=$4 steps=$5
   local log="$OUT/$name.log"
@@ -104,7 +104,7 @@ run_liggghts() {
     return 1
   fi
   local line
-  line=$(grep "^Loop time of" "$log" | tail -n 1)
+  line=$(grep "^Loop time of" "$log" | sed -n 2p)  # warm-up, timed run, run 0 (final dump)
   LOOP_S=$(echo "$line" | awk '{ print $4 }')
   ATOMS=$(echo "$line" | awk '{ print $12 }')
 }
