@@ -1,1 +1,5 @@
-# Tests of fit: hopper_add_test(<name> SOURCES ... LIBS ... LABELS unit)
+# Tests of fit: the law functors, the Ceres fits, the GSL cross-check, the CSV reader, the command.
+hopper_add_test(fit_laws_test SOURCES laws_test.cpp LIBS hopperflow::fit LABELS unit)
+hopper_add_test(fit_law_test SOURCES fit_law_test.cpp LIBS hopperflow::fit LABELS unit)
+hopper_add_test(fit_gsl_cross_check_test SOURCES gsl_cross_check_test.cpp LIBS hopperflow::fit LABELS unit)
+hopper_add_test(fit_csv_table_test SOURCES csv_table_test.cpp LIBS hopperflow::fit LABELS unit)

@@ -1,0 +1,674 @@
+// Ceres fits of the flow laws with covariance, goodness of fit and identifiability
+// (fit/fit_law.hpp for the method, fit/fit_report.hpp for the uncertainty model and the rule).
+#include "fit/fit_law.hpp"
+
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+#include <gsl/gsl_cdf.h>
+
+#include <Eigen/SVD>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace hopper::fit {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// Bounds that keep each law evaluable (fit_law.hpp file comment).
+constexpr double kMinDecay = 1e-3;           // a2 (mm) and b2 (dimensionless) lower bound
+constexpr double kMaxDecay = 1e3;            // and upper bound (beyond it the law is a straight line)
+constexpr double kMaxAmplitude = 1e3;        // saturating b1 upper bound (Q(0)/Q0 <= 1001)
+constexpr double kBeverlooMinExponent = 0.5;
+constexpr double kBeverlooMaxExponent = 5.0;
+constexpr double kKMarginFraction = 1e-9;    // k <= (1 - this) min D/d
+// Identifiability rule (1), fit_report.hpp.
+constexpr double kNullSingularRatio = 1e-7;
+constexpr double kNullComponent = 0.1;
+// Below this reciprocal condition number of JᵀJ the covariance is not computed (Ceres' default).
+constexpr double kMinReciprocalCondition = 1e-14;
+// A value this close to a bound (relative to max(1, |bound|)) is "at the bound".
+constexpr double kAtBoundTolerance = 1e-7;
+// Grid sizes of the starting-value scans.
+constexpr int kStartGridSize = 400;
+
+struct Bounds {
+  std::array<double, 3> lower{-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+  std::array<double, 3> upper{HUGE_VAL, HUGE_VAL, HUGE_VAL};
+};
+
+bool IsSaturating(Law law) { return law == Law::kWidth || law == Law::kVelocity || law == Law::kHeight; }
+
+double Weight(const FitData& data, int i) { return data.weighted() ? 1.0 / (data.sigma[i] * data.sigma[i]) : 1.0; }
+double Sigma(const FitData& data, int i) { return data.weighted() ? data.sigma[i] : 1.0; }
+
+double MaxBeverlooK(const FitData& data) {
+  double min_ratio = HUGE_VAL;
+  for (int i = 0; i < data.size(); ++i) min_ratio = std::min(min_ratio, data.x[i] / data.Grain(i));
+  return min_ratio;
+}
+
+Bounds LawBounds(const FitData& data, const FitOptions& options) {
+  Bounds b;
+  switch (options.law) {
+    case Law::kBeverloo:
+      b.lower[1] = 0.0;
+      b.upper[1] = (1.0 - kKMarginFraction) * MaxBeverlooK(data);
+      b.lower[2] = kBeverlooMinExponent;
+      b.upper[2] = kBeverlooMaxExponent;
+      break;
+    case Law::kJanda:
+      b.upper[1] = 1.0;  // 1 - a1 exp(-R/a2) > 0 for every R > 0
+      b.lower[2] = kMinDecay;
+      b.upper[2] = kMaxDecay;
+      break;
+    default:
+      b.lower[1] = -1.0;  // y0 (1 + b1 exp(...)) > 0 for every W_B >= 0
+      b.upper[1] = kMaxAmplitude;
+      b.lower[2] = kMinDecay;
+      b.upper[2] = kMaxDecay;
+      break;
+  }
+  return b;
+}
+
+// Which parameters are held constant.
+std::array<bool, 3> FixedMask(const FitOptions& options) {
+  std::array<bool, 3> fixed{false, false, false};
+  if (options.law == Law::kBeverloo && !options.free_exponent) fixed[2] = true;
+  if (IsSaturating(options.law) && options.y0_mode == Y0Mode::kWideMean) fixed[0] = true;
+  return fixed;
+}
+
+// Weighted least squares of y on one basis vector u: returns amplitude and χ².
+bool SolveOne(const FitData& data, const std::vector<double>& u, const std::vector<double>& y, double* a, double* chi2) {
+  double suu = 0, suy = 0;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = Weight(data, i);
+    suu += w * u[i] * u[i];
+    suy += w * u[i] * y[i];
+  }
+  if (!(suu > 0.0)) return false;
+  *a = suy / suu;
+  *chi2 = 0;
+  for (int i = 0; i < data.size(); ++i) *chi2 += Weight(data, i) * std::pow(y[i] - *a * u[i], 2);
+  return std::isfinite(*chi2);
+}
+
+// Weighted least squares of y on two basis vectors u, v: y ≈ a u + b v.
+bool SolveTwo(const FitData& data, const std::vector<double>& u, const std::vector<double>& v, double* a, double* b,
+              double* chi2) {
+  double suu = 0, suv = 0, svv = 0, suy = 0, svy = 0;
+  for (int i = 0; i < data.size(); ++i) {
+    const double w = Weight(data, i);
+    suu += w * u[i] * u[i];
+    suv += w * u[i] * v[i];
+    svv += w * v[i] * v[i];
+    suy += w * u[i] * data.y[i];
+    svy += w * v[i] * data.y[i];
+  }
+  const double det = suu * svv - suv * suv;
+  // Nearly collinear bases (decay far shorter or longer than the sampled range) are skipped.
+  if (!(det > 1e-10 * suu * svv)) return false;
+  *a = (svv * suy - suv * svy) / det;
+  *b = (suu * svy - suv * suy) / det;
+  *chi2 = 0;
+  for (int i = 0; i < data.size(); ++i) *chi2 += Weight(data, i) * std::pow(data.y[i] - *a * u[i] - *b * v[i], 2);
+  return std::isfinite(*chi2);
+}
+
+double LogGrid(double lo, double hi, int j, int n) { return lo * std::pow(hi / lo, static_cast<double>(j) / (n - 1)); }
+
+double Mean(const std::vector<double>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return v.empty() ? kNaN : s / v.size();
+}
+
+}  // namespace
+
+const char* ToString(LossKind loss) {
+  switch (loss) {
+    case LossKind::kNone: return "none";
+    case LossKind::kHuber: return "huber";
+    case LossKind::kCauchy: return "cauchy";
+  }
+  return "unknown";
+}
+
+bool ParseLoss(std::string_view text, LossKind* loss) {
+  for (LossKind k : {LossKind::kNone, LossKind::kHuber, LossKind::kCauchy}) {
+    if (text == ToString(k)) {
+      *loss = k;
+      return true;
+    }
+  }
+  return false;
+}
+
+const char* ToString(Y0Mode mode) { return mode == Y0Mode::kFit ? "fit" : "wide-mean"; }
+
+bool ParseY0Mode(std::string_view text, Y0Mode* mode) {
+  if (text == "fit") {
+    *mode = Y0Mode::kFit;
+    return true;
+  }
+  if (text == "wide-mean") {
+    *mode = Y0Mode::kWideMean;
+    return true;
+  }
+  return false;
+}
+
+bool FitOptions::Validate(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    *why = m;
+    return false;
+  };
+  if (!(g_star_m_s2 > 0.0) || !std::isfinite(g_star_m_s2))
+    return fail(fmt::format("g_star_m_s2 = {} violates 0 < g* (in-plane gravity, 9.8 sin 15° = 2.536)", g_star_m_s2));
+  if (!(exponent >= kBeverlooMinExponent && exponent <= kBeverlooMaxExponent))
+    return fail(fmt::format("exponent = {} violates {} <= n <= {}", exponent, kBeverlooMinExponent,
+                            kBeverlooMaxExponent));
+  if (!(loss_scale > 0.0) || !std::isfinite(loss_scale))
+    return fail(fmt::format("loss_scale = {} violates 0 < scale (in units of σ)", loss_scale));
+  if (max_iterations < 1) return fail(fmt::format("max_iterations = {} violates max_iterations >= 1", max_iterations));
+  if (!(max_relative_sigma > 0.0))
+    return fail(fmt::format("max_relative_sigma = {} violates max_relative_sigma > 0", max_relative_sigma));
+  if (y0_mode == Y0Mode::kWideMean && !IsSaturating(law))
+    return fail(fmt::format("y0 mode wide-mean applies to width|velocity|height, not to {}", ToString(law)));
+  if (y0_mode == Y0Mode::kWideMean && !(wide_min_mm >= 0.0))
+    return fail(fmt::format("wide_min_mm = {} violates wide_min_mm >= 0", wide_min_mm));
+  if (free_exponent && law != Law::kBeverloo)
+    return fail(fmt::format("a free exponent applies to beverloo only, not to {}", ToString(law)));
+  for (int i = 0; i < 3; ++i) {
+    if (start[i] && !std::isfinite(*start[i]))
+      return fail(fmt::format("start {} = {} is not finite", GetLawInfo(law).parameter_names[i], *start[i]));
+  }
+  return true;
+}
+
+int MinimumPoints(const FitOptions& options) {
+  const std::array<bool, 3> fixed = FixedMask(options);
+  return 1 + static_cast<int>(std::count(fixed.begin(), fixed.end(), false));
+}
+
+void CheckFitData(const FitData& data, const FitOptions& options, const std::string& source) {
+  const int n = data.size();
+  const LawInfo& info = GetLawInfo(options.law);
+  auto where = [&](int i) {
+    return i < static_cast<int>(data.line.size()) ? fmt::format("{}:{}", source, data.line[i])
+                                                   : fmt::format("{}: point {}", source, i + 1);
+  };
+  if (data.y.size() != data.x.size() || (data.weighted() && data.sigma.size() != data.x.size()) ||
+      !(data.grain_mm.size() == 1 || data.grain_mm.size() == data.x.size()))
+    throw InputError(fmt::format("{}: x, y, sigma and d have different lengths", source));
+  if (n < MinimumPoints(options))
+    throw InputError(fmt::format("{}: {} usable points; the {} law with these options needs at least {} (free "
+                                 "parameters + 1)",
+                                 source, n, ToString(options.law), MinimumPoints(options)));
+  for (int i = 0; i < n; ++i) {
+    const bool x_ok = IsSaturating(options.law) ? data.x[i] >= 0.0 : data.x[i] > 0.0;
+    if (!std::isfinite(data.x[i]) || !x_ok)
+      throw InputError(fmt::format("{}: {} = {} violates {} {} 0", where(i), info.x_name, data.x[i], info.x_name,
+                                   IsSaturating(options.law) ? ">=" : ">"));
+    if (!std::isfinite(data.y[i])) throw InputError(fmt::format("{}: y = {} is not finite", where(i), data.y[i]));
+    if (data.weighted() && !(data.sigma[i] > 0.0 && std::isfinite(data.sigma[i])))
+      throw InputError(fmt::format("{}: standard error = {} violates 0 < sigma < inf", where(i), data.sigma[i]));
+    if (!(data.Grain(i) > 0.0 && std::isfinite(data.Grain(i))))
+      throw InputError(fmt::format("{}: d_mm = {} violates d_mm > 0", where(i), data.Grain(i)));
+  }
+  if (IsSaturating(options.law) && options.y0_mode == Y0Mode::kWideMean) {
+    int wide = 0;
+    for (int i = 0; i < n; ++i) wide += data.x[i] >= options.wide_min_mm;
+    const int needed = data.weighted() ? 1 : 2;
+    if (wide < needed)
+      throw InputError(fmt::format("{}: {} points with {} >= {} mm (--wide-min-mm); the wide-mean y0 needs at least {}",
+                                   source, wide, info.x_name, options.wide_min_mm, needed));
+  }
+}
+
+double WideMean(const FitData& data, double wide_min_mm, double* sigma, int* count) {
+  double sw = 0, swy = 0;
+  std::vector<double> values;
+  for (int i = 0; i < data.size(); ++i) {
+    if (data.x[i] < wide_min_mm) continue;
+    values.push_back(data.y[i]);
+    const double w = Weight(data, i);
+    sw += w;
+    swy += w * data.y[i];
+  }
+  *count = static_cast<int>(values.size());
+  if (values.empty()) {
+    *sigma = kNaN;
+    return kNaN;
+  }
+  const double mean = swy / sw;
+  if (data.weighted()) {
+    *sigma = 1.0 / std::sqrt(sw);
+  } else if (values.size() >= 2) {
+    double ss = 0;
+    for (double v : values) ss += (v - mean) * (v - mean);
+    *sigma = std::sqrt(ss / (values.size() - 1) / values.size());
+  } else {
+    *sigma = kNaN;
+  }
+  return mean;
+}
+
+std::array<double, 3> StartingValues(const FitData& data, const FitOptions& options, std::optional<double> fixed_y0) {
+  const int n = data.size();
+  const double sqrt_g = std::sqrt(options.g_star_m_s2);
+  std::array<double, 3> p{};
+  double best = HUGE_VAL;
+  std::vector<double> u(n), v(n);
+  switch (options.law) {
+    case Law::kBeverloo: {
+      const double exponent = options.start[2].value_or(options.exponent);
+      const double k_max = (1.0 - 1e-3) * MaxBeverlooK(data);
+      p = {Mean(data.y) / (sqrt_g * std::pow(Mean(data.x), exponent)), 0.0, exponent};
+      for (int j = 0; j < kStartGridSize; ++j) {
+        const double k = k_max * j / kStartGridSize;
+        for (int i = 0; i < n; ++i) u[i] = sqrt_g * std::pow(data.x[i] - k * data.Grain(i), exponent);
+        double c, chi2;
+        if (SolveOne(data, u, data.y, &c, &chi2) && chi2 < best) {
+          best = chi2;
+          p = {c, k, exponent};
+        }
+      }
+      break;
+    }
+    case Law::kJanda: {
+      double r_sum = 0;
+      for (int i = 0; i < n; ++i) r_sum += 0.5 * data.x[i];
+      p = {Mean(data.y) / (sqrt_g * std::pow(r_sum / n, 1.5)), 0.5, r_sum / n};
+      for (int j = 0; j < kStartGridSize; ++j) {
+        const double a2 = LogGrid(1e-2, 1e3, j, kStartGridSize);
+        for (int i = 0; i < n; ++i) {
+          const double r = 0.5 * data.x[i];
+          u[i] = sqrt_g * std::pow(r, 1.5);
+          v[i] = -u[i] * std::exp(-r / a2);
+        }
+        double a, b, chi2;
+        if (SolveTwo(data, u, v, &a, &b, &chi2) && chi2 < best && a != 0.0) {
+          best = chi2;
+          p = {a, b / a, a2};
+        }
+      }
+      break;
+    }
+    case Law::kWidth:
+    case Law::kVelocity:
+    case Law::kHeight: {
+      p = {fixed_y0.value_or(Mean(data.y)), 0.1, 1.0};
+      std::vector<double> ones(n, 1.0), shifted(n);
+      for (int j = 0; j < kStartGridSize; ++j) {
+        const double b2 = LogGrid(kMinDecay, 1e3, j, kStartGridSize);
+        for (int i = 0; i < n; ++i) v[i] = std::exp(-data.x[i] / (b2 * data.Grain(i)));
+        double a, b, chi2;
+        if (fixed_y0) {
+          for (int i = 0; i < n; ++i) shifted[i] = data.y[i] - *fixed_y0;
+          if (SolveOne(data, v, shifted, &b, &chi2) && chi2 < best && *fixed_y0 != 0.0) {
+            best = chi2;
+            p = {*fixed_y0, b / *fixed_y0, b2};
+          }
+        } else if (SolveTwo(data, ones, v, &a, &b, &chi2) && chi2 < best && a != 0.0) {
+          best = chi2;
+          p = {a, b / a, b2};
+        }
+      }
+      break;
+    }
+  }
+  for (int i = 0; i < 3; ++i)
+    if (options.start[i]) p[i] = *options.start[i];
+  if (fixed_y0) p[0] = *fixed_y0;
+  return p;
+}
+
+const FitParameter& FitReport::Parameter(const std::string& name) const {
+  for (const auto& p : parameters)
+    if (p.name == name) return p;
+  HOPPER_CHECK(false) << "no parameter " << name;
+  return parameters.front();
+}
+
+namespace {
+
+// One Ceres solve from a given start; the problem keeps pointers into `p`, so a run is never moved.
+struct CeresRun {
+  std::array<double, 3> p{};
+  std::unique_ptr<ceres::LossFunction> loss;
+  std::unique_ptr<ceres::Problem> problem;
+  ceres::Solver::Summary summary;
+};
+
+std::unique_ptr<CeresRun> SolveFrom(const FitData& data, const FitOptions& options, const std::array<bool, 3>& fixed,
+                                    const Bounds& bounds, const std::array<double, 3>& start) {
+  auto run = std::make_unique<CeresRun>();
+  run->p = start;
+  if (options.loss == LossKind::kHuber) run->loss = std::make_unique<ceres::HuberLoss>(options.loss_scale);
+  if (options.loss == LossKind::kCauchy) run->loss = std::make_unique<ceres::CauchyLoss>(options.loss_scale);
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  run->problem = std::make_unique<ceres::Problem>(problem_options);
+  double* p = run->p.data();
+  for (int i = 0; i < data.size(); ++i) {
+    run->problem->AddResidualBlock(
+        MakeCostFunction(options.law, data.x[i], data.Grain(i), options.g_star_m_s2, data.y[i], Sigma(data, i)),
+        run->loss.get(), &p[0], &p[1], &p[2]);
+  }
+  for (int j = 0; j < 3; ++j) {
+    if (fixed[j]) {
+      run->problem->SetParameterBlockConstant(&p[j]);
+      continue;
+    }
+    if (std::isfinite(bounds.lower[j])) run->problem->SetParameterLowerBound(&p[j], 0, bounds.lower[j]);
+    if (std::isfinite(bounds.upper[j])) run->problem->SetParameterUpperBound(&p[j], 0, bounds.upper[j]);
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.function_tolerance = 1e-15;
+  solver_options.gradient_tolerance = 1e-15;
+  solver_options.parameter_tolerance = 1e-13;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.num_threads = 1;
+  ceres::Solve(solver_options, run->problem.get(), &run->summary);
+  return run;
+}
+
+std::array<double, 3> Clamp(const std::array<double, 3>& p, const Bounds& bounds, const LawInfo& info) {
+  std::array<double, 3> q = p;
+  for (int j = 0; j < 3; ++j) {
+    q[j] = std::clamp(p[j], bounds.lower[j], bounds.upper[j]);
+    if (q[j] != p[j])
+      LogWarning("fit {}: starting value {} = {} moved inside its bound to {}", ToString(info.law),
+                 info.parameter_names[j], p[j], q[j]);
+  }
+  return q;
+}
+
+// The weighted (and robustified) Jacobian of the residuals with respect to `blocks`, dense.
+Eigen::MatrixXd DenseJacobian(ceres::Problem& problem, const std::vector<double*>& blocks) {
+  ceres::Problem::EvaluateOptions eval;
+  eval.parameter_blocks = blocks;
+  eval.apply_loss_function = true;
+  ceres::CRSMatrix crs;
+  if (!problem.Evaluate(eval, nullptr, nullptr, nullptr, &crs)) return Eigen::MatrixXd();
+  Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+  for (int r = 0; r < crs.num_rows; ++r)
+    for (int q = crs.rows[r]; q < crs.rows[r + 1]; ++q) jacobian(r, crs.cols[q]) = crs.values[q];
+  return jacobian;
+}
+
+}  // namespace
+
+FitReport FitLaw(const FitData& data, const FitOptions& options) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError(why);
+  CheckFitData(data, options, "fit data");
+  const LawInfo& info = GetLawInfo(options.law);
+  const int n = data.size();
+
+  FitReport report;
+  report.law = options.law;
+  report.equation = info.equation;
+  report.y_unit = options.y_unit.empty() ? info.default_y_unit : options.y_unit;
+  report.weighted = data.weighted();
+  report.sigma_source = data.weighted() ? "measured standard errors" : "residual scatter";
+  report.n_points = n;
+  report.loss = options.loss == LossKind::kNone ? "none"
+                                                 : fmt::format("{}({:g})", ToString(options.loss), options.loss_scale);
+
+  const std::array<bool, 3> fixed = FixedMask(options);
+  std::optional<double> fixed_y0;
+  double y0_sigma = kNaN;
+  if (fixed[0]) {
+    fixed_y0 = WideMean(data, options.wide_min_mm, &y0_sigma, &report.n_wide);
+    report.y0_mode = "wide_mean";
+    report.wide_min_mm = options.wide_min_mm;
+  }
+  for (int j = 0; j < 3; ++j) {
+    if (fixed[j]) continue;
+    report.free_names.push_back(info.parameter_names[j]);
+  }
+  report.n_free = static_cast<int>(report.free_names.size());
+  report.dof = n - report.n_free;
+  const Bounds bounds = LawBounds(data, options);
+
+  // Solve from the automatic start; when the user gave starting values, solve from those too and
+  // keep the lower cost (a bad guess may end in a worse local minimum, which is logged).
+  FitOptions automatic_options = options;
+  automatic_options.start = {};
+  std::unique_ptr<CeresRun> run =
+      SolveFrom(data, options, fixed, bounds, Clamp(StartingValues(data, automatic_options, fixed_y0), bounds, info));
+  report.start_source = "automatic";
+  const bool user_start = options.start[0] || options.start[1] || options.start[2];
+  if (user_start) {
+    std::unique_ptr<CeresRun> user =
+        SolveFrom(data, options, fixed, bounds, Clamp(StartingValues(data, options, fixed_y0), bounds, info));
+    const bool user_usable = user->summary.termination_type == ceres::CONVERGENCE;
+    const bool automatic_usable = run->summary.termination_type == ceres::CONVERGENCE;
+    if ((user_usable && (!automatic_usable || user->summary.final_cost <= run->summary.final_cost * (1 + 1e-9))) ||
+        (!user_usable && !automatic_usable)) {
+      run = std::move(user);
+      report.start_source = "user";
+    } else {
+      LogWarning("fit {}: the given starting values end at cost {:.6g} ({}), the automatic ones at {:.6g}; keeping "
+                 "the automatic result",
+                 ToString(options.law), user->summary.final_cost,
+                 ceres::TerminationTypeToString(user->summary.termination_type), run->summary.final_cost);
+      report.start_source = "automatic (the given start reached a higher cost)";
+    }
+  }
+  std::array<double, 3>& p = run->p;
+  ceres::Problem& problem = *run->problem;
+  const ceres::Solver::Summary& summary = run->summary;
+
+  report.termination = ceres::TerminationTypeToString(summary.termination_type);
+  report.message = summary.message;
+  report.iterations = static_cast<int>(summary.iterations.size()) - 1;
+  report.cost = summary.final_cost;
+
+  // Residuals and goodness of fit, evaluated directly from the law.
+  double sw = 0, swy = 0, ssr = 0;
+  bool finite = std::isfinite(summary.final_cost);
+  for (int j = 0; j < 3; ++j) finite = finite && std::isfinite(p[j]);
+  for (int i = 0; i < n; ++i) {
+    FitResidualPoint r;
+    r.line = i < static_cast<int>(data.line.size()) ? data.line[i] : 0;
+    r.x = data.x[i];
+    r.y = data.y[i];
+    r.sigma = Sigma(data, i);
+    if (!EvaluateLaw(options.law, p, data.x[i], data.Grain(i), options.g_star_m_s2, &r.model)) {
+      r.model = kNaN;
+      finite = false;
+    }
+    r.residual = r.y - r.model;
+    r.normalized = r.residual / r.sigma;
+    report.chi2 += r.normalized * r.normalized;
+    ssr += r.residual * r.residual;
+    sw += Weight(data, i);
+    swy += Weight(data, i) * r.y;
+    report.residuals.push_back(r);
+  }
+  const double y_mean = swy / sw;
+  double ss_tot = 0;
+  for (int i = 0; i < n; ++i) ss_tot += Weight(data, i) * std::pow(data.y[i] - y_mean, 2);
+  report.chi2_per_dof = report.chi2 / report.dof;
+  report.chi2_p_value = gsl_cdf_chisq_Q(report.chi2, report.dof);
+  report.errors_underestimated = data.weighted() && report.chi2_p_value < 0.01;
+  report.r2 = ss_tot > 0 ? 1.0 - report.chi2 / ss_tot : kNaN;
+  const int k = report.n_free;
+  report.aic = data.weighted() ? report.chi2 + 2.0 * k : n * std::log(ssr / n) + 2.0 * k;
+  report.aicc = n - k - 1 > 0 ? report.aic + 2.0 * k * (k + 1) / (n - k - 1) : kNaN;
+  report.converged = (summary.termination_type == ceres::CONVERGENCE) && finite;
+  if (summary.termination_type == ceres::CONVERGENCE && !finite)
+    report.message += " (but the parameters or the model are not finite)";
+
+  // Parameters at a bound are flagged (rule 1) but stay in the covariance, which is the
+  // unconstrained linearisation: a parameter degenerate with one at a bound then shows a large σ.
+  std::array<bool, 3> at_bound{false, false, false};
+  std::vector<int> active;  // law indices of the free parameters
+  for (int j = 0; j < 3; ++j) {
+    if (fixed[j]) continue;
+    const double lo = bounds.lower[j], hi = bounds.upper[j];
+    at_bound[j] = (std::isfinite(lo) && std::abs(p[j] - lo) <= kAtBoundTolerance * std::max(1.0, std::abs(lo))) ||
+                  (std::isfinite(hi) && std::abs(p[j] - hi) <= kAtBoundTolerance * std::max(1.0, std::abs(hi)));
+    active.push_back(j);
+  }
+
+  // Covariance of the free parameters. The weighted Jacobian's singular values decide first
+  // (rule 1): a well-conditioned JᵀJ goes to Ceres' covariance (dense SVD); a rank-deficient one
+  // marks the parameters in its near-null directions and gives the others their σ from the
+  // pseudo-inverse.
+  const double scale = data.weighted() ? 1.0 : report.chi2_per_dof;  // s² for unit weights
+  const int m = static_cast<int>(active.size());
+  Eigen::MatrixXd covariance = Eigen::MatrixXd::Constant(m, m, kNaN);
+  std::array<bool, 3> in_null_space{false, false, false};
+  std::vector<double*> active_blocks;
+  for (int j : active) active_blocks.push_back(&p[j]);
+  if (finite && m > 0) {
+    const Eigen::MatrixXd jacobian = DenseJacobian(problem, active_blocks);
+    if (jacobian.rows() == n && jacobian.cols() == m) {
+      // Columns scaled by |p_j|: singular vectors in relative parameter changes, so that a
+      // degeneracy between Q0 ~ 500 and beta1 ~ 0.3 is seen in both (and rcond is unit-free).
+      Eigen::VectorXd scale_p(m);
+      for (int a = 0; a < m; ++a) scale_p(a) = std::max(std::abs(p[active[a]]), 1e-12);
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(jacobian * scale_p.asDiagonal(), Eigen::ComputeFullV);
+      const Eigen::VectorXd s = svd.singularValues();
+      const double s_max = s.size() > 0 ? s(0) : 0.0;
+      const double s_min = s.size() == m ? s(m - 1) : 0.0;
+      report.reciprocal_condition_number = s_max > 0 ? (s_min / s_max) * (s_min / s_max) : 0.0;
+      // Ceres tests the unscaled JᵀJ against the same limit (and logs an error when it fails),
+      // so it is asked only when both forms are well conditioned.
+      const Eigen::VectorXd s_raw = Eigen::JacobiSVD<Eigen::MatrixXd>(jacobian).singularValues();
+      const double rcond_raw =
+          s_raw.size() == m && s_raw(0) > 0 ? std::pow(s_raw(m - 1) / s_raw(0), 2) : 0.0;
+      if (report.reciprocal_condition_number >= kMinReciprocalCondition && rcond_raw >= kMinReciprocalCondition) {
+        ceres::Covariance::Options cov_options;
+        cov_options.algorithm_type = ceres::DENSE_SVD;
+        cov_options.null_space_rank = 0;
+        cov_options.min_reciprocal_condition_number = kMinReciprocalCondition;
+        cov_options.num_threads = 1;
+        ceres::Covariance ceres_covariance(cov_options);
+        std::vector<std::pair<const double*, const double*>> pairs;
+        for (int a = 0; a < m; ++a)
+          for (int b = a; b < m; ++b) pairs.emplace_back(active_blocks[a], active_blocks[b]);
+        report.covariance_ok = ceres_covariance.Compute(pairs, &problem);
+        if (report.covariance_ok) {
+          for (int a = 0; a < m; ++a) {
+            for (int b = a; b < m; ++b) {
+              double c = 0;
+              ceres_covariance.GetCovarianceBlock(active_blocks[a], active_blocks[b], &c);
+              covariance(a, b) = covariance(b, a) = c * scale;
+            }
+          }
+        }
+      }
+      if (!report.covariance_ok) {
+        Eigen::MatrixXd pseudo = Eigen::MatrixXd::Zero(m, m);
+        for (int c = 0; c < m; ++c) {
+          const double sc = c < s.size() ? s(c) : 0.0;
+          const Eigen::VectorXd v = svd.matrixV().col(c);
+          if (sc > kNullSingularRatio * s_max && sc > 0.0) {
+            pseudo += v * v.transpose() / (sc * sc);
+            continue;
+          }
+          for (int a = 0; a < m; ++a)
+            if (std::abs(v(a)) > kNullComponent) in_null_space[active[a]] = true;
+        }
+        covariance = scale_p.asDiagonal() * pseudo * scale_p.asDiagonal() * scale;
+      }
+      // y0 fixed to the wide-hopper mean: its σ is propagated into the fitted parameters,
+      // Cov += S S^T σ_y0² with S = dp/dy0 = -(JᵀJ)⁻¹ Jᵀ j0 and j0_i = dr_i/dy0 = model_i/(y0 σ_i)
+      // (the correlation between the mean and the fit through the shared wide points is neglected).
+      if (fixed[0] && std::isfinite(y0_sigma) && p[0] != 0.0) {
+        Eigen::VectorXd j0(n);
+        for (int i = 0; i < n; ++i) j0(i) = report.residuals[i].model / (p[0] * Sigma(data, i));
+        const Eigen::VectorXd sensitivity = -(covariance / scale) * (jacobian.transpose() * j0);
+        if (sensitivity.allFinite()) {
+          covariance += sensitivity * sensitivity.transpose() * (y0_sigma * y0_sigma);
+          report.y0_sigma_propagated = true;
+        }
+      }
+    }
+  }
+  // Correlations among all free parameters (NaN where a parameter has no covariance).
+  report.correlation = Eigen::MatrixXd::Constant(k, k, kNaN);
+  {
+    std::vector<int> free_law_index;
+    for (int j = 0; j < 3; ++j)
+      if (!fixed[j]) free_law_index.push_back(j);
+    for (int a = 0; a < k; ++a) {
+      for (int b = 0; b < k; ++b) {
+        const auto ia = std::find(active.begin(), active.end(), free_law_index[a]);
+        const auto ib = std::find(active.begin(), active.end(), free_law_index[b]);
+        if (ia == active.end() || ib == active.end()) continue;
+        const int ca = static_cast<int>(ia - active.begin()), cb = static_cast<int>(ib - active.begin());
+        if (in_null_space[free_law_index[a]] || in_null_space[free_law_index[b]]) continue;
+        report.correlation(a, b) = covariance(ca, cb) / std::sqrt(covariance(ca, ca) * covariance(cb, cb));
+      }
+    }
+  }
+
+  const double quantile = data.weighted() ? gsl_cdf_ugaussian_Pinv(0.975) : gsl_cdf_tdist_Pinv(0.975, report.dof);
+  const double inflation = data.weighted() ? std::sqrt(report.chi2_per_dof) : 1.0;
+  for (int j = 0; j < 3; ++j) {
+    FitParameter fp;
+    fp.name = info.parameter_names[j];
+    fp.unit = std::string(info.parameter_units[j]) == "y" ? report.y_unit : info.parameter_units[j];
+    if (options.law == Law::kBeverloo && j == 0) fp.unit = fmt::format("grains s^-1 (m s^-2)^-1/2 mm^-{:g}", p[2]);
+    fp.value = p[j];
+    fp.fixed = fixed[j];
+    fp.at_bound = at_bound[j];
+    if (fixed[j]) {
+      if (j == 0) {
+        fp.sigma = fp.sigma_scaled = y0_sigma;
+        fp.note = fmt::format("fixed to the {}mean of the {} points with {} >= {:g} mm; its sigma is {}propagated "
+                              "into the other parameters",
+                              data.weighted() ? "weighted " : "", report.n_wide, info.x_name, options.wide_min_mm,
+                              report.y0_sigma_propagated ? "" : "not ");
+      } else {
+        fp.sigma = fp.sigma_scaled = 0.0;
+        fp.note = "held constant";
+      }
+    } else if (!finite) {
+      fp.sigma = fp.sigma_scaled = kNaN;
+      fp.identifiable = false;
+      fp.note = "fit failed";
+    } else if (at_bound[j]) {
+      const double lo = bounds.lower[j], hi = bounds.upper[j];
+      fp.sigma = fp.sigma_scaled = kNaN;
+      fp.identifiable = false;
+      fp.note = fmt::format("at its bound {:g}; not determined by the data",
+                            std::abs(p[j] - lo) < std::abs(p[j] - hi) ? lo : hi);
+    } else if (in_null_space[j]) {
+      fp.sigma = fp.sigma_scaled = kNaN;
+      fp.identifiable = false;
+      fp.note = "in the null space of the Jacobian: not determined by the data";
+    } else {
+      const int c = static_cast<int>(std::find(active.begin(), active.end(), j) - active.begin());
+      fp.sigma = c < m ? std::sqrt(covariance(c, c)) : kNaN;
+      fp.sigma_scaled = fp.sigma * inflation;
+      if (!report.covariance_ok) fp.note = "sigma from the pseudo-inverse (other parameters not determined)";
+      if (!(fp.sigma <= options.max_relative_sigma * std::abs(fp.value))) {
+        fp.identifiable = false;
+        fp.note = fmt::format("sigma/|value| = {:.3g} > {:g}: not determined by the data",
+                              fp.sigma / std::abs(fp.value), options.max_relative_sigma);
+      }
+    }
+    fp.ci95_low = fp.value - quantile * fp.sigma;
+    fp.ci95_high = fp.value + quantile * fp.sigma;
+    report.parameters.push_back(fp);
+  }
+  return report;
+}
+
+}  // namespace hopper::fit
