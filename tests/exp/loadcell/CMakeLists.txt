@@ -1,1 +1,2 @@
-# Tests of exp/loadcell: hopper_add_test(<name> SOURCES ... LIBS ... LABELS unit)
+# Tests of exp/loadcell: synthetic logs with known flow rate, malformed inputs, the shipped sample.
+hopper_add_test(loadcell_flow_rate_test SOURCES flow_rate_test.cpp LIBS hopperflow::exp_loadcell GSL::gsl LABELS unit)

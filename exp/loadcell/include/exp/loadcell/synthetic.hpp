@@ -1,0 +1,96 @@
+// Synthetic load-cell logs with a known flow rate (STYLE.md §21, §31; trackpy artificial.py).
+//
+// Model of the reading r(t) of a container on a force sensor, expressed as mass [kg]:
+//   r(t) = tare + M(t) + I(t) + knock(t) + v(t) + w(t),  quantised to `resolution_kg`,
+//   dM/dt = q(t)                      mass in the container; q = q_kg_s in the steady part,
+//                                     q(t) = Q (1 - exp(-(t - t_gate)/start_tau_s)) after the gate opens
+//                                     (and after every pause), 0 during a pause, linear to 0 over
+//                                     drain_s when the hopper drains;
+//   dI/dt = (impact_kg q/Q - I)/impact_tau_s + first impact  impact force of the falling grains
+//                                     (a constant offset while the flow is steady), plus the larger
+//                                     impulse of the first grains, first_impact_kg exp(-(t - t_gate)/tau1);
+//   v: AR(1) vibration of the container (stationary sd vibration_kg, correlation time vibration_tau_s);
+//   w: white electronic noise (sd white_noise_kg); knock: a damped 8 Hz oscillation;
+//   spikes: n_spikes glitches of 1-2 samples, amplitude uniform in +-[5 g, spike_max_kg];
+//   gaps: n_gaps runs of dropped samples of gap_s each, inside the steady part.
+// The true steady slope is exactly q_kg_s (the impact offset is constant there). Flow-rate
+// fluctuations at the grain scale are not modelled (the noise is stationary in the reading).
+// Random numbers: GSL's MT19937 and Gaussian/uniform routines, so a seed gives the same log on
+// every platform.
+//
+//   hopper::loadcell::SyntheticLoadcellOptions o;  o.q_kg_s = 15.6e-3;  o.seed = 7;
+//   hopper::loadcell::SyntheticLoadcellTruth truth;
+//   hopper::loadcell::LoadcellLog log = hopper::loadcell::GenerateSyntheticLog(o, &truth);
+//   std::string csv = hopper::loadcell::FormatLoadcellCsv(log, hopper::loadcell::LogFormat{}, {"synthetic"});
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "exp/loadcell/flow_rate.hpp"
+#include "exp/loadcell/log_reader.hpp"
+
+namespace hopper::loadcell {
+
+struct SyntheticLoadcellOptions {
+  double q_kg_s = 15.6e-3;          // true steady flow rate
+  double sample_rate_hz = 50.0;
+  double resolution_kg = 1e-3;      // quantisation step of the reading
+  double tare_kg = 0.2473;          // empty container + offset
+  double gate_open_s = 2.0;         // the flow starts
+  double steady_s = 20.0;           // from the gate opening to the start of the drain (pauses excluded)
+  double drain_s = 1.5;             // the flow falls linearly to 0 over this time
+  double record_after_s = 2.0;      // recording after the flow has ended
+  double start_tau_s = 0.15;
+  double impact_kg = 2.5e-3;        // impact force during steady flow, as F/g
+  double impact_tau_s = 0.3;
+  double first_impact_kg = 6e-3;
+  double first_impact_tau_s = 0.1;
+  double white_noise_kg = 0.3e-3;
+  double vibration_kg = 0.5e-3;
+  double vibration_tau_s = 0.2;
+  int n_spikes = 4;
+  double spike_max_kg = 40e-3;
+  int n_knocks = 1;
+  double knock_kg = 15e-3;
+  int n_gaps = 1;
+  double gap_s = 0.4;
+  int n_pauses = 0;
+  double pause_s = 1.5;
+  std::uint64_t seed = 1;
+
+  bool Validate(std::string* why) const;
+};
+
+struct SyntheticLoadcellTruth {
+  double q_kg_s = 0.0;
+  double gate_open_s = 0.0;
+  double drain_start_s = 0.0;
+  double flow_end_s = 0.0;
+  std::vector<TimeInterval> pauses;  // flow stopped
+  std::vector<TimeInterval> gaps;    // samples dropped
+  std::vector<double> spike_times_s;
+  std::vector<double> knock_times_s;
+};
+
+// Throws InputError for invalid options. `truth` may be null.
+LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& options, SyntheticLoadcellTruth* truth);
+
+// How a log is written as text.
+struct LogFormat {
+  char delimiter = ',';
+  char decimal = '.';
+  std::string time_unit = "s";   // "s" (3 decimals) or "ms" (integers)
+  std::string mass_unit = "g";   // "g" (integers), "kg" (3 decimals) or "N" (5 decimals, F = m g)
+  bool bracket_units = false;    // "t [ms]" / "mass [kg]" instead of time_s / mass_g
+  bool bom = false;              // UTF-8 byte-order mark
+  bool crlf = false;             // CRLF line ends
+  int trailing_blank_lines = 0;
+  double gravity_m_s2 = 9.80665; // for "N"
+};
+
+// Text of a log: '#' comment lines, a header, one row per sample.
+std::string FormatLoadcellCsv(const LoadcellLog& log, const LogFormat& format, const std::vector<std::string>& comments);
+
+}  // namespace hopper::loadcell

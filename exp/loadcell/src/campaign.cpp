@@ -1,0 +1,562 @@
+// Campaign processing (see campaign.hpp): manifest reading, per-run analysis with errors kept
+// per file, per-configuration statistics (Student t interval, modified z-score outliers) and
+// the JSON / CSV / HDF5 outputs. Units at the boundary: mm, g, g/s, grains/s; SI inside.
+#include "exp/loadcell/campaign.hpp"
+
+#include <fmt/format.h>
+#include <gsl/gsl_cdf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+#include <tuple>
+
+#include "core/config.hpp"
+#include "core/error.hpp"
+#include "core/h5.hpp"
+#include "core/log.hpp"
+#include "core/units.hpp"
+
+namespace hopper::loadcell {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (DESIGN.md §1)
+
+std::string Trimmed(const std::string& s) {
+  std::size_t a = 0, b = s.size();
+  while (a < b && (s[a] == ' ' || s[a] == '\t' || s[a] == '\r')) ++a;
+  while (b > a && (s[b - 1] == ' ' || s[b - 1] == '\t' || s[b - 1] == '\r')) --b;
+  return s.substr(a, b - a);
+}
+
+std::string ResolvePath(const std::string& manifest_path, const std::string& file) {
+  std::filesystem::path p(file);
+  if (p.is_absolute()) return p.string();
+  return (std::filesystem::path(manifest_path).parent_path() / p).lexically_normal().string();
+}
+
+char ParseDelimiterWord(const std::string& word, const std::string& where) {
+  if (word == "," || word == "comma") return ',';
+  if (word == ";" || word == "semicolon") return ';';
+  if (word == "\t" || word == "tab") return '\t';
+  if (word == " " || word == "space" || word == "blank") return ' ';
+  if (word == "auto" || word.empty()) return 0;
+  throw InputError(fmt::format("{}: delimiter = \"{}\" is not one of: auto, comma, semicolon, tab, space", where, word));
+}
+
+char ParseDecimalWord(const std::string& word, const std::string& where) {
+  if (word == "." || word == "point") return '.';
+  if (word == "," || word == "comma") return ',';
+  if (word == "auto" || word.empty()) return 0;
+  throw InputError(fmt::format("{}: decimal = \"{}\" is not one of: auto, point ('.'), comma (',')", where, word));
+}
+
+Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
+  ConfigFile file = ConfigFile::Load(path);
+  Manifest m;
+  m.path = path;
+  m.text = file.text();
+  m.read = base;
+  ConfigTable root = file.Root();
+  ConfigTable read = root.Table("read");
+  m.read.has_header = read.Bool("has_header", m.read.has_header);
+  m.read.time_column = read.String("time_column", m.read.time_column);
+  m.read.mass_column = read.String("mass_column", m.read.mass_column);
+  if (read.Has("delimiter")) m.read.delimiter = ParseDelimiterWord(read.String("delimiter"), read.Where("delimiter"));
+  if (read.Has("decimal")) m.read.decimal = ParseDecimalWord(read.String("decimal"), read.Where("decimal"));
+  m.read.time_unit = read.String("time_unit", m.read.time_unit);
+  m.read.mass_unit = read.String("mass_unit", m.read.mass_unit);
+  m.read.gravity_m_s2 = read.Double("gravity_m_s2", m.read.gravity_m_s2);
+  std::string why;
+  if (!m.read.Validate(&why)) throw InputError(fmt::format("{}: [read]: {}", read.Where(""), why));
+
+  ConfigTable defaults = root.Table("defaults");
+  const std::vector<ConfigTable> runs = root.TableArray("run");
+  if (runs.empty()) throw InputError(fmt::format("{}: no [[run]] entries (each names a log file and its configuration)", path));
+  std::set<std::string> names;
+  for (const ConfigTable& run : runs) {
+    auto number = [&](const std::string& key, bool* present) {
+      if (run.Has(key)) {
+        *present = true;
+        return run.Double(key);
+      }
+      *present = defaults.Has(key);
+      return defaults.Double(key, kNaN);
+    };
+    RunConfiguration c;
+    c.where = run.Where("file");
+    c.file = ResolvePath(path, run.String("file"));
+    c.name = std::filesystem::path(c.file).stem().string();
+    bool has_outlet, has_baffle, has_width, has_d, has_rho, has_mass;
+    const double outlet_mm = number("outlet_mm", &has_outlet);
+    const double baffle_mm = number("baffle_mm", &has_baffle);
+    const double width_mm = number("width_mm", &has_width);
+    const double d_mm = number("grain_diameter_mm", &has_d);
+    const double rho = number("grain_density_kg_m3", &has_rho);
+    const double mass_g = number("grain_mass_g", &has_mass);
+    if (!has_outlet) throw InputError(fmt::format("{}: {}: missing outlet_mm (in the run or in [defaults])", run.Where("file"), run.path()));
+    run.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
+    defaults.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
+    c.outlet_m = MmToM(outlet_mm);
+    c.baffle_m = has_baffle ? MmToM(baffle_mm) : kNaN;
+    c.width_m = has_width ? MmToM(width_mm) : kNaN;
+    c.grain_diameter_m = has_d ? MmToM(d_mm) : 2e-3;
+    c.grain_mass_kg = has_mass ? mass_g * kGram_kg : 0.0;
+    if (has_d && !(d_mm > 0)) throw InputError(fmt::format("{}: grain_diameter_mm = {} violates grain_diameter_mm > 0", c.where, d_mm));
+    if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", c.where, mass_g));
+    if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", c.where, rho));
+    const std::int64_t repeat = run.Int("repeat", 0);
+    run.Check("repeat", repeat >= 0, "repeat >= 0");
+    c.repeat = static_cast<int>(repeat);
+    if (run.Has("window_s")) {
+      const std::vector<double> w = run.DoubleArray("window_s");
+      run.Check("window_s", w.size() == 2 && w[0] < w[1], "window_s = [start, end] with start < end");
+      c.window_s = std::make_pair(w[0], w[1]);
+    }
+    CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
+    if (!names.insert(c.name).second)
+      throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", c.where, c.name));
+    m.runs.push_back(c);
+  }
+  file.RejectUnknownKeys();
+  return m;
+}
+
+Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open the manifest for reading", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  Manifest m;
+  m.path = path;
+  m.text = ss.str();
+  m.read = base;
+  std::string text = m.text;
+  if (text.size() >= 3 && text.compare(0, 3, "\xEF\xBB\xBF") == 0) text.erase(0, 3);
+  std::istringstream lines(text);
+  std::string line;
+  std::int64_t line_number = 0;
+  std::vector<std::string> header;
+  const std::set<std::string> known = {"file", "outlet_mm", "baffle_mm", "width_mm", "repeat", "grain_diameter_mm",
+                                       "grain_density_kg_m3", "grain_mass_g", "window_start_s", "window_end_s"};
+  std::set<std::string> names;
+  auto split = [](const std::string& l) {
+    std::vector<std::string> f;
+    std::string cell;
+    std::istringstream s(l);
+    while (std::getline(s, cell, ',')) f.push_back(Trimmed(cell));
+    if (!l.empty() && l.back() == ',') f.push_back("");
+    return f;
+  };
+  while (std::getline(lines, line)) {
+    ++line_number;
+    const std::string t = Trimmed(line);
+    if (t.empty() || t[0] == '#') continue;
+    std::vector<std::string> f = split(t);
+    if (header.empty()) {
+      header = f;
+      for (const std::string& h : header)
+        if (!known.count(h)) {
+          std::string list;
+          for (const std::string& k : known) list += (list.empty() ? "" : ", ") + k;
+          throw InputError(fmt::format("{}:{}: unknown column \"{}\"; valid columns: {}", path, line_number, h, list));
+        }
+      if (std::find(header.begin(), header.end(), "file") == header.end())
+        throw InputError(fmt::format("{}:{}: the header has no \"file\" column", path, line_number));
+      continue;
+    }
+    if (f.size() > header.size())
+      throw InputError(fmt::format("{}:{}: {} cells, but the header has {} columns", path, line_number, f.size(), header.size()));
+    std::map<std::string, std::string> cell;
+    for (std::size_t i = 0; i < header.size(); ++i) cell[header[i]] = i < f.size() ? f[i] : "";
+    const std::string where = fmt::format("{}:{}", path, line_number);
+    auto number = [&](const std::string& key, bool* present) {
+      const std::string& v = cell[key];
+      *present = !v.empty();
+      if (v.empty()) return kNaN;
+      std::size_t used = 0;
+      double x = kNaN;
+      try {
+        x = std::stod(v, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != v.size() || !std::isfinite(x))
+        throw InputError(fmt::format("{}: column \"{}\": \"{}\" is not a number", where, key, v));
+      return x;
+    };
+    RunConfiguration c;
+    c.where = where;
+    if (cell["file"].empty()) throw InputError(fmt::format("{}: column \"file\" is empty", where));
+    c.file = ResolvePath(path, cell["file"]);
+    c.name = std::filesystem::path(c.file).stem().string();
+    bool has_outlet, has_baffle, has_width, has_d, has_rho, has_mass, has_r, has_w0, has_w1;
+    const double outlet_mm = number("outlet_mm", &has_outlet);
+    const double baffle_mm = number("baffle_mm", &has_baffle);
+    const double width_mm = number("width_mm", &has_width);
+    const double d_mm = number("grain_diameter_mm", &has_d);
+    const double rho = number("grain_density_kg_m3", &has_rho);
+    const double mass_g = number("grain_mass_g", &has_mass);
+    const double repeat = number("repeat", &has_r);
+    const double w0 = number("window_start_s", &has_w0);
+    const double w1 = number("window_end_s", &has_w1);
+    if (!has_outlet || !(outlet_mm > 0))
+      throw InputError(fmt::format("{}: column \"outlet_mm\" = \"{}\" violates outlet_mm > 0", where, cell["outlet_mm"]));
+    if (has_d && !(d_mm > 0)) throw InputError(fmt::format("{}: grain_diameter_mm = {} violates grain_diameter_mm > 0", where, d_mm));
+    if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", where, mass_g));
+    if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", where, rho));
+    if (has_r && !(repeat >= 0 && repeat == std::floor(repeat)))
+      throw InputError(fmt::format("{}: repeat = {} violates repeat = 0, 1, 2, ...", where, cell["repeat"]));
+    if (has_w0 != has_w1 || (has_w0 && !(w0 < w1)))
+      throw InputError(fmt::format("{}: window_start_s = \"{}\", window_end_s = \"{}\" violates start < end (both or neither)",
+                                   where, cell["window_start_s"], cell["window_end_s"]));
+    c.outlet_m = MmToM(outlet_mm);
+    c.baffle_m = has_baffle ? MmToM(baffle_mm) : kNaN;
+    c.width_m = has_width ? MmToM(width_mm) : kNaN;
+    c.grain_diameter_m = has_d ? MmToM(d_mm) : 2e-3;
+    c.grain_mass_kg = has_mass ? mass_g * kGram_kg : 0.0;
+    c.repeat = has_r ? static_cast<int>(repeat) : 0;
+    if (has_w0) c.window_s = std::make_pair(w0, w1);
+    CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
+    if (!names.insert(c.name).second)
+      throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", where, c.name));
+    m.runs.push_back(c);
+  }
+  if (m.runs.empty()) throw InputError(fmt::format("{}: no runs (a header row and one row per log file expected)", path));
+  return m;
+}
+
+double RoundKey(double x_m) { return std::round(x_m * 1e9); }  // configurations equal to 1 nm / 1 ng
+
+}  // namespace
+
+void CompleteConfiguration(RunConfiguration* c, double grain_density_kg_m3, bool has_baffle, bool has_width) {
+  if (!has_baffle && !has_width)
+    throw InputError(fmt::format("{}: give baffle_mm (W_B) or width_mm (W = D + 2 W_B) for run \"{}\"", c->where, c->file));
+  if (has_baffle && !(c->baffle_m >= 0))
+    throw InputError(fmt::format("{}: baffle_mm = {} violates baffle_mm >= 0", c->where, MToMm(c->baffle_m)));
+  if (has_baffle && has_width) {
+    const double expected = c->outlet_m + 2.0 * c->baffle_m;
+    if (std::abs(expected - c->width_m) > 1e-6)
+      throw InputError(fmt::format("{}: width_mm = {} but outlet_mm + 2 baffle_mm = {} (W = D + 2 W_B)", c->where,
+                                   MToMm(c->width_m), MToMm(expected)));
+  } else if (has_baffle) {
+    c->width_m = c->outlet_m + 2.0 * c->baffle_m;
+  } else {
+    if (!(c->width_m >= c->outlet_m))
+      throw InputError(fmt::format("{}: width_mm = {} violates width_mm >= outlet_mm = {}", c->where, MToMm(c->width_m),
+                                   MToMm(c->outlet_m)));
+    c->baffle_m = 0.5 * (c->width_m - c->outlet_m);
+  }
+  if (c->grain_mass_kg <= 0.0) c->grain_mass_kg = SphereMass_kg(c->grain_diameter_m, grain_density_kg_m3);
+}
+
+Manifest ReadManifest(const std::string& path, const ReadOptions& base) {
+  const std::string ext = std::filesystem::path(path).extension().string();
+  if (ext == ".toml") return ReadTomlManifest(path, base);
+  if (ext == ".csv") return ReadCsvManifest(path, base);
+  throw InputError(fmt::format("{}: a manifest is a .toml or .csv file (extension \"{}\")", path, ext));
+}
+
+RunOutcome ProcessRun(const RunConfiguration& config, const ReadOptions& read, const FlowRateOptions& flow) {
+  RunOutcome out;
+  out.config = config;
+  try {
+    const LoadcellLog log = ReadLoadcellLog(config.file, read);
+    FlowRateOptions f = flow;
+    if (config.window_s) f.window_s = config.window_s;
+    out.result = EstimateFlowRate(log, f);
+    out.time_column = log.time_column;
+    out.mass_column = log.mass_column;
+    out.time_unit = log.time_unit;
+    out.mass_unit = log.mass_unit;
+    out.n_gaps = log.n_gaps;
+    out.n_dropped_samples = log.n_dropped_samples;
+    out.longest_gap_s = log.longest_gap_s;
+    out.ok = true;
+  } catch (const InputError& e) {
+    out.error = e.what();
+    out.error_status = kExitBadInput;
+  } catch (const NumericalError& e) {
+    out.error = e.what();
+    out.error_status = kExitNumerical;
+  }
+  return out;
+}
+
+std::vector<RunOutcome> ProcessRuns(const Manifest& manifest, const FlowRateOptions& flow,
+                                    const std::function<void(std::size_t, std::size_t)>& progress) {
+  std::vector<RunOutcome> out;
+  out.reserve(manifest.runs.size());
+  for (std::size_t k = 0; k < manifest.runs.size(); ++k) {
+    out.push_back(ProcessRun(manifest.runs[k], manifest.read, flow));
+    if (!out.back().ok) LogError("{} (listed at {}): skipped: {}", manifest.runs[k].file, manifest.runs[k].where, out.back().error);
+    if (progress) progress(k + 1, manifest.runs.size());
+  }
+  return out;
+}
+
+std::vector<ConfigurationSummary> SummariseCampaign(const std::vector<RunOutcome>& runs, const CampaignOptions& options) {
+  using Key = std::tuple<double, double, double, double, double>;
+  std::map<Key, std::vector<const RunOutcome*>> groups;
+  for (const RunOutcome& r : runs) {
+    const RunConfiguration& c = r.config;
+    groups[Key{RoundKey(c.outlet_m), RoundKey(c.baffle_m), RoundKey(c.width_m), RoundKey(c.grain_diameter_m),
+               std::round(c.grain_mass_kg * 1e12)}]
+        .push_back(&r);
+  }
+  std::vector<ConfigurationSummary> table;
+  for (const auto& [key, members] : groups) {
+    ConfigurationSummary s;
+    const RunConfiguration& c = members.front()->config;
+    s.outlet_m = c.outlet_m;
+    s.baffle_m = c.baffle_m;
+    s.width_m = c.width_m;
+    s.grain_diameter_m = c.grain_diameter_m;
+    s.grain_mass_kg = c.grain_mass_kg;
+    s.n_repeats = static_cast<int>(members.size());
+    std::vector<const RunOutcome*> ok;
+    for (const RunOutcome* r : members) {
+      if (!r->ok) {
+        s.flags.push_back(fmt::format("skipped_repeat_{}", r->config.repeat));
+        continue;
+      }
+      ok.push_back(r);
+      const auto& fl = r->result.flags;
+      if (std::find(fl.begin(), fl.end(), "pause") != fl.end()) s.flags.push_back(fmt::format("pause_repeat_{}", r->config.repeat));
+    }
+    // Outliers by the modified z-score.
+    std::vector<const RunOutcome*> used = ok;
+    if (ok.size() >= 3) {
+      std::vector<double> q, se;
+      for (const RunOutcome* r : ok) {
+        q.push_back(r->result.q_kg_s);
+        se.push_back(r->result.q_se_kg_s);
+      }
+      auto median = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        const std::size_t n = v.size();
+        return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+      };
+      const double med = median(q);
+      std::vector<double> dev;
+      for (double x : q) dev.push_back(std::abs(x - med));
+      const double scale = std::max(1.482602218505602 * median(dev), median(se));
+      used.clear();
+      for (std::size_t k = 0; k < ok.size(); ++k) {
+        if (std::abs(q[k] - med) > options.outlier_z * scale) {
+          s.outlier_repeats.push_back(ok[k]->config.repeat);
+          s.flags.push_back(fmt::format("outlier_repeat_{}", ok[k]->config.repeat));
+          if (options.keep_outliers) used.push_back(ok[k]);
+        } else {
+          used.push_back(ok[k]);
+        }
+      }
+      if (!s.outlier_repeats.empty()) {
+        std::string list;
+        for (int r : s.outlier_repeats) list += fmt::format(" {}", r);
+        LogWarning("configuration D = {} mm, W_B = {} mm: outlier repeat(s){} {}", MToMm(s.outlet_m), MToMm(s.baffle_m),
+                   list, options.keep_outliers ? "kept in the mean" : "left out of the mean");
+      }
+    }
+    s.n_used = static_cast<int>(used.size());
+    const double m_g = s.grain_mass_kg;
+    if (used.empty()) {
+      s.q_kg_s = s.q_se_kg_s = s.q_grains_s = s.q_se_grains_s = s.q_sd_grains_s = kNaN;
+      s.q_ci95_low_grains_s = s.q_ci95_high_grains_s = kNaN;
+      s.flags.push_back("no_valid_repeat");
+    } else if (used.size() == 1) {
+      const FlowRateResult& r = used.front()->result;
+      s.q_kg_s = r.q_kg_s;
+      s.q_se_kg_s = r.q_se_kg_s;
+      s.q_sd_grains_s = kNaN;
+      s.q_ci95_low_grains_s = r.q_ci95_low_kg_s / m_g;
+      s.q_ci95_high_grains_s = r.q_ci95_high_kg_s / m_g;
+      s.flags.push_back("single_repeat");
+    } else {
+      const double n = static_cast<double>(used.size());
+      double mean = 0.0;
+      for (const RunOutcome* r : used) mean += r->result.q_kg_s;
+      mean /= n;
+      double ss = 0.0;
+      for (const RunOutcome* r : used) ss += std::pow(r->result.q_kg_s - mean, 2);
+      const double sd = std::sqrt(ss / (n - 1.0));
+      s.q_kg_s = mean;
+      s.q_se_kg_s = sd / std::sqrt(n);
+      s.q_sd_grains_s = sd / m_g;
+      const double t = gsl_cdf_tdist_Pinv(0.975, n - 1.0);
+      s.q_ci95_low_grains_s = (mean - t * s.q_se_kg_s) / m_g;
+      s.q_ci95_high_grains_s = (mean + t * s.q_se_kg_s) / m_g;
+      if (used.size() < 3) s.flags.push_back("few_repeats");
+    }
+    s.q_grains_s = s.q_kg_s / m_g;
+    s.q_se_grains_s = s.q_se_kg_s / m_g;
+    table.push_back(s);
+  }
+  return table;
+}
+
+nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
+  HOPPER_CHECK(run.ok) << "RunToJson of a skipped run";
+  const FlowRateResult& r = run.result;
+  const RunConfiguration& c = run.config;
+  const double m = c.grain_mass_kg;
+  auto num = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  nlohmann::json segments = nlohmann::json::array();
+  for (const TimeInterval& s : r.segments) segments.push_back({s.start_s, s.end_s});
+  nlohmann::json interruptions = nlohmann::json::array();
+  for (const Interruption& in : r.interruptions)
+    interruptions.push_back({{"start_s", in.start_s}, {"end_s", in.end_s}, {"stopped_s", in.stopped_s},
+                             {"min_rate_g_per_s", num(in.min_rate_kg_s * 1e3)}, {"kind", in.kind}});
+  nlohmann::json j;
+  j["file"] = c.file;
+  j["configuration"] = {{"D_mm", MToMm(c.outlet_m)},           {"W_B_mm", MToMm(c.baffle_m)},
+                        {"W_mm", MToMm(c.width_m)},            {"d_mm", MToMm(c.grain_diameter_m)},
+                        {"grain_mass_g", m / kGram_kg},        {"repeat", c.repeat},
+                        {"manifest_entry", c.where}};
+  j["Q_g_per_s"] = r.q_kg_s * 1e3;
+  j["Q_se_g_per_s"] = r.q_se_kg_s * 1e3;
+  j["Q_se_naive_g_per_s"] = r.q_se_naive_kg_s * 1e3;
+  j["Q_ci95_g_per_s"] = {r.q_ci95_low_kg_s * 1e3, r.q_ci95_high_kg_s * 1e3};
+  j["Q_grains_per_s"] = r.q_kg_s / m;
+  j["Q_se_grains_per_s"] = r.q_se_kg_s / m;
+  j["Q_ci95_grains_per_s"] = {r.q_ci95_low_kg_s / m, r.q_ci95_high_kg_s / m};
+  j["Q_reference_g_per_s"] = r.q_reference_kg_s * 1e3;
+  j["ci95_definition"] = fmt::format("Q +- t(0.975, {}) SE = Q +- {:.4g} SE (SE from the batch sandwich variance over {} batches)", r.error_batches - 1, r.ci_t_quantile, r.error_batches);
+  j["window_s"] = {r.window_start_s, r.window_end_s};
+  j["user_window"] = r.user_window;
+  j["segments_s"] = segments;
+  j["steady_duration_s"] = r.steady_duration_s;
+  j["interruptions"] = interruptions;
+  j["n_samples"] = r.n_samples;
+  j["n_used"] = r.n_used;
+  j["n_spikes"] = r.n_spikes;
+  j["n_spikes_in_window"] = r.n_spikes_in_window;
+  j["n_downweighted"] = r.n_downweighted;
+  j["residual_rms_g"] = r.residual_rms_kg * 1e3;
+  j["residual_lag1_correlation"] = r.residual_lag1_correlation;
+  j["noise_ar_order"] = r.noise_ar_order;
+  j["error_batches"] = r.error_batches;
+  j["ci_t_quantile"] = r.ci_t_quantile;
+  j["tare_g"] = num(r.tare_kg * 1e3);
+  j["tare_se_g"] = num(r.tare_se_kg * 1e3);
+  j["discharged_mass_g"] = num(r.discharged_mass_kg * 1e3);
+  j["discharged_mass_se_g"] = num(r.discharged_mass_se_kg * 1e3);
+  j["gaps"] = {{"count", run.n_gaps}, {"dropped_samples", run.n_dropped_samples}, {"longest_s", run.longest_gap_s}};
+  j["input"] = {{"time_column", run.time_column}, {"time_unit", run.time_unit},
+                {"mass_column", run.mass_column}, {"mass_unit", run.mass_unit}};
+  j["flags"] = r.flags;
+  j["provenance"] = ToJson(provenance);
+  return j;
+}
+
+CsvTable CampaignCsv(const std::vector<ConfigurationSummary>& table, const Provenance& provenance) {
+  CsvTable t;
+  t.comments = ToCsvComments(provenance);
+  t.comments.push_back("hopperflow load-cell campaign: one row per configuration (D, W_B, W, d)");
+  t.comments.push_back("units: lengths mm; Q in grains/s and g/s; se = sd/sqrt(n_used); ci95 = mean +- t(0.975, n_used-1) se");
+  t.comments.push_back("flags: ';'-separated words (skipped_repeat_R, outlier_repeat_R, pause_repeat_R, single_repeat, few_repeats, no_valid_repeat)");
+  t.columns = {"D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s", "Q_se_grains_per_s",
+               "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_g_per_s", "Q_se_g_per_s",
+               "flags"};
+  for (const ConfigurationSummary& s : table) {
+    std::string flags;
+    for (const std::string& f : s.flags) flags += (flags.empty() ? "" : ";") + f;
+    t.rows.push_back({CsvNumber(MToMm(s.outlet_m)), CsvNumber(MToMm(s.baffle_m)), CsvNumber(MToMm(s.width_m)),
+                      CsvNumber(MToMm(s.grain_diameter_m)), std::to_string(s.n_repeats), std::to_string(s.n_used),
+                      CsvNumber(s.q_grains_s), CsvNumber(s.q_se_grains_s), CsvNumber(s.q_sd_grains_s),
+                      CsvNumber(s.q_ci95_low_grains_s), CsvNumber(s.q_ci95_high_grains_s), CsvNumber(s.q_kg_s * 1e3),
+                      CsvNumber(s.q_se_kg_s * 1e3), flags});
+  }
+  return t;
+}
+
+void WriteCampaignH5(const std::string& path, const std::vector<ConfigurationSummary>& table,
+                     const std::vector<RunOutcome>& runs, const Provenance& provenance) {
+  H5File f = H5File::Create(path);
+  WriteProvenance(f.id(), provenance);
+  H5EnsureGroup(f.id(), "/campaign");
+  const hsize_t n = table.size();
+  auto column = [&](const std::string& name, const std::string& unit, auto get) {
+    std::vector<double> v;
+    for (const ConfigurationSummary& s : table) v.push_back(get(s));
+    H5WriteDoubles(f.id(), "/campaign/" + name, v, {n}, unit);
+  };
+  column("D_mm", "mm", [](const auto& s) { return MToMm(s.outlet_m); });
+  column("W_B_mm", "mm", [](const auto& s) { return MToMm(s.baffle_m); });
+  column("W_mm", "mm", [](const auto& s) { return MToMm(s.width_m); });
+  column("d_mm", "mm", [](const auto& s) { return MToMm(s.grain_diameter_m); });
+  column("grain_mass_g", "g", [](const auto& s) { return s.grain_mass_kg * 1e3; });
+  std::vector<std::int64_t> nr, nu;
+  std::vector<std::string> flags;
+  for (const ConfigurationSummary& s : table) {
+    nr.push_back(s.n_repeats);
+    nu.push_back(s.n_used);
+    std::string fl;
+    for (const std::string& x : s.flags) fl += (fl.empty() ? "" : ";") + x;
+    flags.push_back(fl);
+  }
+  H5WriteInts(f.id(), "/campaign/n_repeats", nr, {n}, "1");
+  H5WriteInts(f.id(), "/campaign/n_used", nu, {n}, "1");
+  column("Q_grains_per_s", "1/s", [](const auto& s) { return s.q_grains_s; });
+  column("Q_se_grains_per_s", "1/s", [](const auto& s) { return s.q_se_grains_s; });
+  column("Q_sd_grains_per_s", "1/s", [](const auto& s) { return s.q_sd_grains_s; });
+  column("Q_ci95_low_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_low_grains_s; });
+  column("Q_ci95_high_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_high_grains_s; });
+  column("Q_g_per_s", "g/s", [](const auto& s) { return s.q_kg_s * 1e3; });
+  column("Q_se_g_per_s", "g/s", [](const auto& s) { return s.q_se_kg_s * 1e3; });
+  if (n > 0) H5WriteStrings(f.id(), "/campaign/flags", flags);
+
+  // Per-run results (processed runs only; skipped ones are listed with their message).
+  H5EnsureGroup(f.id(), "/runs");
+  std::vector<std::string> file, skipped, skip_msg;
+  std::vector<double> d, wb, w, q, qse, qnaive, t0, t1, rms;
+  std::vector<std::int64_t> rep, nused;
+  for (const RunOutcome& r : runs) {
+    if (!r.ok) {
+      skipped.push_back(r.config.file);
+      skip_msg.push_back(r.error);
+      continue;
+    }
+    file.push_back(r.config.file);
+    d.push_back(MToMm(r.config.outlet_m));
+    wb.push_back(MToMm(r.config.baffle_m));
+    w.push_back(MToMm(r.config.width_m));
+    rep.push_back(r.config.repeat);
+    q.push_back(r.result.q_kg_s * 1e3);
+    qse.push_back(r.result.q_se_kg_s * 1e3);
+    qnaive.push_back(r.result.q_se_naive_kg_s * 1e3);
+    t0.push_back(r.result.window_start_s);
+    t1.push_back(r.result.window_end_s);
+    rms.push_back(r.result.residual_rms_kg * 1e3);
+    nused.push_back(r.result.n_used);
+  }
+  const hsize_t m = file.size();
+  if (m > 0) {
+    H5WriteStrings(f.id(), "/runs/file", file);
+    H5WriteDoubles(f.id(), "/runs/D_mm", d, {m}, "mm");
+    H5WriteDoubles(f.id(), "/runs/W_B_mm", wb, {m}, "mm");
+    H5WriteDoubles(f.id(), "/runs/W_mm", w, {m}, "mm");
+    H5WriteInts(f.id(), "/runs/repeat", rep, {m}, "1");
+    H5WriteDoubles(f.id(), "/runs/Q_g_per_s", q, {m}, "g/s");
+    H5WriteDoubles(f.id(), "/runs/Q_se_g_per_s", qse, {m}, "g/s");
+    H5WriteDoubles(f.id(), "/runs/Q_se_naive_g_per_s", qnaive, {m}, "g/s");
+    H5WriteDoubles(f.id(), "/runs/window_start_s", t0, {m}, "s");
+    H5WriteDoubles(f.id(), "/runs/window_end_s", t1, {m}, "s");
+    H5WriteDoubles(f.id(), "/runs/residual_rms_g", rms, {m}, "g");
+    H5WriteInts(f.id(), "/runs/n_used", nused, {m}, "1");
+  }
+  if (!skipped.empty()) {
+    H5WriteStrings(f.id(), "/runs/skipped_file", skipped);
+    H5WriteStrings(f.id(), "/runs/skipped_reason", skip_msg);
+  }
+  f.Close();
+}
+
+}  // namespace hopper::loadcell

@@ -1,0 +1,667 @@
+// Steady window, robust slope and HAC standard error of a load-cell log (see flow_rate.hpp and
+// docs/loadcell.md). Everything is O(n) except GSL's robust regression, which is O(n p^2) per
+// iteration with p = 1 + number of fitted runs.
+//
+// References: Huber (1981) Robust Statistics; den Haan & Levin (1997), "A practitioner's guide to
+// robust covariance matrix estimation", Handbook of Statistics 15 (autoregressive spectral
+// estimate at frequency zero with the order chosen by BIC). A Bartlett/Newey-West kernel with
+// an AR(1) plug-in bandwidth was tried first and under-estimated the error by a factor of two on
+// AR(1)-plus-white noise (the residual of a quantised reading): AR(1) prewhitening leaves the
+// slow part of the correlation in place.
+#include "exp/loadcell/flow_rate.hpp"
+
+#include <fmt/format.h>
+#include <gsl/gsl_cdf.h>
+#include <gsl/gsl_errno.h>
+#include <gsl/gsl_multifit.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace hopper::loadcell {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kMadToSigma = 1.482602218505602;  // 1 / Phi^-1(3/4): MAD -> sigma for normal data
+constexpr std::size_t kMaxArOrder = 60;             // longest autoregression tried for the residual spectrum
+constexpr double kMinArDenominator = 0.02;          // 1 - sum(phi) floor: caps the variance inflation at 2500
+constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate tolerance, relative to Q_ref
+constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
+
+double MedianInPlace(std::vector<double>& v) {
+  HOPPER_CHECK(!v.empty());
+  const std::size_t h = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + h, v.end());
+  double m = v[h];
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + h));
+  return m;
+}
+
+double Median(std::vector<double> v) { return MedianInPlace(v); }
+
+double Quantile(std::vector<double> v, double q) {
+  HOPPER_CHECK(!v.empty());
+  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+// Robust standard deviation about `center`.
+double RobustSigma(const std::vector<double>& v, double center) {
+  std::vector<double> d(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) d[i] = std::abs(v[i] - center);
+  return kMadToSigma * MedianInPlace(d);
+}
+
+double Lag1Correlation(const std::vector<double>& x) {
+  double num = 0.0, den = 0.0;
+  for (std::size_t i = 1; i < x.size(); ++i) {
+    num += x[i] * x[i - 1];
+    den += x[i - 1] * x[i - 1];
+  }
+  return den > 0.0 ? num / den : 0.0;
+}
+
+// Blocks of fixed duration: sample ranges, mean time and median mass (of the samples not masked).
+struct Blocks {
+  std::vector<std::size_t> first, last;  // [first, last) sample range of each bin
+  std::vector<double> time_s, mass_kg;   // NaN for a bin without (unmasked) samples
+  std::vector<int> count;
+};
+
+Blocks MakeBlocks(const LoadcellLog& log, double block_s) {
+  Blocks b;
+  const double t0 = log.time_s.front();
+  const std::size_t nb = static_cast<std::size_t>(std::floor((log.time_s.back() - t0) / block_s)) + 1;
+  b.first.assign(nb, 0);
+  b.last.assign(nb, 0);
+  std::size_t i = 0;
+  for (std::size_t j = 0; j < nb; ++j) {
+    b.first[j] = i;
+    const double end = t0 + (j + 1) * block_s;
+    while (i < log.size() && (log.time_s[i] < end || j + 1 == nb)) ++i;
+    b.last[j] = i;
+  }
+  b.time_s.assign(nb, kNaN);
+  b.mass_kg.assign(nb, kNaN);
+  b.count.assign(nb, 0);
+  return b;
+}
+
+void FillBlockMedians(const LoadcellLog& log, const std::vector<char>& spike, Blocks* b) {
+  std::vector<double> values;
+  for (std::size_t j = 0; j < b->first.size(); ++j) {
+    values.clear();
+    double tsum = 0.0;
+    for (std::size_t i = b->first[j]; i < b->last[j]; ++i) {
+      if (spike[i]) continue;
+      values.push_back(log.mass_kg[i]);
+      tsum += log.time_s[i];
+    }
+    b->count[j] = static_cast<int>(values.size());
+    if (values.empty()) {
+      b->time_s[j] = b->mass_kg[j] = kNaN;
+    } else {
+      b->time_s[j] = tsum / values.size();
+      b->mass_kg[j] = MedianInPlace(values);
+    }
+  }
+}
+
+// Baseline at sample i of bin j: the line through the medians of bin j and its nearest
+// non-empty neighbour on the side of t_i.
+double Baseline(const Blocks& b, const std::vector<std::size_t>& existing, std::size_t k, double t) {
+  const std::size_t j = existing[k];
+  std::size_t other;
+  if (t < b.time_s[j]) {
+    if (k == 0) return b.mass_kg[j];
+    other = existing[k - 1];
+  } else {
+    if (k + 1 == existing.size()) return b.mass_kg[j];
+    other = existing[k + 1];
+  }
+  const double s = (t - b.time_s[j]) / (b.time_s[other] - b.time_s[j]);
+  return b.mass_kg[j] + s * (b.mass_kg[other] - b.mass_kg[j]);
+}
+
+[[noreturn]] void NoSteadyPart(const LoadcellLog& log, const std::string& why) {
+  throw InputError(fmt::format("{}: no usable steady part: {}", log.source, why));
+}
+
+// Median mass and its standard error of the samples in [t_from, t_to), spikes excluded.
+bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_from, double t_to, double* value,
+             double* se) {
+  std::vector<double> v;
+  for (std::size_t i = 0; i < log.size(); ++i)
+    if (!spike[i] && log.time_s[i] >= t_from && log.time_s[i] < t_to) v.push_back(log.mass_kg[i]);
+  if (v.size() < 10) return false;
+  const double med = Median(v);
+  std::vector<double> d(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) d[i] = v[i] - med;
+  const double rho = std::clamp(Lag1Correlation(d), 0.0, 0.95);
+  // Standard error of a median: 1.2533 sigma / sqrt(n), inflated for AR(1)-like correlation.
+  *value = med;
+  *se = 1.2533 * RobustSigma(v, med) / std::sqrt(static_cast<double>(v.size())) * std::sqrt((1 + rho) / (1 - rho));
+  return true;
+}
+
+}  // namespace
+
+bool FlowRateOptions::Validate(std::string* why) const {
+  auto positive = [&](double v, const char* name) {
+    if (std::isfinite(v) && v > 0.0) return true;
+    *why = fmt::format("{} = {} violates {} > 0", name, v, name);
+    return false;
+  };
+  if (!positive(block_s, "block_s") || !positive(rate_window_s, "rate_window_s") ||
+      !positive(rate_tolerance, "rate_tolerance") || !positive(min_segment_s, "min_segment_s") ||
+      !positive(min_steady_s, "min_steady_s") || !positive(spike_sigma, "spike_sigma") ||
+      !positive(error_batch_s, "error_batch_s"))
+    return false;
+  if (!(edge_margin_s >= 0.0)) {
+    *why = fmt::format("edge_margin_s = {} violates edge_margin_s >= 0", edge_margin_s);
+    return false;
+  }
+  if (!(spike_floor_kg >= 0.0)) {
+    *why = fmt::format("spike_floor_kg = {} violates spike_floor_kg >= 0", spike_floor_kg);
+    return false;
+  }
+  if (!(confidence > 0.0 && confidence < 1.0)) {
+    *why = fmt::format("confidence = {} violates 0 < confidence < 1", confidence);
+    return false;
+  }
+  if (rate_window_s < 2.0 * block_s) {
+    *why = fmt::format("rate_window_s = {} violates rate_window_s >= 2 block_s = {}", rate_window_s, 2.0 * block_s);
+    return false;
+  }
+  if (window_s && !(std::isfinite(window_s->first) && std::isfinite(window_s->second) && window_s->first < window_s->second)) {
+    *why = fmt::format("window {}:{} violates start < end (both in s)", window_s->first, window_s->second);
+    return false;
+  }
+  return true;
+}
+
+double LongRunVariance(const std::vector<double>& u, const std::vector<char>& breaks, int* ar_order,
+                       double* lag1_correlation) {
+  const std::size_t n = u.size();
+  HOPPER_CHECK(breaks.size() == n);
+  if (n < 3) return 0.0;
+  double mean = 0.0;
+  for (double x : u) mean += x;
+  mean /= static_cast<double>(n);
+  std::vector<std::int64_t> run(n);
+  std::int64_t r = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i > 0 && breaks[i]) ++r;
+    run[i] = r;
+  }
+  // Autocovariances (biased 1/n estimator, so the Toeplitz matrix stays positive definite),
+  // products only within runs.
+  const std::size_t pmax = std::min<std::size_t>(kMaxArOrder, n / 10);
+  std::vector<double> gamma(pmax + 1, 0.0);
+  for (std::size_t l = 0; l <= pmax; ++l) {
+    double g = 0.0;
+    for (std::size_t i = l; i < n; ++i)
+      if (run[i] == run[i - l]) g += (u[i] - mean) * (u[i - l] - mean);
+    gamma[l] = g / static_cast<double>(n);
+  }
+  if (lag1_correlation) *lag1_correlation = gamma[0] > 0 && pmax >= 1 ? gamma[1] / gamma[0] : 0.0;
+  if (!(gamma[0] > 0.0)) {
+    if (ar_order) *ar_order = 0;
+    return 0.0;
+  }
+  // Levinson-Durbin recursion for AR(1..pmax); order by BIC; S(0) = sigma_e^2 / (1 - sum phi)^2.
+  const double log_n = std::log(static_cast<double>(n));
+  std::vector<double> phi, next;
+  double err = gamma[0];
+  double best_bic = static_cast<double>(n) * std::log(err);
+  double best_s = gamma[0];
+  int best_order = 0;
+  for (std::size_t k = 1; k <= pmax; ++k) {
+    double acc = gamma[k];
+    for (std::size_t j = 1; j < k; ++j) acc -= phi[j - 1] * gamma[k - j];
+    const double kappa = acc / err;
+    next.assign(k, 0.0);
+    for (std::size_t j = 1; j < k; ++j) next[j - 1] = phi[j - 1] - kappa * phi[k - j - 1];
+    next[k - 1] = kappa;
+    phi.swap(next);
+    err *= (1.0 - kappa * kappa);
+    if (!(err > 0.0)) break;
+    const double bic = static_cast<double>(n) * std::log(err) + 2.0 * static_cast<double>(k);
+    if (bic < best_bic) {
+      double sum = 0.0;
+      for (double f : phi) sum += f;
+      const double denom = std::max(1.0 - sum, kMinArDenominator);
+      best_bic = bic;
+      best_s = err / (denom * denom);
+      best_order = static_cast<int>(k);
+    }
+  }
+  if (ar_order) *ar_order = best_order;
+  return best_s;
+}
+
+FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& options) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError(fmt::format("{}: flow-rate options: {}", log.source, why));
+  const std::size_t n = log.size();
+  HOPPER_CHECK(log.mass_kg.size() == n && n >= 3) << "log with " << n << " samples";
+
+  FlowRateResult res;
+  res.n_samples = static_cast<std::int64_t>(n);
+  double dt = log.median_interval_s;
+  if (!(dt > 0.0)) dt = (log.time_s.back() - log.time_s.front()) / static_cast<double>(n - 1);
+  const double block_s = std::max(options.block_s, 5.0 * dt);
+  const double nominal_rate_window_s = std::max(options.rate_window_s, 2.0 * block_s);
+
+  // 1. Blocks, spikes, block medians without spikes.
+  Blocks blocks = MakeBlocks(log, block_s);
+  std::vector<char> spike(n, 0);
+  FillBlockMedians(log, spike, &blocks);
+  auto existing_bins = [&] {
+    std::vector<std::size_t> e;
+    for (std::size_t j = 0; j < blocks.count.size(); ++j)
+      if (blocks.count[j] > 0) e.push_back(j);
+    return e;
+  };
+  std::vector<std::size_t> existing = existing_bins();
+  std::vector<double> dev(n);
+  for (std::size_t k = 0; k < existing.size(); ++k) {
+    const std::size_t j = existing[k];
+    for (std::size_t i = blocks.first[j]; i < blocks.last[j]; ++i)
+      dev[i] = log.mass_kg[i] - Baseline(blocks, existing, k, log.time_s[i]);
+  }
+  const double dev_center = Median(dev);
+  const double sigma_dev = RobustSigma(dev, dev_center);
+  const double spike_limit = std::max(options.spike_sigma * sigma_dev, options.spike_floor_kg);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (std::abs(dev[i] - dev_center) > spike_limit) {
+      spike[i] = 1;
+      ++res.n_spikes;
+    }
+  }
+  FillBlockMedians(log, spike, &blocks);
+  existing = existing_bins();
+  if (existing.size() < 5) NoSteadyPart(log, fmt::format("the log spans only {} blocks of {:.3g} s", existing.size(), block_s));
+
+  // 2.-3. Local rates (centred, rate_window_s apart) and the plateau rate. When the local rate is
+  //       too noisy for the tolerance (slow flow, strong vibration) the rate window is doubled,
+  //       up to 8 times the nominal one.
+  const std::size_t nb = blocks.count.size();
+  std::vector<double> rate(nb, kNaN);
+  double q_ref = 0.0, tol = 0.0, sigma_rate = 0.0, rate_window_s = nominal_rate_window_s;
+  for (int attempt = 0; attempt < 3; ++attempt, rate_window_s *= 2.0) {
+    const std::size_t half = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 * rate_window_s / block_s)));
+    std::vector<double> trial(nb, kNaN);
+    for (std::size_t j : existing) {
+      if (j < 1 || j + 1 >= nb) continue;
+      std::size_t lo = j >= half ? j - half : 0;
+      while (lo < j && blocks.count[lo] == 0) ++lo;
+      std::size_t hi = std::min(nb - 1, j + half);
+      while (hi > j && blocks.count[hi] == 0) --hi;
+      if (lo == j || hi == j) continue;
+      const double span = blocks.time_s[hi] - blocks.time_s[lo];
+      if (span < 0.5 * rate_window_s) continue;
+      trial[j] = (blocks.mass_kg[hi] - blocks.mass_kg[lo]) / span;
+    }
+    std::vector<double> finite_rates;
+    for (std::size_t j : existing)
+      if (std::isfinite(trial[j])) finite_rates.push_back(trial[j]);
+    if (finite_rates.size() < 5) {
+      if (attempt == 0) NoSteadyPart(log, "too short to estimate a local flow rate");
+      rate_window_s /= 2.0;  // keep the last usable window
+      break;
+    }
+    rate.swap(trial);
+    const double r_hi = Quantile(finite_rates, 0.9);
+    if (!(r_hi > 0.0))
+      NoSteadyPart(log, fmt::format("the mass does not increase (90th percentile of the local rate {:.4g} g/s)", r_hi * 1e3));
+    std::vector<double> cand;
+    for (double r : finite_rates)
+      if (r >= 0.5 * r_hi && r <= 1.5 * r_hi) cand.push_back(r);
+    q_ref = Median(cand);
+    for (int iter = 0; iter < 3; ++iter) {
+      sigma_rate = RobustSigma(cand, q_ref);
+      tol = std::max(options.rate_tolerance * q_ref, 4.0 * sigma_rate);
+      std::vector<double> next;
+      for (double r : finite_rates)
+        if (std::abs(r - q_ref) <= tol) next.push_back(r);
+      if (next.empty()) break;
+      cand.swap(next);
+      q_ref = Median(cand);
+    }
+    if (q_ref > 0.0 && tol <= kMaxRelativeTolerance * q_ref) break;
+  }
+  // A looser tolerance would let the start transient or the drain pass for steady flow.
+  if (!(q_ref > 0.0) || tol > kMaxRelativeTolerance * q_ref)
+    NoSteadyPart(log, fmt::format("the local rate over {:.3g} s scatters by +-{:.4g} g/s around a plateau of {:.4g} g/s "
+                                  "(no flow, or too noisy to find the steady part automatically: give --window START:END)",
+                                  rate_window_s, tol * 1e3, q_ref * 1e3));
+  res.q_reference_kg_s = q_ref;
+  res.rate_window_used_s = rate_window_s;
+
+  const double t_first = log.time_s.front(), t_last = log.time_s.back();
+  const double margin = options.edge_margin_s;
+  std::vector<TimeInterval> runs;
+  auto close_run = [&](double a, double b, bool trim_a, bool trim_b) {
+    TimeInterval iv{a + (trim_a ? margin : 0.0), b - (trim_b ? margin : 0.0)};
+    if (iv.end_s - iv.start_s >= options.min_segment_s) runs.push_back(iv);
+  };
+  if (!options.window_s) {
+    bool in_run = false;
+    double a = 0.0, b = 0.0;
+    for (std::size_t j : existing) {
+      const bool ok = std::isfinite(rate[j]) && std::abs(rate[j] - q_ref) <= tol;
+      if (ok) {
+        if (!in_run) a = blocks.time_s[j];
+        b = blocks.time_s[j];
+        in_run = true;
+      } else if (in_run) {
+        close_run(a, b, true, true);
+        in_run = false;
+      }
+    }
+    if (in_run) close_run(a, b, true, true);
+  } else {
+    res.user_window = true;
+    const double wa = options.window_s->first, wb = options.window_s->second;
+    if (wb <= t_first || wa >= t_last)
+      throw InputError(fmt::format("{}: window {}:{} s lies outside the data ({:.4g} .. {:.4g} s)", log.source, wa, wb,
+                                   t_first, t_last));
+    // Inside the user window only stops of the flow (local rate < Q_ref / 2) are cut out.
+    bool in_run = false, trim_a = false;
+    double a = 0.0, b = 0.0;
+    for (std::size_t j : existing) {
+      const double t = blocks.time_s[j];
+      if (t < wa || t > wb) continue;
+      const bool stopped = std::isfinite(rate[j]) && rate[j] < 0.5 * q_ref;
+      if (!stopped) {
+        if (!in_run) a = trim_a ? t : std::max(wa, t_first);
+        b = t;
+        in_run = true;
+      } else {
+        if (in_run) close_run(a, b, trim_a, true);
+        in_run = false;
+        trim_a = true;
+      }
+    }
+    if (in_run) close_run(a, std::min(wb, t_last), trim_a, false);
+  }
+  for (const TimeInterval& iv : runs) res.steady_duration_s += iv.end_s - iv.start_s;
+  if (runs.empty() || res.steady_duration_s < options.min_steady_s)
+    NoSteadyPart(log, fmt::format("{:.3g} s of steady flow found (at plateau rate {:.4g} g/s), expected at least {:.3g} s",
+                                  res.steady_duration_s, q_ref * 1e3, options.min_steady_s));
+  res.segments = runs;
+  res.window_start_s = runs.front().start_s;
+  res.window_end_s = runs.back().end_s;
+
+  // Interruptions between runs.
+  for (std::size_t k = 1; k < runs.size(); ++k) {
+    Interruption in;
+    in.start_s = runs[k - 1].end_s;
+    in.end_s = runs[k].start_s;
+    in.min_rate_kg_s = std::numeric_limits<double>::infinity();
+    for (std::size_t j : existing) {
+      const double t = blocks.time_s[j];
+      if (t <= in.start_s || t >= in.end_s || !std::isfinite(rate[j])) continue;
+      in.min_rate_kg_s = std::min(in.min_rate_kg_s, rate[j]);
+    }
+    if (!std::isfinite(in.min_rate_kg_s)) in.min_rate_kg_s = kNaN;
+    res.interruptions.push_back(in);  // stopped_s and kind follow from the fitted intercepts
+  }
+
+  // 4. Robust fit with one intercept per run.
+  std::vector<std::size_t> used;
+  std::vector<int> seg_of;
+  {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double t = log.time_s[i];
+      while (k < runs.size() && t > runs[k].end_s) ++k;
+      if (k == runs.size()) break;
+      if (t < runs[k].start_s) continue;
+      if (spike[i]) {
+        ++res.n_spikes_in_window;
+        continue;
+      }
+      used.push_back(i);
+      seg_of.push_back(static_cast<int>(k));
+    }
+  }
+  const std::size_t nu = used.size();
+  const std::size_t p = 1 + runs.size();
+  if (nu < p + 10) NoSteadyPart(log, fmt::format("only {} samples in the steady window", nu));
+  double t_ref = 0.0;
+  for (std::size_t i : used) t_ref += log.time_s[i];
+  t_ref /= static_cast<double>(nu);
+  const double y_ref = log.mass_kg[used.front()];
+
+  gsl_set_error_handler_off();  // GSL reports through status codes here, never aborts
+  gsl_matrix* X = gsl_matrix_calloc(nu, p);
+  gsl_vector* y = gsl_vector_alloc(nu);
+  gsl_vector* c = gsl_vector_alloc(p);
+  gsl_matrix* cov = gsl_matrix_alloc(p, p);
+  gsl_multifit_robust_workspace* work = gsl_multifit_robust_alloc(gsl_multifit_robust_huber, nu, p);
+  for (std::size_t r = 0; r < nu; ++r) {
+    gsl_matrix_set(X, r, 0, log.time_s[used[r]] - t_ref);
+    gsl_matrix_set(X, r, 1 + seg_of[r], 1.0);
+    gsl_vector_set(y, r, log.mass_kg[used[r]] - y_ref);
+  }
+  gsl_multifit_robust_maxiter(200, work);
+  const int status = gsl_multifit_robust(X, y, c, cov, work);
+  const gsl_multifit_robust_stats stats = gsl_multifit_robust_statistics(work);
+  const double q = gsl_vector_get(c, 0);
+  res.q_se_naive_kg_s = std::sqrt(gsl_matrix_get(cov, 0, 0));
+
+  // 5. Standard error of the slope. M-estimator sandwich: q - Q = sum_i a_i psi_i with
+  //    a_i = (t_i - tbar_k) / sum psi'_j (t_j - tbar_k)^2 (Frisch-Waugh: one intercept per run).
+  //    For a stationary psi whose correlation time is short against the run,
+  //    Var(q) = sum_i a_i^2 S(0), S(0) = sum_l Cov(psi_i, psi_{i+l}) the zero-frequency spectrum,
+  //    estimated by an autoregression of BIC order (den Haan & Levin 1997, "VARHAC").
+  std::vector<double> resid(nu), psi(nu);
+  std::vector<char> inside(nu);
+  std::vector<double> tsum(runs.size(), 0.0), wsum(runs.size(), 0.0);
+  double sum_sq = 0.0;
+  for (std::size_t r = 0; r < nu; ++r) {
+    double fit = q * gsl_matrix_get(X, r, 0) + gsl_vector_get(c, 1 + seg_of[r]);
+    resid[r] = gsl_vector_get(y, r) - fit;
+    const double w = gsl_vector_get(stats.weights, r);
+    psi[r] = w * resid[r];
+    inside[r] = w > 1.0 - 1e-9;
+    if (!inside[r]) ++res.n_downweighted;
+    if (inside[r]) {
+      tsum[seg_of[r]] += gsl_matrix_get(X, r, 0);
+      wsum[seg_of[r]] += 1.0;
+    }
+    sum_sq += resid[r] * resid[r];
+  }
+  gsl_multifit_robust_free(work);
+  gsl_matrix_free(cov);
+  gsl_vector_free(y);
+  double a00 = 0.0;
+  std::vector<double> tbar(runs.size(), 0.0);
+  for (std::size_t k = 0; k < runs.size(); ++k) tbar[k] = wsum[k] > 0 ? tsum[k] / wsum[k] : 0.0;
+  for (std::size_t r = 0; r < nu; ++r)
+    if (inside[r]) a00 += std::pow(gsl_matrix_get(X, r, 0) - tbar[seg_of[r]], 2);
+  double sum_a2 = 0.0;
+  std::vector<char> breaks(nu, 0);
+  for (std::size_t r = 0; r < nu; ++r) {
+    sum_a2 += std::pow((gsl_matrix_get(X, r, 0) - tbar[seg_of[r]]) / a00, 2);
+    breaks[r] = (r == 0 || seg_of[r] != seg_of[r - 1]) ? 1 : 0;
+  }
+  // Flow time lost in each interruption: the step between the fitted lines of the runs on
+  // either side, divided by the slope (a pause of P seconds shifts the next line down by Q P).
+  for (std::size_t k = 0; k < res.interruptions.size(); ++k) {
+    Interruption& in = res.interruptions[k];
+    in.stopped_s = (gsl_vector_get(c, 1 + k) - gsl_vector_get(c, 2 + k)) / q;
+    in.kind = in.stopped_s > kPauseMin_s ? "pause" : "unsteady";
+  }
+  gsl_vector_free(c);
+  gsl_matrix_free(X);
+  if (status != GSL_SUCCESS || !std::isfinite(q) || !(a00 > 0.0))
+    throw NumericalError(fmt::format("{}: robust fit of the steady part failed: {} (slope {}, {} samples)", log.source,
+                                     status != GSL_SUCCESS ? gsl_strerror(status) : "degenerate design", q, nu));
+  // Batch (cluster) sandwich: the influence sum_i a_i psi_i is summed over consecutive batches
+  // of error_batch_s inside each run; batches much longer than the noise correlation time are
+  // nearly independent, so Var(q) = G/(G-1) sum_b (sum_{i in b} a_i psi_i)^2 with G batches,
+  // and the interval uses Student's t with G - 1 degrees of freedom.
+  std::vector<double> batch_sum, batch_leverage;
+  {
+    int current_seg = -1;
+    double batch_start = 0.0;
+    for (std::size_t r = 0; r < nu; ++r) {
+      const double t = log.time_s[used[r]];
+      if (seg_of[r] != current_seg || t >= batch_start + options.error_batch_s) {
+        batch_sum.push_back(0.0);
+        batch_leverage.push_back(0.0);
+        current_seg = seg_of[r];
+        batch_start = t;
+      }
+      const double d = gsl_matrix_get(X, r, 0) - tbar[seg_of[r]];
+      batch_sum.back() += d / a00 * psi[r];
+      batch_leverage.back() += 1.0 / std::max(wsum[seg_of[r]], 1.0) + d * d / a00;
+    }
+  }
+  // Residual scores sum to zero over the fit, which biases the batch variance low, most for the
+  // batches at the ends of a run (high leverage). Each batch is scaled by 1 / (1 - h_b), h_b its
+  // leverage (intercept + slope) — the jackknife-like "CR3" correction of cluster-robust errors
+  // (MacKinnon & White 1985; Bell & McCaffrey 2002).
+  const double g = static_cast<double>(batch_sum.size());
+  double var_q = 0.0;
+  for (std::size_t b = 0; b < batch_sum.size(); ++b) {
+    const double h = std::min(batch_leverage[b], 0.9);
+    var_q += std::pow(batch_sum[b] / (1.0 - h), 2);
+  }
+  if (!(g > 1)) var_q = kNaN;
+  int ar_order = 0;
+  double lag1 = 0.0;
+  LongRunVariance(psi, breaks, &ar_order, &lag1);
+  res.noise_ar_order = ar_order;
+  res.error_batches = static_cast<int>(batch_sum.size());
+  const double t_quantile = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
+  (void)sum_a2;
+  res.q_kg_s = q;
+  res.q_se_kg_s = std::sqrt(var_q);
+  if (!std::isfinite(res.q_se_kg_s) || !(res.q_se_kg_s > 0.0))
+    throw NumericalError(fmt::format("{}: the standard error of the slope is {} (degenerate residuals)", log.source, res.q_se_kg_s));
+  res.ci_t_quantile = t_quantile;
+  res.q_ci95_low_kg_s = q - t_quantile * res.q_se_kg_s;
+  res.q_ci95_high_kg_s = q + t_quantile * res.q_se_kg_s;
+  res.n_used = static_cast<std::int64_t>(nu);
+  res.residual_rms_kg = std::sqrt(sum_sq / static_cast<double>(nu));
+  {
+    double num = 0.0, den = 0.0;
+    for (std::size_t r = 1; r < nu; ++r)
+      if (!breaks[r]) num += resid[r] * resid[r - 1];
+    for (std::size_t r = 0; r < nu; ++r) den += resid[r] * resid[r];
+    res.residual_lag1_correlation = den > 0.0 ? num / den : 0.0;
+  }
+  if (q < 10.0 * res.q_se_kg_s)
+    NoSteadyPart(log, fmt::format("the fitted rate {:.4g} +- {:.2g} g/s is not significantly positive", q * 1e3,
+                                  res.q_se_kg_s * 1e3));
+
+  // Tare (before the flow) and final plateau (after it).
+  double t_on = kNaN, t_off = kNaN;
+  for (std::size_t j : existing) {
+    if (std::isfinite(rate[j]) && rate[j] > 0.5 * q_ref) {
+      if (!std::isfinite(t_on)) t_on = blocks.time_s[j];
+      t_off = blocks.time_s[j];
+    }
+  }
+  // Stops of the flow that do not lie between two fitted runs (e.g. before the first one): runs
+  // of blocks below Q_ref - tol strictly inside the flowing period, whose lost flow time (span
+  // minus mass gained over the span / Q_ref) exceeds kPauseMin_s. Runs touching the start or the
+  // end of the flowing period, or within two rate windows + edge margin of them, are the start
+  // transient and the drain, not pauses.
+  if (std::isfinite(t_on)) {
+    const std::size_t half = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(0.5 * rate_window_s / block_s)));
+    std::vector<std::size_t> inside_bins;
+    for (std::size_t j : existing)
+      if (blocks.time_s[j] >= t_on && blocks.time_s[j] <= t_off && std::isfinite(rate[j])) inside_bins.push_back(j);
+    std::size_t k = 0;
+    std::vector<Interruption> extra;
+    while (k < inside_bins.size()) {
+      if (rate[inside_bins[k]] >= q_ref - tol) {
+        ++k;
+        continue;
+      }
+      std::size_t e = k;
+      double min_rate = rate[inside_bins[k]];
+      while (e + 1 < inside_bins.size() && rate[inside_bins[e + 1]] < q_ref - tol) {
+        ++e;
+        min_rate = std::min(min_rate, rate[inside_bins[e]]);
+      }
+      // The start transient (impact of the first grains, build-up) lasts about one rate window.
+      // The mass differences below reach up to two rate windows beyond the run.
+      const double guard_s = 2.0 * rate_window_s + options.edge_margin_s;
+      const bool after_start = blocks.time_s[inside_bins[k]] > t_on + guard_s &&
+                               blocks.time_s[inside_bins[e]] < t_off - guard_s;
+      LogDebug("{}: low-rate run {:.2f}..{:.2f} s (after start: {})", log.source, blocks.time_s[inside_bins[k]],
+               blocks.time_s[inside_bins[e]], after_start);
+      if (k > 0 && e + 1 < inside_bins.size() && after_start) {
+        std::size_t a = inside_bins[k] >= half ? inside_bins[k] - half : 0;
+        while (a < inside_bins[k] && blocks.count[a] == 0) ++a;
+        std::size_t b = std::min(nb - 1, inside_bins[e] + half);
+        while (b > inside_bins[e] && blocks.count[b] == 0) --b;
+        // Lost time from block pairs ever further out (median), so that a knock decaying near
+        // one end does not pass for a step of the mass line.
+        std::vector<double> losts;
+        for (std::size_t i = 0; i <= half; ++i) {
+          if (a < i || b + i >= nb || blocks.count[a - i] == 0 || blocks.count[b + i] == 0) continue;
+          losts.push_back(blocks.time_s[b + i] - blocks.time_s[a - i] -
+                          (blocks.mass_kg[b + i] - blocks.mass_kg[a - i]) / q_ref);
+        }
+        const double lost = losts.empty() ? 0.0 : Median(losts);
+        LogDebug("{}: low local rate {:.2f}..{:.2f} s, lost flow time {:.3f} s", log.source, blocks.time_s[a], blocks.time_s[b], lost);
+        // The noise of the mass difference over the span is about sigma_rate * rate_window_s.
+        if (lost > std::max(kPauseMin_s, 5.0 * sigma_rate * rate_window_s / q_ref)) {
+          Interruption in{blocks.time_s[a], blocks.time_s[b], min_rate, lost, "pause"};
+          bool covered = false;
+          for (const Interruption& known : res.interruptions)
+            covered = covered || (known.start_s < in.end_s && in.start_s < known.end_s);
+          const double core_a = blocks.time_s[inside_bins[k]], core_b = blocks.time_s[inside_bins[e]];
+          for (const TimeInterval& seg : res.segments)
+            covered = covered || (seg.start_s <= core_b && core_a <= seg.end_s);
+          if (!covered) extra.push_back(in);
+        }
+      }
+      k = e + 1;
+    }
+    for (const Interruption& in : extra) res.interruptions.push_back(in);
+    std::sort(res.interruptions.begin(), res.interruptions.end(),
+              [](const Interruption& x, const Interruption& y) { return x.start_s < y.start_s; });
+  }
+  res.tare_kg = res.tare_se_kg = res.discharged_mass_kg = res.discharged_mass_se_kg = kNaN;
+  double final_kg = kNaN, final_se = kNaN;
+  const bool have_tare =
+      std::isfinite(t_on) && Plateau(log, spike, t_first, t_on - 0.5 * rate_window_s - block_s, &res.tare_kg, &res.tare_se_kg);
+  const bool have_final =
+      std::isfinite(t_off) && Plateau(log, spike, t_off + rate_window_s + 2 * block_s, t_last + 1.0, &final_kg, &final_se);
+  if (!have_tare) {
+    res.tare_kg = res.tare_se_kg = kNaN;
+    res.flags.push_back("no_tare");
+  }
+  if (!have_final) res.flags.push_back("no_end_of_flow");
+  if (have_tare && have_final) {
+    res.discharged_mass_kg = final_kg - res.tare_kg;
+    res.discharged_mass_se_kg = std::hypot(final_se, res.tare_se_kg);
+  }
+
+  bool any_pause = false, any_unsteady = false;
+  for (const Interruption& in : res.interruptions) (in.kind == "pause" ? any_pause : any_unsteady) = true;
+  if (any_pause) res.flags.push_back("pause");
+  if (any_unsteady) res.flags.push_back("unsteady");
+  if (log.n_gaps > 0) res.flags.push_back("gaps");
+  if (res.n_spikes > 0) res.flags.push_back("spikes");
+  if (res.user_window) res.flags.push_back("user_window");
+  for (const Interruption& in : res.interruptions)
+    LogInfo("{}: flow {} between {:.2f} and {:.2f} s (stopped {:.2f} s), not averaged over", log.source, in.kind,
+            in.start_s, in.end_s, in.stopped_s);
+  return res;
+}
+
+}  // namespace hopper::loadcell

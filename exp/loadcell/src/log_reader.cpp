@@ -1,0 +1,440 @@
+// Reading load-cell logs (see log_reader.hpp): tokenising, unit parsing, validation, gap count.
+// Every rejected input names the file, the line, the column, the value and what was expected.
+#include "exp/loadcell/log_reader.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string_view>
+
+#include "core/error.hpp"
+#include "core/log.hpp"
+
+namespace hopper::loadcell {
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  if (s.size() >= 2 && ((s.front() == '"' && s.back() == '"') || (s.front() == '\'' && s.back() == '\''))) {
+    s.remove_prefix(1);
+    s.remove_suffix(1);
+  }
+  return s;
+}
+
+std::string DelimiterName(char d) {
+  switch (d) {
+    case '\t': return "tab";
+    case ' ': return "blanks";
+    default: return std::string("'") + d + "'";
+  }
+}
+
+// Splits one line into fields (views into `line`).
+void SplitFields(std::string_view line, char delimiter, std::vector<std::string_view>* fields) {
+  fields->clear();
+  if (delimiter == ' ') {
+    std::size_t i = 0;
+    while (i < line.size()) {
+      while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+      if (i >= line.size()) break;
+      std::size_t j = i;
+      while (j < line.size() && line[j] != ' ' && line[j] != '\t') ++j;
+      fields->push_back(Trim(line.substr(i, j - i)));
+      i = j;
+    }
+    return;
+  }
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t pos = line.find(delimiter, start);
+    if (pos == std::string_view::npos) {
+      fields->push_back(Trim(line.substr(start)));
+      return;
+    }
+    fields->push_back(Trim(line.substr(start, pos - start)));
+    start = pos + 1;
+  }
+}
+
+bool IsCommentOrBlank(std::string_view line) {
+  std::string_view t = Trim(line);
+  return t.empty() || t.front() == '#';
+}
+
+char DetectDelimiter(std::string_view first_row) {
+  if (first_row.find('\t') != std::string_view::npos) return '\t';
+  if (first_row.find(';') != std::string_view::npos) return ';';
+  if (first_row.find(',') != std::string_view::npos) return ',';
+  return ' ';
+}
+
+// Parses a number; `decimal` ',' is accepted by mapping it to '.'. Returns false if the whole
+// field is not a number.
+bool ParseNumber(std::string_view field, char decimal, double* value) {
+  char buffer[64];
+  if (field.size() >= sizeof buffer) return false;
+  std::size_t n = 0;
+  for (char c : field) {
+    if (decimal == ',' && c == ',') c = '.';
+    else if (decimal == ',' && c == '.') return false;  // '.' is not the decimal point of this file
+    buffer[n++] = c;
+  }
+  const char* begin = buffer;
+  const char* end = buffer + n;
+  if (begin != end && *begin == '+') ++begin;
+  const auto [ptr, ec] = std::from_chars(begin, end, *value);
+  return ec == std::errc() && ptr == end;
+}
+
+bool LooksNonFinite(std::string_view field) {
+  const std::string f = Lower(std::string(field));
+  return f == "nan" || f == "-nan" || f == "+nan" || f == "inf" || f == "-inf" || f == "+inf" || f == "infinity" ||
+         f == "-infinity" || f == "na" || f == "n/a" || f == "null";
+}
+
+struct Column {
+  std::size_t index = 0;  // 0-based
+  std::string name;       // as in the header, or "column N"
+  std::string unit;       // from the header or the option
+};
+
+// Resolves a column given by name or number; `kind` is "time" or "mass" for messages.
+Column ResolveColumn(const std::string& source, std::int64_t header_line, const std::vector<std::string>& header,
+                     const std::string& requested, const std::vector<std::string>& default_names, bool has_header,
+                     std::size_t default_number, const char* kind, const char* option) {
+  Column c;
+  auto list_columns = [&] {
+    std::string s;
+    for (std::size_t i = 0; i < header.size(); ++i) s += (i ? ", " : "") + fmt::format("\"{}\"", header[i]);
+    return s;
+  };
+  if (!requested.empty() && std::all_of(requested.begin(), requested.end(), [](char ch) { return std::isdigit(static_cast<unsigned char>(ch)); })) {
+    const long number = std::stol(requested);
+    if (number < 1) throw InputError(fmt::format("{} {} = {} violates column number >= 1", option, kind, requested));
+    c.index = static_cast<std::size_t>(number - 1);
+    if (has_header) {
+      if (c.index >= header.size())
+        throw InputError(fmt::format("{}:{}: {} {} asks for column {} but the header has {} columns ({})", source,
+                                     header_line, option, kind, number, header.size(), list_columns()));
+      c.name = header[c.index];
+    } else {
+      c.name = fmt::format("column {}", number);
+    }
+  } else if (!has_header) {
+    if (!requested.empty())
+      throw InputError(fmt::format("{} \"{}\": a file without a header needs a column number (1 = first)", option, requested));
+    c.index = default_number - 1;
+    c.name = fmt::format("column {}", default_number);
+  } else {
+    bool found = false;
+    for (std::size_t i = 0; i < header.size() && !found; ++i) {
+      std::string base, unit;
+      SplitNameAndUnit(header[i], &base, &unit);
+      const std::string lb = Lower(base);
+      if (!requested.empty()) {
+        found = Lower(header[i]) == Lower(requested) || lb == Lower(requested);
+      } else {
+        found = std::find(default_names.begin(), default_names.end(), lb) != default_names.end();
+      }
+      if (found) c.index = i;
+    }
+    if (!found) {
+      if (requested.empty())
+        throw InputError(fmt::format("{}:{}: no {} column found among {} (name one with {})", source, header_line, kind,
+                                     list_columns(), option));
+      throw InputError(fmt::format("{}:{}: {} {} = \"{}\" is not a column of the header ({})", source, header_line,
+                                   option, kind, requested, list_columns()));
+    }
+    c.name = header[c.index];
+  }
+  if (has_header) {
+    std::string base;
+    SplitNameAndUnit(c.name, &base, &c.unit);
+  }
+  return c;
+}
+
+}  // namespace
+
+bool TimeUnitToSeconds(const std::string& unit, double* seconds) {
+  const std::string u = Lower(unit);
+  if (u == "s" || u == "sec") *seconds = 1.0;
+  else if (u == "ms") *seconds = 1e-3;
+  else if (u == "min") *seconds = 60.0;
+  else return false;
+  return true;
+}
+
+bool MassUnitToKilograms(const std::string& unit, double gravity_m_s2, double* kilograms) {
+  const std::string u = Lower(unit);
+  if (u == "g") *kilograms = 1e-3;
+  else if (u == "kg") *kilograms = 1.0;
+  else if (u == "mg") *kilograms = 1e-6;
+  else if (u == "n") *kilograms = 1.0 / gravity_m_s2;
+  else if (u == "mn") *kilograms = 1e-3 / gravity_m_s2;
+  else return false;
+  return true;
+}
+
+void SplitNameAndUnit(const std::string& name, std::string* base, std::string* unit) {
+  const std::string n(Trim(name));
+  auto known = [](const std::string& u) {
+    double f;
+    return TimeUnitToSeconds(u, &f) || MassUnitToKilograms(u, 9.8, &f);
+  };
+  for (const auto& [open, close] : {std::pair{'[', ']'}, std::pair{'(', ')'}}) {
+    const std::size_t a = n.rfind(open);
+    if (a != std::string::npos && !n.empty() && n.back() == close) {
+      *base = std::string(Trim(std::string_view(n).substr(0, a)));
+      *unit = std::string(Trim(std::string_view(n).substr(a + 1, n.size() - a - 2)));
+      return;
+    }
+  }
+  const std::size_t slash = n.rfind('/');
+  if (slash != std::string::npos && slash + 1 < n.size()) {
+    *base = std::string(Trim(std::string_view(n).substr(0, slash)));
+    *unit = std::string(Trim(std::string_view(n).substr(slash + 1)));
+    return;
+  }
+  const std::size_t underscore = n.rfind('_');
+  if (underscore != std::string::npos && underscore + 1 < n.size() && known(n.substr(underscore + 1))) {
+    *base = n.substr(0, underscore);
+    *unit = n.substr(underscore + 1);
+    return;
+  }
+  *base = n;
+  unit->clear();
+}
+
+bool ReadOptions::Validate(std::string* why) const {
+  if (delimiter != 0 && delimiter != ',' && delimiter != ';' && delimiter != '\t' && delimiter != ' ') {
+    *why = fmt::format("delimiter '{}' is not one of ',' ';' tab blank", delimiter);
+    return false;
+  }
+  if (decimal != 0 && decimal != '.' && decimal != ',') {
+    *why = fmt::format("decimal separator '{}' is not one of '.' ','", decimal);
+    return false;
+  }
+  if (decimal == ',' && delimiter == ',') {
+    *why = "decimal separator ',' needs a delimiter other than ','";
+    return false;
+  }
+  double f;
+  if (!time_unit.empty() && !TimeUnitToSeconds(time_unit, &f)) {
+    *why = fmt::format("time unit \"{}\" is not one of s, ms, min", time_unit);
+    return false;
+  }
+  if (!mass_unit.empty() && !MassUnitToKilograms(mass_unit, 9.8, &f)) {
+    *why = fmt::format("mass unit \"{}\" is not one of g, kg, mg, N, mN", mass_unit);
+    return false;
+  }
+  if (!(gravity_m_s2 > 0.0) || !std::isfinite(gravity_m_s2)) {
+    *why = fmt::format("gravity_m_s2 = {} violates gravity_m_s2 > 0", gravity_m_s2);
+    return false;
+  }
+  if (min_samples < 3) {
+    *why = fmt::format("min_samples = {} violates min_samples >= 3", min_samples);
+    return false;
+  }
+  return true;
+}
+
+LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(fmt::format("{}: cannot open the load-cell log for reading", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw InputError(fmt::format("{}: read error", path));
+  return ParseLoadcellLog(ss.str(), path, options);
+}
+
+LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source, const ReadOptions& options) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError(fmt::format("{}: {}", source, why));
+
+  std::string_view all(text);
+  if (all.size() >= 3 && static_cast<unsigned char>(all[0]) == 0xEF && static_cast<unsigned char>(all[1]) == 0xBB &&
+      static_cast<unsigned char>(all[2]) == 0xBF)
+    all.remove_prefix(3);
+
+  LoadcellLog log;
+  log.source = source;
+  // Pre-size: one sample per ~12 bytes is typical.
+  log.time_s.reserve(all.size() / 12 + 1);
+  log.mass_kg.reserve(all.size() / 12 + 1);
+  log.line.reserve(all.size() / 12 + 1);
+
+  char delimiter = options.delimiter;
+  char decimal = options.decimal;
+  std::int64_t header_line = 0;
+  std::vector<std::string> header;
+  Column time_col, mass_col;
+  double time_factor = 0.0, mass_factor = 0.0;
+  std::vector<std::string_view> fields;
+  auto setup_columns = [&] {
+    const std::vector<std::string> time_names = {"time", "t", "timestamp", "elapsed", "elapsed_time"};
+    const std::vector<std::string> mass_names = {"mass", "weight", "m", "load", "force", "f", "reading"};
+    time_col = ResolveColumn(source, header_line, header, options.time_column, time_names, options.has_header, 1,
+                             "time", "--time-col");
+    mass_col = ResolveColumn(source, header_line, header, options.mass_column, mass_names, options.has_header, 2,
+                             "mass", "--mass-col");
+    if (time_col.index == mass_col.index)
+      throw InputError(fmt::format("{}:{}: the time and mass columns are the same column ({})", source, header_line,
+                                   time_col.name));
+    if (!options.time_unit.empty()) time_col.unit = options.time_unit;
+    if (!options.mass_unit.empty()) mass_col.unit = options.mass_unit;
+    if (time_col.unit.empty())
+      throw InputError(fmt::format("{}:{}: time column \"{}\" declares no unit (expected e.g. time_s, \"t [ms]\" or --time-unit s|ms|min)",
+                                   source, header_line, time_col.name));
+    if (mass_col.unit.empty())
+      throw InputError(fmt::format("{}:{}: mass column \"{}\" declares no unit (expected e.g. mass_g, \"mass [kg]\", force_N or --mass-unit g|kg|mg|N)",
+                                   source, header_line, mass_col.name));
+    if (!TimeUnitToSeconds(time_col.unit, &time_factor))
+      throw InputError(fmt::format("{}:{}: time column \"{}\": unit \"{}\" is not one of s, ms, min", source,
+                                   header_line, time_col.name, time_col.unit));
+    if (!MassUnitToKilograms(mass_col.unit, options.gravity_m_s2, &mass_factor))
+      throw InputError(fmt::format("{}:{}: mass column \"{}\": unit \"{}\" is not one of g, kg, mg, N, mN", source,
+                                   header_line, mass_col.name, mass_col.unit));
+    log.time_column = time_col.name;
+    log.mass_column = mass_col.name;
+    log.time_unit = time_col.unit;
+    log.mass_unit = mass_col.unit;
+  };
+
+  auto parse_field = [&](std::string_view field, const Column& col, std::int64_t ln) {
+    if (field.empty())
+      throw InputError(fmt::format("{}:{}: column \"{}\": empty value (expected a number)", source, ln, col.name));
+    double v;
+    if (!ParseNumber(field, decimal, &v)) {
+      if (LooksNonFinite(field))
+        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source, ln, col.name, field));
+      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a number (decimal point is '{}', delimiter {})",
+                                   source, ln, col.name, field, decimal, DelimiterName(delimiter)));
+    }
+    if (!std::isfinite(v))
+      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source, ln, col.name, field));
+    return v;
+  };
+
+  auto add_row = [&](std::string_view row, std::int64_t ln) {
+    SplitFields(row, delimiter, &fields);
+    const std::size_t need = std::max(time_col.index, mass_col.index) + 1;
+    if (fields.size() < need) {
+      const Column& missing = fields.size() <= time_col.index ? time_col : mass_col;
+      throw InputError(fmt::format("{}:{}: {} field(s), but column \"{}\" is number {} (delimiter {})", source, ln,
+                                   fields.size(), missing.name, missing.index + 1, DelimiterName(delimiter)));
+    }
+    const double t = parse_field(fields[time_col.index], time_col, ln) * time_factor;
+    const double m = parse_field(fields[mass_col.index], mass_col, ln) * mass_factor;
+    if (!log.time_s.empty()) {
+      const double previous = log.time_s.back();
+      if (t == previous)
+        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} repeats line {} (time must increase strictly)",
+                                     source, ln, time_col.name, fields[time_col.index], log.line.back()));
+      if (t < previous)
+        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} is earlier than line {} (time must increase strictly)",
+                                     source, ln, time_col.name, fields[time_col.index], log.line.back()));
+    }
+    log.time_s.push_back(t);
+    log.mass_kg.push_back(m);
+    log.line.push_back(ln);
+  };
+
+  // Iterates over the content lines (not comments, not blank) with their 1-based numbers.
+  struct LineCursor {
+    std::string_view all;
+    std::size_t pos = 0;
+    std::int64_t number = 0;
+    bool Next(std::string_view* line) {
+      while (pos < all.size()) {
+        std::size_t end = all.find('\n', pos);
+        if (end == std::string_view::npos) end = all.size();
+        std::string_view l = all.substr(pos, end - pos);
+        if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
+        ++number;
+        pos = end + 1;
+        if (!IsCommentOrBlank(l)) {
+          *line = l;
+          return true;
+        }
+      }
+      return false;
+    }
+  };
+
+  // Pass 1: delimiter from the first content row, decimal separator from the first data rows.
+  {
+    LineCursor cursor{all};
+    std::string_view line;
+    int data_rows = 0;
+    bool first = true;
+    bool saw_comma = false;
+    while (cursor.Next(&line)) {
+      if (delimiter == 0) delimiter = DetectDelimiter(line);
+      if (first && options.has_header) {
+        first = false;
+        continue;
+      }
+      first = false;
+      SplitFields(line, delimiter, &fields);
+      for (std::string_view f : fields)
+        if (f.find(',') != std::string_view::npos) saw_comma = true;
+      if (++data_rows >= 20) break;
+    }
+    if (delimiter == 0) delimiter = ',';
+    if (decimal == 0) decimal = (delimiter != ',' && saw_comma) ? ',' : '.';
+  }
+
+  // Pass 2: header, then every data row.
+  LineCursor cursor{all};
+  std::string_view line;
+  if (options.has_header) {
+    if (cursor.Next(&line)) {
+      header_line = cursor.number;
+      SplitFields(line, delimiter, &fields);
+      for (std::string_view f : fields) header.emplace_back(f);
+    } else {
+      throw InputError(fmt::format("{}: no header and no data (the file is empty or only comments)", source));
+    }
+  }
+  setup_columns();
+  while (cursor.Next(&line)) add_row(line, cursor.number);
+
+  if (log.time_s.size() < static_cast<std::size_t>(options.min_samples))
+    throw InputError(fmt::format("{}: {} samples, expected at least {} (too few samples to measure a flow rate)",
+                                 source, log.time_s.size(), options.min_samples));
+
+  // Gaps: intervals longer than 1.5 median intervals (dropped samples).
+  std::vector<double> dt(log.size() - 1);
+  for (std::size_t i = 1; i < log.size(); ++i) dt[i - 1] = log.time_s[i] - log.time_s[i - 1];
+  std::vector<double> sorted = dt;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  log.median_interval_s = sorted[sorted.size() / 2];
+  for (double d : dt) {
+    if (d > 1.5 * log.median_interval_s) {
+      ++log.n_gaps;
+      log.n_dropped_samples += std::max<std::int64_t>(1, std::llround(d / log.median_interval_s) - 1);
+      log.longest_gap_s = std::max(log.longest_gap_s, d);
+    }
+  }
+  log.delimiter = delimiter;
+  log.decimal = decimal;
+  if (log.n_gaps > 0)
+    LogWarning("{}: {} gap(s) in the time stamps, about {} dropped sample(s) (median interval {:.4g} s, longest gap {:.4g} s)",
+               source, log.n_gaps, log.n_dropped_samples, log.median_interval_s, log.longest_gap_s);
+  return log;
+}
+
+}  // namespace hopper::loadcell

@@ -1,0 +1,190 @@
+// Synthetic load-cell logs (see synthetic.hpp for the model). The flow and the impact force are
+// integrated with 10 sub-steps per sample (explicit Euler for the first-order impact lag, exact
+// sums for the mass), so the steady slope of the reading is q_kg_s to round-off.
+#include "exp/loadcell/synthetic.hpp"
+
+#include <fmt/format.h>
+#include <gsl/gsl_randist.h>
+#include <gsl/gsl_rng.h>
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+
+#include "core/error.hpp"
+#include "core/units.hpp"
+
+namespace hopper::loadcell {
+namespace {
+
+struct RngDeleter {
+  void operator()(gsl_rng* r) const { gsl_rng_free(r); }
+};
+
+}  // namespace
+
+bool SyntheticLoadcellOptions::Validate(std::string* why) const {
+  auto rule = [&](bool ok, const char* name, double v, const char* text) {
+    if (!ok) *why = fmt::format("{} = {} violates {}", name, v, text);
+    return ok;
+  };
+  return rule(q_kg_s > 0 && std::isfinite(q_kg_s), "q_kg_s", q_kg_s, "q_kg_s > 0") &&
+         rule(sample_rate_hz > 0 && sample_rate_hz <= 1e5, "sample_rate_hz", sample_rate_hz, "0 < sample_rate_hz <= 1e5") &&
+         rule(resolution_kg >= 0, "resolution_kg", resolution_kg, "resolution_kg >= 0") &&
+         rule(gate_open_s >= 0, "gate_open_s", gate_open_s, "gate_open_s >= 0") &&
+         rule(steady_s > 0, "steady_s", steady_s, "steady_s > 0") &&
+         rule(drain_s >= 0, "drain_s", drain_s, "drain_s >= 0") &&
+         rule(record_after_s >= 0, "record_after_s", record_after_s, "record_after_s >= 0") &&
+         rule(start_tau_s > 0, "start_tau_s", start_tau_s, "start_tau_s > 0") &&
+         rule(impact_tau_s > 0, "impact_tau_s", impact_tau_s, "impact_tau_s > 0") &&
+         rule(first_impact_tau_s > 0, "first_impact_tau_s", first_impact_tau_s, "first_impact_tau_s > 0") &&
+         rule(white_noise_kg >= 0, "white_noise_kg", white_noise_kg, "white_noise_kg >= 0") &&
+         rule(vibration_kg >= 0, "vibration_kg", vibration_kg, "vibration_kg >= 0") &&
+         rule(vibration_tau_s > 0, "vibration_tau_s", vibration_tau_s, "vibration_tau_s > 0") &&
+         rule(n_spikes >= 0, "n_spikes", n_spikes, "n_spikes >= 0") &&
+         rule(spike_max_kg >= 5e-3, "spike_max_kg", spike_max_kg, "spike_max_kg >= 0.005") &&
+         rule(n_knocks >= 0, "n_knocks", n_knocks, "n_knocks >= 0") &&
+         rule(n_gaps >= 0, "n_gaps", n_gaps, "n_gaps >= 0") && rule(gap_s >= 0, "gap_s", gap_s, "gap_s >= 0") &&
+         rule(n_pauses >= 0 && n_pauses <= 5, "n_pauses", n_pauses, "0 <= n_pauses <= 5") &&
+         rule(pause_s > 0, "pause_s", pause_s, "pause_s > 0") &&
+         rule(steady_s >= 8.0 + (n_pauses + 1) * 4.0, "steady_s", steady_s,
+              "steady_s >= 8 + 4 (n_pauses + 1) (room for the artefacts)");
+}
+
+LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoadcellTruth* truth_out) {
+  std::string why;
+  if (!o.Validate(&why)) throw InputError("synthetic load cell: " + why);
+  std::unique_ptr<gsl_rng, RngDeleter> rng(gsl_rng_alloc(gsl_rng_mt19937));
+  gsl_rng_set(rng.get(), static_cast<unsigned long>(o.seed % 4294967291ull) + 1);
+  auto uniform = [&](double a, double b) { return a + (b - a) * gsl_rng_uniform(rng.get()); };
+
+  SyntheticLoadcellTruth truth;
+  truth.q_kg_s = o.q_kg_s;
+  truth.gate_open_s = o.gate_open_s;
+  // Pauses: evenly spread over the steady part, with jitter, away from its ends.
+  const double t_gate = o.gate_open_s;
+  for (int k = 0; k < o.n_pauses; ++k) {
+    const double slot = o.steady_s / (o.n_pauses + 1);
+    const double start = t_gate + slot * (k + 1) + uniform(-0.2, 0.2) * slot + k * o.pause_s;
+    truth.pauses.push_back({start, start + o.pause_s});
+  }
+  truth.drain_start_s = t_gate + o.steady_s + o.n_pauses * o.pause_s;
+  truth.flow_end_s = truth.drain_start_s + o.drain_s;
+  const double t_total = truth.flow_end_s + o.record_after_s;
+
+  // Flow rate at time t (before the drain and pause effects: build-up after gate and pauses).
+  auto flow = [&](double t) {
+    if (t < t_gate) return 0.0;
+    double since = t - t_gate;
+    for (const TimeInterval& p : truth.pauses) {
+      if (t >= p.start_s && t < p.end_s) return 0.0;
+      if (t >= p.end_s) since = std::min(since, t - p.end_s);
+    }
+    double q = o.q_kg_s * (1.0 - std::exp(-since / o.start_tau_s));
+    if (t >= truth.drain_start_s) q *= std::max(0.0, 1.0 - (t - truth.drain_start_s) / std::max(o.drain_s, 1e-9));
+    if (o.drain_s == 0.0 && t >= truth.drain_start_s) q = 0.0;
+    return q;
+  };
+
+  const double dt = 1.0 / o.sample_rate_hz;
+  const std::size_t n = static_cast<std::size_t>(std::floor(t_total / dt)) + 1;
+  constexpr int kSub = 10;
+  const double h = dt / kSub;
+  // Knocks inside the steady part, not in a pause.
+  for (int k = 0; k < o.n_knocks; ++k) truth.knock_times_s.push_back(uniform(t_gate + 3.0, truth.drain_start_s - 3.0));
+  // Gaps inside the steady part.
+  for (int k = 0; k < o.n_gaps; ++k) {
+    const double a = uniform(t_gate + 3.0, truth.drain_start_s - 3.0 - o.gap_s);
+    truth.gaps.push_back({a, a + o.gap_s});
+  }
+
+  LoadcellLog log;
+  log.source = fmt::format("synthetic(seed={})", o.seed);
+  log.time_column = "time_s";
+  log.mass_column = "mass_g";
+  log.time_unit = "s";
+  log.mass_unit = "g";
+  std::vector<double> reading(n);
+  double mass = 0.0, impact = 0.0, vib = 0.0;
+  const double phi = std::exp(-dt / o.vibration_tau_s);
+  const double innovation = o.vibration_kg * std::sqrt(1.0 - phi * phi);
+  vib = o.vibration_kg * gsl_ran_ugaussian(rng.get());
+  for (std::size_t i = 0; i < n; ++i) {
+    const double t = i * dt;
+    if (i > 0) {
+      for (int s = 0; s < kSub; ++s) {
+        const double ts = t - dt + (s + 0.5) * h;
+        const double q = flow(ts);
+        mass += q * h;
+        impact += h * (o.impact_kg * q / o.q_kg_s - impact) / o.impact_tau_s;
+      }
+      vib = phi * vib + innovation * gsl_ran_ugaussian(rng.get());
+    }
+    double r = o.tare_kg + mass + impact + vib + o.white_noise_kg * gsl_ran_ugaussian(rng.get());
+    if (t >= t_gate) r += o.first_impact_kg * std::exp(-(t - t_gate) / o.first_impact_tau_s);
+    for (double tk : truth.knock_times_s)
+      if (t >= tk) r += o.knock_kg * std::exp(-(t - tk) / 0.15) * std::sin(2.0 * kPi * 8.0 * (t - tk));
+    reading[i] = r;
+  }
+  for (int k = 0; k < o.n_spikes; ++k) {
+    const std::size_t i = static_cast<std::size_t>(gsl_rng_uniform_int(rng.get(), static_cast<unsigned long>(n - 1)));
+    const double a = (gsl_rng_uniform(rng.get()) < 0.5 ? -1.0 : 1.0) * uniform(5e-3, o.spike_max_kg);
+    const int len = 1 + static_cast<int>(gsl_rng_uniform_int(rng.get(), 2));
+    for (int l = 0; l < len && i + l < n; ++l) reading[i + l] += a;
+    truth.spike_times_s.push_back(i * dt);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const double t = i * dt;
+    bool dropped = false;
+    for (const TimeInterval& g : truth.gaps) dropped = dropped || (t > g.start_s && t < g.end_s);
+    if (dropped) continue;
+    const double r = o.resolution_kg > 0 ? o.resolution_kg * std::round(reading[i] / o.resolution_kg) : reading[i];
+    // Time stamps rounded to 1 ms as a lab logger writes them.
+    log.time_s.push_back(std::round(t * 1e3) / 1e3);
+    log.mass_kg.push_back(r);
+    log.line.push_back(static_cast<std::int64_t>(log.time_s.size()) + 1);
+  }
+  log.median_interval_s = dt;
+  if (truth_out) *truth_out = truth;
+  return log;
+}
+
+std::string FormatLoadcellCsv(const LoadcellLog& log, const LogFormat& f, const std::vector<std::string>& comments) {
+  HOPPER_CHECK(f.decimal == '.' || f.delimiter != ',') << "decimal ',' with delimiter ','";
+  const std::string eol = f.crlf ? "\r\n" : "\n";
+  std::string out;
+  out.reserve(log.size() * 16 + 256);
+  if (f.bom) out += "\xEF\xBB\xBF";
+  for (const std::string& c : comments) out += "# " + c + eol;
+  const std::string delim(1, f.delimiter);
+  if (f.bracket_units)
+    out += fmt::format("{}{}{}", "t [" + f.time_unit + "]", delim, (f.mass_unit == "N" ? "force [N]" : "mass [" + f.mass_unit + "]"));
+  else
+    out += fmt::format("time_{}{}{}_{}", f.time_unit, delim, f.mass_unit == "N" ? "force" : "mass", f.mass_unit);
+  out += eol;
+  std::string row;
+  for (std::size_t i = 0; i < log.size(); ++i) {
+    const double t = log.time_s[i];
+    const double m = log.mass_kg[i];
+    std::string ts = f.time_unit == "ms" ? fmt::format("{:.0f}", t * 1e3) : fmt::format("{:.3f}", t);
+    std::string ms;
+    if (f.mass_unit == "g") ms = fmt::format("{:.0f}", m * 1e3);
+    else if (f.mass_unit == "kg") ms = fmt::format("{:.3f}", m);
+    else if (f.mass_unit == "N") ms = fmt::format("{:.5f}", m * f.gravity_m_s2);
+    else HOPPER_CHECK(false) << "unknown mass unit " << f.mass_unit;
+    if (f.decimal == ',') {
+      std::replace(ts.begin(), ts.end(), '.', ',');
+      std::replace(ms.begin(), ms.end(), '.', ',');
+    }
+    row.clear();
+    row += ts;
+    row += delim;
+    row += ms;
+    row += eol;
+    out += row;
+  }
+  for (int k = 0; k < f.trailing_blank_lines; ++k) out += eol;
+  return out;
+}
+
+}  // namespace hopper::loadcell
