@@ -7,10 +7,10 @@ const std::vector<ContactModelInfo>& ContactModelRegistry() {
   static const std::vector<ContactModelInfo> kRegistry = {
       {ContactModelKind::kHertzMindlin, "hertz_mindlin",
        "Hertz normal + viscous damping from e; Mindlin tangential spring with Cundall-Strack history, Coulomb cap",
-       "Contact law", "HertzMindlinKernel"},
+       "Contact law", "ContactKernel"},
       {ContactModelKind::kHertzFrictionless, "hertz_frictionless",
        "Hertz normal + viscous damping from e; no tangential force (mu = 0), no rotation", "Contact law",
-       "HertzMindlinKernel"},
+       "ContactKernel"},
   };
   return kRegistry;
 }
@@ -37,6 +37,15 @@ std::string ContactModelNames() {
     s += row.keyword;
   }
   return s;
+}
+
+ContactForce EvaluateContactModel(ContactModelKind kind, const HertzMindlinParams& p, const PairGeometry& g,
+                                  double dt_s, double* spring_m) {
+  switch (kind) {
+    case ContactModelKind::kHertzMindlin: return HertzMindlinForce(p, g, dt_s, spring_m);
+    case ContactModelKind::kHertzFrictionless: return HertzNormalForce(p, g);
+  }
+  return {};
 }
 
 }  // namespace hopper::sim

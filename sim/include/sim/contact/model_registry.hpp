@@ -10,6 +10,8 @@
 #include <string_view>
 #include <vector>
 
+#include "sim/contact/hertz_mindlin_kernel.hpp"
+
 namespace hopper::sim {
 
 enum class ContactModelKind {
@@ -30,5 +32,9 @@ const char* ToString(ContactModelKind kind);
 bool ParseContactModel(std::string_view keyword, ContactModelKind* kind);
 // "hertz_mindlin, hertz_frictionless" for error messages.
 std::string ContactModelNames();
+// One contact through the model's kernel (a non-hot helper for tests and tools; the solver
+// instantiates its loop per model instead).
+ContactForce EvaluateContactModel(ContactModelKind kind, const HertzMindlinParams& p, const PairGeometry& g,
+                                  double dt_s, double* spring_m);
 
 }  // namespace hopper::sim
