@@ -91,7 +91,9 @@ run_liggghts() {
              -var datafile "$data" -var baffles "$STL" -var warmup "$warm" -var steps "$steps"
              -var dumpfile "$OUT/$name.dump")
   if command -v mpirun >/dev/null; then
-    local mpi=(mpirun -np "$np")
+    # Yield when idle: on a shared machine busy-polling ranks otherwise collapse when another
+    # process takes a core (measured here: 2 ranks 10x slower than 1 under a load of 8).
+    local mpi=(mpirun -np "$np" --mca mpi_yield_when_idle 1)
     [ "$(id -u)" = 0 ] && mpi+=(--allow-run-as-root)
     cmd=("${mpi[@]}" "${cmd[@]}")
   elif [ "$np" -gt 1 ]; then
@@ -128,7 +130,7 @@ else
       rate=$(awk -v s="$STEPS" -v n="$ATOMS" -v t="$LOOP_S" 'BEGIN { printf "%.3g", s * n / t }')
       coord=$(grep -E "^ +[0-9]+ " "$OUT/liggghts_np$np.log" | tail -n 1 | awk '{ print $NF }')
       LIGGGHTS_RATE[$np]=$rate
-      say "liggghts ranks=$np grains=$ATOMS steps=$STEPS loop_s=$LOOP_S particle_steps_per_s=$rate contacts_per_grain=$coord"
+      say "liggghts ranks=$np grains=$ATOMS steps=$STEPS loop_s=$LOOP_S particle_steps_per_s=$rate contacts_per_grain=$coord load_after=$(cut -d' ' -f1 /proc/loadavg)"
     done
   fi
 fi
