@@ -1,12 +1,186 @@
-// hopper synth video: placeholder registration until the generator is implemented.
+// hopper synth video --out DIR: renders a synthetic clip of beads flowing down to an outlet
+// (exp/video/synthetic.hpp: kinematic chain flow, analytic anti-aliased beads, back-lit or
+// front-lit look, noise, blur, motion blur, uneven illumination, optional MJPG compression) with
+// its exact truth, and a track.toml that tracks it.
+//
+// Outputs in DIR: clip.mkv (FFV1, lossless) | clip.avi (MJPG) | frames/ (PNG, 8 or 16 bit),
+// truth.h5 (exp/video/track_io.hpp), track.toml. Speeds are given in m/s at the outlet centre
+// and far from it, converted with --mm-per-px and --fps.
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <random>
+#include <string>
+
 #include "commands.hpp"
 #include "core/error.hpp"
+#include "core/h5.hpp"
+#include "core/output.hpp"
+#include "core/provenance.hpp"
+#include "exp/video/frame_source.hpp"
+#include "exp/video/synthetic.hpp"
+#include "exp/video/track_io.hpp"
+#include "progress.hpp"
 
 namespace hopper::apps {
+namespace {
+
+struct SynthVideoOptions {
+  std::string out;
+  std::string look = "backlit";
+  std::string codec = "ffv1";
+  int frames = 200;
+  int width_px = 320, height_px = 200;
+  double diameter_px = 12.0;
+  double mm_per_px = 2.0 / 12.0;
+  double fps = 1000.0;
+  double v_outlet_m_s = 0.5, v_far_m_s = 0.05;
+  double gap = 0.02;
+  double noise = 2.0;
+  double psf_sigma_px = 0.7;
+  double exposure = 0.0;
+  double illumination_gradient = 0.15;
+  int bit_depth = 8;
+  std::uint64_t seed = 1;
+  bool force = false;
+};
+
+void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
+  namespace fs = std::filesystem;
+  video::Look look;
+  if (!video::ParseLook(o.look, &look)) throw InputError(fmt::format("--look = \"{}\" is not one of backlit, frontlit", o.look));
+  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
+    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
+  if (o.frames < 2 || o.frames > 100000) throw InputError(fmt::format("--frames = {} violates 2 <= frames <= 100000", o.frames));
+  if (!(o.mm_per_px > 0 && o.fps > 0)) throw InputError(fmt::format("--mm-per-px = {} and --fps = {} must be > 0", o.mm_per_px, o.fps));
+  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
+
+  video::KinematicOptions k;
+  k.width_px = o.width_px;
+  k.height_px = o.height_px;
+  k.diameter_px = o.diameter_px;
+  k.gap = o.gap;
+  const double px_frame_per_m_s = 1e3 / o.mm_per_px / o.fps;
+  k.v_outlet_px_frame = o.v_outlet_m_s * px_frame_per_m_s;
+  k.v_far_px_frame = o.v_far_m_s * px_frame_per_m_s;
+  video::RenderOptions r;
+  r.look = look;
+  r.bit_depth = o.bit_depth;
+  if (look == video::Look::kFrontLit) r.background_level = 40.0;
+  r.read_noise = o.noise;
+  r.psf_sigma_px = o.psf_sigma_px;
+  r.exposure_fraction = o.exposure;
+  r.illumination_gradient = o.illumination_gradient;
+  std::string why;
+  if (!r.Validate(&why)) throw InputError(why);
+  const video::KinematicFlow flow(k, o.seed);  // InputError if invalid
+
+  const fs::path dir(o.out);
+  const std::string clip = o.codec == "png" ? (dir / "frames").string() : (dir / (o.codec == "ffv1" ? "clip.mkv" : "clip.avi")).string();
+  const std::string truth_path = (dir / "truth.h5").string();
+  const std::string toml_path = (dir / "track.toml").string();
+  CheckOutputWritable(clip, o.force);
+  CheckOutputWritable(truth_path, o.force);
+  CheckOutputWritable(toml_path, o.force);
+  fs::create_directories(dir);
+
+  Provenance provenance = MakeProvenance();
+  provenance.command = CommandLine();
+  provenance.seed = o.seed;
+
+  // The clip is written under a temporary name that keeps its extension (FFmpeg chooses the
+  // container from it) and renamed when complete.
+  const std::string clip_temp = (dir / fmt::format(".{}.tmp-{}{}", fs::path(clip).filename().string(), ::getpid(),
+                                                   fs::path(clip).extension().string()))
+                                    .string();
+  struct Cleanup {
+    std::string path;
+    ~Cleanup() {
+      std::error_code ec;
+      if (!path.empty()) fs::remove_all(path, ec);
+    }
+  } cleanup{clip_temp};
+
+  AtomicOutput truth_out(truth_path, o.force);
+  {
+    H5File h5 = H5File::Create(truth_out.temp_path());
+    WriteProvenance(h5.id(), provenance);
+    video::TruthWriter truth(h5.id());
+    video::FrameSink sink(clip_temp, o.codec, cv::Size(o.width_px, o.height_px), o.fps);
+    std::mt19937_64 rng(o.seed + 1);
+    Progress progress("synth video", o.frames, "frames", context.quiet);
+    for (int f = 0; f < o.frames; ++f) {
+      sink.Write(video::Render(flow, f, r, rng));
+      truth.Write(flow.At(f));
+      progress.Update(f + 1);
+    }
+    progress.Finish();
+    sink.Close();
+    const double x0 = flow.options().outlet_centre_px - 0.5 * flow.options().outlet_half_width_px;
+    const double x1 = flow.options().outlet_centre_px + 0.5 * flow.options().outlet_half_width_px;
+    H5SetAttribute(h5.id(), "/", "look", std::string(video::ToString(look)));
+    H5SetAttribute(h5.id(), "/", "diameter_px", o.diameter_px);
+    H5SetAttribute(h5.id(), "/", "mm_per_px", o.mm_per_px);
+    H5SetAttribute(h5.id(), "/", "fps", o.fps);
+    H5SetAttribute(h5.id(), "/", "width_px", static_cast<std::int64_t>(o.width_px));
+    H5SetAttribute(h5.id(), "/", "height_px", static_cast<std::int64_t>(o.height_px));
+    H5SetAttribute(h5.id(), "/", "frames", static_cast<std::int64_t>(o.frames));
+    H5SetAttribute(h5.id(), "/", "outlet_x0_px", x0);
+    H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
+    H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", flow.FlowRatePerFrame(x0, x1));
+    H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", flow.FlowRatePerFrame(x0, x1) * o.fps);
+    H5SetAttribute(h5.id(), "/", "v_outlet_m_s", o.v_outlet_m_s);
+    H5SetAttribute(h5.id(), "/", "v_far_m_s", o.v_far_m_s);
+    H5SetAttribute(h5.id(), "/", "codec", o.codec);
+    const std::string toml = fmt::format(
+        "# Tracks {clip} (written by hopper synth video; truth in truth.h5)\n"
+        "[video]\nfps = {fps}\n\n"
+        "[scale]\nmm_per_px = {mm}\nbead_diameter_mm = {dmm}\n\n"
+        "[detect]\nlook = \"{look}\"\ndiameter_px = {d}\n\n"
+        "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
+        "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
+        "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
+        fmt::arg("clip", fs::path(clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
+        fmt::arg("dmm", o.diameter_px * o.mm_per_px), fmt::arg("look", video::ToString(look)), fmt::arg("d", o.diameter_px),
+        fmt::arg("sr", 0.5 * o.diameter_px), fmt::arg("oy", 0.75 * (o.height_px - 1)), fmt::arg("x0", x0), fmt::arg("x1", x1),
+        fmt::arg("cell", 2.0 * o.diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * o.diameter_px * o.mm_per_px));
+    WriteTextAtomic(toml_path, toml, o.force);
+  }
+  if (o.force) fs::remove_all(clip);
+  fs::rename(clip_temp, clip);
+  cleanup.path.clear();
+  truth_out.Commit();
+  fmt::print("wrote {} ({} frames, {}x{} px, {}), {} and {}\n", clip, o.frames, o.width_px, o.height_px, video::ToString(look), truth_path,
+             toml_path);
+}
+
+}  // namespace
 
 void RegisterSynthVideo(CLI::App& synth, AppContext& context) {
-  CLI::App* cmd = synth.add_subcommand("video", "(not implemented yet)");
-  cmd->callback([] { throw InputError("hopper synth video: not implemented yet"); });
+  auto o = std::make_shared<SynthVideoOptions>();
+  CLI::App* cmd = synth.add_subcommand("video", "render a synthetic bead video (back-lit or front-lit) with exact truth and a track.toml");
+  cmd->add_option("-o,--out", o->out, "output directory (clip, truth.h5, track.toml)")->required();
+  cmd->add_option("--look", o->look, "backlit (dark discs on a bright background) or frontlit (bright specular spot on a darker disc)")
+      ->capture_default_str();
+  cmd->add_option("--codec", o->codec, "ffv1 (lossless .mkv), mjpg (compressed .avi) or png (image sequence)")->capture_default_str();
+  cmd->add_option("--frames", o->frames, "number of frames")->capture_default_str();
+  cmd->add_option("--width-px", o->width_px, "frame width [px]")->capture_default_str();
+  cmd->add_option("--height-px", o->height_px, "frame height [px]")->capture_default_str();
+  cmd->add_option("--diameter-px", o->diameter_px, "bead diameter [px]")->capture_default_str();
+  cmd->add_option("--mm-per-px", o->mm_per_px, "pixel scale [mm/px]")->capture_default_str();
+  cmd->add_option("--fps", o->fps, "frame rate [frames/s]")->capture_default_str();
+  cmd->add_option("--v-outlet-m-s", o->v_outlet_m_s, "downward speed at the outlet centre [m/s]")->capture_default_str();
+  cmd->add_option("--v-far-m-s", o->v_far_m_s, "downward speed far from the outlet [m/s]")->capture_default_str();
+  cmd->add_option("--gap", o->gap, "extra spacing between neighbours as a fraction of the diameter")->capture_default_str();
+  cmd->add_option("--noise", o->noise, "read noise [grey levels, 8-bit scale] (shot noise is added)")->capture_default_str();
+  cmd->add_option("--psf-sigma-px", o->psf_sigma_px, "optical blur [px]")->capture_default_str();
+  cmd->add_option("--exposure", o->exposure, "motion blur: open-shutter fraction of the frame interval (0..1)")->capture_default_str();
+  cmd->add_option("--illumination-gradient", o->illumination_gradient, "relative illumination change across the frame")
+      ->capture_default_str();
+  cmd->add_option("--bit-depth", o->bit_depth, "8 or 16 (16 needs --codec png)")->capture_default_str();
+  cmd->add_option("--seed", o->seed, "random seed (column phases, noise)")->capture_default_str();
+  cmd->add_flag("--force", o->force, "overwrite existing outputs");
+  cmd->callback([o, &context] { RunSynthVideo(*o, context); });
 }
 
 }  // namespace hopper::apps

@@ -1,13 +1,110 @@
-// hopper track VIDEO: detect and track grains in a video
-// Placeholder registration until the subcommand is implemented.
+// hopper track VIDEO --config track.toml: detects and tracks the beads of a video (a file that
+// OpenCV's FFmpeg backend reads, or a directory of PNG/TIFF images) and writes the tracks, the
+// coarse-grained velocity / packing-fraction field and the outlet flow rate.
+//
+// Outputs (--out FILE.h5, default <video name>_tracks.h5 in the current directory):
+//   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
+//   FILE.json   summary: frames, beads per frame, tracks, mean track length, frames/s processed,
+//               Q ± se (grains/s), provenance
+// A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
+// Exit status: 0 ok; 2 bad input (unreadable video, bad key, a scale that makes no sense, no bead
+// found) with nothing written; existing outputs are kept unless --force.
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <string>
+
 #include "commands.hpp"
+#include "core/config.hpp"
 #include "core/error.hpp"
+#include "core/output.hpp"
+#include "core/provenance.hpp"
+#include "exp/video/tracking.hpp"
+#include "progress.hpp"
 
 namespace hopper::apps {
+namespace {
+
+struct TrackCliOptions {
+  std::string video;
+  std::string config;
+  std::string out;
+  bool force = false;
+};
+
+void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
+  namespace fs = std::filesystem;
+  const std::string h5_path = cli.out.empty() ? fs::path(cli.video).filename().replace_extension("").string() + "_tracks.h5" : cli.out;
+  const std::string json_path = fs::path(h5_path).replace_extension(".json").string();
+  CheckOutputWritable(h5_path, cli.force);
+  CheckOutputWritable(json_path, cli.force);
+  const ConfigFile config = ConfigFile::Load(cli.config);
+  video::FrameSource source(cli.video);
+  const video::TrackOptions options = video::ReadTrackOptions(config, source);
+
+  Provenance provenance = MakeProvenance();
+  provenance.command = CommandLine();
+  provenance.config_text = config.text();
+  provenance.config_path = config.path();
+
+  CreateParentDirectories(h5_path);
+  AtomicOutput h5(h5_path, cli.force);
+  std::int64_t total = source.frame_count() > 0 ? source.frame_count() - options.first_frame : 0;
+  if (options.max_frames > 0 && (total <= 0 || total > options.max_frames)) total = options.max_frames;
+  Progress progress("track", static_cast<double>(total > 0 ? total : 1), "frames", context.quiet || total <= 0);
+  const video::TrackSummary s = video::RunTracking(source, options, h5.temp_path(), provenance,
+                                                   [&](std::int64_t done) { progress.Update(static_cast<double>(done)); });
+  progress.Finish();
+
+  nlohmann::json j;
+  j["video"] = cli.video;
+  j["frames"] = s.frames;
+  j["fps"] = options.scale.fps;
+  j["mm_per_px"] = options.scale.m_per_px * 1e3;
+  j["detections"] = s.detections;
+  j["beads_per_frame"] = s.beads_per_frame;
+  j["tracks"] = s.tracks;
+  j["links"] = s.links;
+  j["gap_links"] = s.link_stats.gap_links;
+  j["mean_track_length_frames"] = s.mean_track_length;
+  j["frames_per_s_processed"] = s.frames_per_s;
+  if (s.has_flow) {
+    j["flow_rate"] = {{"Q_grains_per_s", s.flow.q_grains_s},
+                      {"Q_se_grains_per_s", s.flow.q_se_grains_s},
+                      {"crossings", s.flow.crossings},
+                      {"duration_s", s.flow.duration_s},
+                      {"block_frames", s.flow.block_frames}};
+  }
+  j["outputs"] = {{"h5", h5_path}};
+  j["provenance"] = ToJson(provenance);
+  h5.Commit();
+  WriteJsonAtomic(json_path, j, cli.force);
+
+  fmt::print("frames              {}\n", s.frames);
+  fmt::print("beads per frame     {:.1f}\n", s.beads_per_frame);
+  fmt::print("tracks              {}\n", s.tracks);
+  fmt::print("mean track length   {:.1f} frames\n", s.mean_track_length);
+  fmt::print("frames/s processed  {:.1f}\n", s.frames_per_s);
+  if (s.has_flow)
+    fmt::print("flow rate Q         {:.1f} +- {:.1f} grains/s ({} crossings in {:.4g} s)\n", s.flow.q_grains_s, s.flow.q_se_grains_s,
+               s.flow.crossings, s.flow.duration_s);
+  fmt::print("outputs             {} {}\n", h5_path, json_path);
+}
+
+}  // namespace
 
 void RegisterTrack(CLI::App& app, AppContext& context) {
-  CLI::App* cmd = app.add_subcommand("track", "(not implemented yet)");
-  cmd->callback([] { throw InputError("hopper track: not implemented yet"); });
+  auto cli = std::make_shared<TrackCliOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "track",
+      "detect and track beads in a video or image sequence; writes tracks, fields and the outlet flow rate (HDF5 + JSON summary)");
+  cmd->add_option("video", cli->video, "video file (anything OpenCV's FFmpeg backend reads) or a directory of PNG/TIFF frames")
+      ->required();
+  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [fields]")
+      ->required();
+  cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");
+  cmd->add_flag("--force", cli->force, "overwrite existing outputs");
+  cmd->callback([cli, &context] { RunTrack(*cli, context); });
 }
 
 }  // namespace hopper::apps

@@ -1,5 +1,13 @@
-# hopperflow::exp_video — video: preprocess -> locate -> link -> analyse (fields, flow rate).
-add_library(hopperflow_exp_video INTERFACE)
+# hopperflow::exp_video — video: preprocess -> locate -> link -> analyse (fields, flow rate),
+# the frame source (video files, image sequences) and the synthetic renderer with truth.
+add_library(hopperflow_exp_video STATIC
+  src/synthetic.cpp
+  src/locate.cpp
+  src/link.cpp
+  src/analyse.cpp
+  src/frame_source.cpp
+  src/track_io.cpp
+  src/tracking.cpp)
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
-target_include_directories(hopperflow_exp_video INTERFACE include)
-target_link_libraries(hopperflow_exp_video INTERFACE hopperflow::core hopperflow::cg)
+target_include_directories(hopperflow_exp_video PUBLIC include ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS})

@@ -1,0 +1,79 @@
+// Bead detection with sub-pixel refinement in dense, touching packings (the "locate" stage).
+//
+// Pixel conventions (read these before comparing positions with anything else):
+//   - origin: the CENTRE of the top-left pixel is (0, 0); pixel (col i, row j) covers
+//     [i - 0.5, i + 0.5) x [j - 0.5, j + 0.5) (OpenCV's convention, not trackpy's +0.5 one);
+//   - x grows to the right (columns), y grows DOWN (rows), as in the image;
+//   - input Mat: one channel, CV_8UC1 or CV_16UC1 (full scale 255 / 65535) or CV_32FC1 (0..1);
+//     colour frames must be converted by the caller (FrameSource does it).
+//
+// Two looks (Look):
+//   kBackLit  — each bead is a dark disc on a bright background (shadow of an opaque sphere);
+//   kFrontLit — each bead shows a bright specular spot near its centre on a darker disc
+//               (coaxial or ring light; the spot is taken as the centre).
+//
+// Pipeline per frame:
+//   1. normalise: B = the local brightness envelope (maxima over blocks of ~d, dilated, smoothed:
+//      handles uneven illumination); back-lit N = -ln(I/B), the optical density (beads ~
+//      -ln(transmission), gaps ~ 0; overlapping shadows add), front-lit N = I/B - box(I/B, 2d);
+//   2. candidates: F = Gauss(N, sigma) with sigma = d/4 (back-lit) or the spot size (front-lit);
+//      local maxima of F in a (2 k + 1)^2 window, k = round(min_separation / 2), above min_signal;
+//      candidates closer than edge_margin_px to the frame border (or outside the mask) dropped;
+//   3. refinement: iterative centroid of N in a disc window (radius d/2 + 2 edge_sigma back-lit,
+//      2.5 spot sigma front-lit) with anti-aliased (fractional) window weights. In the back-lit
+//      look the neighbours are first subtracted ("deblending"): every bead is modelled as a
+//      plateau of its own height with an erf edge (in optical density) of width edge_sigma_px, the model of all
+//      neighbours is removed before the centroid of bead i is taken; two passes.
+//   confidence = min(1, signal / median signal of the frame).
+//
+// Reference: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
+// trackpy `locate` (Allan et al., doi:10.5281/zenodo.1213240).
+//
+//   hopper::video::LocateOptions o;
+//   o.look = hopper::video::Look::kBackLit;
+//   o.diameter_px = 12.0;
+//   std::string why;
+//   if (!o.Validate(&why)) throw hopper::InputError(why);
+//   hopper::video::Detections d = hopper::video::Locate(frame, o);
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <string>
+#include <string_view>
+
+#include "exp/video/detections.hpp"
+
+namespace hopper::video {
+
+enum class Look { kBackLit, kFrontLit };
+// "backlit" / "frontlit".
+bool ParseLook(std::string_view text, Look* look);
+const char* ToString(Look look);
+
+struct LocateOptions {
+  Look look = Look::kBackLit;
+  double diameter_px = 12.0;       // bead diameter in pixels
+  double min_separation_px = 0.0;  // 0: 0.6 diameter
+  double min_signal = 0.0;         // threshold on F (normalised units); 0: 0.3 back-lit, 0.1 front-lit
+  double edge_margin_px = -1.0;    // beads whose centre is closer to the border are dropped; <0: d/2
+  double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) used by the deblending
+  double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
+  int refine_iterations = 4;       // centroid iterations per pass
+  bool deblend = true;             // back-lit neighbour subtraction
+  cv::Rect roi;                    // empty: whole frame
+  cv::Mat mask;                    // optional CV_8UC1 of frame size: 0 = ignore
+  // "detect.diameter_px = -3 violates diameter_px >= 3" style messages.
+  bool Validate(std::string* why) const;
+};
+
+// Reusable buffers (one per thread) so that a stream of frames does not reallocate.
+struct LocateWorkspace {
+  cv::Mat image, envelope, normalised, filtered, dilated, model, scratch;
+};
+
+// Detects every bead in `frame` (see the conventions above). frame/time_s of the result are
+// left at 0; the caller sets them.
+Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace = nullptr);
+
+}  // namespace hopper::video

@@ -1,0 +1,73 @@
+// The whole video job: frames -> Locate -> Linker -> VelocityStage / OutletCounter / cg fields
+// -> HDF5 (layout in track_io.hpp), streamed frame by frame with bounded memory.
+//
+// Configuration (TOML, `hopper track VIDEO --config track.toml`; unknown keys are errors):
+//   [video]   fps = 1000.0 (frames/s; absent: the container's rate), first_frame = 0,
+//             max_frames = 0 (0: all)
+//   [scale]   mm_per_px = 0.1667, or points_px = [x1, y1, x2, y2] with distance_mm (two marked
+//             points, e.g. the side walls: the known hopper width); bead_diameter_mm = 2.0
+//             (checked against diameter_px * scale within 25 %); origin_px = [x, y] (image
+//             point of the physical origin; default: centre of the bottom-left pixel)
+//   [detect]  look = "backlit" | "frontlit", diameter_px (required), min_signal, min_separation_px,
+//             edge_sigma_px, spot_sigma_px, edge_margin_px, roi_px = [x, y, w, h], mask = "mask.png"
+//             (path relative to the config file; nonzero = use)
+//   [link]    search_radius_px (default 0.5 diameter_px), memory_frames = 2,
+//             prior_velocity_px_frame = [vx, vy], neighbour_velocity_radius_px, search = "grid" | "brute"
+//   [outlet]  y_px, x0_px, x1_px (optional table: the line whose crossings give Q)
+//   [fields]  cell_mm = 2.0, kernel = "lucy" | "gauss", width_mm = 4.0, block_frames = 50
+//             (optional table: the cg grid covers the frame)
+//
+//   hopper::ConfigFile config = hopper::ConfigFile::Load("track.toml");
+//   hopper::video::FrameSource source("clip.mkv");
+//   hopper::video::TrackOptions options = hopper::video::ReadTrackOptions(config, source);
+//   hopper::video::TrackSummary s = hopper::video::RunTracking(source, options, "out.h5", provenance, nullptr);
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "cg/coarse_graining.hpp"
+#include "core/config.hpp"
+#include "core/provenance.hpp"
+#include "exp/video/analyse.hpp"
+#include "exp/video/frame_source.hpp"
+#include "exp/video/link.hpp"
+#include "exp/video/locate.hpp"
+
+namespace hopper::video {
+
+struct TrackOptions {
+  LocateOptions locate;
+  LinkOptions link;
+  PixelScale scale;
+  double bead_diameter_m = 2e-3;
+  bool has_outlet = false;
+  OutletLine outlet;
+  bool has_fields = false;
+  cg::Options fields;
+  std::int64_t first_frame = 0, max_frames = 0;
+  std::string config_text, config_path;
+};
+
+// Reads and validates the configuration for frames of `source` (size, container fps).
+// InputError names file:line, key, value and rule.
+TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source);
+
+struct TrackSummary {
+  std::int64_t frames = 0, detections = 0, tracks = 0, links = 0;
+  double beads_per_frame = 0.0;
+  double mean_track_length = 0.0;  // detections per track
+  double frames_per_s = 0.0;       // processing speed (decode + locate + link + analyse + write)
+  bool has_flow = false;
+  FlowRateResult flow;
+  LinkStats link_stats;
+};
+
+// Processes the frames of `source` and writes `h5_path` (a temporary name; the caller commits).
+// `progress(frames_done)` is called after each frame (may be empty). InputError when no bead is
+// found in the first frame (wrong diameter_px / look) or in any frame of the video.
+TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path,
+                         const Provenance& provenance, const std::function<void(std::int64_t)>& progress);
+
+}  // namespace hopper::video

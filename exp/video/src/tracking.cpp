@@ -1,0 +1,227 @@
+// The streamed video job and its configuration (see exp/video/tracking.hpp).
+#include "exp/video/tracking.hpp"
+
+#include <fmt/format.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "core/error.hpp"
+#include "core/h5.hpp"
+#include "core/log.hpp"
+#include "core/units.hpp"
+#include "exp/video/track_io.hpp"
+
+namespace hopper::video {
+
+TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source) {
+  TrackOptions o;
+  o.config_text = config.text();
+  o.config_path = config.path();
+  const ConfigTable root = config.Root();
+  const cv::Size size = source.size();
+
+  const ConfigTable video = root.Table("video");
+  if (video.Has("fps")) {
+    o.scale.fps = video.Double("fps");
+    video.Check("fps", o.scale.fps > 0 && o.scale.fps < 1e7, "0 < fps < 1e7");
+  } else {
+    o.scale.fps = source.container_fps();
+    if (!(o.scale.fps > 0))
+      throw InputError(fmt::format("{}: [video] fps is required: {} stores no frame rate", config.path(), source.path()));
+  }
+  o.first_frame = video.Int("first_frame", 0);
+  video.Check("first_frame", o.first_frame >= 0, "first_frame >= 0");
+  o.max_frames = video.Int("max_frames", 0);
+  video.Check("max_frames", o.max_frames >= 0, "max_frames >= 0 (0: all)");
+
+  const ConfigTable detect = root.Table("detect");
+  Look look = Look::kBackLit;
+  ParseLook(detect.Choice("look", "backlit", {"backlit", "frontlit"}), &look);
+  o.locate.look = look;
+  o.locate.diameter_px = detect.Double("diameter_px");
+  detect.Check("diameter_px", o.locate.diameter_px >= 3 && o.locate.diameter_px <= 200, "3 <= diameter_px <= 200");
+  o.locate.min_signal = detect.Double("min_signal", 0.0);
+  detect.Check("min_signal", o.locate.min_signal >= 0 && o.locate.min_signal < 1, "0 <= min_signal < 1 (0: default)");
+  o.locate.min_separation_px = detect.Double("min_separation_px", 0.0);
+  detect.Check("min_separation_px", o.locate.min_separation_px >= 0 && o.locate.min_separation_px <= 2 * o.locate.diameter_px,
+               "0 <= min_separation_px <= 2 diameter_px");
+  o.locate.edge_sigma_px = detect.Double("edge_sigma_px", o.locate.edge_sigma_px);
+  detect.Check("edge_sigma_px", o.locate.edge_sigma_px > 0 && o.locate.edge_sigma_px < 0.25 * o.locate.diameter_px,
+               "0 < edge_sigma_px < diameter_px / 4");
+  o.locate.spot_sigma_px = detect.Double("spot_sigma_px", 0.0);
+  detect.Check("spot_sigma_px", o.locate.spot_sigma_px >= 0 && o.locate.spot_sigma_px < 0.5 * o.locate.diameter_px,
+               "0 <= spot_sigma_px < diameter_px / 2");
+  o.locate.edge_margin_px = detect.Double("edge_margin_px", -1.0);
+  if (detect.Has("roi_px")) {
+    const std::vector<double> roi = detect.DoubleArray("roi_px");
+    detect.Check("roi_px", roi.size() == 4 && roi[2] > 0 && roi[3] > 0 && roi[0] >= 0 && roi[1] >= 0 && roi[0] + roi[2] <= size.width &&
+                               roi[1] + roi[3] <= size.height,
+                 fmt::format("roi_px = [x, y, w, h] inside the {}x{} frame", size.width, size.height));
+    o.locate.roi = cv::Rect(static_cast<int>(roi[0]), static_cast<int>(roi[1]), static_cast<int>(roi[2]), static_cast<int>(roi[3]));
+  }
+  if (detect.Has("mask")) {
+    std::filesystem::path mask_path = detect.String("mask");
+    if (mask_path.is_relative()) mask_path = std::filesystem::path(config.path()).parent_path() / mask_path;
+    o.locate.mask = cv::imread(mask_path.string(), cv::IMREAD_GRAYSCALE);
+    if (o.locate.mask.empty())
+      throw InputError(fmt::format("{}: detect.mask = \"{}\": cannot read the image {}", detect.Where("mask"), detect.String("mask"),
+                                   mask_path.string()));
+    if (o.locate.mask.size() != size)
+      throw InputError(fmt::format("{}: detect.mask is {}x{} px but the frames are {}x{} px", detect.Where("mask"), o.locate.mask.cols,
+                                   o.locate.mask.rows, size.width, size.height));
+  }
+
+  const ConfigTable scale = root.Table("scale");
+  o.bead_diameter_m = MmToM(scale.Double("bead_diameter_mm", 2.0));
+  scale.Check("bead_diameter_mm", o.bead_diameter_m > 0 && o.bead_diameter_m < 0.1, "0 < bead_diameter_mm < 100");
+  if (scale.Has("mm_per_px") == scale.Has("points_px"))
+    throw InputError(fmt::format("{}: [scale] needs exactly one of mm_per_px or points_px (with distance_mm)", scale.Where("mm_per_px")));
+  if (scale.Has("mm_per_px")) {
+    const double mm = scale.Double("mm_per_px");
+    scale.Check("mm_per_px", mm > 0 && mm < 1000, "0 < mm_per_px < 1000");
+    o.scale.m_per_px = MmToM(mm);
+  } else {
+    const std::vector<double> p = scale.DoubleArray("points_px");
+    scale.Check("points_px", p.size() == 4, "points_px = [x1, y1, x2, y2]");
+    const double dist_px = std::hypot(p[2] - p[0], p[3] - p[1]);
+    scale.Check("points_px", dist_px >= 10, "the two points at least 10 px apart");
+    const double dist_mm = scale.Double("distance_mm");
+    scale.Check("distance_mm", dist_mm > 0, "distance_mm > 0");
+    o.scale.m_per_px = MmToM(dist_mm / dist_px);
+  }
+  const double bead_from_scale_m = o.locate.diameter_px * o.scale.m_per_px;
+  if (std::abs(bead_from_scale_m / o.bead_diameter_m - 1.0) > 0.25)
+    throw InputError(fmt::format("{}: the scale makes no sense: detect.diameter_px = {} px at {:.5g} mm/px is a bead of {:.4g} mm, "
+                                 "but scale.bead_diameter_mm = {} (expected within 25 %)",
+                                 config.path(), o.locate.diameter_px, o.scale.m_per_px * 1e3, bead_from_scale_m * 1e3,
+                                 o.bead_diameter_m * 1e3));
+  const std::vector<double> origin = scale.DoubleArray("origin_px", {0.0, static_cast<double>(size.height - 1)});
+  scale.Check("origin_px", origin.size() == 2, "origin_px = [x, y]");
+  o.scale.origin_x_px = origin[0];
+  o.scale.origin_y_px = origin[1];
+
+  const ConfigTable link = root.Table("link");
+  o.link.search_radius_px = link.Double("search_radius_px", 0.5 * o.locate.diameter_px);
+  link.Check("search_radius_px", o.link.search_radius_px > 0 && o.link.search_radius_px <= 5 * o.locate.diameter_px,
+             "0 < search_radius_px <= 5 diameter_px");
+  o.link.memory_frames = static_cast<int>(link.Int("memory_frames", 2));
+  link.Check("memory_frames", o.link.memory_frames >= 0 && o.link.memory_frames <= 100, "0 <= memory_frames <= 100");
+  const std::vector<double> prior = link.DoubleArray("prior_velocity_px_frame", {0.0, 0.0});
+  link.Check("prior_velocity_px_frame", prior.size() == 2, "prior_velocity_px_frame = [vx, vy]");
+  o.link.prior_vx_px_frame = prior[0];
+  o.link.prior_vy_px_frame = prior[1];
+  o.link.neighbour_velocity_radius_px = link.Double("neighbour_velocity_radius_px", 3.0 * o.locate.diameter_px);
+  link.Check("neighbour_velocity_radius_px", o.link.neighbour_velocity_radius_px >= 0, "neighbour_velocity_radius_px >= 0");
+  o.link.search = link.Choice("search", "grid", {"grid", "brute"}) == "grid" ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;
+  o.link.bounds_px = cv::Rect2d(0, 0, size.width - 1, size.height - 1);
+
+  if (root.HasTable("outlet")) {
+    const ConfigTable outlet = root.Table("outlet");
+    o.has_outlet = true;
+    o.outlet.y_px = outlet.Double("y_px");
+    outlet.Check("y_px", o.outlet.y_px > 0 && o.outlet.y_px < size.height - 1, fmt::format("0 < y_px < {}", size.height - 1));
+    o.outlet.x0_px = outlet.Double("x0_px", 0.0);
+    o.outlet.x1_px = outlet.Double("x1_px", size.width - 1.0);
+    outlet.Check("x1_px", o.outlet.x1_px > o.outlet.x0_px, "x1_px > x0_px");
+  }
+  if (root.HasTable("fields")) {
+    const ConfigTable fields = root.Table("fields");
+    o.has_fields = true;
+    const double cell_m = MmToM(fields.Double("cell_mm", 2.0));
+    fields.Check("cell_mm", cell_m > 0, "cell_mm > 0");
+    cg::KernelType kernel = cg::KernelType::kLucy;
+    cg::ParseKernelType(fields.Choice("kernel", "lucy", {"lucy", "gauss"}), &kernel);
+    o.fields.kernel = kernel;
+    o.fields.width_m = MmToM(fields.Double("width_mm", 4.0));
+    o.fields.block_snapshots = static_cast<int>(fields.Int("block_frames", 50));
+    fields.Check("block_frames", o.fields.block_snapshots >= 1, "block_frames >= 1");
+    // The grid covers the frame in the physical frame (x right, y up).
+    const double x_lo = o.scale.XToM(-0.5), x_hi = o.scale.XToM(size.width - 0.5);
+    const double y_lo = o.scale.YToM(size.height - 0.5), y_hi = o.scale.YToM(-0.5);
+    o.fields.grid.x0_m = x_lo;
+    o.fields.grid.y0_m = y_lo;
+    o.fields.grid.dx_m = o.fields.grid.dy_m = cell_m;
+    o.fields.grid.nx = std::max(1, static_cast<int>((x_hi - x_lo) / cell_m));
+    o.fields.grid.ny = std::max(1, static_cast<int>((y_hi - y_lo) / cell_m));
+    std::string why;
+    if (!o.fields.Validate(&why)) throw InputError(fmt::format("{}: {}", fields.Where("cell_mm"), why));
+  }
+  config.RejectUnknownKeys();
+  return o;
+}
+
+TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path, const Provenance& provenance,
+                         const std::function<void(std::int64_t)>& progress) {
+  std::string why;
+  if (!options.scale.Validate(&why)) throw InputError(why);
+  if (!options.locate.Validate(&why)) throw InputError(why);
+  H5File file = H5File::Create(h5_path);
+  WriteProvenance(file.id(), provenance);
+  TrackWriter writer(file.id());
+  Linker linker(options.link);
+  VelocityStage velocities(options.scale, options.link.memory_frames);
+  OutletCounter counter(options.outlet, options.scale.fps, options.link.memory_frames);
+  std::unique_ptr<cg::TimeAveragedFields> fields;
+  if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
+  LocateWorkspace workspace;
+  TrackSummary summary;
+  auto consume = [&](const std::vector<TrackRows>& done) {
+    for (const TrackRows& rows : done) {
+      writer.Write(rows);
+      if (fields) AddToFields(rows, options.bead_diameter_m, fields.get());
+    }
+  };
+  const auto start = std::chrono::steady_clock::now();
+  cv::Mat frame;
+  std::int64_t index = 0;
+  while (source.Read(&frame)) {
+    const std::int64_t f = index++;
+    if (f < options.first_frame) continue;
+    if (options.max_frames > 0 && summary.frames >= options.max_frames) break;
+    Detections d = Locate(frame, options.locate, &workspace);
+    if (d.size() == 0 && summary.frames == 0)
+      throw InputError(fmt::format("{} frame {}: no bead found with detect.diameter_px = {} and look = {}; check the bead size, the "
+                                   "look and min_signal",
+                                   source.path(), f, options.locate.diameter_px, ToString(options.locate.look)));
+    if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
+    d.frame = f;
+    d.time_s = f / options.scale.fps;
+    const Detections linked = linker.Push(d);
+    if (options.has_outlet) counter.Push(linked);
+    consume(velocities.Push(linked));
+    summary.detections += static_cast<std::int64_t>(d.size());
+    ++summary.frames;
+    if (progress) progress(summary.frames);
+  }
+  consume(velocities.Flush());
+  if (summary.frames == 0)
+    throw InputError(fmt::format("{}: no frame to process (first_frame = {}, the video has {} frames)", source.path(), options.first_frame,
+                                 source.frames_read()));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.link_stats = linker.stats();
+  summary.tracks = summary.link_stats.tracks_started;
+  summary.links = summary.link_stats.links;
+  summary.beads_per_frame = static_cast<double>(summary.detections) / summary.frames;
+  summary.mean_track_length = summary.tracks > 0 ? static_cast<double>(summary.detections) / summary.tracks : 0.0;
+  summary.frames_per_s = seconds > 0 ? summary.frames / seconds : 0.0;
+  if (options.has_outlet) {
+    summary.has_flow = true;
+    summary.flow = counter.Result();
+    WriteFlowRate(file.id(), summary.flow, options.outlet);
+  }
+  if (fields) cg::WriteFields(file.id(), "/fields", fields->Result());
+  H5SetAttribute(file.id(), "/", "frames", summary.frames);
+  H5SetAttribute(file.id(), "/", "tracks", summary.tracks);
+  H5SetAttribute(file.id(), "/", "beads_per_frame", summary.beads_per_frame);
+  H5SetAttribute(file.id(), "/", "fps", options.scale.fps);
+  H5SetAttribute(file.id(), "/", "mm_per_px", options.scale.m_per_px * 1e3);
+  H5SetAttribute(file.id(), "/", "diameter_px", options.locate.diameter_px);
+  H5SetAttribute(file.id(), "/", "look", std::string(ToString(options.locate.look)));
+  return summary;
+}
+
+}  // namespace hopper::video

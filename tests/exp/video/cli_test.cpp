@@ -1,0 +1,109 @@
+// `hopper synth video` and `hopper track` end to end: a rendered clip is tracked and its flow
+// rate compared with the exact rate; bad inputs exit 2 and leave nothing behind.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include "core/h5.hpp"
+#include "test_util.hpp"
+
+namespace hopper::video {
+namespace {
+
+namespace fs = std::filesystem;
+using hopper::test::RunHopper;
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+class TrackCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new hopper::test::ScratchDir("video_cli");
+    const auto r = RunHopper(fmt::format("--quiet synth video --out {} --frames 60 --width-px 200 --height-px 140 --seed {}",
+                                         dir_->path().string(), hopper::test::Seed()));
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static hopper::test::ScratchDir* dir_;
+  std::string D(const std::string& f) const { return (*dir_) / f; }
+};
+hopper::test::ScratchDir* TrackCli::dir_ = nullptr;
+
+TEST_F(TrackCli, TracksTheClipAndRecoversTheFlowRate) {
+  const auto r = RunHopper(fmt::format("--quiet track {} --config {} --out {}", D("clip.mkv"), D("track.toml"), D("out/tracks.h5")));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("beads per frame"), std::string::npos);
+  EXPECT_NE(r.out.find("frames/s processed"), std::string::npos);
+  const nlohmann::json j = nlohmann::json::parse(Slurp(D("out/tracks.json")));
+  EXPECT_EQ(j["frames"], 60);
+  EXPECT_TRUE(j.contains("provenance"));
+  H5File truth = H5File::OpenRead(D("truth.h5"));
+  const double q_true = H5GetDoubleAttribute(truth.id(), "/", "flow_rate_grains_per_s");
+  const double q = j["flow_rate"]["Q_grains_per_s"], se = j["flow_rate"]["Q_se_grains_per_s"];
+  EXPECT_GT(se, 0.0);
+  // Counting a finite clip: within 3 standard errors of the exact rate.
+  EXPECT_NEAR(q, q_true, 3.0 * se) << "Q = " << q << " +- " << se;
+  H5File out = H5File::OpenRead(D("out/tracks.h5"));
+  EXPECT_TRUE(H5Exists(out.id(), "/fields/vy_m_s"));
+  EXPECT_TRUE(H5Exists(out.id(), "/tracks/track_id"));
+  EXPECT_EQ(H5GetStringAttribute(out.id(), "/tracks/x_m", "unit"), "m");
+  EXPECT_FALSE(H5GetStringAttribute(out.id(), "/", "config").empty());
+
+  // The output exists now: without --force the command refuses and keeps it.
+  const auto again = RunHopper(fmt::format("--quiet track {} --config {} --out {}", D("clip.mkv"), D("track.toml"), D("out/tracks.h5")));
+  EXPECT_EQ(again.status, 2);
+  EXPECT_NE(again.err.find("exists"), std::string::npos) << again.err;
+}
+
+TEST_F(TrackCli, BadInputsExitTwoAndWriteNothing) {
+  const std::string config = Slurp(D("track.toml"));
+  auto write_config = [&](const std::string& name, const std::string& from, const std::string& to) {
+    std::string text = config;
+    const auto pos = text.find(from);
+    EXPECT_NE(pos, std::string::npos) << from;
+    text.replace(pos, from.size(), to);
+    std::ofstream(D(name)) << text;
+    return D(name);
+  };
+  {
+    std::ofstream(D("broken.mkv")) << "not a video";
+  }
+  struct Case {
+    std::string video, config, expect;
+  };
+  const std::vector<Case> cases = {
+      {D("broken.mkv"), D("track.toml"), "cannot open as a video"},
+      {D("missing.mkv"), D("track.toml"), "no such video"},
+      {D("clip.mkv"), write_config("big.toml", "diameter_px = 12", "diameter_px = 60\n[scale2]"), "scale2"},
+      {D("clip.mkv"), write_config("scale.toml", "mm_per_px = 0.16666", "mm_per_px = 1.6666"), "scale makes no sense"},
+      {D("clip.mkv"), write_config("typo.toml", "memory_frames", "memory_frame"), "memory_frame"},
+      {D("clip.mkv"), write_config("wrong.toml", "diameter_px = 12", "diameter_px = 60\nmin_signal = 0.99"), "no bead found"},
+  };
+  for (const Case& c : cases) {
+    const std::string out = D("bad/tracks.h5");
+    const auto r = RunHopper(fmt::format("--quiet track {} --config {} --out {}", c.video, c.config, out));
+    EXPECT_EQ(r.status, 2) << c.config << ": " << r.err;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+    EXPECT_FALSE(fs::exists(D("bad/tracks.json")));
+    if (fs::exists(D("bad")))
+      for (const auto& e : fs::directory_iterator(D("bad"))) ADD_FAILURE() << "left behind: " << e.path();
+  }
+}
+
+TEST_F(TrackCli, SynthRejectsBadOptions) {
+  const auto r = RunHopper(fmt::format("--quiet synth video --out {} --look sideways", D("s2")));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("sideways"), std::string::npos);
+  const auto r2 = RunHopper(fmt::format("--quiet synth video --out {} --bit-depth 16", D("s3")));
+  EXPECT_EQ(r2.status, 2);
+}
+
+}  // namespace
+}  // namespace hopper::video

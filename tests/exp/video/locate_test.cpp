@@ -1,0 +1,173 @@
+// Detection on rendered frames with exact truth (tests/exp/video): recall, precision and
+// localisation error for both looks in dense touching packings, isolated beads on a non-square
+// frame, 16-bit frames, and bad input.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/error.hpp"
+#include "exp/video/locate.hpp"
+#include "exp/video/synthetic.hpp"
+#include "test_util.hpp"
+#include "video_test_util.hpp"
+
+namespace hopper::video {
+namespace {
+
+// Requirements of the issue: recall and precision >= 99.5 %, RMS <= 0.1 px for ~12 px beads.
+constexpr double kMinRecall = 0.995;
+constexpr double kMinPrecision = 0.995;
+constexpr double kMaxRmsPx = 0.1;
+// Evaluation area: beads whose centre is at least 2 diameters inside the frame (the refinement
+// window of a bead near the border is cut by the border; docs/video.md gives the border figures).
+constexpr double kMarginDiameters = 2.0;
+
+struct LookCase {
+  Look look;
+  double background;
+};
+
+class DenseLocate : public ::testing::TestWithParam<LookCase> {};
+
+TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
+  KinematicOptions k;
+  k.width_px = 256;
+  k.height_px = 176;  // non-square
+  KinematicFlow flow(k, hopper::test::Seed());
+  RenderOptions r;
+  r.look = GetParam().look;
+  r.background_level = GetParam().background;
+  std::mt19937_64 rng(hopper::test::Seed() + 5);
+  LocateOptions o;
+  o.look = r.look;
+  o.diameter_px = k.diameter_px;
+  test::MatchStats total;
+  double se = 0.0;
+  for (int f = 0; f < 4; ++f) {
+    const cv::Mat frame = Render(flow, f * 3.3, r, rng);
+    const Detections d = Locate(frame, o);
+    const test::MatchStats s = test::Match(flow.At(f * 3.3), d, frame.size(), kMarginDiameters * k.diameter_px, 0.4 * k.diameter_px);
+    total.truth += s.truth;
+    total.detected += s.detected;
+    total.matched += s.matched;
+    se += s.rms_px * s.rms_px * s.matched;
+    for (double c : d.confidence) {
+      ASSERT_GE(c, 0.0);
+      ASSERT_LE(c, 1.0);
+    }
+  }
+  const double rms = std::sqrt(se / total.matched);
+  RecordProperty("rms_px", std::to_string(rms));
+  EXPECT_GT(total.truth, 400);
+  EXPECT_GE(total.recall(), kMinRecall) << total.matched << " of " << total.truth;
+  EXPECT_GE(total.precision(), kMinPrecision) << total.matched << " of " << total.detected;
+  EXPECT_LE(rms, kMaxRmsPx);
+}
+
+INSTANTIATE_TEST_SUITE_P(Looks, DenseLocate,
+                         ::testing::Values(LookCase{Look::kBackLit, 200.0}, LookCase{Look::kFrontLit, 40.0}),
+                         [](const auto& info) { return std::string(ToString(info.param.look)); });
+
+TEST(Locate, IsolatedBeadsOnNonSquareFrameWithinFiveHundredthsOfAPixel) {
+  // Beads far apart: nothing but the bead's own symmetric profile and the noise enter the window.
+  const cv::Size size(301, 157);
+  const TruthFrame truth = RandomPacking(size, 12.0, 30.0, 4.0, hopper::test::Seed());
+  for (Look look : {Look::kBackLit, Look::kFrontLit}) {
+    RenderOptions r;
+    r.look = look;
+    r.background_level = look == Look::kBackLit ? 200.0 : 40.0;
+    std::mt19937_64 rng(hopper::test::Seed());
+    const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, 12.0, size, r, rng);
+    LocateOptions o;
+    o.look = look;
+    o.diameter_px = 12.0;
+    const test::MatchStats s = test::Match(truth, Locate(frame, o), size, 12.0, 4.0);
+    EXPECT_EQ(s.matched, s.truth) << ToString(look);
+    EXPECT_EQ(s.detected, s.truth) << ToString(look);
+    EXPECT_LE(s.rms_px, 0.05) << ToString(look);
+  }
+}
+
+TEST(Locate, SixteenBitFramesGiveTheSamePositionsAsEightBit) {
+  const cv::Size size(160, 120);
+  const TruthFrame truth = RandomPacking(size, 12.0, 13.0, 0.4, hopper::test::Seed());
+  RenderOptions r;
+  r.read_noise = 0.0;
+  r.shot_gain = 0.0;
+  std::mt19937_64 rng(1);
+  const cv::Mat f8 = RenderPositions(truth.x_px, truth.y_px, 12.0, size, r, rng);
+  r.bit_depth = 16;
+  const cv::Mat f16 = RenderPositions(truth.x_px, truth.y_px, 12.0, size, r, rng);
+  ASSERT_EQ(f16.type(), CV_16UC1);
+  LocateOptions o;
+  const test::MatchStats s8 = test::Match(truth, Locate(f8, o), size, 24.0, 4.0);
+  const test::MatchStats s16 = test::Match(truth, Locate(f16, o), size, 24.0, 4.0);
+  EXPECT_EQ(s8.matched, s8.truth);
+  EXPECT_EQ(s16.matched, s16.truth);
+  EXPECT_LE(s16.rms_px, s8.rms_px + 0.01);  // finer quantisation never hurts
+  EXPECT_LE(s16.rms_px, kMaxRmsPx);
+}
+
+TEST(Locate, EmptyFrameGivesNoDetections) {
+  for (Look look : {Look::kBackLit, Look::kFrontLit}) {
+    cv::Mat frame(100, 140, CV_8UC1, cv::Scalar(180));
+    cv::Mat noise(frame.size(), CV_8UC1);
+    cv::randn(noise, 0, 2);
+    frame += noise;
+    LocateOptions o;
+    o.look = look;
+    EXPECT_EQ(Locate(frame, o).size(), 0u) << ToString(look);
+  }
+}
+
+TEST(Locate, MaskAndRoiRemoveDetections) {
+  const cv::Size size(200, 120);
+  const TruthFrame truth = RandomPacking(size, 12.0, 16.0, 1.0, hopper::test::Seed());
+  RenderOptions r;
+  std::mt19937_64 rng(2);
+  const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, 12.0, size, r, rng);
+  LocateOptions o;
+  const Detections all = Locate(frame, o);
+  o.mask = cv::Mat(size, CV_8UC1, cv::Scalar(0));
+  o.mask(cv::Rect(0, 0, 100, 120)).setTo(255);
+  const Detections left = Locate(frame, o);
+  EXPECT_GT(left.size(), 0u);
+  EXPECT_LT(left.size(), all.size());
+  for (double x : left.x_px) EXPECT_LT(x, 100.5);
+  o.mask = cv::Mat();
+  o.roi = cv::Rect(100, 0, 100, 120);
+  const Detections right = Locate(frame, o);
+  for (double x : right.x_px) EXPECT_GT(x, 99.5);
+  EXPECT_NEAR(static_cast<double>(left.size() + right.size()), static_cast<double>(all.size()), 2.0);
+}
+
+TEST(Locate, RejectsBadOptionsAndFrames) {
+  LocateOptions o;
+  o.diameter_px = 1.0;
+  std::string why;
+  EXPECT_FALSE(o.Validate(&why));
+  EXPECT_NE(why.find("diameter_px = 1"), std::string::npos) << why;
+  EXPECT_THROW(Locate(cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)), o), InputError);
+  LocateOptions good;
+  EXPECT_THROW(Locate(cv::Mat(), good), InputError);
+  EXPECT_THROW(Locate(cv::Mat(20, 20, CV_8UC3, cv::Scalar(0, 0, 0)), good), InputError);
+  EXPECT_THROW(Locate(cv::Mat(20, 20, CV_64FC1, cv::Scalar(0)), good), InputError);
+}
+
+TEST(Locate, WrongDiameterFindsFarFewerBeads) {
+  KinematicOptions k;
+  k.width_px = 200;
+  k.height_px = 140;
+  KinematicFlow flow(k, hopper::test::Seed());
+  RenderOptions r;
+  std::mt19937_64 rng(3);
+  const cv::Mat frame = Render(flow, 0.0, r, rng);
+  LocateOptions o;
+  const std::size_t right = Locate(frame, o).size();
+  o.diameter_px = 40.0;
+  const std::size_t wrong = Locate(frame, o).size();
+  EXPECT_LT(wrong, right / 4);
+}
+
+}  // namespace
+}  // namespace hopper::video
