@@ -4,7 +4,8 @@ add_library(hopperflow_cg STATIC
   src/kernel.cpp
   src/coarse_graining.cpp
   src/fields_io.cpp
-  src/profiles.cpp)
+  src/profiles.cpp
+  src/profile_io.cpp)
 add_library(hopperflow::cg ALIAS hopperflow_cg)
 target_include_directories(hopperflow_cg PUBLIC include)
 target_link_libraries(hopperflow_cg PUBLIC hopperflow::core PRIVATE GSL::gsl)

@@ -4,3 +4,4 @@ hopper_add_test(cg_kernel_test SOURCES kernel_test.cpp LIBS hopperflow::cg LABEL
 hopper_add_test(cg_fields_test SOURCES coarse_graining_test.cpp LIBS hopperflow::cg LABELS unit)
 hopper_add_test(cg_profiles_test SOURCES profiles_test.cpp LIBS hopperflow::cg LABELS unit)
 hopper_add_test(cg_fields_io_test SOURCES fields_io_test.cpp LIBS hopperflow::cg LABELS unit)
+hopper_add_test(cg_profile_io_test SOURCES profile_io_test.cpp LIBS hopperflow::cg LABELS unit)
