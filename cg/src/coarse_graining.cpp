@@ -53,6 +53,10 @@ template <typename Fn>
 void ForEachCell(const Options& o, const Kernel& k, double x, double y, Fn&& fn) {
   const Grid& g = o.grid;
   const double c = k.cutoff_m();
+  // Points beyond the grid's reach are skipped before any index is formed (no int overflow for
+  // a grain that has escaped far away).
+  if (x + c < g.x0_m || x - c > g.x0_m + g.nx * g.dx_m) return;
+  if (o.geometry == Geometry::kXY && (y + c < g.y0_m || y - c > g.y0_m + g.ny * g.dy_m)) return;
   const int ix0 = std::max(0, static_cast<int>(std::floor((x - c - g.x0_m) / g.dx_m - 0.5)));
   const int ix1 = std::min(g.nx - 1, static_cast<int>(std::ceil((x + c - g.x0_m) / g.dx_m - 0.5)));
   if (ix0 > ix1) return;

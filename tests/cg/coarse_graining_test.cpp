@@ -301,6 +301,16 @@ TEST(Geometry, BandProfileAveragesOverTheBandHeight) {
     }
 }
 
+TEST(Inputs, GrainsFarOutsideTheGridContributeNothing) {
+  const Options o = SquareGrid(KernelType::kGauss, 1e-3, 0.01, 1e-3);
+  GrainArrays g;
+  g.Push(1e12, 0.005, 0, 0, 1e-3, 3e-5);
+  g.Push(0.005, -1e15, 0, 0, 1e-3, 3e-5);
+  g.Push(-0.0035, 0.005, 0, 0, 1e-3, 3e-5);  // just beyond the cutoff (3 mm) of the left edge
+  const Fields f = CoarseGrain(o, g.View(), nullptr);
+  for (double rho : f.density_kg_m2) ASSERT_EQ(rho, 0.0);
+}
+
 TEST(Options, InvalidOptionsNameTheKeyAndValue) {
   Options o = SquareGrid(KernelType::kLucy, 2e-3, 0.01, 1e-3);
   std::string why;
