@@ -80,7 +80,7 @@ dump_to_data() {
 
 # --- LIGGGHTS ------------------------------------------------------------------------------
 LIGGGHTS_BIN="$(command -v liggghts || command -v lmp_auto || command -v lmp_mpi || true)"
-declare -A LIGGGHTS_RATE=()
+declare -A LIGGGHTS_RATE=() LIGGGHTS_CPU_RATE=()
 
 # run_liggghts NAME RANKS DATA WARMUP STEPS: runs the deck, leaves NAME.log / NAME.stdout /
 # NAME.dump in $OUT and sets LOOP_S and ATOMS from the "Loop time" line of the timed run.
@@ -101,14 +101,19 @@ run_liggghts() {
     return 1
   fi
   rm -f "$OUT/$name.dump"
-  if ! OMPI_MCA_btl_vader_single_copy_mechanism=none "${cmd[@]}" >"$OUT/$name.stdout" 2>&1; then
-    say "liggghts $name: failed, see $log and $OUT/$name.stdout"
+  # CPU seconds (user + sys of all ranks) besides the wall clock: on a shared machine the CPU
+  # time per step is much less sensitive to other processes than the wall time.
+  local status=0 TIMEFORMAT='%U %S'
+  { time OMPI_MCA_btl_vader_single_copy_mechanism=none "${cmd[@]}" >"$OUT/$name.stdout" 2>&1 || status=$?; } 2>"$OUT/$name.cpu"
+  if [ "$status" != 0 ]; then
+    say "liggghts $name: failed (exit $status), see $log and $OUT/$name.stdout"
     return 1
   fi
   local line
   line=$(grep "^Loop time of" "$log" | sed -n 2p)  # warm-up, timed run, run 0 (final dump)
   LOOP_S=$(echo "$line" | awk '{ print $4 }')
   ATOMS=$(echo "$line" | awk '{ print $12 }')
+  CPU_S=$(awk '{ printf "%.2f", $1 + $2 }' "$OUT/$name.cpu")
 }
 
 if [ -z "$LIGGGHTS_BIN" ]; then
@@ -130,7 +135,10 @@ else
       rate=$(awk -v s="$STEPS" -v n="$ATOMS" -v t="$LOOP_S" 'BEGIN { printf "%.3g", s * n / t }')
       coord=$(grep -E "^ +[0-9]+ " "$OUT/liggghts_np$np.log" | tail -n 1 | awk '{ print $NF }')
       LIGGGHTS_RATE[$np]=$rate
-      say "liggghts ranks=$np grains=$ATOMS steps=$STEPS loop_s=$LOOP_S particle_steps_per_s=$rate contacts_per_grain=$coord load_after=$(cut -d' ' -f1 /proc/loadavg)"
+      # Per CPU-second of one core, over the whole process (setup, warm-up and timed steps).
+      cpu_rate=$(awk -v s="$((STEPS + WARMUP))" -v n="$ATOMS" -v t="$CPU_S" 'BEGIN { printf "%.3g", s * n / t }')
+      LIGGGHTS_CPU_RATE[$np]=$cpu_rate
+      say "liggghts ranks=$np grains=$ATOMS steps=$STEPS loop_s=$LOOP_S particle_steps_per_s=$rate cpu_s=$CPU_S particle_steps_per_cpu_s=$cpu_rate contacts_per_grain=$coord load_after=$(cut -d' ' -f1 /proc/loadavg)"
     done
   fi
 fi
@@ -145,29 +153,35 @@ if [ ! -x "$HOPPER" ]; then
   say "hopper: $HOPPER not built; skipped (cmake --build build --target hopper)"
   exit 0
 fi
-if ! "$HOPPER" bench --help 2>/dev/null | grep -q -- "--scene"; then
+bench_help=$("$HOPPER" bench --help 2>&1 || true)
+if ! grep -q -- "--scene" <<<"$bench_help"; then
   say "hopper: this build's 'hopper bench' has no --scene option; skipped"
   exit 0
 fi
+force=()
+grep -q -- "--force" <<<"$bench_help" && force=(--force)
 if [ ! -f "$SCENE" ]; then
   say "hopper: scene $SCENE not found; skipped"
   exit 0
 fi
 for nt in $THREADS; do
   json="$OUT/hopper_t${nt}.json"
-  if ! "$HOPPER" bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" --force --quiet \
-       >"$OUT/hopper_t${nt}.stdout" 2>&1; then
-    say "hopper threads=$nt: failed (exit $?), see $OUT/hopper_t${nt}.stdout"
+  status=0
+  TIMEFORMAT='%U %S %R'
+  { time "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" \
+      >"$OUT/hopper_t${nt}.stdout" 2>&1 || status=$?; } 2>"$OUT/hopper_t${nt}.cpu"
+  if [ "$status" != 0 ]; then
+    say "hopper threads=$nt: failed (exit $status), see $OUT/hopper_t${nt}.stdout"
     continue
   fi
   rate=$(grep -o '"particle_steps_per_s"[[:space:]]*:[[:space:]]*[0-9.eE+-]*' "$json" | head -n 1 | sed 's/.*://; s/[[:space:]]//g')
   rate=$(awk -v r="$rate" 'BEGIN { printf "%.3g", r }')
-  line="hopper threads=$nt steps=$STEPS particle_steps_per_s=$rate"
+  line="hopper threads=$nt steps=$STEPS particle_steps_per_s=$rate process_cpu_s=$(awk '{ printf "%.2f", $1 + $2 }' "$OUT/hopper_t${nt}.cpu") process_wall_s=$(awk '{ print $3 }' "$OUT/hopper_t${nt}.cpu")"
   if [ -n "${LIGGGHTS_RATE[$nt]:-}" ]; then
     line="$line ratio_vs_liggghts_ranks${nt}=$(awk -v a="$rate" -v b="${LIGGGHTS_RATE[$nt]}" 'BEGIN { printf "%.2f", a / b }')"
   fi
   if [ -n "$best_liggghts" ]; then
     line="$line ratio_vs_best_liggghts=$(awk -v a="$rate" -v b="$best_liggghts" 'BEGIN { printf "%.2f", a / b }')"
   fi
-  say "$line"
+  say "$line load_after=$(cut -d' ' -f1 /proc/loadavg)"
 done
