@@ -1,4 +1,7 @@
 # Tests of sim/: the engine's tests here, the hopper scene layer's in scene_tests.cmake.
 hopper_add_test(sim_contact_kernel_test SOURCES contact_kernel_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_collision_test SOURCES collision_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_friction_test SOURCES friction_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_safety_test SOURCES safety_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_neighbour_test SOURCES neighbour_test.cpp LIBS hopperflow::sim LABELS unit)
 include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake OPTIONAL)
