@@ -254,7 +254,7 @@ void Solver::Start() {
   if (started_) return;
   started_ = true;
   EnsureNeighbours();
-  ComputeForces();
+  ComputeForces(/*half_kick=*/false);
   for (Observer* o : observers_) o->OnStart(*this);
 }
 
@@ -562,7 +562,7 @@ void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_
 
 }  // namespace
 
-void Solver::ComputeForces() {
+void Solver::ComputeForces(bool half_kick) {
   Impl& m = *impl_;
   Particles& p = particles_;
   const std::size_t n = p.size();
@@ -585,9 +585,9 @@ void Solver::ComputeForces() {
     double* __restrict tq = p.torque_N_m.data();
     const double* __restrict x = p.x_m.data();
     const double* __restrict y = p.y_m.data();
-    const double* __restrict vx = p.vx_m_s.data();
-    const double* __restrict vy = p.vy_m_s.data();
-    const double* __restrict om = p.omega_rad_s.data();
+    const double* vx = p.vx_m_s.data();  // no __restrict: the half kick below writes them
+    const double* vy = p.vy_m_s.data();
+    const double* om = p.omega_rad_s.data();
     const double* __restrict rad = p.radius_m.data();
     const double* __restrict mass = p.mass_kg.data();
     const std::uint32_t* __restrict pstart = m.pair_start.data();
@@ -740,6 +740,21 @@ void Solver::ComputeForces() {
           tq[i] += ss[3 * (i - s_begin) + 2];
         }
       }
+      // Second half kick of velocity Verlet on this chunk, whose forces are now complete.
+      if (half_kick) {
+        const double half = 0.5 * dt;
+        const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
+        double* __restrict vxw = p.vx_m_s.data();
+        double* __restrict vyw = p.vy_m_s.data();
+        double* __restrict omw = p.omega_rad_s.data();
+        const double* __restrict im = p.inv_mass.data();
+        const double* __restrict ii = p.inv_inertia.data();
+        for (std::size_t i = begin; i < end; ++i) {
+          vxw[i] += half * (fx[i] * im[i] + gx);
+          vyw[i] += half * (fy[i] * im[i] + gy);
+          if constexpr (kTangential) omw[i] += half * tq[i] * ii[i];
+        }
+      }
     }
   };
   std::visit(run, m.law, ToFlag(m.mono), ToFlag(options_.plate.enabled), ToFlag(record));
@@ -835,30 +850,8 @@ StepStatus Solver::Step() {
   if (max_d2 > half_skin * half_skin) m.need_rebuild = true;
   EnsureNeighbours();
 
-  // 2. Forces at the new positions.
-  ComputeForces();
-
-  // 3. Second half kick.
-  {
-    double* __restrict vx = p.vx_m_s.data();
-    double* __restrict vy = p.vy_m_s.data();
-    double* __restrict om = p.omega_rad_s.data();
-    const double* __restrict fx = p.fx_N.data();
-    const double* __restrict fy = p.fy_N.data();
-    const double* __restrict tq = p.torque_N_m.data();
-    const double* __restrict im = p.inv_mass.data();
-    const double* __restrict ii = p.inv_inertia.data();
-#pragma omp parallel num_threads(m.threads)
-    {
-      const int t = omp_get_thread_num();
-      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
-      for (std::size_t i = begin; i < end; ++i) {
-        vx[i] += half * (fx[i] * im[i] + gx);
-        vy[i] += half * (fy[i] * im[i] + gy);
-        if (rotation) om[i] += half * tq[i] * ii[i];
-      }
-    }
-  }
+  // 2. Forces at the new positions, then the second half kick (same parallel region).
+  ComputeForces(/*half_kick=*/true);
 
   // 4. Overlap check.
   for (int t = 0; t < m.threads; ++t) {

@@ -4,4 +4,5 @@ hopper_add_test(sim_collision_test SOURCES collision_test.cpp LIBS hopperflow::s
 hopper_add_test(sim_friction_test SOURCES friction_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_safety_test SOURCES safety_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_neighbour_test SOURCES neighbour_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_rest_test SOURCES rest_test.cpp LIBS hopperflow::sim LABELS slow)
 include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake OPTIONAL)

@@ -195,7 +195,8 @@ class Solver {
   struct Impl;
   void EnsureNeighbours();
   void Rebuild();
-  void ComputeForces();
+  // Forces at the current positions; with half_kick, also the second half kick of the step.
+  void ComputeForces(bool half_kick);
 
   SolverOptions options_;
   Particles particles_;
