@@ -331,26 +331,27 @@ std::vector<ConfigurationSummary> SummariseCampaign(const std::vector<RunOutcome
       const auto& fl = r->result.flags;
       if (std::find(fl.begin(), fl.end(), "pause") != fl.end()) s.flags.push_back(fmt::format("pause_repeat_{}", r->config.repeat));
     }
-    // Outliers by the modified z-score.
+    // Outliers: leave-one-out prediction test. Repeat i is an outlier when
+    // |Q_i - mean_others| / sqrt(sd_others^2 (1 + 1/(n-1)) + se_i^2) exceeds the Student t
+    // quantile (n - 2 degrees of freedom) at the Bonferroni level outlier_alpha / n.
     std::vector<const RunOutcome*> used = ok;
-    if (ok.size() >= 3) {
-      std::vector<double> q, se;
-      for (const RunOutcome* r : ok) {
-        q.push_back(r->result.q_kg_s);
-        se.push_back(r->result.q_se_kg_s);
-      }
-      auto median = [](std::vector<double> v) {
-        std::sort(v.begin(), v.end());
-        const std::size_t n = v.size();
-        return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-      };
-      const double med = median(q);
-      std::vector<double> dev;
-      for (double x : q) dev.push_back(std::abs(x - med));
-      const double scale = std::max(1.482602218505602 * median(dev), median(se));
+    if (ok.size() >= 4) {
+      const std::size_t n_ok = ok.size();
+      const double t_crit = gsl_cdf_tdist_Qinv(0.5 * options.outlier_alpha / static_cast<double>(n_ok),
+                                               static_cast<double>(n_ok) - 2.0);
       used.clear();
-      for (std::size_t k = 0; k < ok.size(); ++k) {
-        if (std::abs(q[k] - med) > options.outlier_z * scale) {
+      for (std::size_t k = 0; k < n_ok; ++k) {
+        double mean = 0.0;
+        for (std::size_t j = 0; j < n_ok; ++j)
+          if (j != k) mean += ok[j]->result.q_kg_s;
+        mean /= static_cast<double>(n_ok - 1);
+        double ss = 0.0;
+        for (std::size_t j = 0; j < n_ok; ++j)
+          if (j != k) ss += std::pow(ok[j]->result.q_kg_s - mean, 2);
+        const double var_others = ss / static_cast<double>(n_ok - 2);
+        const double scale = std::sqrt(var_others * (1.0 + 1.0 / static_cast<double>(n_ok - 1)) +
+                                       std::pow(ok[k]->result.q_se_kg_s, 2));
+        if (std::abs(ok[k]->result.q_kg_s - mean) > t_crit * scale) {
           s.outlier_repeats.push_back(ok[k]->config.repeat);
           s.flags.push_back(fmt::format("outlier_repeat_{}", ok[k]->config.repeat));
           if (options.keep_outliers) used.push_back(ok[k]);

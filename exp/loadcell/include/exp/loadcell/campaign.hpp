@@ -14,9 +14,11 @@
 //
 // Per configuration (same D, W_B, W, d and grain mass): the mean of the used repeats, their
 // standard deviation, the standard error sd / sqrt(n), the 95 % interval mean +- t_{0.975, n-1} se
-// (Student t quantile, gsl_cdf_tdist_Pinv). A repeat is an outlier when
-// |Q_i - median| > 3.5 max(1.4826 MAD, median per-file SE) (modified z-score, Iglewicz & Hoaglin
-// 1993; needs >= 3 repeats); outliers are flagged and left out of the mean unless keep_outliers.
+// (Student t quantile, gsl_cdf_tdist_Pinv). A repeat is an outlier (needs >= 4 processed
+// repeats) when its leave-one-out prediction error |Q_i - mean_others| exceeds
+// t_{n-2}(1 - alpha/(2n)) sqrt(sd_others^2 (1 + 1/(n-1)) + se_i^2) (Bonferroni, alpha = 0.01);
+// outliers are flagged and left out of the mean unless keep_outliers. (A median/MAD rule was
+// tried first: with five repeats it flagged a third of honest configurations.)
 //
 //   hopper::loadcell::Manifest m = hopper::loadcell::ReadManifest("manifest.toml", read_options);
 //   std::vector<hopper::loadcell::RunOutcome> runs = hopper::loadcell::ProcessRuns(m, flow_options, nullptr);
@@ -86,7 +88,7 @@ std::vector<RunOutcome> ProcessRuns(const Manifest& manifest, const FlowRateOpti
 
 struct CampaignOptions {
   bool keep_outliers = false;
-  double outlier_z = 3.5;
+  double outlier_alpha = 0.01;  // family-wise false-alarm probability per configuration
 };
 
 struct ConfigurationSummary {
