@@ -10,4 +10,4 @@ add_library(hopperflow_exp_video STATIC
   src/tracking.cpp)
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
 target_include_directories(hopperflow_exp_video PUBLIC include ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS})
+target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS} PRIVATE OpenMP::OpenMP_CXX)

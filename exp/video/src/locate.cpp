@@ -140,49 +140,82 @@ struct OwnModel {
   double x = 0.0, y = 0.0, amplitude = 0.0;
 };
 
-bool CentroidStep(const cv::Mat& values, const cv::Mat* model, const OwnModel& own, double w, double* cx, double* cy) {
-  const int x0 = std::max(0, static_cast<int>(std::floor(*cx - w - 1.5)));
-  const int x1 = std::min(values.cols - 1, static_cast<int>(std::ceil(*cx + w + 1.5)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(*cy - w - 1.5)));
-  const int y1 = std::min(values.rows - 1, static_cast<int>(std::ceil(*cy + w + 1.5)));
-  double ring_sum = 0.0, ring_n = 0.0;
-  double m = 0.0, mx = 0.0, my = 0.0, area = 0.0;
+// Iterative centroid of `values` (minus the neighbours' model: model - own bead, when given) in a
+// disc window of radius w, with fractional weights at the rim and the mean over the ring
+// [w + 0.5, w + 1.5) as baseline. The residual is extracted once into a patch around the start
+// (the own model is fixed during a pass); iterations stop when a step is below 1e-3 px, or keep
+// the last estimate when the window would leave the patch or the bead (a step above r).
+void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel& own, double w, double r, int iterations,
+                    std::vector<float>* patch, double* cx, double* cy) {
+  constexpr double kMaxShift = 2.0;
+  const double reach = w + 1.5 + kMaxShift;
+  const double sx = *cx, sy = *cy;
+  const int x0 = std::max(0, static_cast<int>(std::floor(sx - reach)));
+  const int x1 = std::min(values.cols - 1, static_cast<int>(std::ceil(sx + reach)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(sy - reach)));
+  const int y1 = std::min(values.rows - 1, static_cast<int>(std::ceil(sy + reach)));
+  const int pw = x1 - x0 + 1;
+  patch->resize(static_cast<std::size_t>(pw) * (y1 - y0 + 1));
   for (int y = y0; y <= y1; ++y) {
     const float* row = values.ptr<float>(y);
     const float* mrow = model ? model->ptr<float>(y) : nullptr;
-    const double dy = y - *cy;
+    float* out = patch->data() + static_cast<std::size_t>(y - y0) * pw;
     const double ody = y - own.y;
     for (int x = x0; x <= x1; ++x) {
-      const double dx = x - *cx;
-      const double rho = std::sqrt(dx * dx + dy * dy);
       double v = row[x];
       if (mrow) {
         // Residual after removing the model of the neighbours: N - (model - own bead).
         const double odx = x - own.x;
         v -= mrow[x] - own.amplitude * (*own.edge)(std::sqrt(odx * odx + ody * ody));
       }
-      const double cover = std::clamp(w + 0.5 - rho, 0.0, 1.0);
-      if (cover > 0.0) {
-        m += cover * v;
-        mx += cover * v * dx;
-        my += cover * v * dy;
-        area += cover;
-      }
-      if (rho >= w + 0.5 && rho < w + 1.5) {
-        ring_sum += v;
-        ring_n += 1.0;
-      }
+      out[x - x0] = static_cast<float>(v);
     }
   }
-  // Remove the baseline (ring mean) over the window: sum cover (v - b) (x - c).
-  const double base = ring_n > 0 ? ring_sum / ring_n : 0.0;
-  // The first moment of `cover` about the current centre is ~0 (symmetric window), so only the
-  // zeroth moment changes: m' = m - base * area.
-  const double mass = m - base * area;
-  if (!(mass > 1e-9)) return false;
-  *cx += mx / mass;
-  *cy += my / mass;
-  return std::isfinite(*cx) && std::isfinite(*cy);
+  const double inner2 = (w - 0.5) * (w - 0.5), outer2 = (w + 1.5) * (w + 1.5);
+  double x = sx, y = sy;
+  for (int it = 0; it < iterations; ++it) {
+    double ring_sum = 0.0, ring_n = 0.0, m = 0.0, mx = 0.0, my = 0.0, area = 0.0;
+    const int wy0 = std::max(y0, static_cast<int>(std::floor(y - w - 1.5))), wy1 = std::min(y1, static_cast<int>(std::ceil(y + w + 1.5)));
+    const int wx0 = std::max(x0, static_cast<int>(std::floor(x - w - 1.5))), wx1 = std::min(x1, static_cast<int>(std::ceil(x + w + 1.5)));
+    for (int yy = wy0; yy <= wy1; ++yy) {
+      const float* row = patch->data() + static_cast<std::size_t>(yy - y0) * pw - x0;
+      const double dy = yy - y;
+      for (int xx = wx0; xx <= wx1; ++xx) {
+        const double dx = xx - x;
+        const double d2 = dx * dx + dy * dy;
+        if (d2 >= outer2) continue;
+        const double v = row[xx];
+        double cover = 1.0;
+        if (d2 > inner2) {
+          const double rho = std::sqrt(d2);
+          cover = std::clamp(w + 0.5 - rho, 0.0, 1.0);
+          if (rho >= w + 0.5) {
+            ring_sum += v;
+            ring_n += 1.0;
+          }
+        }
+        if (cover > 0.0) {
+          m += cover * v;
+          mx += cover * v * dx;
+          my += cover * v * dy;
+          area += cover;
+        }
+      }
+    }
+    // Baseline removal: sum cover (v - b) (x - c) = mx, since the window's first moment about
+    // its own centre vanishes; only the zeroth moment changes.
+    const double base = ring_n > 0 ? ring_sum / ring_n : 0.0;
+    const double mass = m - base * area;
+    if (!(mass > 1e-9)) break;
+    const double nx = x + mx / mass, ny = y + my / mass;
+    if (!std::isfinite(nx) || !std::isfinite(ny) || std::hypot(nx - sx, ny - sy) > std::min(r, kMaxShift)) break;
+    const double step = std::hypot(nx - x, ny - y);
+    x = nx;
+    y = ny;
+    if (step < 1e-3) break;
+  }
+  *cx = x;
+  *cy = y;
 }
 
 }  // namespace
@@ -265,6 +298,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 3. Refinement.
   const std::size_t n = candidates.size();
+  std::vector<float> patch;
   if (back) {
     const double s_e = options.edge_sigma_px;
     const double window = r + 2.0 * s_e;
@@ -303,14 +337,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
         OwnModel own;
         if (use_model) own = {&edge, candidates[i].x, candidates[i].y, amplitude[i]};
         double cx = candidates[i].x, cy = candidates[i].y;
-        for (int it = 0; it < options.refine_iterations; ++it) {
-          double nx = cx, ny = cy;
-          if (!CentroidStep(ws.normalised, use_model ? &ws.model : nullptr, own, window, &nx, &ny)) break;
-          // A step larger than r means the window left the bead: keep the previous estimate.
-          if (std::hypot(nx - candidates[i].x, ny - candidates[i].y) > r) break;
-          cx = nx;
-          cy = ny;
-        }
+        RefineCentroid(ws.normalised, use_model ? &ws.model : nullptr, own, window, r, options.refine_iterations, &patch, &cx, &cy);
         next[i].x = cx;
         next[i].y = cy;
       }
@@ -320,13 +347,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     const double window = 2.5 * spot_sigma;
     for (std::size_t i = 0; i < n; ++i) {
       double cx = candidates[i].x, cy = candidates[i].y;
-      for (int it = 0; it < options.refine_iterations; ++it) {
-        double nx = cx, ny = cy;
-        if (!CentroidStep(ws.normalised, nullptr, OwnModel{}, window, &nx, &ny)) break;
-        if (std::hypot(nx - candidates[i].x, ny - candidates[i].y) > r) break;
-        cx = nx;
-        cy = ny;
-      }
+      RefineCentroid(ws.normalised, nullptr, OwnModel{}, window, r, options.refine_iterations, &patch, &cx, &cy);
       candidates[i].x = cx;
       candidates[i].y = cy;
     }

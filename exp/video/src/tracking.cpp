@@ -5,6 +5,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <omp.h>
+
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -167,7 +169,6 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   OutletCounter counter(options.outlet, options.scale.fps, options.link.memory_frames);
   std::unique_ptr<cg::TimeAveragedFields> fields;
   if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
-  LocateWorkspace workspace;
   TrackSummary summary;
   auto consume = [&](const std::vector<TrackRows>& done) {
     for (const TrackRows& rows : done) {
@@ -175,27 +176,60 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       if (fields) AddToFields(rows, options.bead_diameter_m, fields.get());
     }
   };
+  // Frames are decoded in order into a small batch, located in parallel (one workspace per
+  // thread) and then linked in order: memory is bounded by the batch, not the video length.
+  const int threads = std::max(1, omp_get_max_threads());
+  const int batch_size = 2 * threads;
+  std::vector<LocateWorkspace> workspaces(threads);
+  std::vector<cv::Mat> batch(batch_size);
+  std::vector<Detections> located(batch_size);
+  std::vector<std::int64_t> batch_index(batch_size);
+  std::vector<std::string> errors(batch_size);
   const auto start = std::chrono::steady_clock::now();
-  cv::Mat frame;
   std::int64_t index = 0;
-  while (source.Read(&frame)) {
-    const std::int64_t f = index++;
-    if (f < options.first_frame) continue;
-    if (options.max_frames > 0 && summary.frames >= options.max_frames) break;
-    Detections d = Locate(frame, options.locate, &workspace);
-    if (d.size() == 0 && summary.frames == 0)
-      throw InputError(fmt::format("{} frame {}: no bead found with detect.diameter_px = {} and look = {}; check the bead size, the "
-                                   "look and min_signal",
-                                   source.path(), f, options.locate.diameter_px, ToString(options.locate.look)));
-    if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
-    d.frame = f;
-    d.time_s = f / options.scale.fps;
-    const Detections linked = linker.Push(d);
-    if (options.has_outlet) counter.Push(linked);
-    consume(velocities.Push(linked));
-    summary.detections += static_cast<std::int64_t>(d.size());
-    ++summary.frames;
-    if (progress) progress(summary.frames);
+  bool more = true;
+  while (more) {
+    int filled = 0;
+    while (filled < batch_size) {
+      if (options.max_frames > 0 && summary.frames + filled >= options.max_frames) {
+        more = false;
+        break;
+      }
+      if (!source.Read(&batch[filled])) {
+        more = false;
+        break;
+      }
+      const std::int64_t f = index++;
+      if (f < options.first_frame) continue;
+      batch[filled] = batch[filled].clone();  // the decoder may reuse its buffer
+      batch_index[filled++] = f;
+    }
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+    for (int k = 0; k < filled; ++k) {
+      try {
+        located[k] = Locate(batch[k], options.locate, &workspaces[omp_get_thread_num()]);
+      } catch (const std::exception& e) {
+        errors[k] = e.what();
+      }
+    }
+    for (int k = 0; k < filled; ++k) {
+      if (!errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source.path(), batch_index[k], errors[k]));
+      Detections& d = located[k];
+      const std::int64_t f = batch_index[k];
+      if (d.size() == 0 && summary.frames == 0)
+        throw InputError(fmt::format("{} frame {}: no bead found with detect.diameter_px = {} and look = {}; check the bead size, the "
+                                     "look and min_signal",
+                                     source.path(), f, options.locate.diameter_px, ToString(options.locate.look)));
+      if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
+      d.frame = f;
+      d.time_s = f / options.scale.fps;
+      const Detections linked = linker.Push(d);
+      if (options.has_outlet) counter.Push(linked);
+      consume(velocities.Push(linked));
+      summary.detections += static_cast<std::int64_t>(d.size());
+      ++summary.frames;
+      if (progress) progress(summary.frames);
+    }
   }
   consume(velocities.Flush());
   if (summary.frames == 0)

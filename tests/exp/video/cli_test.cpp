@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "core/h5.hpp"
 #include "test_util.hpp"
 
@@ -74,16 +76,20 @@ TEST_F(TrackCli, BadInputsExitTwoAndWriteNothing) {
   {
     std::ofstream(D("broken.mkv")) << "not a video";
   }
+  // Empty frames (a blank, evenly lit image sequence): nothing to find.
+  fs::create_directories(D("blank"));
+  for (int f = 0; f < 3; ++f) cv::imwrite(D(fmt::format("blank/f{}.png", f)), cv::Mat(140, 200, CV_8UC1, cv::Scalar(190)));
   struct Case {
     std::string video, config, expect;
   };
   const std::vector<Case> cases = {
       {D("broken.mkv"), D("track.toml"), "cannot open as a video"},
       {D("missing.mkv"), D("track.toml"), "no such video"},
-      {D("clip.mkv"), write_config("big.toml", "diameter_px = 12", "diameter_px = 60\n[scale2]"), "scale2"},
+      {D("clip.mkv"), write_config("key.toml", "diameter_px = 12", "diameter_px = 12\ndiameter_mm = 2"), "diameter_mm"},
       {D("clip.mkv"), write_config("scale.toml", "mm_per_px = 0.16666", "mm_per_px = 1.6666"), "scale makes no sense"},
       {D("clip.mkv"), write_config("typo.toml", "memory_frames", "memory_frame"), "memory_frame"},
-      {D("clip.mkv"), write_config("wrong.toml", "diameter_px = 12", "diameter_px = 60\nmin_signal = 0.99"), "no bead found"},
+      {D("blank"), D("track.toml"), "no bead found"},
+      {D("clip.mkv"), write_config("fps.toml", "fps = 1000", "fps = -5"), "fps = -5"},
   };
   for (const Case& c : cases) {
     const std::string out = D("bad/tracks.h5");

@@ -59,7 +59,7 @@ struct LocateOptions {
   double edge_margin_px = -1.0;    // beads whose centre is closer to the border are dropped; <0: d/2
   double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) used by the deblending
   double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
-  int refine_iterations = 4;       // centroid iterations per pass
+  int refine_iterations = 6;       // at most this many centroid iterations per pass (stops below 1e-3 px)
   bool deblend = true;             // back-lit neighbour subtraction
   cv::Rect roi;                    // empty: whole frame
   cv::Mat mask;                    // optional CV_8UC1 of frame size: 0 = ignore

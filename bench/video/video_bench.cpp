@@ -1,0 +1,141 @@
+// Throughput of the video pipeline on rendered full-size frames (1280 x 800 px): bead detection
+// (both looks), linking, and locate + link + velocities as run by `hopper track` (decoding and
+// HDF5 writing excluded; docs/video.md has the end-to-end figures). Items = frames, so
+// "items_per_second" is frames/s. Bead diameter 18 px gives ~3000 beads per frame; 12 px ~6800.
+//
+//   build-*/bench/video/bench_video --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+#include <omp.h>
+
+#include <map>
+#include <random>
+#include <vector>
+
+#include "exp/video/analyse.hpp"
+#include "exp/video/link.hpp"
+#include "exp/video/locate.hpp"
+#include "exp/video/synthetic.hpp"
+#include "exp/video/tracking.hpp"
+
+namespace hopper::video {
+namespace {
+
+constexpr int kFrames = 16;
+
+struct Clip {
+  std::vector<cv::Mat> frames;
+  double beads = 0.0;
+};
+
+const Clip& GetClip(Look look, double diameter_px) {
+  static std::map<std::pair<int, int>, Clip> cache;
+  Clip& c = cache[{static_cast<int>(look), static_cast<int>(diameter_px)}];
+  if (!c.frames.empty()) return c;
+  KinematicOptions k;
+  k.width_px = 1280;
+  k.height_px = 800;
+  k.diameter_px = diameter_px;
+  k.v_outlet_px_frame = 0.25 * diameter_px;
+  k.v_far_px_frame = 0.02 * diameter_px;
+  KinematicFlow flow(k, 1);
+  RenderOptions r;
+  r.look = look;
+  if (look == Look::kFrontLit) r.background_level = 40.0;
+  std::mt19937_64 rng(2);
+  for (int f = 0; f < kFrames; ++f) {
+    c.frames.push_back(Render(flow, f, r, rng));
+    c.beads += static_cast<double>(flow.At(f).size()) / kFrames;
+  }
+  return c;
+}
+
+void BM_Locate(benchmark::State& state) {
+  const Look look = state.range(0) == 0 ? Look::kBackLit : Look::kFrontLit;
+  const double d = static_cast<double>(state.range(1));
+  const Clip& clip = GetClip(look, d);
+  LocateOptions o;
+  o.look = look;
+  o.diameter_px = d;
+  LocateWorkspace ws;
+  std::size_t found = 0;
+  int f = 0;
+  for (auto _ : state) {
+    const Detections det = Locate(clip.frames[f++ % kFrames], o, &ws);
+    found += det.size();
+    benchmark::DoNotOptimize(det.x_px.data());
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["beads"] = static_cast<double>(found) / state.iterations();
+}
+BENCHMARK(BM_Locate)->Args({0, 18})->Args({1, 18})->Args({0, 12})->Args({1, 12})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Locate + link + velocities; frames located `threads` at a time in parallel (OpenMP), linked in
+// order, as RunTracking does.
+void BM_Pipeline(benchmark::State& state) {
+  const Look look = state.range(0) == 0 ? Look::kBackLit : Look::kFrontLit;
+  const double d = static_cast<double>(state.range(1));
+  const int threads = static_cast<int>(state.range(2));
+  const Clip& clip = GetClip(look, d);
+  LocateOptions o;
+  o.look = look;
+  o.diameter_px = d;
+  for (auto _ : state) {
+    LinkOptions lo;
+    lo.search_radius_px = 0.5 * d;
+    lo.bounds_px = cv::Rect2d(0, 0, 1279, 799);
+    Linker linker(lo);
+    VelocityStage stage(PixelScale{1e-4, 0.0, 799.0, 1000.0}, lo.memory_frames);
+    std::vector<Detections> batch(kFrames);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+    for (int f = 0; f < kFrames; ++f) {
+      thread_local LocateWorkspace ws;
+      batch[f] = Locate(clip.frames[f], o, &ws);
+      batch[f].frame = f;
+    }
+    std::size_t rows = 0;
+    for (int f = 0; f < kFrames; ++f)
+      for (const TrackRows& r : stage.Push(linker.Push(batch[f]))) rows += r.size();
+    for (const TrackRows& r : stage.Flush()) rows += r.size();
+    benchmark::DoNotOptimize(rows);
+  }
+  state.SetItemsProcessed(state.iterations() * kFrames);
+  state.counters["beads"] = clip.beads;
+}
+BENCHMARK(BM_Pipeline)
+    ->Args({0, 18, 1})
+    ->Args({0, 18, 2})
+    ->Args({1, 18, 2})
+    ->Args({0, 12, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+void BM_Link(benchmark::State& state) {
+  const CandidateSearch search = state.range(0) == 0 ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;
+  KinematicOptions k;
+  k.width_px = 1280;
+  k.height_px = 800;
+  k.diameter_px = 18.0;
+  k.v_outlet_px_frame = 4.0;
+  KinematicFlow flow(k, 1);
+  std::vector<Detections> frames(kFrames);
+  for (int f = 0; f < kFrames; ++f) {
+    const TruthFrame t = flow.At(f);
+    frames[f].frame = f;
+    for (std::size_t i = 0; i < t.size(); ++i) frames[f].Add(t.x_px[i], t.y_px[i], 1, 1);
+  }
+  for (auto _ : state) {
+    LinkOptions lo;
+    lo.search = search;
+    lo.search_radius_px = 9.0;
+    Linker linker(lo);
+    for (const Detections& d : frames) benchmark::DoNotOptimize(linker.Push(d).track_id.data());
+  }
+  state.SetItemsProcessed(state.iterations() * kFrames);
+  state.counters["beads"] = static_cast<double>(frames[0].size());
+}
+BENCHMARK(BM_Link)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace hopper::video
+
+BENCHMARK_MAIN();
