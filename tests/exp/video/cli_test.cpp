@@ -113,3 +113,28 @@ TEST_F(TrackCli, SynthRejectsBadOptions) {
 
 }  // namespace
 }  // namespace hopper::video
+
+namespace hopper::video {
+namespace {
+
+// The shipped clips (data_samples/video, README there): tracked with their own track.toml, the
+// flow rate agrees with the exact rate stored in truth.h5 and every frame has its beads.
+TEST(ShippedClips, TrackedFlowRateAgreesWithTheTruthFile) {
+  hopper::test::ScratchDir dir("video_cli_samples");
+  for (const std::string look : {"backlit", "frontlit"}) {
+    const std::string base = hopper::test::SourceDir() + "/data_samples/video/" + look;
+    const std::string out = dir / (look + ".h5");
+    const auto r = RunHopper(fmt::format("--quiet track {}/clip.mkv --config {}/track.toml --out {}", base, base, out));
+    ASSERT_EQ(r.status, 0) << r.err;
+    const nlohmann::json j = nlohmann::json::parse(Slurp(dir / (look + ".json")));
+    H5File truth = H5File::OpenRead(base + "/truth.h5");
+    EXPECT_EQ(H5GetStringAttribute(truth.id(), "/", "look"), look);
+    const double q_true = H5GetDoubleAttribute(truth.id(), "/", "flow_rate_grains_per_s");
+    EXPECT_NEAR(j["flow_rate"]["Q_grains_per_s"].get<double>(), q_true, 3.0 * j["flow_rate"]["Q_se_grains_per_s"].get<double>()) << look;
+    EXPECT_EQ(j["frames"], 200) << look;
+    EXPECT_GT(j["beads_per_frame"].get<double>(), 80.0) << look;
+  }
+}
+
+}  // namespace
+}  // namespace hopper::video
