@@ -1,0 +1,163 @@
+// hopper rate / hopper synth loadcell as a user runs them: every malformed log gives exit
+// status 2, a message with file:line (or the reason) and no output for that file; in a campaign
+// a bad file is skipped, the others are processed and the exit status says so; outputs are not
+// overwritten without --force; the campaign table has the documented columns.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "core/h5.hpp"
+#include "test_util.hpp"
+
+namespace hopper {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
+
+void Write(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A clean synthetic log as text (through the CLI generator).
+std::string CleanLog(const test::ScratchDir& dir) {
+  const test::CommandResult r =
+      test::RunHopper("--quiet synth loadcell --out " + (dir / "clean.csv") + " --q-grains-s 477 --seed 3");
+  EXPECT_EQ(r.status, 0) << r.err;
+  return Slurp(dir / "clean.csv");
+}
+
+// Replaces the n-th data line (0-based, after the header) of a log.
+std::string ReplaceDataLine(const std::string& text, int n, const std::string& replacement, int* line_number) {
+  std::stringstream in(text);
+  std::string line, out;
+  int data = -1, number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (!line.empty() && line[0] != '#') ++data;
+    if (data == n + 0 && data > 0 && line[0] != '#') {
+      out += replacement + "\n";
+      *line_number = number;
+      data = 1 << 30;  // replace once
+      continue;
+    }
+    out += line + "\n";
+  }
+  return out;
+}
+
+struct BadCase {
+  const char* name;
+  std::string replacement;  // data line 100 becomes this ("" = special cases below)
+  const char* expected;
+  bool with_line;
+};
+
+TEST(RateCli, EveryMalformedLogIsRejectedWithItsLineAndNothingIsWritten) {
+  test::ScratchDir dir("loadcell_cli_bad");
+  const std::string clean = CleanLog(dir);
+  const std::vector<BadCase> cases = {
+      {"non_numeric", "2.000,1x3", "\"1x3\" is not a number", true},
+      {"empty", "2.000,", "empty value", true},
+      {"nan", "2.000,nan", "\"nan\" is not a finite number", true},
+      {"repeated", "1.960,300", "repeats line", true},
+      {"backwards", "1.500,300", "is earlier than line", true},
+      {"missing_field", "2.000", "1 field(s)", true},
+  };
+  for (const BadCase& c : cases) {
+    SCOPED_TRACE(c.name);
+    int line = 0;
+    const std::string path = dir / (std::string(c.name) + ".csv");
+    Write(path, ReplaceDataLine(clean, 100, c.replacement, &line));
+    const test::CommandResult r = test::RunHopper("rate " + path + " --out " + (dir / "out"));
+    EXPECT_EQ(r.status, 2) << r.err;
+    EXPECT_THAT(r.err, AllOf(HasSubstr(path + ":" + std::to_string(line) + ":"), HasSubstr(c.expected)));
+    EXPECT_FALSE(std::filesystem::exists(dir / ("out/files/" + std::string(c.name) + ".json")));
+  }
+  // Too few samples; no unit; no steady part (a flat log: nothing flows).
+  std::string few = "time_s,mass_g\n";
+  for (int i = 0; i < 20; ++i) few += std::to_string(0.02 * i) + ",100\n";
+  Write(dir / "few.csv", few);
+  std::string no_unit = "time,mass\n";
+  std::string flat = "time_s,mass_g\n";
+  for (int i = 0; i < 1000; ++i) {
+    no_unit += std::to_string(0.02 * i) + ",100\n";
+    flat += std::to_string(0.02 * i) + "," + std::to_string(250 + (i % 7 == 0)) + "\n";
+  }
+  Write(dir / "nounit.csv", no_unit);
+  Write(dir / "flat.csv", flat);
+  const std::vector<std::pair<std::string, std::string>> more = {
+      {"few", "20 samples, expected at least 100"},
+      {"nounit", "nounit.csv:1: time column \"time\" declares no unit"},
+      {"flat", "flat.csv: no usable steady part"}};
+  for (const auto& [name, expected] : more) {
+    SCOPED_TRACE(name);
+    const test::CommandResult r = test::RunHopper("rate " + (dir / (name + ".csv")) + " --out " + (dir / "out"));
+    EXPECT_EQ(r.status, 2) << r.err;
+    EXPECT_THAT(r.err, HasSubstr(expected));
+    EXPECT_FALSE(std::filesystem::exists(dir / ("out/files/" + name + ".json")));
+  }
+  // A gap is accepted with a warning that counts the dropped samples.
+  const test::CommandResult ok = test::RunHopper("rate " + (dir / "clean.csv") + " --out " + (dir / "out"));
+  EXPECT_EQ(ok.status, 0) << ok.err;
+  EXPECT_THAT(ok.err, AllOf(HasSubstr("1 gap(s)"), HasSubstr("dropped sample(s)")));
+  EXPECT_THAT(ok.out, HasSubstr("Q = "));
+  EXPECT_TRUE(std::filesystem::exists(dir / "out/files/clean.json"));
+  // Not overwritten without --force.
+  const test::CommandResult again = test::RunHopper("rate " + (dir / "clean.csv") + " --out " + (dir / "out"));
+  EXPECT_EQ(again.status, 2);
+  EXPECT_THAT(again.err, HasSubstr("exists"));
+  EXPECT_EQ(test::RunHopper("rate " + (dir / "clean.csv") + " --out " + (dir / "out") + " --force").status, 0);
+  // Bad options.
+  EXPECT_THAT(test::RunHopper("rate " + (dir / "clean.csv") + " --window 5:2").err, HasSubstr("START < END"));
+  EXPECT_EQ(test::RunHopper("rate " + (dir / "clean.csv") + " --delimiter pipe").status, 2);
+}
+
+TEST(RateCli, CampaignSkipsABadFileAndWritesTheRest) {
+  test::ScratchDir dir("loadcell_cli_campaign");
+  const test::CommandResult gen = test::RunHopper(
+      "--quiet synth loadcell --campaign " + dir.path().string() +
+      " --outlet-mm 18 --wb-over-d 1,10 --repeats 4 --q0-grains-s 477 --beta1 0.29 --beta2 1.3 --seed 5");
+  ASSERT_EQ(gen.status, 0) << gen.err;
+  // Break repeat 3 of W_B = 2 mm.
+  const std::string bad = dir / "D18_WB02.00mm_r3.csv";
+  ASSERT_TRUE(std::filesystem::exists(bad));
+  int line = 0;
+  Write(bad, ReplaceDataLine(Slurp(bad), 50, "x\t1", &line));
+  const std::string out = dir / "out";
+  const test::CommandResult r = test::RunHopper("--quiet rate --manifest " + (dir / "manifest.toml") + " --out " + out);
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_THAT(r.err, AllOf(HasSubstr(bad + ":" + std::to_string(line) + ":"), HasSubstr("skipped"),
+                           HasSubstr("1 of 8 file(s) skipped")));
+  EXPECT_FALSE(std::filesystem::exists(out + "/files/D18_WB02.00mm_r3.json"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/files/D18_WB02.00mm_r2.json"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/files/D18_WB20.00mm_r4.json"));
+  const std::string csv = Slurp(out + "/campaign.csv");
+  EXPECT_THAT(csv, HasSubstr("D_mm,W_B_mm,W_mm,d_mm,n_repeats,n_used,Q_grains_per_s,Q_se_grains_per_s,Q_sd_grains_per_s,"
+                             "Q_ci95_low_grains_per_s,Q_ci95_high_grains_per_s,Q_g_per_s,Q_se_g_per_s,flags\n"));
+  EXPECT_THAT(csv, HasSubstr("18,2,22,2,4,3,"));
+  EXPECT_THAT(csv, HasSubstr("skipped_repeat_3"));
+  EXPECT_THAT(csv, AllOf(HasSubstr("# hopperflow"), HasSubstr("(commit "), HasSubstr("# command: ")));
+  H5File h5 = H5File::OpenRead(out + "/campaign.h5");
+  std::vector<hsize_t> dims;
+  const std::vector<double> q = H5ReadDoubles(h5.id(), "/campaign/Q_grains_per_s", &dims);
+  ASSERT_EQ(q.size(), 2u);
+  EXPECT_EQ(H5GetStringAttribute(h5.id(), "/campaign/Q_grains_per_s", "unit"), "1/s");
+  EXPECT_EQ(H5GetStringAttribute(h5.id(), "/campaign/W_B_mm", "unit"), "mm");
+  EXPECT_TRUE(H5HasAttribute(h5.id(), "/", "git_commit"));
+  // Law values 477 (1 + 0.29 exp(-1/1.3)) = 541.1 and 477 (1 + 0.29 exp(-10/1.3)) = 477.1 grains/s,
+  // within the 0.8 % repeat scatter.
+  EXPECT_NEAR(q[0], 541.1, 0.02 * 541.1);
+  EXPECT_NEAR(q[1], 477.1, 0.02 * 477.1);
+}
+
+}  // namespace
+}  // namespace hopper
