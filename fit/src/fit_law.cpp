@@ -338,6 +338,31 @@ const FitParameter& FitReport::Parameter(const std::string& name) const {
   return parameters.front();
 }
 
+std::vector<double> PooledRelativeSigma(const std::vector<double>& y, const std::vector<double>& sd,
+                                        const std::vector<double>& n_used, const std::string& source,
+                                        double* pooled_relative_sd, int* pooled_dof) {
+  HOPPER_CHECK(y.size() == sd.size() && y.size() == n_used.size()) << "sizes differ";
+  double sum = 0;
+  int dof = 0;
+  for (std::size_t i = 0; i < y.size(); ++i) {
+    if (!(n_used[i] >= 1) || n_used[i] != std::floor(n_used[i]))
+      throw InputError(fmt::format("{}: row {}: n_used = {} violates n_used >= 1 (an integer)", source, i + 1,
+                                   n_used[i]));
+    if (n_used[i] < 2) continue;
+    if (!(y[i] != 0.0) || !(sd[i] >= 0.0))
+      throw InputError(fmt::format("{}: row {}: y = {}, sd = {}: pooling needs y != 0 and sd >= 0", source, i + 1,
+                                   y[i], sd[i]));
+    sum += (n_used[i] - 1) * std::pow(sd[i] / y[i], 2);
+    dof += static_cast<int>(n_used[i]) - 1;
+  }
+  if (dof < 1) throw InputError(fmt::format("{}: no row with n_used >= 2: the repeat scatter cannot be pooled", source));
+  *pooled_relative_sd = std::sqrt(sum / dof);
+  *pooled_dof = dof;
+  std::vector<double> sigma(y.size());
+  for (std::size_t i = 0; i < y.size(); ++i) sigma[i] = *pooled_relative_sd * std::abs(y[i]) / std::sqrt(n_used[i]);
+  return sigma;
+}
+
 namespace {
 
 // One Ceres solve from a given start; the problem keeps pointers into `p`, so a run is never moved.
@@ -667,6 +692,14 @@ FitReport FitLaw(const FitData& data, const FitOptions& options) {
     fp.ci95_low = fp.value - quantile * fp.sigma;
     fp.ci95_high = fp.value + quantile * fp.sigma;
     report.parameters.push_back(fp);
+  }
+  // Rule (4): the amplitude of a decay whose length is not identified (Janda a1, saturating b1)
+  // is an extrapolation to R = 0 or W_B = 0 and is not identified either.
+  if (options.law != Law::kBeverloo && !report.parameters[2].identifiable && !report.parameters[2].fixed &&
+      report.parameters[1].identifiable) {
+    report.parameters[1].identifiable = false;
+    report.parameters[1].note = fmt::format("amplitude of an unidentified decay length {}: an extrapolation",
+                                            report.parameters[2].name);
   }
   return report;
 }

@@ -23,8 +23,8 @@ nlohmann::json ToJson(const FitReport& r) {
   j["iterations"] = r.iterations;
   j["weighted"] = r.weighted;
   j["sigma_source"] = r.sigma_source;
-  j["sigma_printed"] = r.weighted ? "sigma: from the measured standard errors; sigma_scaled = sigma*sqrt(chi2/dof)"
-                                  : "sigma: scaled by the residual scatter (s^2 = SSR/dof)";
+  j["sigma_printed"] = r.weighted ? "sigma: from the " + r.sigma_source + "; sigma_scaled = sigma*sqrt(chi2/dof)"
+                                  : std::string("sigma: scaled by the residual scatter (s^2 = SSR/dof)");
   j["loss"] = r.loss;
   j["start_source"] = r.start_source;
   j["y0_mode"] = r.y0_mode;

@@ -183,7 +183,8 @@ TEST(FitLawTest, UnderestimatedErrorsAreFlagged) {
   ASSERT_TRUE(r.converged);
   EXPECT_TRUE(r.errors_underestimated);
   EXPECT_GT(r.chi2_per_dof, 3.0);
-  EXPECT_GT(r.parameters[0].sigma_scaled, 2.0 * r.parameters[0].sigma);
+  EXPECT_NEAR(r.parameters[0].sigma_scaled, r.parameters[0].sigma * std::sqrt(r.chi2_per_dof), 1e-9);
+  EXPECT_GT(r.parameters[0].sigma_scaled, 1.7 * r.parameters[0].sigma);  // sqrt(3): χ²/dof > 3 above
 }
 
 TEST(FitLawTest, AicPrefersTheLawThatGeneratedTheData) {

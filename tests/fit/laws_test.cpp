@@ -69,7 +69,8 @@ TEST(LawsTest, JandaGradientMatchesNumeric) {
 
 TEST(LawsTest, SaturatingGradientMatchesNumeric) {
   std::mt19937_64 rng(test::Seed() + 2);
-  std::uniform_real_distribution<double> baffle(0.0, 20.0), y0(100.0, 600.0), b1(0.05, 1.0), b2(0.3, 5.0);
+  // W_B/(b2 d) <= 10 keeps d/d(b1) well above the round-off of the numeric derivative.
+  std::uniform_real_distribution<double> baffle(0.0, 10.0), y0(100.0, 600.0), b1(0.05, 1.0), b2(0.5, 5.0);
   for (int trial = 0; trial < 20; ++trial)
     ExpectGradientsMatch(MakeCostFunction(Law::kWidth, baffle(rng), 2.0, kGStar, 500.0, 5.0), {y0(rng), b1(rng), b2(rng)});
 }

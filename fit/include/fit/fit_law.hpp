@@ -60,7 +60,7 @@ bool ParseY0Mode(std::string_view text, Y0Mode* mode);  // "fit", "wide-mean"
 
 struct FitOptions {
   Law law = Law::kBeverloo;
-  double g_star_m_s2 = 2.5364;  // 9.8 sin 15°; DESIGN.md §1
+  double g_star_m_s2 = 9.8 * 0.25881904510252074;  // 9.8 sin 15° = 2.5364 m/s²; DESIGN.md §1
   std::string y_unit;           // unit of y in reports; "" = the law's default
   bool free_exponent = false;   // Beverloo: fit n instead of holding it at `exponent`
   double exponent = 1.5;        // Beverloo n when held constant
@@ -91,6 +91,16 @@ std::array<double, 3> StartingValues(const FitData& data, const FitOptions& opti
 // y0 fixed to the mean of the wide hoppers (x >= wide_min_mm): weighted mean with σ = 1/sqrt(Σ 1/σ_i²)
 // for weighted data, plain mean with σ = sd/sqrt(m) otherwise. Sets *count to the points used.
 double WideMean(const FitData& data, double wide_min_mm, double* sigma, int* count);
+
+// Standard errors from a pooled relative repeat scatter, for tables whose per-row standard
+// errors rest on a few repeats (a σ from 4 repeats is itself uncertain by ~40 % and can come out
+// several times too small): s² = Σ (n_i - 1)(sd_i/y_i)² / Σ (n_i - 1) and σ_i = s |y_i| / sqrt(n_i).
+// Assumes one relative scatter for every row (true of flow rates, whose scatter scales with Q).
+// Rows with n_i < 2 add no degrees of freedom but get a σ. Throws InputError (naming `source`)
+// when no row has n_i >= 2 or a value is not usable.
+std::vector<double> PooledRelativeSigma(const std::vector<double>& y, const std::vector<double>& sd,
+                                        const std::vector<double>& n_used, const std::string& source,
+                                        double* pooled_relative_sd, int* pooled_dof);
 
 // Fits the law. Input problems throw InputError (call CheckFitData first for file-aware messages);
 // numerical failure is reported in the FitReport (converged = false), never thrown.

@@ -23,7 +23,10 @@
 //       of the weighted Jacobian J (singular value below 1e-7 of the largest); the other
 //       parameters then get their σ from the pseudo-inverse; or
 //   (3) sigma / |value| exceeds FitOptions::max_relative_sigma (default 1: the data do not
-//       determine the parameter better than its own size).
+//       determine the parameter better than its own size), or
+//   (4) it is the amplitude (Janda a1, saturating b1) of a decay length that is not identifiable:
+//       the amplitude is then an extrapolation to R = 0 or W_B = 0 (seen with only wide hoppers:
+//       b1 comes out locally "determined" for a spurious b2 ~ 10 that the data cannot rule out).
 // A parameter held constant is `fixed`, not assessed.
 #pragma once
 
