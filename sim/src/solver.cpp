@@ -600,7 +600,7 @@ void Solver::ComputeForces(bool half_kick) {
     double* __restrict wspring = m.wall_spring.data();
     const int t_count = m.threads;
 
-#pragma omp parallel num_threads(t_count)
+#pragma omp parallel num_threads(t_count) if (t_count > 1)
     {
       const int t = omp_get_thread_num();
       const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
@@ -797,7 +797,7 @@ StepStatus Solver::Step() {
     const double* __restrict ii = p.inv_inertia.data();
     const double* __restrict xr = m.x_ref.data();
     const double* __restrict yr = m.y_ref.data();
-#pragma omp parallel num_threads(m.threads)
+#pragma omp parallel num_threads(m.threads) if (m.threads > 1)
     {
       const int t = omp_get_thread_num();
       const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];

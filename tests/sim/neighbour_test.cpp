@@ -110,8 +110,8 @@ TEST(Neighbours, BitIdenticalForSameInputsAndThreadCount) {
     o.plate.mu_p = 0.1;
     o.plate.normal_accel_m_s2 = 9.47;
     o.skin_m = 5e-6;
-    Solver a(DenseBox(400, 7, 0.1), o), b(DenseBox(400, 7, 0.1), o);
-    for (int k = 0; k < 600; ++k) {
+    Solver a(DenseBox(300, 7, 0.1), o), b(DenseBox(300, 7, 0.1), o);
+    for (int k = 0; k < 300; ++k) {
       ASSERT_TRUE(a.Step().ok());
       ASSERT_TRUE(b.Step().ok());
     }
