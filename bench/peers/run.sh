@@ -160,6 +160,11 @@ if ! grep -q -- "--scene" <<<"$bench_help"; then
 fi
 force=()
 grep -q -- "--force" <<<"$bench_help" && force=(--force)
+# Like with like: hopper bench starts from a compact lattice too, so by default it runs as many
+# untimed steps as the LIGGGHTS preparation plus warm-up before timing (HOPPER_WARMUP overrides).
+warm=()
+HOPPER_WARMUP="${HOPPER_WARMUP:-$((PREPARE + WARMUP))}"
+grep -q -- "--warmup-steps" <<<"$bench_help" && warm=(--warmup-steps "$HOPPER_WARMUP")
 if [ ! -f "$SCENE" ]; then
   say "hopper: scene $SCENE not found; skipped"
   exit 0
@@ -168,7 +173,7 @@ for nt in $THREADS; do
   json="$OUT/hopper_t${nt}.json"
   status=0
   TIMEFORMAT='%U %S %R'
-  { time "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" \
+  { time "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" "${warm[@]}" \
       >"$OUT/hopper_t${nt}.stdout" 2>&1 || status=$?; } 2>"$OUT/hopper_t${nt}.cpu"
   if [ "$status" != 0 ]; then
     say "hopper threads=$nt: failed (exit $status), see $OUT/hopper_t${nt}.stdout"
@@ -176,7 +181,9 @@ for nt in $THREADS; do
   fi
   rate=$(grep -o '"particle_steps_per_s"[[:space:]]*:[[:space:]]*[0-9.eE+-]*' "$json" | head -n 1 | sed 's/.*://; s/[[:space:]]//g')
   rate=$(awk -v r="$rate" 'BEGIN { printf "%.3g", r }')
-  line="hopper threads=$nt steps=$STEPS particle_steps_per_s=$rate process_cpu_s=$(awk '{ printf "%.2f", $1 + $2 }' "$OUT/hopper_t${nt}.cpu") process_wall_s=$(awk '{ print $3 }' "$OUT/hopper_t${nt}.cpu")"
+  hcoord=$(grep -o '"contacts_per_grain"[[:space:]]*:[[:space:]]*[0-9.eE+-]*' "$json" | head -n 1 | sed 's/.*://; s/[[:space:]]//g')
+  hgrains=$(grep -o '"grains"[[:space:]]*:[[:space:]]*[0-9]*' "$json" | head -n 1 | sed 's/.*://; s/[[:space:]]//g')
+  line="hopper threads=$nt grains=${hgrains:-?} steps=$STEPS warmup=${warm[1]:-default} particle_steps_per_s=$rate contacts_per_grain=${hcoord:-?} process_cpu_s=$(awk '{ printf "%.2f", $1 + $2 }' "$OUT/hopper_t${nt}.cpu") process_wall_s=$(awk '{ print $3 }' "$OUT/hopper_t${nt}.cpu")"
   if [ -n "${LIGGGHTS_RATE[$nt]:-}" ]; then
     line="$line ratio_vs_liggghts_ranks${nt}=$(awk -v a="$rate" -v b="${LIGGGHTS_RATE[$nt]}" 'BEGIN { printf "%.2f", a / b }')"
   fi
