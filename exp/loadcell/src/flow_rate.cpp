@@ -12,12 +12,11 @@
 
 #include <fmt/format.h>
 #include <gsl/gsl_cdf.h>
-#include <gsl/gsl_errno.h>
-#include <gsl/gsl_multifit.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "core/error.hpp"
 #include "core/log.hpp"
@@ -29,6 +28,9 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kMadToSigma = 1.482602218505602;  // 1 / Phi^-1(3/4): MAD -> sigma for normal data
 constexpr std::size_t kMaxArOrder = 60;             // longest autoregression tried for the residual spectrum
 constexpr double kMinArDenominator = 0.02;          // 1 - sum(phi) floor: caps the variance inflation at 2500
+constexpr double kHuberK = 1.345;                   // Huber threshold in robust sigmas (95 % efficiency)
+constexpr int kHuberMaxIterations = 200;
+constexpr int kHuberScaleIterations = 5;            // iterations that re-estimate the scale
 constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate tolerance, relative to Q_ref
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
@@ -215,7 +217,6 @@ double LongRunVariance(const std::vector<double>& u, const std::vector<char>& br
     return 0.0;
   }
   // Levinson-Durbin recursion for AR(1..pmax); order by BIC; S(0) = sigma_e^2 / (1 - sum phi)^2.
-  const double log_n = std::log(static_cast<double>(n));
   std::vector<double> phi, next;
   double err = gamma[0];
   double best_bic = static_cast<double>(n) * std::log(err);
@@ -243,6 +244,64 @@ double LongRunVariance(const std::vector<double>& u, const std::vector<char>& br
   }
   if (ar_order) *ar_order = best_order;
   return best_s;
+}
+
+HuberLineFit FitHuberLine(const std::vector<double>& x, const std::vector<double>& y, const std::vector<int>& group,
+                          int n_groups) {
+  const std::size_t n = x.size();
+  HOPPER_CHECK(y.size() == n && group.size() == n && n_groups >= 1);
+  HuberLineFit f;
+  f.weights.assign(n, 1.0);
+  f.intercepts.assign(n_groups, 0.0);
+  std::vector<double> sw(n_groups), sx(n_groups), sy(n_groups), r(n), absr(n);
+  double previous = std::numeric_limits<double>::infinity();
+  for (f.iterations = 1; f.iterations <= kHuberMaxIterations; ++f.iterations) {
+    // Weighted least squares with one intercept per group (Frisch-Waugh: centre per group).
+    std::fill(sw.begin(), sw.end(), 0.0);
+    std::fill(sx.begin(), sx.end(), 0.0);
+    std::fill(sy.begin(), sy.end(), 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+      sw[group[i]] += f.weights[i];
+      sx[group[i]] += f.weights[i] * x[i];
+      sy[group[i]] += f.weights[i] * y[i];
+    }
+    for (int k = 0; k < n_groups; ++k)
+      if (sw[k] > 0) sx[k] /= sw[k], sy[k] /= sw[k];
+    double num = 0.0, den = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double dx = x[i] - sx[group[i]];
+      num += f.weights[i] * dx * (y[i] - sy[group[i]]);
+      den += f.weights[i] * dx * dx;
+    }
+    f.slope = den > 0 ? num / den : std::numeric_limits<double>::quiet_NaN();
+    for (int k = 0; k < n_groups; ++k) f.intercepts[k] = sy[k] - f.slope * sx[k];
+    for (std::size_t i = 0; i < n; ++i) {
+      r[i] = y[i] - f.slope * x[i] - f.intercepts[group[i]];
+      absr[i] = std::abs(r[i]);
+    }
+    // Scale: MAD of the residuals (about 0: each group's weighted mean residual is 0),
+    // re-estimated during the first iterations and then frozen: with quantised data the MAD
+    // moves in small jumps that would otherwise keep the iteration from settling.
+    if (f.iterations <= kHuberScaleIterations) {
+      std::vector<double> work = absr;
+      f.scale = kMadToSigma * MedianInPlace(work);
+      if (!(f.scale > 0.0)) {  // more than half the residuals exactly 0 (e.g. a noiseless ramp)
+        double ss = 0.0;
+        for (double v : r) ss += v * v;
+        f.scale = std::sqrt(ss / static_cast<double>(n));
+      }
+    }
+    if (!std::isfinite(f.slope)) return f;
+    const double limit = kHuberK * f.scale;
+    for (std::size_t i = 0; i < n; ++i) f.weights[i] = (absr[i] <= limit || limit == 0.0) ? 1.0 : limit / std::abs(r[i]);
+    if (f.iterations > kHuberScaleIterations && std::abs(f.slope - previous) <= 1e-9 * std::abs(f.slope) + 1e-300) {
+      f.converged = true;
+      return f;
+    }
+    previous = f.slope;
+  }
+  f.iterations = kHuberMaxIterations;
+  return f;
 }
 
 FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& options) {
@@ -440,75 +499,57 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   t_ref /= static_cast<double>(nu);
   const double y_ref = log.mass_kg[used.front()];
 
-  gsl_set_error_handler_off();  // GSL reports through status codes here, never aborts
-  gsl_matrix* X = gsl_matrix_calloc(nu, p);
-  gsl_vector* y = gsl_vector_alloc(nu);
-  gsl_vector* c = gsl_vector_alloc(p);
-  gsl_matrix* cov = gsl_matrix_alloc(p, p);
-  gsl_multifit_robust_workspace* work = gsl_multifit_robust_alloc(gsl_multifit_robust_huber, nu, p);
+  std::vector<double> x(nu), y(nu);
   for (std::size_t r = 0; r < nu; ++r) {
-    gsl_matrix_set(X, r, 0, log.time_s[used[r]] - t_ref);
-    gsl_matrix_set(X, r, 1 + seg_of[r], 1.0);
-    gsl_vector_set(y, r, log.mass_kg[used[r]] - y_ref);
+    x[r] = log.time_s[used[r]] - t_ref;
+    y[r] = log.mass_kg[used[r]] - y_ref;
   }
-  gsl_multifit_robust_maxiter(200, work);
-  const int status = gsl_multifit_robust(X, y, c, cov, work);
-  const gsl_multifit_robust_stats stats = gsl_multifit_robust_statistics(work);
-  const double q = gsl_vector_get(c, 0);
-  res.q_se_naive_kg_s = std::sqrt(gsl_matrix_get(cov, 0, 0));
+  const HuberLineFit fit = FitHuberLine(x, y, seg_of, static_cast<int>(runs.size()));
+  const double q = fit.slope;
 
   // 5. Standard error of the slope. M-estimator sandwich: q - Q = sum_i a_i psi_i with
-  //    a_i = (t_i - tbar_k) / sum psi'_j (t_j - tbar_k)^2 (Frisch-Waugh: one intercept per run).
-  //    For a stationary psi whose correlation time is short against the run,
-  //    Var(q) = sum_i a_i^2 S(0), S(0) = sum_l Cov(psi_i, psi_{i+l}) the zero-frequency spectrum,
-  //    estimated by an autoregression of BIC order (den Haan & Levin 1997, "VARHAC").
+  //    a_i = (t_i - tbar_k) / sum psi'_j (t_j - tbar_k)^2 (Frisch-Waugh: one intercept per run),
+  //    psi_i = w_i r_i the Huber score, psi'_i = 1 inside the Huber threshold, else 0.
   std::vector<double> resid(nu), psi(nu);
   std::vector<char> inside(nu);
   std::vector<double> tsum(runs.size(), 0.0), wsum(runs.size(), 0.0);
   double sum_sq = 0.0;
   for (std::size_t r = 0; r < nu; ++r) {
-    double fit = q * gsl_matrix_get(X, r, 0) + gsl_vector_get(c, 1 + seg_of[r]);
-    resid[r] = gsl_vector_get(y, r) - fit;
-    const double w = gsl_vector_get(stats.weights, r);
+    resid[r] = y[r] - q * x[r] - fit.intercepts[seg_of[r]];
+    const double w = fit.weights[r];
     psi[r] = w * resid[r];
-    inside[r] = w > 1.0 - 1e-9;
+    inside[r] = w > 1.0 - 1e-12;
     if (!inside[r]) ++res.n_downweighted;
     if (inside[r]) {
-      tsum[seg_of[r]] += gsl_matrix_get(X, r, 0);
+      tsum[seg_of[r]] += x[r];
       wsum[seg_of[r]] += 1.0;
     }
     sum_sq += resid[r] * resid[r];
   }
-  gsl_multifit_robust_free(work);
-  gsl_matrix_free(cov);
-  gsl_vector_free(y);
   double a00 = 0.0;
   std::vector<double> tbar(runs.size(), 0.0);
   for (std::size_t k = 0; k < runs.size(); ++k) tbar[k] = wsum[k] > 0 ? tsum[k] / wsum[k] : 0.0;
   for (std::size_t r = 0; r < nu; ++r)
-    if (inside[r]) a00 += std::pow(gsl_matrix_get(X, r, 0) - tbar[seg_of[r]], 2);
-  double sum_a2 = 0.0;
+    if (inside[r]) a00 += (x[r] - tbar[seg_of[r]]) * (x[r] - tbar[seg_of[r]]);
   std::vector<char> breaks(nu, 0);
-  for (std::size_t r = 0; r < nu; ++r) {
-    sum_a2 += std::pow((gsl_matrix_get(X, r, 0) - tbar[seg_of[r]]) / a00, 2);
-    breaks[r] = (r == 0 || seg_of[r] != seg_of[r - 1]) ? 1 : 0;
-  }
+  for (std::size_t r = 0; r < nu; ++r) breaks[r] = (r == 0 || seg_of[r] != seg_of[r - 1]) ? 1 : 0;
+  // Naive error: robust scale, independent residuals.
+  res.q_se_naive_kg_s = fit.scale / std::sqrt(a00);
   // Flow time lost in each interruption: the step between the fitted lines of the runs on
   // either side, divided by the slope (a pause of P seconds shifts the next line down by Q P).
   for (std::size_t k = 0; k < res.interruptions.size(); ++k) {
     Interruption& in = res.interruptions[k];
-    in.stopped_s = (gsl_vector_get(c, 1 + k) - gsl_vector_get(c, 2 + k)) / q;
+    in.stopped_s = (fit.intercepts[k] - fit.intercepts[k + 1]) / q;
     in.kind = in.stopped_s > kPauseMin_s ? "pause" : "unsteady";
   }
-  gsl_vector_free(c);
-  gsl_matrix_free(X);
-  if (status != GSL_SUCCESS || !std::isfinite(q) || !(a00 > 0.0))
-    throw NumericalError(fmt::format("{}: robust fit of the steady part failed: {} (slope {}, {} samples)", log.source,
-                                     status != GSL_SUCCESS ? gsl_strerror(status) : "degenerate design", q, nu));
+  if (!fit.converged || !std::isfinite(q) || !(a00 > 0.0))
+    throw NumericalError(fmt::format("{}: robust fit of the steady part failed: {} (slope {}, {} samples, {} iterations)",
+                                     log.source, fit.converged ? "degenerate design" : "no convergence", q, nu,
+                                     fit.iterations));
   // Batch (cluster) sandwich: the influence sum_i a_i psi_i is summed over consecutive batches
   // of error_batch_s inside each run; batches much longer than the noise correlation time are
-  // nearly independent, so Var(q) = G/(G-1) sum_b (sum_{i in b} a_i psi_i)^2 with G batches,
-  // and the interval uses Student's t with G - 1 degrees of freedom.
+  // nearly independent, so Var(q) = sum_b (sum_{i in b} a_i psi_i)^2 over the G batches (with
+  // the leverage correction below), and the interval uses Student's t with G - 1 degrees of freedom.
   std::vector<double> batch_sum, batch_leverage;
   {
     int current_seg = -1;
@@ -521,7 +562,7 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
         current_seg = seg_of[r];
         batch_start = t;
       }
-      const double d = gsl_matrix_get(X, r, 0) - tbar[seg_of[r]];
+      const double d = x[r] - tbar[seg_of[r]];
       batch_sum.back() += d / a00 * psi[r];
       batch_leverage.back() += 1.0 / std::max(wsum[seg_of[r]], 1.0) + d * d / a00;
     }
@@ -543,7 +584,6 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   res.noise_ar_order = ar_order;
   res.error_batches = static_cast<int>(batch_sum.size());
   const double t_quantile = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
-  (void)sum_a2;
   res.q_kg_s = q;
   res.q_se_kg_s = std::sqrt(var_q);
   if (!std::isfinite(res.q_se_kg_s) || !(res.q_se_kg_s > 0.0))

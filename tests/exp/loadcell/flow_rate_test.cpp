@@ -4,8 +4,10 @@
 // against the closed form for an AR(1) series.
 #include "exp/loadcell/flow_rate.hpp"
 
+#include <gsl/gsl_multifit.h>
 #include <gsl/gsl_randist.h>
 #include <gsl/gsl_rng.h>
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -92,6 +94,143 @@ TEST(FlowRate, AccuracyAndCoverageOverManySeeds) {
   EXPECT_LT(median, 0.003);
   EXPECT_GE(coverage, 0.90);
   EXPECT_LE(coverage, 0.98);
+}
+
+TEST(FlowRate, HuberFitAgreesWithGslRobustRegression) {
+  // Independent second method: GSL's gsl_multifit_robust (Huber weight) on the same design:
+  // a common slope, three intercepts, Gaussian noise and 2 % gross outliers.
+  gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+  gsl_rng_set(rng, test::Seed());
+  const std::size_t n = 3000;
+  std::vector<double> x(n), y(n);
+  std::vector<int> g(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    g[i] = static_cast<int>(i / 1000);
+    x[i] = 0.02 * static_cast<double>(i) - 30.0;
+    y[i] = 0.0156 * x[i] + 0.1 * g[i] + 5e-4 * gsl_ran_ugaussian(rng);
+    if (gsl_rng_uniform(rng) < 0.02) y[i] += 0.03 * (gsl_rng_uniform(rng) - 0.3);
+  }
+  const HuberLineFit mine = FitHuberLine(x, y, g, 3);
+  ASSERT_TRUE(mine.converged);
+  gsl_matrix* X = gsl_matrix_calloc(n, 4);
+  gsl_vector* Y = gsl_vector_alloc(n);
+  gsl_vector* c = gsl_vector_alloc(4);
+  gsl_matrix* cov = gsl_matrix_alloc(4, 4);
+  for (std::size_t i = 0; i < n; ++i) {
+    gsl_matrix_set(X, i, 0, x[i]);
+    gsl_matrix_set(X, i, 1 + g[i], 1.0);
+    gsl_vector_set(Y, i, y[i]);
+  }
+  gsl_multifit_robust_workspace* w = gsl_multifit_robust_alloc(gsl_multifit_robust_huber, n, 4);
+  ASSERT_EQ(gsl_multifit_robust(X, Y, c, cov, w), GSL_SUCCESS);
+  const double se = std::sqrt(gsl_matrix_get(cov, 0, 0));
+  // Same estimator, slightly different scale estimates (GSL adjusts residuals for leverage):
+  // agreement to a small fraction of the standard error.
+  EXPECT_NEAR(mine.slope, gsl_vector_get(c, 0), 0.05 * se);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(mine.intercepts[k], gsl_vector_get(c, 1 + k), 1e-5);
+  EXPECT_NEAR(mine.slope, 0.0156, 5 * se);
+  gsl_multifit_robust_free(w);
+  gsl_matrix_free(cov);
+  gsl_vector_free(c);
+  gsl_vector_free(Y);
+  gsl_matrix_free(X);
+  gsl_rng_free(rng);
+}
+
+TEST(FlowRate, SpikesDoNotBiasTheSlope) {
+  // The generator draws the spikes after the noise, so the same seed with and without spikes
+  // gives the same log plus glitches: the slope must not move by more than a fraction of its SE.
+  SyntheticLoadcellOptions o = Artefacts(test::Seed(), 15.6e-3, 0);
+  o.n_spikes = 0;
+  const FlowRateResult clean = EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{});
+  o.n_spikes = 60;  // a glitchy sensor: 60 spikes of 5-40 g
+  const FlowRateResult r = EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{});
+  EXPECT_GE(r.n_spikes, 40);
+  EXPECT_NEAR(r.q_kg_s, clean.q_kg_s, 0.5 * clean.q_se_kg_s);
+  EXPECT_NEAR(r.q_kg_s, o.q_kg_s, 4 * r.q_se_kg_s);
+  EXPECT_THAT(r.flags, ::testing::Contains("spikes"));
+}
+
+TEST(FlowRate, TareAndDischargedMass) {
+  SyntheticLoadcellOptions o = Artefacts(test::Seed() + 1, 15.6e-3, 0);
+  o.n_spikes = 0;
+  SyntheticLoadcellTruth truth;
+  const LoadcellLog log = GenerateSyntheticLog(o, &truth);
+  const FlowRateResult r = EstimateFlowRate(log, FlowRateOptions{});
+  // Tare: the reading before the gate opens. Discharged mass: Q times (steady time + build-up
+  // deficit -tau + half the linear drain).
+  EXPECT_NEAR(r.tare_kg, o.tare_kg, 1e-3);
+  const double expected = o.q_kg_s * (o.steady_s - o.start_tau_s + 0.5 * o.drain_s);
+  EXPECT_NEAR(r.discharged_mass_kg, expected, 2e-3);
+  EXPECT_GT(r.tare_se_kg, 0.0);
+}
+
+TEST(FlowRate, UserWindowIsHonouredAndPausesInsideAreCut) {
+  SyntheticLoadcellOptions o = Artefacts(test::Seed() + 2, 20e-3, 1);
+  SyntheticLoadcellTruth truth;
+  const LoadcellLog log = GenerateSyntheticLog(o, &truth);
+  FlowRateOptions f;
+  f.window_s = std::make_pair(truth.gate_open_s + 2.0, truth.drain_start_s - 1.0);
+  const FlowRateResult r = EstimateFlowRate(log, f);
+  EXPECT_TRUE(r.user_window);
+  EXPECT_GE(r.window_start_s, f.window_s->first);
+  EXPECT_LE(r.window_end_s, f.window_s->second);
+  ASSERT_EQ(r.segments.size(), 2u);  // the pause is cut out
+  EXPECT_LT(r.segments[0].end_s, truth.pauses[0].start_s);
+  EXPECT_GT(r.segments[1].start_s, truth.pauses[0].end_s);
+  EXPECT_NEAR(r.q_kg_s, o.q_kg_s, 4 * r.q_se_kg_s);
+  f.window_s = std::make_pair(500.0, 600.0);
+  EXPECT_THROW(EstimateFlowRate(log, f), InputError);
+}
+
+TEST(FlowRate, NoFlowIsAClearError) {
+  SyntheticLoadcellOptions o;
+  o.q_kg_s = 1e-7;  // 0.1 mg/s: nothing measurable
+  o.n_spikes = 0;
+  const LoadcellLog log = GenerateSyntheticLog(o, nullptr);
+  try {
+    EstimateFlowRate(log, FlowRateOptions{});
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr("no usable steady part"));
+  }
+}
+
+TEST(FlowRate, SlowNoisyFlowIsRightOrRejected) {
+  // 3-8 g/s with 1 g steps and 0.5 g vibration: either a correct result (window clear of the
+  // gate and the drain, truth inside 5 SE) or a clear "no usable steady part" error — never a
+  // silently wrong window.
+  int rejected = 0;
+  for (int k = 0; k < 40; ++k) {
+    SyntheticLoadcellOptions o = Artefacts(test::Seed() * 77 + k, 3e-3 + 5e-3 * (k % 10) / 10.0, 0);
+    SyntheticLoadcellTruth truth;
+    const LoadcellLog log = GenerateSyntheticLog(o, &truth);
+    try {
+      const FlowRateResult r = EstimateFlowRate(log, FlowRateOptions{});
+      EXPECT_GT(r.window_start_s, truth.gate_open_s + 0.5) << o.seed;
+      EXPECT_LT(r.window_end_s, truth.drain_start_s) << o.seed;
+      EXPECT_NEAR(r.q_kg_s, o.q_kg_s, 5 * r.q_se_kg_s) << o.seed;
+    } catch (const InputError& e) {
+      EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr("no usable steady part"));
+      ++rejected;
+    }
+  }
+  std::fprintf(stderr, "slow flows rejected: %d of 40\n", rejected);
+}
+
+TEST(FlowRate, LongRunVarianceOfAnAr1Series) {
+  // AR(1) with phi = 0.8 and unit innovations: S(0) = 1 / (1 - phi)^2 = 25.
+  gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+  gsl_rng_set(rng, test::Seed());
+  std::vector<double> u(200000);
+  double v = 0.0;
+  for (double& x : u) x = v = 0.8 * v + gsl_ran_ugaussian(rng);
+  std::vector<char> breaks(u.size(), 0);
+  int order = 0;
+  const double s = LongRunVariance(u, breaks, &order, nullptr);
+  EXPECT_NEAR(s, 25.0, 2.0);  // sd of the estimate ~ 25 sqrt(2 * 9 / 2e5) * few
+  EXPECT_GE(order, 1);
+  gsl_rng_free(rng);
 }
 
 }  // namespace

@@ -19,12 +19,16 @@
 //      A user window (window_s) replaces the automatic outer limits; interruptions inside it are
 //      still detected and excluded.
 //   4. Fit m_i = Q (t_i - t_ref) + c_k (one intercept per kept run, so a pause never enters the
-//      slope) by GSL's robust linear regression with the Huber weight (gsl_multifit_robust).
+//      slope) by iteratively reweighted least squares with the Huber weight (k = 1.345, scale =
+//      MAD of the residuals re-estimated every iteration) — the estimator of GSL's
+//      gsl_multifit_robust with gsl_multifit_robust_huber, written out for this design so that
+//      each iteration is O(n) (GSL's general SVD path took 2 s on 10^6 samples); the test suite
+//      checks it against gsl_multifit_robust.
 //   5. Standard error of Q: M-estimator sandwich q - Q = sum_i a_i psi_i (a_i the slope's
 //      influence weights, psi_i the Huber scores), with the variance taken over batches of
-//      error_batch_s (1 s): Var(q) = G/(G-1) sum_b (sum_{i in b} a_i psi_i)^2 — a cluster-robust
-//      ("batch means") estimate that holds for noise correlated over times << 1 s (the
-//      container's vibration). The 95 % interval is q +- t_{0.975, G-1} SE. The naive error
+//      error_batch_s (1 s): Var(q) = sum_b (sum_{i in b} a_i psi_i / (1 - h_b))^2, h_b the
+//      batch's leverage — a cluster-robust ("CR3", jackknife-like) estimate that holds for noise
+//      correlated over times << 1 s (the container's vibration). The 95 % interval is q +- t_{0.975, G-1} SE. The naive error
 //      (independent residuals) is reported beside it. Kernel (Newey-West/Andrews) and AR(p)
 //      spectral estimates were tried first and covered the truth in only 62-90 % of synthetic
 //      logs: with ~15 s of data they underestimate the long-run variance.
@@ -110,6 +114,18 @@ struct FlowRateResult {
 
 // Throws InputError ("<source>: no usable steady part: ...") or NumericalError (fit failure).
 FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& options);
+
+// Huber M-estimate of y_i = slope x_i + intercepts[group_i] (groups 0..n_groups-1) by IRLS.
+struct HuberLineFit {
+  double slope = 0.0;
+  std::vector<double> intercepts;
+  std::vector<double> weights;  // final Huber weights (1 inside the threshold)
+  double scale = 0.0;           // robust residual sigma (1.4826 MAD)
+  int iterations = 0;
+  bool converged = false;
+};
+HuberLineFit FitHuberLine(const std::vector<double>& x, const std::vector<double>& y, const std::vector<int>& group,
+                          int n_groups);
 
 // Zero-frequency spectrum S(0) = sum_l Cov(u_i, u_{i+l}) of a stationary scalar series (so that
 // Var(sum of n values) ~ n S(0)), by an AR(p) fit (Levinson-Durbin, p <= 60 by BIC). `breaks[i]`
