@@ -1,13 +1,192 @@
-// hopper bench: particle-steps per second of the DEM solver
-// Placeholder registration until the subcommand is implemented.
+// hopper bench: throughput of the DEM solver in particle-steps per second (grains × steps / wall
+// time) for hopper scenes, on 1 and 2 threads, with the memory used.
+//
+// Workload: the scene's hopper filled on a compact hexagonal lattice (gap 1 % of d, no jitter,
+// no settling: settling a 10⁵-grain pile would dominate the benchmark), outlet open, the flow
+// observers of a real run attached (outlet counter and re-injection), `--warmup-steps` steps
+// untimed so the pile closes its gaps and starts to discharge, then `--steps` timed steps.
+// The contacts per grain at the end are reported so the density of the measured state is known.
+// Memory: VmRSS (resident now) and VmHWM (peak of the process so far) from /proc/self/status.
+//
+//   hopper bench                                   standard set: ~2.5k, ~8k, ~11k, ~100k grains x 1, 2 threads
+//   hopper bench --scene paper.toml --threads 2 --steps 2000 --json out.json    one scene, one thread count
+// JSON: {"grains", "threads", "steps", "dt_s", "wall_s", "particle_steps_per_s", "contacts_per_grain",
+//        "rss_MB", "peak_rss_MB", "scene", "warmup_steps", "provenance"} (a list for the standard set).
+// docs/performance.md has the figures of this machine.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
 #include "commands.hpp"
 #include "core/error.hpp"
+#include "core/log.hpp"
+#include "core/output.hpp"
+#include "core/provenance.hpp"
+#include "core/units.hpp"
+#include "sim/scene/filling.hpp"
+#include "sim/scene/observers.hpp"
+#include "sim/scene/run.hpp"
+#include "sim/scene/scene.hpp"
+#include "sim/solver.hpp"
 
 namespace hopper::apps {
+namespace {
+
+struct BenchOptions {
+  std::string scene_path;
+  std::vector<int> threads;
+  std::int64_t steps = 2000;
+  std::int64_t warmup_steps = 3000;
+  std::string json;
+  bool force = false;
+  bool large = true;  // include the ~10^5-grain hopper in the standard set
+};
+
+// A value in kB of /proc/self/status ("VmRSS:", "VmHWM:"), as MB.
+double ProcStatusMB(const std::string& key) {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind(key, 0) == 0) return std::stod(line.substr(key.size())) / 1024.0;
+  return 0.0;
+}
+
+struct BenchCase {
+  std::string name;
+  sim::Scene scene;
+};
+
+nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
+  sim::Scene scene = c.scene;
+  scene.fill.lattice_gap = 0.01;
+  scene.fill.jitter = 0.0;
+  sim::CheckTimeStep(scene, false);
+  const sim::SolverOptions options = sim::MakeSolverOptions(scene, threads, false);
+  sim::FillReport fill;
+  sim::World world = sim::FillHopper(scene, options, &fill, /*skip_settling=*/true);
+  const std::int64_t n = static_cast<std::int64_t>(world.particles.size());
+  sim::Solver solver(std::move(world), options);
+  sim::FlowCounter counter(scene, options.time_step_s);
+  sim::Reinjector reinjector(scene, options.time_step_s);
+  solver.AddObserver(&counter);
+  solver.AddObserver(&reinjector);
+  sim::StepStatus status = solver.Run(o.warmup_steps);
+  if (!status.ok()) throw NumericalError(fmt::format("bench {}: warm-up: {}", c.name, status.message));
+  const auto start = std::chrono::steady_clock::now();
+  status = solver.Run(o.steps);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!status.ok()) throw NumericalError(fmt::format("bench {}: {}", c.name, status.message));
+  const std::vector<int> contacts = solver.ContactsPerGrain();
+  double sum = 0;
+  for (int k : contacts) sum += k;
+  nlohmann::json j;
+  j["scene"] = c.name;
+  j["grains"] = n;
+  j["threads"] = threads;
+  j["steps"] = o.steps;
+  j["warmup_steps"] = o.warmup_steps;
+  j["dt_s"] = options.time_step_s;
+  j["wall_s"] = wall_s;
+  j["particle_steps_per_s"] = static_cast<double>(n) * static_cast<double>(o.steps) / wall_s;
+  j["contacts_per_grain"] = contacts.empty() ? 0.0 : sum / static_cast<double>(contacts.size());
+  j["neighbour_rebuilds"] = solver.rebuild_count();
+  j["rss_MB"] = ProcStatusMB("VmRSS:");
+  j["peak_rss_MB"] = ProcStatusMB("VmHWM:");
+  return j;
+}
+
+// The standard set: the paper hopper (D = 18 mm, Table I, dt = 1e-6 s) at several sizes.
+std::vector<BenchCase> StandardCases(bool large) {
+  const auto make = [](const std::string& name, double width_mm, double height_mm, double fill_mm) {
+    const std::string text = fmt::format(
+        "[scene]\nname = \"{}\"\n[geometry]\noutlet_mm = 18\nwidth_mm = {}\nheight_mm = {}\nfill_height_mm = {}\n"
+        "[time]\nstep_s = 1e-6\n",
+        name, width_mm, height_mm, fill_mm);
+    return BenchCase{name, sim::ParseScene(text, name)};
+  };
+  std::vector<BenchCase> cases = {make("paper_2.5k", 78, 450, 148), make("paper_8k", 78, 450, 400),
+                                  make("wide_11k", 108, 450, 400)};
+  if (large) cases.push_back(make("large_100k", 400, 1050, 985));
+  return cases;
+}
+
+void RunBench(const BenchOptions& o, AppContext& context) {
+  if (!o.json.empty()) CheckOutputWritable(o.json, o.force);
+  std::vector<BenchCase> cases;
+  if (!o.scene_path.empty()) {
+    sim::Scene scene = sim::LoadScene(o.scene_path);
+    if (scene.kind != sim::SceneKind::kHopper)
+      throw InputError(fmt::format("{}: hopper bench needs a hopper scene (scene.kind = \"hopper\")", o.scene_path));
+    cases.push_back({scene.name, scene});
+  } else {
+    cases = StandardCases(o.large);
+  }
+  std::vector<int> threads = o.threads;
+  if (threads.empty()) threads = o.scene_path.empty() ? std::vector<int>{1, 2} : std::vector<int>{1};
+  nlohmann::json rows = nlohmann::json::array();
+  std::fprintf(stdout, "%-12s %8s %7s %7s %9s %14s %9s %8s %9s\n", "scene", "grains", "threads", "steps", "wall_s",
+               "particle-st/s", "contacts", "rss_MB", "peak_MB");
+  for (const BenchCase& c : cases) {
+    for (int t : threads) {
+      if (!context.quiet) LogInfo("bench {} on {} thread(s): {} warm-up + {} timed steps", c.name, t, o.warmup_steps, o.steps);
+      nlohmann::json j = RunCase(c, t, o);
+      std::fprintf(stdout, "%-12s %8lld %7d %7lld %9.2f %14.4g %9.2f %8.1f %9.1f\n", c.name.c_str(),
+                   static_cast<long long>(j["grains"].get<std::int64_t>()), t, static_cast<long long>(o.steps),
+                   j["wall_s"].get<double>(), j["particle_steps_per_s"].get<double>(), j["contacts_per_grain"].get<double>(),
+                   j["rss_MB"].get<double>(), j["peak_rss_MB"].get<double>());
+      std::fflush(stdout);
+      rows.push_back(j);
+    }
+  }
+  if (!o.json.empty()) {
+    Provenance p = MakeProvenance();
+    p.command = CommandLine();
+    if (!cases.empty() && !o.scene_path.empty()) {
+      p.config_text = cases[0].scene.text;
+      p.config_path = cases[0].scene.path;
+      p.seed = cases[0].scene.seed;
+    }
+    nlohmann::json out;
+    if (rows.size() == 1) {
+      out = rows[0];  // one scene, one thread count: the flat object the peer comparison reads
+    } else {
+      out["runs"] = rows;
+    }
+    std::ifstream cpu("/proc/cpuinfo");
+    std::string line, model;
+    while (std::getline(cpu, line))
+      if (line.rfind("model name", 0) == 0) {
+        model = line.substr(line.find(':') + 2);
+        break;
+      }
+    out["cpu_model"] = model;
+    out["hardware_threads"] = std::thread::hardware_concurrency();
+    out["provenance"] = ToJson(p);
+    WriteJsonAtomic(o.json, out, o.force);
+  }
+}
+
+}  // namespace
 
 void RegisterBench(CLI::App& app, AppContext& context) {
-  CLI::App* cmd = app.add_subcommand("bench", "(not implemented yet)");
-  cmd->callback([] { throw InputError("hopper bench: not implemented yet"); });
+  auto options = std::make_shared<BenchOptions>();
+  CLI::App* cmd = app.add_subcommand("bench", "particle-steps per second of the DEM solver on hopper scenes, and memory");
+  cmd->add_option("--scene", options->scene_path, "one hopper scene file (default: the standard set of sizes)");
+  cmd->add_option("--threads", options->threads, "thread counts (default: 1 2 for the standard set, 1 for --scene)")
+      ->check(CLI::Range(1, 1024));
+  cmd->add_option("--steps", options->steps, "timed steps per case")->check(CLI::Range(1, 100000000));
+  cmd->add_option("--warmup-steps", options->warmup_steps, "untimed steps before timing")->check(CLI::Range(0, 100000000));
+  cmd->add_option("--json", options->json, "write the results as JSON");
+  cmd->add_flag("--force", options->force, "overwrite an existing --json file");
+  cmd->add_flag("!--no-large", options->large, "leave out the ~10^5-grain hopper from the standard set");
+  cmd->callback([options, &context] { RunBench(*options, context); });
 }
 
 }  // namespace hopper::apps

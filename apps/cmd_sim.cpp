@@ -73,6 +73,7 @@ std::string Num(double v, int precision = 4) { return fmt::format("{:.{}g}", v, 
 
 void RunSim(const SimOptions& o, AppContext& context) {
   sim::Scene scene = sim::LoadScene(o.scene_path);
+  sim::CheckTimeStep(scene, o.allow_unsafe_dt);
   const std::string out = o.out.empty() ? "out/sim/" + scene.name : o.out;
   const OutputPaths paths = MakePaths(out);
   const bool trajectory = scene.time.trajectory_interval_s > 0;

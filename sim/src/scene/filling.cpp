@@ -55,7 +55,8 @@ SolverOptions MakeSolverOptions(const Scene& scene, int threads, bool allow_larg
   }
   o.skin_m = scene.neighbour.skin_d * scene.grains.MaxDiameter_m();
   int t = threads > 0 ? threads : scene.threads;
-  if (t <= 0) t = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // A handful of explicit grains gains nothing from threads; a hopper uses every core.
+  if (t <= 0) t = scene.kind == SceneKind::kGrains ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   o.threads = t;
   o.impact_speed_m_s = scene.time.impact_speed_m_s;
   o.allow_large_time_step = allow_large_time_step;
@@ -171,6 +172,8 @@ World FillHopper(const Scene& scene, const SolverOptions& options, FillReport* r
       report->rms_speed_m_s = std::sqrt(v2 / static_cast<double>(n));
       report->settle_time_s = solver.time_s();
       report->settle_steps = solver.step();
+      LogDebug("filling: t = {:.4f} s, rms speed {:.3g} m/s (settled below {} m/s after t >= {:.4f} s)", solver.time_s(),
+               report->rms_speed_m_s, scene.fill.settle_speed_m_s, t_min);
       if (solver.time_s() >= t_min && report->rms_speed_m_s < scene.fill.settle_speed_m_s) {
         report->settled = true;
         break;

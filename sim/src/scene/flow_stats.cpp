@@ -68,7 +68,14 @@ BlockingResult BlockingStandardError(const std::vector<double>& series) {
     }
   }
   r.level = chosen;
-  r.standard_error = std::sqrt(s2[chosen] / n[chosen]);
+  // Conservative plateau: the largest estimate among the chosen level and the next two that
+  // still have >= 32 blocks. Jonsson's level alone under-covers strongly correlated series
+  // (correlation times ~5 % of the series), because the error estimate at the first
+  // acceptable level is still biased low by about tau/B.
+  double se = std::sqrt(s2[chosen] / n[chosen]);
+  for (int j = chosen + 1; j < std::min(k, chosen + 3); ++j)
+    if (n[j] >= 32) se = std::max(se, std::sqrt(s2[j] / n[j]));
+  r.standard_error = se;
   return r;
 }
 
@@ -158,6 +165,21 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
     return q;
   }
   const BlockingResult b = BlockingStandardError(steady);
+  // Stationarity of the window: its two halves must agree within 3 combined standard errors
+  // (MSER cuts a transient at the start but does not detect a slow drift).
+  const std::size_t half = steady.size() / 2;
+  const BlockingResult first = BlockingStandardError(std::vector<double>(steady.begin(), steady.begin() + half));
+  const BlockingResult second = BlockingStandardError(std::vector<double>(steady.end() - half, steady.end()));
+  const double combined = std::hypot(first.standard_error, second.standard_error);
+  q.drift_z = combined > 0 ? std::abs(second.mean - first.mean) / combined : 0.0;
+  if (q.drift_z > 3.0) {
+    q.status = FlowStatus::kNotSteady;
+    q.message = fmt::format(
+        "the flow rate drifts: the two halves of the window after t = {:.3f} s give {:.4g} and {:.4g} grains/s "
+        "({:.1f} standard errors apart); run longer",
+        q.warmup_s, first.mean, second.mean, q.drift_z);
+    return q;
+  }
   q.status = FlowStatus::kSteady;
   // The mean over all steady bins (the blocking uses the last 2^k of them for the error).
   q.rate_per_s = std::accumulate(steady.begin(), steady.end(), 0.0) / static_cast<double>(steady.size());

@@ -35,7 +35,9 @@ StepStatus RunChunked(Solver& solver, std::int64_t steps, const RunOptions& opti
       status = solver.Step();
       if (!status.ok()) break;
     }
-    if (options.progress) options.progress(phase, static_cast<double>(solver.step() - first) * solver.options().time_step_s, total_s);
+    const double done_s = static_cast<double>(solver.step() - first) * solver.options().time_step_s;
+    if (options.progress) options.progress(phase, done_s, total_s);
+    LogDebug("{}: t = {:.4f} of {:.4f} s, step {}", phase, done_s, total_s, solver.step());
     if (!status.ok()) break;
   }
   solver.Finish();
@@ -52,8 +54,19 @@ double MeanContacts(const Solver& solver) {
 
 }  // namespace
 
+void CheckTimeStep(const Scene& scene, bool allow_large_time_step) {
+  if (scene.time.step_s > scene.time.stable_bound_s && !allow_large_time_step)
+    throw InputError(fmt::format(
+        "{}: time.step_s = {:.4g} s exceeds the stable bound {:.4g} s (Hertz contact time of the smallest grains at "
+        "time.impact_speed_m_s = {} m/s divided by {}); lower it, use \"auto\" ({:.4g} s here), or override with "
+        "--allow-unsafe-dt",
+        scene.time.step_where, scene.time.step_s, scene.time.stable_bound_s, scene.time.impact_speed_m_s, kStepsPerContact,
+        scene.time.stable_bound_s * kStepsPerContact / scene.time.auto_steps_per_contact));
+}
+
 RunResult RunScene(const Scene& scene, const RunOptions& options) {
   RunResult r;
+  CheckTimeStep(scene, options.allow_large_time_step);
   SolverOptions solver_options = MakeSolverOptions(scene, options.threads, options.allow_large_time_step);
   r.dt_s = solver_options.time_step_s;
   const double duration_s = options.duration_s.value_or(scene.time.duration_s);
@@ -177,6 +190,7 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["bin_s"] = scene.time.sample_interval_s;
   j["blocking_level"] = r.flow.blocking_level;
   j["net_crossings"] = r.flow.net_crossings;
+  j["drift_z"] = r.flow.drift_z;
   j["clogged"] = r.clogged;
   if (r.clogged) {
     j["clog_time_s"] = r.clog_time_s;

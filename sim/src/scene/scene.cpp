@@ -21,8 +21,13 @@ const char* ToString(SceneKind kind) { return kind == SceneKind::kHopper ? "hopp
 void ResolveTimeStep(Scene* scene) {
   const GrainMaterial& g = scene->grains;
   const HertzMindlinParams p = FromMaterial(g.youngs_modulus_Pa, g.poisson_ratio, scene->contact.restitution, scene->contact.friction);
-  const double r_min_m = 0.5 * g.MinDiameter_m();
-  const double m_min_kg = SphereMass_kg(g.MinDiameter_m(), g.density_kg_m3);
+  double d_min_m = g.MinDiameter_m();
+  if (scene->kind == SceneKind::kGrains && !scene->explicit_grains.empty()) {
+    d_min_m = scene->explicit_grains[0].diameter_m;
+    for (const ExplicitGrain& e : scene->explicit_grains) d_min_m = std::min(d_min_m, e.diameter_m);
+  }
+  const double r_min_m = 0.5 * d_min_m;
+  const double m_min_kg = SphereMass_kg(d_min_m, g.density_kg_m3);
   const double v = scene->time.impact_speed_m_s;
   scene->time.stable_bound_s = StableTimeStep_s(p, r_min_m, m_min_kg, v);
   if (scene->time.step_auto)
@@ -144,6 +149,7 @@ Scene Parse(const ConfigFile& file) {
   const ConfigTable time = root.Table("time");
   const std::optional<double> step = time.DoubleOrWord("step_s", "auto", std::nullopt);
   s.time.step_auto = !step.has_value();
+  s.time.step_where = time.Where("step_s");
   if (step) {
     s.time.step_s = *step;
     time.Check("step_s", s.time.step_s > 0 && s.time.step_s < 1e-2, "0 < step_s < 0.01 (or \"auto\")");
@@ -157,7 +163,7 @@ Scene Parse(const ConfigFile& file) {
   time.Check("duration_s", s.time.duration_s > 0 && s.time.duration_s <= 1e4, "0 < duration_s <= 10000");
   s.time.warmup_min_s = time.Double("warmup_min_s", std::min(0.5, 0.2 * s.time.duration_s));
   time.Check("warmup_min_s", s.time.warmup_min_s >= 0 && s.time.warmup_min_s < s.time.duration_s, "0 <= warmup_min_s < duration_s");
-  s.time.sample_interval_s = time.Double("sample_interval_s", 0.01);
+  s.time.sample_interval_s = time.Double("sample_interval_s", std::min(0.01, s.time.duration_s));
   time.Check("sample_interval_s", s.time.sample_interval_s > 0 && s.time.sample_interval_s <= s.time.duration_s,
              "0 < sample_interval_s <= duration_s");
   s.time.trajectory_interval_s = time.Double("trajectory_interval_s", 0.0);

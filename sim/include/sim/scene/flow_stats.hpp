@@ -16,7 +16,10 @@
 // s_j² and lag-1 autocovariance γ_j, M_j = Σ_{i≥j} n_i ((n_i−1) s_i²/n_i² + γ_i)² / s_i⁴ is
 // compared with the 99 % quantile of χ² with (k − j) degrees of freedom; the first level
 // where M_j is below it is where the blocked values are uncorrelated, and
-// σ_Q = sqrt(s_j² / n_j) (s_j² with 1/n; Jonsson's estimator).
+// σ_Q = sqrt(s_j² / n_j) (s_j² with 1/n; Jonsson's estimator), taken conservatively as the
+// largest of levels j, j+1, j+2 that still have >= 32 blocks (see the .cpp for why).
+// Stationarity: the two halves of the steady window must agree within 3 combined standard
+// errors, otherwise kNotSteady (a slow drift that MSER does not cut).
 //
 //   hopper::sim::FlowRateEstimate q = hopper::sim::EstimateFlowRate(events, 0.0, 10.0, 0.01, 0.5);
 //   if (q.status == hopper::sim::FlowStatus::kSteady) use(q.rate_per_s, q.rate_se_per_s);
@@ -68,6 +71,7 @@ struct FlowRateEstimate {
   double naive_se_per_s = 0;   // σ_Q ignoring correlations, for comparison
   std::size_t bins_used = 0;
   long long net_crossings = 0;  // in the whole run
+  double drift_z = 0;          // |mean(2nd half) − mean(1st half)| / combined σ; > 3 -> kNotSteady
 };
 
 // The cumulative net count at the end of each bin [t_begin + i bin, t_begin + (i+1) bin).

@@ -74,6 +74,8 @@ struct RunResult {
   std::int64_t trajectory_frames = 0;
 };
 
+// InputError naming time.step_s when dt exceeds the engine's stable bound and it is not allowed.
+void CheckTimeStep(const Scene& scene, bool allow_large_time_step);
 RunResult RunScene(const Scene& scene, const RunOptions& options);
 
 nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance);

@@ -72,6 +72,7 @@ struct TimeParams {
   double sample_interval_s = 0.01;   // time series of the cumulative count (bin width)
   double trajectory_interval_s = 0.0;  // 0 = no trajectory file
   double stable_bound_s = 0.0;       // the engine's bound StableTimeStep_s (filled by ResolveTimeStep)
+  std::string step_where;            // "file:line" of time.step_s, for messages
 };
 
 struct FillParams {

@@ -1,0 +1,8 @@
+# Tests of the hopper scene layer (scene files, statistics, filling, re-injection, clogging,
+# H5MD output, hopper sim on the command line).
+hopper_add_test(scene_parse_test SOURCES scene_parse_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(scene_flow_stats_test SOURCES scene_flow_stats_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(scene_grains_test SOURCES scene_grains_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(scene_hopper_test SOURCES scene_hopper_test.cpp LIBS hopperflow::sim LABELS slow)
+hopper_add_test(scene_cli_test SOURCES scene_cli_test.cpp LIBS hopperflow::sim LABELS unit)
+add_dependencies(scene_cli_test hopper)
