@@ -627,12 +627,12 @@ void Solver::ComputeForces(bool half_kick) {
         for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
           const std::uint32_t j = pj[k];
           const double cfx = pfx[k], cfy = pfy[k];
+          // branch-free maxima (maxsd); the offending grain is looked up afterwards if needed
           const double d = pov[k];
-          if (d > max_overlap) max_overlap = d;
-          const double frac = d * (kMono ? inv_rad[i] : std::max(inv_rad[i], inv_rad[j]));
-          if (frac > max_fraction) {
-            max_fraction = frac;
-            if (frac > overlap_limit && overlap_problem.index > n) overlap_problem = {i, frac};
+          max_overlap = d > max_overlap ? d : max_overlap;
+          if constexpr (!kMono) {
+            const double frac = d * (inv_rad[i] > inv_rad[j] ? inv_rad[i] : inv_rad[j]);
+            max_fraction = frac > max_fraction ? frac : max_fraction;
           }
           fxi += cfx;
           fyi += cfy;
@@ -723,6 +723,22 @@ void Solver::ComputeForces(bool half_kick) {
         fx[i] += fxi;
         fy[i] += fyi;
         if constexpr (kTangential) tq[i] += tqi;
+      }
+      if constexpr (kMono) {
+        const double pair_fraction = n > 0 ? max_overlap * inv_rad[0] : 0.0;
+        max_fraction = pair_fraction > max_fraction ? pair_fraction : max_fraction;
+      }
+      if (max_fraction > overlap_limit && overlap_problem.index > n) {
+        // Rare: find the first grain of this chunk with a pair beyond the limit.
+        for (std::size_t i = begin; i < end && overlap_problem.index > n; ++i)
+          for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
+            const std::uint32_t j = pj[k];
+            const double frac = pov[k] * std::max(inv_rad[i], inv_rad[j]);
+            if (frac > overlap_limit) {
+              overlap_problem = {i, frac};
+              break;
+            }
+          }
       }
       m.thread_max_overlap[t] = max_overlap;
       m.thread_max_fraction[t] = max_fraction;
