@@ -886,6 +886,7 @@ StepStatus Solver::Step() {
 
   for (Observer* o : observers_) o->AfterStep(*this);
   if (stop_requested_) {
+    stop_requested_ = false;
     status.code = StepCode::kStopped;
     status.step = step_;
     status.message = fmt::format("step {}: stopped: {}", step_, stop_reason_);

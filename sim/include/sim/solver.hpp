@@ -148,14 +148,18 @@ class Solver {
 
   void AddObserver(Observer* observer);
 
-  // Advances one step (runs OnStart first if the run has not started); then AfterStep observers.
+  // Advances one step (runs Start() first if needed); then the AfterStep observers.
   StepStatus Step();
-  // Runs up to n steps, stopping at the first non-ok status or RequestStop(); calls OnFinish at the end.
+  // Start() if needed, up to n steps (stopping at the first non-ok status), then Finish().
+  // OnStart and OnFinish fire once per solver: a later Run() keeps stepping (AfterStep still
+  // fires) without firing them again, so chunked runs should call Step() and Finish() themselves.
   StepStatus Run(std::int64_t n_steps);
-  // Calls OnStart / OnFinish explicitly (Run does this itself).
+  // Start(): first neighbour list and forces, then OnStart observers. Finish(): OnFinish observers.
+  // Each acts once; further calls do nothing.
   void Start();
   void Finish();
-  // An observer asks the run to stop after the current step (status kStopped with this reason).
+  // An observer asks to stop: the current step completes and returns kStopped with this reason;
+  // the request is then cleared (stepping again continues the run).
   void RequestStop(const std::string& reason);
 
   // Re-injection: places grain `index` at (x, y) with velocity (vx, vy) and zero spin, drops its
