@@ -8,6 +8,7 @@
 #include <omp.h>
 
 #include <map>
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -108,6 +109,58 @@ BENCHMARK(BM_Pipeline)
     ->Args({0, 12, 2})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+
+// Accuracy figures on the full-size frames (counters, not speed): recall, precision and RMS
+// localisation error against the exact truth, over beads at least 2 d inside the frame ("_in")
+// and over all beads at least d/2 inside ("_all").
+void BM_LocateAccuracy(benchmark::State& state) {
+  const Look look = state.range(0) == 0 ? Look::kBackLit : Look::kFrontLit;
+  const double d = static_cast<double>(state.range(1));
+  KinematicOptions k;
+  k.width_px = 1280;
+  k.height_px = 800;
+  k.diameter_px = d;
+  KinematicFlow flow(k, 11);
+  RenderOptions r;
+  r.look = look;
+  if (look == Look::kFrontLit) r.background_level = 40.0;
+  std::mt19937_64 rng(12);
+  LocateOptions o;
+  o.look = look;
+  o.diameter_px = d;
+  double stats[2][4] = {};  // [area][truth, detected, matched, squared error]
+  for (auto _ : state) {
+    for (int f = 0; f < 4; ++f) {
+      const cv::Mat frame = Render(flow, 7.3 * f, r, rng);
+      const Detections det = Locate(frame, o);
+      const TruthFrame t = flow.At(7.3 * f);
+      const auto near = FindWithin(det.x_px, det.y_px, t.x_px, t.y_px, 0.4 * d, CandidateSearch::kGrid);
+      for (int a = 0; a < 2; ++a) {
+        const double m = a == 0 ? 2.0 * d : 0.5 * d;
+        auto in = [&](double x, double y) { return x >= m && y >= m && x <= 1279 - m && y <= 799 - m; };
+        for (std::size_t j = 0; j < t.size(); ++j) stats[a][0] += in(t.x_px[j], t.y_px[j]);
+        for (std::size_t i = 0; i < det.size(); ++i) {
+          if (!in(det.x_px[i], det.y_px[i])) continue;
+          stats[a][1] += 1;
+          double best = 1e9;
+          for (int j : near[i]) best = std::min(best, std::hypot(det.x_px[i] - t.x_px[j], det.y_px[i] - t.y_px[j]));
+          if (best < 1e9) {
+            stats[a][2] += 1;
+            stats[a][3] += best * best;
+          }
+        }
+      }
+    }
+  }
+  state.counters["recall_in"] = stats[0][2] / stats[0][0];
+  state.counters["precision_in"] = stats[0][2] / stats[0][1];
+  state.counters["rms_px_in"] = std::sqrt(stats[0][3] / stats[0][2]);
+  state.counters["recall_all"] = stats[1][2] / stats[1][0];
+  state.counters["precision_all"] = stats[1][2] / stats[1][1];
+  state.counters["rms_px_all"] = std::sqrt(stats[1][3] / stats[1][2]);
+  state.counters["beads"] = stats[1][0] / (4.0 * state.iterations());
+}
+BENCHMARK(BM_LocateAccuracy)->Args({0, 12})->Args({1, 12})->Args({0, 18})->Args({1, 18})->Iterations(1)->Unit(benchmark::kMillisecond);
 
 void BM_Link(benchmark::State& state) {
   const CandidateSearch search = state.range(0) == 0 ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;

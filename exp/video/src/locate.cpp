@@ -82,7 +82,10 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope) {
   for (int y = 0; y < image.rows; ++y) {
     const float* row = image.ptr<float>(y);
     float* brow = blocks.ptr<float>(y / b);
-    for (int x = 0; x < image.cols; ++x) brow[x / b] = std::max(brow[x / b], row[x]);
+    for (int bx = 0; bx < bw; ++bx) {
+      const int x0 = bx * b, x1 = std::min(image.cols, x0 + b);
+      brow[bx] = std::max(brow[bx], *std::max_element(row + x0, row + x1));
+    }
   }
   cv::dilate(blocks, blocks, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
   cv::blur(blocks, blocks, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE);
@@ -104,6 +107,7 @@ struct EdgeTable {
       const double e = 0.5 * std::erfc((i * kStep - r) / (std::sqrt(2.0) * s));
       values_[i] = a > 1e-6 ? -std::log(1.0 - a * e) / -std::log(1.0 - a) : e;
     }
+    BuildSquared();
   }
   double operator()(double rho) const {
     if (rho >= reach_) return 0.0;
@@ -112,8 +116,27 @@ struct EdgeTable {
     const double f = u - i;
     return values_[i] * (1.0 - f) + values_[i + 1] * f;
   }
+  // The same profile looked up by the squared distance (no square root in the pixel loops);
+  // the table in rho^2 has steps of 1/32 px^2, i.e. < 0.003 px in rho beyond rho = 6 px, where
+  // the edge lies, and coarser only on the flat plateau.
+  float AtSquared(float rho2) const {
+    if (rho2 >= reach2_) return 0.0f;
+    const float u = rho2 * kInvStep2;
+    const int i = static_cast<int>(u);
+    const float f = u - i;
+    return squared_[i] * (1.0f - f) + squared_[i + 1] * f;
+  }
+  void BuildSquared() {
+    reach2_ = static_cast<float>(reach_ * reach_);
+    const int n = static_cast<int>(reach2_ * kInvStep2) + 2;
+    squared_.resize(n);
+    for (int i = 0; i < n; ++i) squared_[i] = static_cast<float>((*this)(std::sqrt(i / kInvStep2)));
+  }
+  static constexpr float kInvStep2 = 32.0f;
   double reach_;
+  float reach2_ = 0.0f;
   std::vector<double> values_;
+  std::vector<float> squared_;
 };
 
 // Adds (sign = +1) or removes (-1) bead model A * edge(|p - c|) to/from `model`.
@@ -125,10 +148,11 @@ void Splat(cv::Mat& model, double cx, double cy, double amplitude, const EdgeTab
   const int y1 = std::min(model.rows - 1, static_cast<int>(std::ceil(cy + reach)));
   for (int y = y0; y <= y1; ++y) {
     float* row = model.ptr<float>(y);
-    const double dy = y - cy;
+    const float dy = static_cast<float>(y - cy);
+    const float a = static_cast<float>(sign * amplitude);
     for (int x = x0; x <= x1; ++x) {
-      const double dx = x - cx;
-      row[x] += static_cast<float>(sign * amplitude * edge(std::sqrt(dx * dx + dy * dy)));
+      const float dx = static_cast<float>(x - cx);
+      row[x] += a * edge.AtSquared(dx * dx + dy * dy);
     }
   }
 }
@@ -160,15 +184,16 @@ void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel&
     const float* row = values.ptr<float>(y);
     const float* mrow = model ? model->ptr<float>(y) : nullptr;
     float* out = patch->data() + static_cast<std::size_t>(y - y0) * pw;
-    const double ody = y - own.y;
+    const float ody = static_cast<float>(y - own.y);
+    const float amplitude = static_cast<float>(own.amplitude);
     for (int x = x0; x <= x1; ++x) {
-      double v = row[x];
+      float v = row[x];
       if (mrow) {
         // Residual after removing the model of the neighbours: N - (model - own bead).
-        const double odx = x - own.x;
-        v -= mrow[x] - own.amplitude * (*own.edge)(std::sqrt(odx * odx + ody * ody));
+        const float odx = static_cast<float>(x - own.x);
+        v -= mrow[x] - amplitude * own.edge->AtSquared(odx * odx + ody * ody);
       }
-      out[x - x0] = static_cast<float>(v);
+      out[x - x0] = v;
     }
   }
   const double inner2 = (w - 0.5) * (w - 0.5), outer2 = (w + 1.5) * (w + 1.5);
