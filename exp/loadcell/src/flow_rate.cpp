@@ -135,8 +135,10 @@ double Baseline(const Blocks& b, const std::vector<std::size_t>& existing, std::
 }
 
 // Median mass and its standard error of the samples in [t_from, t_to), spikes excluded.
-bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_from, double t_to, double* value,
-             double* se) {
+// `quantum_kg`: the reading's resolution; a median of quantised readings is not known better
+// than quantum / sqrt(12) (the error floor when all readings are equal).
+bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_from, double t_to, double quantum_kg,
+             double* value, double* se) {
   std::vector<double> v;
   for (std::size_t i = 0; i < log.size(); ++i)
     if (!spike[i] && log.time_s[i] >= t_from && log.time_s[i] < t_to) v.push_back(log.mass_kg[i]);
@@ -147,7 +149,14 @@ bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_fr
   const double rho = std::clamp(Lag1Correlation(d), 0.0, 0.95);
   // Standard error of a median: 1.2533 sigma / sqrt(n), inflated for AR(1)-like correlation.
   *value = med;
-  *se = 1.2533 * RobustSigma(v, med) / std::sqrt(static_cast<double>(v.size())) * std::sqrt((1 + rho) / (1 - rho));
+  double sigma = RobustSigma(v, med);
+  if (!(sigma > 0.0)) {  // more than half the readings equal: use the standard deviation
+    double ss = 0.0;
+    for (double x : d) ss += x * x;
+    sigma = std::sqrt(ss / static_cast<double>(v.size() - 1));
+  }
+  *se = 1.2533 * sigma / std::sqrt(static_cast<double>(v.size())) * std::sqrt((1 + rho) / (1 - rho));
+  *se = std::max(*se, quantum_kg / std::sqrt(12.0));
   return true;
 }
 
@@ -677,10 +686,17 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   }
   res.tare_kg = res.tare_se_kg = res.discharged_mass_kg = res.discharged_mass_se_kg = kNaN;
   double final_kg = kNaN, final_se = kNaN;
+  double quantum_kg = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 1; i < n; ++i) {
+    const double dm = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]);
+    if (dm > 0.0) quantum_kg = std::min(quantum_kg, dm);
+  }
+  if (!std::isfinite(quantum_kg)) quantum_kg = 0.0;
   const bool have_tare =
-      std::isfinite(t_on) && Plateau(log, spike, t_first, t_on - 0.5 * rate_window_s - block_s, &res.tare_kg, &res.tare_se_kg);
+      std::isfinite(t_on) && Plateau(log, spike, t_first, t_on - 0.5 * rate_window_s - block_s, quantum_kg, &res.tare_kg,
+                                     &res.tare_se_kg);
   const bool have_final =
-      std::isfinite(t_off) && Plateau(log, spike, t_off + rate_window_s + 2 * block_s, t_last + 1.0, &final_kg, &final_se);
+      std::isfinite(t_off) && Plateau(log, spike, t_off + rate_window_s + 2 * block_s, t_last + 1.0, quantum_kg, &final_kg, &final_se);
   if (!have_tare) {
     res.tare_kg = res.tare_se_kg = kNaN;
     res.flags.push_back("no_tare");
