@@ -114,6 +114,10 @@ LoadedData LoadData(const FitCommandOptions& c, const fit::FitOptions& o) {
   if (c.sigma_model != "measured" && c.sigma_model != "pooled")
     throw InputError(fmt::format("--sigma-model = \"{}\" is not one of measured|pooled", c.sigma_model));
   const bool pooled = c.sigma_model == "pooled";
+  if (pooled && !c.sigma_column.empty())
+    throw InputError(fmt::format("--sigma {} and --sigma-model pooled exclude each other (pooled takes --sd-column "
+                                 "and --n-column)",
+                                 c.sigma_column));
   const int sd_col = pooled ? table.Column(c.sd_column) : -1;
   const int n_col = pooled ? table.Column(c.n_column) : -1;
   std::vector<double> sd, n_used;

@@ -186,7 +186,12 @@ bool FitOptions::Validate(std::string* why) const {
     return fail(fmt::format("wide_min_mm = {} violates wide_min_mm >= 0", wide_min_mm));
   if (free_exponent && law != Law::kBeverloo)
     return fail(fmt::format("a free exponent applies to beverloo only, not to {}", ToString(law)));
+  const std::array<bool, 3> fixed = FixedMask(*this);
   for (int i = 0; i < 3; ++i) {
+    if (start[i] && fixed[i])
+      return fail(fmt::format("start {} = {} is given but {} is held constant ({})", GetLawInfo(law).parameter_names[i],
+                              *start[i], GetLawInfo(law).parameter_names[i],
+                              i == 2 ? "set the exponent, or free it" : "fixed to the wide-hopper mean"));
     if (start[i] && !std::isfinite(*start[i]))
       return fail(fmt::format("start {} = {} is not finite", GetLawInfo(law).parameter_names[i], *start[i]));
   }

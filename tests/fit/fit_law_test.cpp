@@ -351,6 +351,10 @@ TEST(FitLawHardTest, BadInputIsRejectedWithLocation) {
   std::string why;
   EXPECT_FALSE(o.Validate(&why));
   EXPECT_NE(why.find("wide-mean"), std::string::npos);
+  o = Options(Law::kBeverloo);
+  o.start[2] = 2.0;  // a start for the exponent while it is held at 3/2
+  EXPECT_FALSE(o.Validate(&why));
+  EXPECT_NE(why.find("held constant"), std::string::npos) << why;
   o = Options(Law::kWidth);
   o.y0_mode = Y0Mode::kWideMean;
   o.wide_min_mm = 100.0;  // no wide hoppers at all

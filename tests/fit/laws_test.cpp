@@ -1,8 +1,7 @@
-// Derivatives of the law functors: Ceres automatic derivatives checked against numeric
-// differentiation with ceres::GradientChecker, plus the closed-form values and the
+// Derivatives of the law functors: Ceres automatic derivatives checked against Ceres' numeric
+// differentiation (Ridders) of the same functor and against hand-derived derivatives, plus the closed-form values and the
 // "cannot be evaluated" cases (D <= k d, non-positive decay lengths).
 #include <ceres/ceres.h>
-#include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -16,11 +15,10 @@ namespace hopper::fit {
 namespace {
 
 constexpr double kGStar = 2.5364;
-// GradientChecker's numeric differences have a truncation error that grows with the curvature of
-// exp(-x/a) in its decay length a (observed up to ~4e-5 relative); 1e-4 is above that and far
-// below any real derivative mistake (a wrong factor or sign is an O(1) error). The exact check is
-// the comparison with the hand-derived derivatives below, to 1e-10.
-constexpr double kDerivativeTolerance = 1e-4;
+// Ridders' extrapolated central differences reach ~1e-10 relative on these smooth laws; 1e-7
+// leaves room for the steep decay directions and is far below any real derivative mistake (a
+// wrong factor or sign is an O(1) error). The hand-derived check below is tighter, 1e-10.
+constexpr double kDerivativeTolerance = 1e-7;
 constexpr double kAnalyticTolerance = 1e-10;
 
 // Autodiff Jacobian of one residual.
@@ -38,25 +36,39 @@ void ExpectNearRelative(const std::array<double, 3>& a, const std::array<double,
   for (int j = 0; j < 3; ++j) EXPECT_NEAR(a[j], b[j], kAnalyticTolerance * std::max(1.0, std::abs(b[j]))) << j;
 }
 
-void ExpectGradientsMatch(ceres::CostFunction* cost, std::array<double, 3> p) {
-  std::unique_ptr<ceres::CostFunction> owner(cost);
-  ceres::NumericDiffOptions numeric;
-  // Ridders' extrapolation from a smaller first step than the default 1e-2: the decay laws vary
-  // on the scale of their decay length, which a 1 % step does not resolve.
-  numeric.ridders_relative_initial_step_size = 1e-4;
-  ceres::GradientChecker checker(cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
+// Automatic derivatives of `Functor` against Ceres' numeric differentiation (Ridders) of the
+// same functor at `p`. (ceres::GradientChecker does the same comparison; it is not used here
+// because under AddressSanitizer its Probe() reads outside a buffer inside Ceres 2.1.)
+template <typename Functor>
+void ExpectGradientsMatch(const Functor& functor, std::array<double, 3> p) {
+  ceres::AutoDiffCostFunction<Functor, 1, 1, 1, 1> autodiff(new Functor(functor));
+  ceres::NumericDiffOptions numeric_options;
+  numeric_options.ridders_relative_initial_step_size = 1e-3;
+  ceres::NumericDiffCostFunction<Functor, ceres::RIDDERS, 1, 1, 1, 1> numeric(new Functor(functor), ceres::TAKE_OWNERSHIP,
+                                                                             1, numeric_options);
   const double* params[3] = {&p[0], &p[1], &p[2]};
-  ceres::GradientChecker::ProbeResults results;
-  EXPECT_TRUE(checker.Probe(params, kDerivativeTolerance, &results)) << results.error_log;
-  EXPECT_LT(results.maximum_relative_error, kDerivativeTolerance);
+  double r_auto = 0, r_numeric = 0;
+  std::array<double, 3> g_auto{}, g_numeric{};
+  double* j_auto[3] = {&g_auto[0], &g_auto[1], &g_auto[2]};
+  double* j_numeric[3] = {&g_numeric[0], &g_numeric[1], &g_numeric[2]};
+  ASSERT_TRUE(autodiff.Evaluate(params, &r_auto, j_auto));
+  ASSERT_TRUE(numeric.Evaluate(params, &r_numeric, j_numeric));
+  EXPECT_DOUBLE_EQ(r_auto, r_numeric);
+  const double scale = std::max({std::abs(g_auto[0]) * std::abs(p[0]), std::abs(g_auto[1]) * std::abs(p[1]),
+                                 std::abs(g_auto[2]) * std::abs(p[2])});
+  for (int j = 0; j < 3; ++j) {
+    // Compared as changes of the residual per relative parameter change, so that a derivative
+    // that is tiny because its parameter barely matters is not held to a relative standard.
+    EXPECT_NEAR(g_auto[j] * p[j], g_numeric[j] * p[j], kDerivativeTolerance * scale)
+        << "parameter " << j << " at (" << p[0] << ", " << p[1] << ", " << p[2] << ")";
+  }
 }
 
 TEST(LawsTest, BeverlooGradientMatchesNumeric) {
   std::mt19937_64 rng(test::Seed());
   std::uniform_real_distribution<double> outlet(8.0, 30.0), c(3.0, 12.0), k(0.5, 2.5), n(1.2, 1.8);
   for (int trial = 0; trial < 20; ++trial) {
-    ExpectGradientsMatch(MakeCostFunction(Law::kBeverloo, outlet(rng), 2.0, kGStar, 400.0, 5.0),
-                         {c(rng), k(rng), n(rng)});
+    ExpectGradientsMatch(BeverlooResidual(outlet(rng), 2.0, kGStar, 400.0, 5.0), {c(rng), k(rng), n(rng)});
   }
 }
 
@@ -64,7 +76,7 @@ TEST(LawsTest, JandaGradientMatchesNumeric) {
   std::mt19937_64 rng(test::Seed() + 1);
   std::uniform_real_distribution<double> outlet(4.0, 40.0), c(3.0, 12.0), a1(0.1, 0.9), a2(1.0, 10.0);
   for (int trial = 0; trial < 20; ++trial)
-    ExpectGradientsMatch(MakeCostFunction(Law::kJanda, outlet(rng), 2.0, kGStar, 400.0, 5.0), {c(rng), a1(rng), a2(rng)});
+    ExpectGradientsMatch(JandaResidual(outlet(rng), kGStar, 400.0, 5.0), {c(rng), a1(rng), a2(rng)});
 }
 
 TEST(LawsTest, SaturatingGradientMatchesNumeric) {
@@ -72,7 +84,7 @@ TEST(LawsTest, SaturatingGradientMatchesNumeric) {
   // W_B/(b2 d) <= 10 keeps d/d(b1) well above the round-off of the numeric derivative.
   std::uniform_real_distribution<double> baffle(0.0, 10.0), y0(100.0, 600.0), b1(0.05, 1.0), b2(0.5, 5.0);
   for (int trial = 0; trial < 20; ++trial)
-    ExpectGradientsMatch(MakeCostFunction(Law::kWidth, baffle(rng), 2.0, kGStar, 500.0, 5.0), {y0(rng), b1(rng), b2(rng)});
+    ExpectGradientsMatch(SaturatingResidual(baffle(rng), 2.0, 500.0, 5.0), {y0(rng), b1(rng), b2(rng)});
 }
 
 // Hand-derived derivatives of (model - y)/sigma against the automatic ones.
