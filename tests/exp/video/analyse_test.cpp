@@ -176,6 +176,9 @@ TEST(Pipeline, TrackedVelocityFieldWithinOnePercentAndFewIdentitySwitches) {
       ++compared;
       worst = std::max(worst, std::abs(a.vy_m_s[c] - b.vy_m_s[c]) / std::abs(b.vy_m_s[c]));
     }
+  RecordProperty("switches", std::to_string(switches) + " of " + std::to_string(links));
+  RecordProperty("worst_vy_relative_error", std::to_string(worst));
+  RecordProperty("cells_compared", std::to_string(compared));
   EXPECT_GT(compared, 50);
   EXPECT_LE(worst, 0.01) << "worst relative error of v_y over " << compared << " cells";
 }

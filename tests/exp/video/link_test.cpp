@@ -11,6 +11,8 @@
 #include <random>
 #include <set>
 
+#include <fmt/format.h>
+
 #include "core/error.hpp"
 #include "exp/video/link.hpp"
 #include "exp/video/locate.hpp"
@@ -152,6 +154,7 @@ TYPED_TEST(LinkerTest, DenseChainFlowAtSourceSpeedsHasAlmostNoIdentitySwitches) 
     }
     EXPECT_GT(links, 10000);
     EXPECT_LE(static_cast<double>(switches), kMaxSwitchFraction * links) << c.v_m_s << " m/s at " << c.fps << " frames/s";
+    ::testing::Test::RecordProperty(fmt::format("switches_{}m_s_{}fps", c.v_m_s, c.fps), fmt::format("{} of {}", switches, links));
   }
 }
 

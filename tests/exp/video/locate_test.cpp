@@ -50,6 +50,7 @@ TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
     total.truth += s.truth;
     total.detected += s.detected;
     total.matched += s.matched;
+    total.matched_detections += s.matched_detections;
     se += s.rms_px * s.rms_px * s.matched;
     for (double c : d.confidence) {
       ASSERT_GE(c, 0.0);
@@ -58,9 +59,12 @@ TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
   }
   const double rms = std::sqrt(se / total.matched);
   RecordProperty("rms_px", std::to_string(rms));
+  RecordProperty("recall", std::to_string(total.recall()));
+  RecordProperty("precision", std::to_string(total.precision()));
   EXPECT_GT(total.truth, 400);
   EXPECT_GE(total.recall(), kMinRecall) << total.matched << " of " << total.truth;
-  EXPECT_GE(total.precision(), kMinPrecision) << total.matched << " of " << total.detected;
+  EXPECT_GE(total.precision(), kMinPrecision) << total.matched_detections << " of " << total.detected;
+  EXPECT_LE(total.precision(), 1.0);
   EXPECT_LE(rms, kMaxRmsPx);
 }
 

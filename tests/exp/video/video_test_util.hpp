@@ -14,11 +14,14 @@ namespace hopper::video::test {
 struct MatchStats {
   std::int64_t truth = 0;      // true beads inside the evaluation area
   std::int64_t detected = 0;   // detections inside the evaluation area
-  std::int64_t matched = 0;    // one-to-one matches within max_distance
+  std::int64_t matched = 0;    // true beads inside the area with a detection within max_distance
+  std::int64_t matched_detections = 0;  // detections inside the area matched to a true bead
   double rms_px = 0.0;         // localisation error of the matches
   double mean_dx_px = 0.0, mean_dy_px = 0.0;
   double recall() const { return truth > 0 ? static_cast<double>(matched) / truth : 0.0; }
-  double precision() const { return detected > 0 ? static_cast<double>(matched) / detected : 0.0; }
+  // Recall is counted by the true position, precision by the detected one (a bead on the rim of
+  // the area can be inside by one and outside by the other).
+  double precision() const { return detected > 0 ? static_cast<double>(matched_detections) / detected : 0.0; }
 };
 
 // Matches detections to truth one-to-one (nearest within max_distance, via the Hungarian
@@ -51,6 +54,7 @@ inline MatchStats Match(const TruthFrame& truth, const Detections& d, cv::Size s
     const bool in = inside(d.x_px[i], d.y_px[i]);
     if (in) ++s.detected;
     const int j = best[i];
+    if (in && j >= 0) ++s.matched_detections;
     if (j >= 0 && inside(truth.x_px[j], truth.y_px[j])) {
       ++s.matched;
       const double dx = d.x_px[i] - truth.x_px[j], dy = d.y_px[i] - truth.y_px[j];
