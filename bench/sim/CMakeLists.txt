@@ -1,3 +1,6 @@
 # Benchmarks of sim (Google Benchmark). The scene layer's first; the engine's may follow below.
 add_executable(scene_bench scene_bench.cpp)
 target_link_libraries(scene_bench PRIVATE hopperflow::sim benchmark::benchmark fmt::fmt)
+# The engine's throughput benchmark (particle-steps/s); docs/model.md quotes it.
+add_executable(engine_bench engine_bench.cpp)
+target_link_libraries(engine_bench PRIVATE hopperflow::sim benchmark::benchmark)
