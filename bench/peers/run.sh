@@ -173,7 +173,9 @@ for nt in $THREADS; do
   json="$OUT/hopper_t${nt}.json"
   status=0
   TIMEFORMAT='%U %S %R'
-  { time "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" "${warm[@]}" \
+  # OMP_WAIT_POLICY=passive is the OpenMP counterpart of the MPI ranks' yield when idle: spinning
+  # threads collapse on a shared machine just as busy-polling ranks do.
+  { time OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}" "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" "${warm[@]}" \
       >"$OUT/hopper_t${nt}.stdout" 2>&1 || status=$?; } 2>"$OUT/hopper_t${nt}.cpu"
   if [ "$status" != 0 ]; then
     say "hopper threads=$nt: failed (exit $status), see $OUT/hopper_t${nt}.stdout"
