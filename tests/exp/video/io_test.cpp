@@ -130,3 +130,37 @@ TEST(TrackIo, ColumnsAreAppendedInBlocksAndReadBack) {
 
 }  // namespace
 }  // namespace hopper::video
+
+#include "core/config.hpp"
+#include "exp/video/tracking.hpp"
+
+namespace hopper::video {
+namespace {
+
+TEST(TrackConfig, ScaleFromTwoMarkedPointsAndChecks) {
+  hopper::test::ScratchDir dir("video_io_config");
+  const auto frames = Frames(1, 8);
+  FrameSink sink(dir / "frames", "png", frames[0].size(), 100.0);
+  sink.Write(frames[0]);
+  FrameSource source(dir / "frames");
+  // Two walls 78 mm apart marked 468 px apart: 1/6 mm per px; bead 12 px = 2 mm.
+  const std::string base = "[video]\nfps = 500\n[detect]\ndiameter_px = 12\n[scale]\n";
+  const TrackOptions o = ReadTrackOptions(
+      ConfigFile::FromString(base + "points_px = [10, 40, 478, 40]\ndistance_mm = 78\n", "t.toml"), source);
+  EXPECT_NEAR(o.scale.m_per_px, 78e-3 / 468.0, 1e-15);
+  EXPECT_EQ(o.scale.fps, 500.0);
+  EXPECT_EQ(o.scale.origin_y_px, frames[0].rows - 1.0);
+  try {
+    ReadTrackOptions(ConfigFile::FromString(base + "mm_per_px = 1.0\n", "t.toml"), source);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("scale makes no sense"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ReadTrackOptions(ConfigFile::FromString(base, "t.toml"), source), InputError);  // no scale at all
+  // An image sequence stores no frame rate: fps is then required.
+  EXPECT_THROW(ReadTrackOptions(ConfigFile::FromString("[detect]\ndiameter_px = 12\n[scale]\nmm_per_px = 0.1667\n", "t.toml"), source),
+               InputError);
+}
+
+}  // namespace
+}  // namespace hopper::video
