@@ -102,8 +102,8 @@ LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoa
   log.source = fmt::format("synthetic(seed={})", o.seed);
   log.time_column = "time_s";
   log.mass_column = "mass_g";
-  log.time_unit = "s";
-  log.mass_unit = "g";
+  log.time_unit.assign(1, 's');  // (assign: GCC 12 warns falsely on a one-character literal here)
+  log.mass_unit.assign(1, 'g');
   std::vector<double> reading(n);
   double mass = 0.0, impact = 0.0, vib = 0.0;
   const double phi = std::exp(-dt / o.vibration_tau_s);
@@ -155,12 +155,17 @@ std::string FormatLoadcellCsv(const LoadcellLog& log, const LogFormat& f, const 
   std::string out;
   out.reserve(log.size() * 16 + 256);
   if (f.bom) out += "\xEF\xBB\xBF";
-  for (const std::string& c : comments) out += "# " + c + eol;
+  for (const std::string& c : comments) {
+    out += "# ";
+    out += c;
+    out += eol;
+  }
   const std::string delim(1, f.delimiter);
+  const char* mass_name = f.mass_unit == "N" ? "force" : "mass";
   if (f.bracket_units)
-    out += fmt::format("{}{}{}", "t [" + f.time_unit + "]", delim, (f.mass_unit == "N" ? "force [N]" : "mass [" + f.mass_unit + "]"));
+    out += fmt::format("t [{}]{}{} [{}]", f.time_unit, delim, mass_name, f.mass_unit);
   else
-    out += fmt::format("time_{}{}{}_{}", f.time_unit, delim, f.mass_unit == "N" ? "force" : "mass", f.mass_unit);
+    out += fmt::format("time_{}{}{}_{}", f.time_unit, delim, mass_name, f.mass_unit);
   out += eol;
   std::string row;
   for (std::size_t i = 0; i < log.size(); ++i) {
