@@ -3,5 +3,7 @@ hopper_add_test(loadcell_flow_rate_test SOURCES flow_rate_test.cpp LIBS hopperfl
 hopper_add_test(loadcell_log_reader_test SOURCES log_reader_test.cpp LIBS hopperflow::exp_loadcell LABELS unit)
 hopper_add_test(loadcell_campaign_test SOURCES campaign_test.cpp LIBS hopperflow::exp_loadcell LABELS unit)
 # Runs the hopper binary (not in the sanitizer set: it starts processes).
-hopper_add_test(loadcell_rate_cli_test SOURCES rate_cli_test.cpp LIBS hopperflow::core)
-add_dependencies(loadcell_rate_cli_test hopper)
+if(HOPPER_BUILD_APPS)
+  hopper_add_test(loadcell_rate_cli_test SOURCES rate_cli_test.cpp LIBS hopperflow::core)
+  add_dependencies(loadcell_rate_cli_test hopper)
+endif()
