@@ -1,7 +1,7 @@
 // hopper bench: throughput of the DEM solver in particle-steps per second (grains × steps / wall
 // time) for hopper scenes, on 1 and 2 threads, with the memory used.
 //
-// Workload: the scene's hopper filled on a compact hexagonal lattice (gap 1 % of d, no jitter,
+// Workload: the scene's hopper filled on a touching hexagonal lattice (spacing d, no jitter,
 // no settling: settling a 10⁵-grain pile would dominate the benchmark), outlet open, the flow
 // observers of a real run attached (outlet counter and re-injection), `--warmup-steps` steps
 // untimed so the pile closes its gaps and starts to discharge, then `--steps` timed steps.
@@ -10,10 +10,12 @@
 //
 //   hopper bench                                   standard set: ~2.5k, ~8k, ~11k, ~100k grains x 1, 2 threads
 //   hopper bench --scene paper.toml --threads 2 --steps 2000 --json out.json    one scene, one thread count
-// JSON: {"grains", "threads", "steps", "dt_s", "wall_s", "particle_steps_per_s", "contacts_per_grain",
+// JSON: {"grains", "threads", "steps", "dt_s", "wall_s", "particle_steps_per_s", "cpu_s",
+//        "particle_steps_per_cpu_s", "contacts_per_grain",
 //        "rss_MB", "peak_rss_MB", "scene", "warmup_steps", "provenance"} (a list for the standard set).
 // docs/performance.md has the figures of this machine.
 #include <fmt/format.h>
+#include <sys/resource.h>
 
 #include <chrono>
 #include <fstream>
@@ -58,6 +60,13 @@ double ProcStatusMB(const std::string& key) {
   return 0.0;
 }
 
+// User + system CPU time of the whole process (all threads), s.
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 struct BenchCase {
   std::string name;
   sim::Scene scene;
@@ -65,7 +74,9 @@ struct BenchCase {
 
 nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
   sim::Scene scene = c.scene;
-  scene.fill.lattice_gap = 0.01;
+  // Touching hexagonal lattice (φ = 0.907): every grain has up to six contacts as soon as
+  // gravity compresses the pile, i.e. at least as many as in the dense flow.
+  scene.fill.lattice_gap = 0.0;
   scene.fill.jitter = 0.0;
   sim::CheckTimeStep(scene, false);
   const sim::SolverOptions options = sim::MakeSolverOptions(scene, threads, false);
@@ -80,8 +91,10 @@ nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
   sim::StepStatus status = solver.Run(o.warmup_steps);
   if (!status.ok()) throw NumericalError(fmt::format("bench {}: warm-up: {}", c.name, status.message));
   const auto start = std::chrono::steady_clock::now();
+  const double cpu_start = ProcessCpuSeconds();
   status = solver.Run(o.steps);
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double cpu_s = ProcessCpuSeconds() - cpu_start;
   if (!status.ok()) throw NumericalError(fmt::format("bench {}: {}", c.name, status.message));
   const std::vector<int> contacts = solver.ContactsPerGrain();
   double sum = 0;
@@ -95,6 +108,9 @@ nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
   j["dt_s"] = options.time_step_s;
   j["wall_s"] = wall_s;
   j["particle_steps_per_s"] = static_cast<double>(n) * static_cast<double>(o.steps) / wall_s;
+  // CPU time of all threads: on a shared machine far less sensitive to other processes than wall time.
+  j["cpu_s"] = cpu_s;
+  j["particle_steps_per_cpu_s"] = cpu_s > 0 ? static_cast<double>(n) * static_cast<double>(o.steps) / cpu_s : 0.0;
   j["contacts_per_grain"] = contacts.empty() ? 0.0 : sum / static_cast<double>(contacts.size());
   j["neighbour_rebuilds"] = solver.rebuild_count();
   j["rss_MB"] = ProcStatusMB("VmRSS:");
@@ -131,15 +147,16 @@ void RunBench(const BenchOptions& o, AppContext& context) {
   std::vector<int> threads = o.threads;
   if (threads.empty()) threads = o.scene_path.empty() ? std::vector<int>{1, 2} : std::vector<int>{1};
   nlohmann::json rows = nlohmann::json::array();
-  std::fprintf(stdout, "%-12s %8s %7s %7s %9s %14s %9s %8s %9s\n", "scene", "grains", "threads", "steps", "wall_s",
-               "particle-st/s", "contacts", "rss_MB", "peak_MB");
+  std::fprintf(stdout, "%-12s %8s %7s %7s %9s %14s %14s %9s %8s %9s\n", "scene", "grains", "threads", "steps", "wall_s",
+               "p-steps/s", "p-steps/cpu-s", "contacts", "rss_MB", "peak_MB");
   for (const BenchCase& c : cases) {
     for (int t : threads) {
       if (!context.quiet) LogInfo("bench {} on {} thread(s): {} warm-up + {} timed steps", c.name, t, o.warmup_steps, o.steps);
       nlohmann::json j = RunCase(c, t, o);
-      std::fprintf(stdout, "%-12s %8lld %7d %7lld %9.2f %14.4g %9.2f %8.1f %9.1f\n", c.name.c_str(),
+      std::fprintf(stdout, "%-12s %8lld %7d %7lld %9.2f %14.4g %14.4g %9.2f %8.1f %9.1f\n", c.name.c_str(),
                    static_cast<long long>(j["grains"].get<std::int64_t>()), t, static_cast<long long>(o.steps),
-                   j["wall_s"].get<double>(), j["particle_steps_per_s"].get<double>(), j["contacts_per_grain"].get<double>(),
+                   j["wall_s"].get<double>(), j["particle_steps_per_s"].get<double>(),
+                   j["particle_steps_per_cpu_s"].get<double>(), j["contacts_per_grain"].get<double>(),
                    j["rss_MB"].get<double>(), j["peak_rss_MB"].get<double>());
       std::fflush(stdout);
       rows.push_back(j);
