@@ -3,6 +3,7 @@
 // `hopper bench` is the user-facing benchmark (docs/performance.md); this binary isolates the
 // scene-layer pieces:  build/bench/sim/scene_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
+#include <fmt/format.h>
 
 #include <random>
 

@@ -69,6 +69,7 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
   CheckTimeStep(scene, options.allow_large_time_step);
   SolverOptions solver_options = MakeSolverOptions(scene, options.threads, options.allow_large_time_step);
   r.dt_s = solver_options.time_step_s;
+  r.threads = solver_options.threads;
   const double duration_s = options.duration_s.value_or(scene.time.duration_s);
   const std::int64_t steps = std::max<std::int64_t>(1, std::llround(duration_s / r.dt_s));
 
@@ -177,7 +178,7 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["steps"] = r.steps;
   j["dt_s"] = r.dt_s;
   j["simulated_s"] = r.simulated_s;
-  j["threads"] = MakeSolverOptions(scene, 0, false).threads;
+  j["threads"] = r.threads;
   const bool steady = r.status == "steady";
   const double to_g_s = r.mean_grain_mass_kg / kGram_kg;
   j["Q_grains_per_s"] = steady ? json(r.flow.rate_per_s) : json(nullptr);

@@ -58,6 +58,7 @@ struct RunResult {
   double clog_time_s = 0, clog_detected_s = 0;
   Arch arch;
   std::int64_t grains = 0, steps = 0;
+  int threads = 0;                       // OpenMP threads of the solver
   double dt_s = 0, simulated_s = 0;
   double mean_grain_mass_kg = 0;
   double kinetic_energy_J = 0;           // at the end
