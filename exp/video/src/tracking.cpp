@@ -119,7 +119,9 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   o.link.neighbour_velocity_radius_px = link.Double("neighbour_velocity_radius_px", 3.0 * o.locate.diameter_px);
   link.Check("neighbour_velocity_radius_px", o.link.neighbour_velocity_radius_px >= 0, "neighbour_velocity_radius_px >= 0");
   o.link.search = link.Choice("search", "grid", {"grid", "brute"}) == "grid" ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;
-  o.link.bounds_px = cv::Rect2d(0, 0, size.width - 1, size.height - 1);
+  // Tracks end at once when their prediction leaves the frame, or the ROI when one is given.
+  o.link.bounds_px = o.locate.roi.area() > 0 ? cv::Rect2d(o.locate.roi.x, o.locate.roi.y, o.locate.roi.width - 1, o.locate.roi.height - 1)
+                                             : cv::Rect2d(0, 0, size.width - 1, size.height - 1);
 
   if (root.HasTable("outlet")) {
     const ConfigTable outlet = root.Table("outlet");
