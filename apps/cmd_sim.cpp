@@ -153,7 +153,7 @@ void RegisterSim(CLI::App& app, AppContext& context) {
                   "output directory (results.json, results.h5, series.csv, trajectory.h5/.xdmf) or FILE.json; "
                   "default out/sim/<scene name>");
   cmd->add_flag("--force", options->force, "overwrite existing outputs");
-  cmd->add_option("--threads", options->threads, "OpenMP threads (default: the scene's run.threads, 0 = all cores)")
+  cmd->add_option("--threads", options->threads, "OpenMP threads (default: the scene's run.threads; 0 = one per 4000 grains, at most all cores)")
       ->check(CLI::Range(0, 1024));
   cmd->add_option("--duration-s", options->duration_s, "simulated time after filling, s (overrides time.duration_s)")
       ->check(CLI::PositiveNumber);

@@ -55,8 +55,15 @@ SolverOptions MakeSolverOptions(const Scene& scene, int threads, bool allow_larg
   }
   o.skin_m = scene.neighbour.skin_d * scene.grains.MaxDiameter_m();
   int t = threads > 0 ? threads : scene.threads;
-  // A handful of explicit grains gains nothing from threads; a hopper uses every core.
-  if (t <= 0) t = scene.kind == SceneKind::kGrains ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // Automatic: one thread per 4000 grains, at most every core. Small scenes lose more to the
+  // per-step OpenMP barrier than they gain (measured: 274 grains on 2 threads of a loaded
+  // machine ran 30x slower than on one).
+  if (t <= 0) {
+    const std::int64_t n = scene.kind == SceneKind::kHopper ? HopperGrainCount(scene)
+                                                            : static_cast<std::int64_t>(scene.explicit_grains.size());
+    const std::int64_t cores = std::max(1u, std::thread::hardware_concurrency());
+    t = static_cast<int>(std::clamp<std::int64_t>(n / 4000, 1, cores));
+  }
   o.threads = t;
   o.impact_speed_m_s = scene.time.impact_speed_m_s;
   o.allow_large_time_step = allow_large_time_step;
