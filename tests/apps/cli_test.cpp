@@ -28,7 +28,7 @@ TEST(Cli, NoSubcommandIsUsageError) {
 }
 
 TEST(Cli, UnknownOptionIsUsageError) {
-  const test::CommandResult r = test::RunHopper("fit --no-such-flag");
+  const test::CommandResult r = test::RunHopper("rate --no-such-flag");
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("no-such-flag"), std::string::npos) << r.err;
 }
