@@ -13,9 +13,12 @@ target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg Open
 # contact kernels (selects around divisions) vectorise. Neither changes any result: no code here
 # reads errno or floating-point exception flags.
 target_compile_options(hopperflow_sim PRIVATE -fno-math-errno -fno-trapping-math)
-# Optional instruction set for the engine, e.g. -DHOPPER_SIM_MARCH=x86-64-v3 (AVX2 + FMA); empty by
-# default so that the build runs on any x86-64. docs/model.md gives the speed with and without it.
-set(HOPPER_SIM_MARCH "" CACHE STRING "Optional -march= value for the DEM engine (empty: compiler default)")
+# Instruction set of the engine. The default, "native", uses what the building machine has
+# (AVX2/AVX-512 on the development machines: about 1.5x the throughput of plain x86-64, see
+# docs/performance.md); scripts/demo and scripts/test build and run on the same machine. For a
+# binary that must run elsewhere configure with -DHOPPER_SIM_MARCH= (empty: compiler default) or
+# a named level such as x86-64-v3.
+set(HOPPER_SIM_MARCH "native" CACHE STRING "-march= value for the DEM engine (empty: compiler default)")
 if(HOPPER_SIM_MARCH)
   target_compile_options(hopperflow_sim PRIVATE -march=${HOPPER_SIM_MARCH})
 endif()
