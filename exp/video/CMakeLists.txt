@@ -7,7 +7,8 @@ add_library(hopperflow_exp_video STATIC
   src/analyse.cpp
   src/frame_source.cpp
   src/track_io.cpp
-  src/tracking.cpp)
+  src/tracking.cpp
+  src/trajectory_source.cpp)
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
 target_include_directories(hopperflow_exp_video PUBLIC include ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS} PRIVATE OpenMP::OpenMP_CXX)

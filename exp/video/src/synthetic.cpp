@@ -94,12 +94,10 @@ namespace {
 
 // Accumulates one instant of the scene into `layer` (CV_32F, 8-bit grey scale, no illumination
 // or noise). Back-lit: layer holds the transmission product; front-lit: the additive scene.
-void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, double diameter_px,
+// `diameters_px` holds one diameter for all beads or one per bead.
+void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, const std::vector<double>& diameters_px,
                  const RenderOptions& o, cv::Mat& layer) {
-  const double r = 0.5 * diameter_px;
   const double s_e = std::sqrt(o.psf_sigma_px * o.psf_sigma_px + 1.0 / 12.0);
-  const double spot_s = o.spot_sigma_fraction * diameter_px;
-  const double reach = r + 4.0 * s_e + 1.0;
   const double inv = 1.0 / (std::sqrt(2.0) * s_e);
   if (o.look == Look::kBackLit) {
     layer.setTo(1.0f);
@@ -107,6 +105,10 @@ void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, d
     layer.setTo(static_cast<float>(o.background_level));
   }
   for (std::size_t i = 0; i < xs.size(); ++i) {
+    const double diameter_px = diameters_px.size() == 1 ? diameters_px[0] : diameters_px[i];
+    const double r = 0.5 * diameter_px;
+    const double spot_s = o.spot_sigma_fraction * diameter_px;
+    const double reach = r + 4.0 * s_e + 1.0;
     const int x0 = std::max(0, static_cast<int>(std::floor(xs[i] - reach)));
     const int x1 = std::min(layer.cols - 1, static_cast<int>(std::ceil(xs[i] + reach)));
     const int y0 = std::max(0, static_cast<int>(std::floor(ys[i] - reach)));
@@ -169,7 +171,18 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
                         cv::Size size, const RenderOptions& options, std::mt19937_64& rng) {
   Check(options);
   cv::Mat scene(size, CV_32FC1);
-  DrawInstant(x_px, y_px, diameter_px, options, scene);
+  DrawInstant(x_px, y_px, {diameter_px}, options, scene);
+  return Finish(scene, options, rng);
+}
+
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px,
+                        const std::vector<double>& diameters_px, cv::Size size, const RenderOptions& options,
+                        std::mt19937_64& rng) {
+  Check(options);
+  HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size()) << "one diameter per bead";
+  cv::Mat scene(size, CV_32FC1);
+  if (!x_px.empty()) DrawInstant(x_px, y_px, diameters_px, options, scene);
+  else DrawInstant(x_px, y_px, {1.0}, options, scene);
   return Finish(scene, options, rng);
 }
 
@@ -183,7 +196,7 @@ cv::Mat Render(const KinematicFlow& flow, double t_frame, const RenderOptions& o
     // Instants symmetric about the frame time: the blur is centred on the true position.
     const double offset = samples == 1 ? 0.0 : options.exposure_fraction * ((k + 0.5) / samples - 0.5);
     const TruthFrame truth = flow.At(t_frame + offset);
-    DrawInstant(truth.x_px, truth.y_px, flow.options().diameter_px, options, instant);
+    DrawInstant(truth.x_px, truth.y_px, {flow.options().diameter_px}, options, instant);
     scene += instant;
   }
   scene *= 1.0 / samples;

@@ -5,3 +5,4 @@ hopper_add_test(video_analyse_test SOURCES analyse_test.cpp LIBS hopperflow::exp
 hopper_add_test(video_io_test SOURCES io_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_cli_test SOURCES cli_test.cpp LIBS hopperflow::exp_video)
 add_dependencies(video_cli_test hopper)
+hopper_add_test(video_trajectory_test SOURCES trajectory_test.cpp LIBS hopperflow::exp_video hopperflow::sim LABELS unit)

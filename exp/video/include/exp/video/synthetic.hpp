@@ -112,6 +112,10 @@ cv::Mat Render(const KinematicFlow& flow, double t_frame, const RenderOptions& o
 // Renders explicit positions (e.g. a DEM snapshot) of beads of diameter d.
 cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px, double diameter_px,
                         cv::Size size, const RenderOptions& options, std::mt19937_64& rng);
+// Same with one diameter per bead (polydisperse DEM snapshots; exp/video/trajectory_source.hpp).
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px,
+                        const std::vector<double>& diameters_px, cv::Size size, const RenderOptions& options,
+                        std::mt19937_64& rng);
 
 // Isolated or touching Gaussian-free test scenes: a triangular packing of spacing `spacing_px`
 // with random sub-pixel offsets (uniform in +-jitter_px) over a size.width x size.height frame.
