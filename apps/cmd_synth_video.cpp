@@ -303,7 +303,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
         "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
         fmt::arg("clip", fs::path(clip).filename().string()), fmt::arg("traj", fs::path(o.trajectory).filename().string()),
         fmt::arg("fps", fps), fmt::arg("mm", o.mm_per_px), fmt::arg("dmm", diameter_px * o.mm_per_px),
-        fmt::arg("ox", -map.origin_x_m / m_per_px), fmt::arg("oy0", map.origin_y_m / m_per_px), fmt::arg("look", video::ToString(look)),
+        fmt::arg("ox", 0.0 - map.origin_x_m / m_per_px + 0.0), fmt::arg("oy0", map.origin_y_m / m_per_px), fmt::arg("look", video::ToString(look)),
         fmt::arg("d", diameter_px), fmt::arg("sr", 0.5 * diameter_px), fmt::arg("oy", line_y_px), fmt::arg("x0", x0), fmt::arg("x1", x1),
         fmt::arg("cell", 2.0 * diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * diameter_px * o.mm_per_px));
     WriteTextAtomic(toml_path, toml, o.force);

@@ -6,3 +6,5 @@ hopper_add_test(video_io_test SOURCES io_test.cpp LIBS hopperflow::exp_video LAB
 hopper_add_test(video_cli_test SOURCES cli_test.cpp LIBS hopperflow::exp_video)
 add_dependencies(video_cli_test hopper)
 hopper_add_test(video_trajectory_test SOURCES trajectory_test.cpp LIBS hopperflow::exp_video hopperflow::sim LABELS unit)
+hopper_add_test(video_trajectory_cli_test SOURCES trajectory_cli_test.cpp LIBS hopperflow::exp_video hopperflow::sim)
+add_dependencies(video_trajectory_cli_test hopper)
