@@ -181,8 +181,7 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
   Check(options);
   HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size()) << "one diameter per bead";
   cv::Mat scene(size, CV_32FC1);
-  if (!x_px.empty()) DrawInstant(x_px, y_px, diameters_px, options, scene);
-  else DrawInstant(x_px, y_px, {1.0}, options, scene);
+  DrawInstant(x_px, y_px, diameters_px, options, scene);
   return Finish(scene, options, rng);
 }
 
