@@ -59,6 +59,39 @@ struct SynthVideoOptions {
 
 void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& context);
 
+// The three outputs of a synthetic clip in DIR: the clip (clip.mkv | clip.avi | frames/),
+// truth.h5 and track.toml, checked before any work (no overwrite without --force). The clip is
+// written under a temporary name that keeps its extension (FFmpeg chooses the container from
+// it) and renamed by CommitClip(); without it the temporary clip is removed.
+struct ClipOutputs {
+  ClipOutputs(const std::string& out, const std::string& codec, bool force_overwrite) : force(force_overwrite) {
+    namespace fs = std::filesystem;
+    const fs::path dir(out);
+    clip = codec == "png" ? (dir / "frames").string() : (dir / (codec == "ffv1" ? "clip.mkv" : "clip.avi")).string();
+    truth_path = (dir / "truth.h5").string();
+    toml_path = (dir / "track.toml").string();
+    CheckOutputWritable(clip, force);
+    CheckOutputWritable(truth_path, force);
+    CheckOutputWritable(toml_path, force);
+    fs::create_directories(dir);
+    clip_temp = (dir / fmt::format(".{}.tmp-{}{}", fs::path(clip).filename().string(), ::getpid(),
+                                   fs::path(clip).extension().string()))
+                    .string();
+  }
+  ~ClipOutputs() {
+    std::error_code ec;
+    if (!committed) std::filesystem::remove_all(clip_temp, ec);
+  }
+  void CommitClip() const {
+    if (force) std::filesystem::remove_all(clip);
+    std::filesystem::rename(clip_temp, clip);
+    committed = true;
+  }
+  std::string clip, truth_path, toml_path, clip_temp;
+  bool force;
+  mutable bool committed = false;
+};
+
 void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   namespace fs = std::filesystem;
   if (!o.trajectory.empty()) return RunSynthVideoTrajectory(o, context);
@@ -90,31 +123,15 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   if (!r.Validate(&why)) throw InputError(why);
   const video::KinematicFlow flow(k, o.seed);  // InputError if invalid
 
-  const fs::path dir(o.out);
-  const std::string clip = o.codec == "png" ? (dir / "frames").string() : (dir / (o.codec == "ffv1" ? "clip.mkv" : "clip.avi")).string();
-  const std::string truth_path = (dir / "truth.h5").string();
-  const std::string toml_path = (dir / "track.toml").string();
-  CheckOutputWritable(clip, o.force);
-  CheckOutputWritable(truth_path, o.force);
-  CheckOutputWritable(toml_path, o.force);
-  fs::create_directories(dir);
+  const ClipOutputs outputs(o.out, o.codec, o.force);
+  const std::string& clip = outputs.clip;
+  const std::string& clip_temp = outputs.clip_temp;
+  const std::string& truth_path = outputs.truth_path;
+  const std::string& toml_path = outputs.toml_path;
 
   Provenance provenance = MakeProvenance();
   provenance.command = CommandLine();
   provenance.seed = o.seed;
-
-  // The clip is written under a temporary name that keeps its extension (FFmpeg chooses the
-  // container from it) and renamed when complete.
-  const std::string clip_temp = (dir / fmt::format(".{}.tmp-{}{}", fs::path(clip).filename().string(), ::getpid(),
-                                                   fs::path(clip).extension().string()))
-                                    .string();
-  struct Cleanup {
-    std::string path;
-    ~Cleanup() {
-      std::error_code ec;
-      if (!path.empty()) fs::remove_all(path, ec);
-    }
-  } cleanup{clip_temp};
 
   AtomicOutput truth_out(truth_path, o.force);
   {
@@ -161,9 +178,7 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
         fmt::arg("cell", 2.0 * o.diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * o.diameter_px * o.mm_per_px));
     WriteTextAtomic(toml_path, toml, o.force);
   }
-  if (o.force) fs::remove_all(clip);
-  fs::rename(clip_temp, clip);
-  cleanup.path.clear();
+  outputs.CommitClip();
   truth_out.Commit();
   fmt::print("wrote {} ({} frames, {}x{} px, {}), {} and {}\n", clip, o.frames, o.width_px, o.height_px, video::ToString(look), truth_path,
              toml_path);
@@ -225,28 +240,15 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   if (o.exposure > 0) throw InputError("--exposure (motion blur) is not available with --trajectory");
   if (!r.Validate(&why)) throw InputError(why);
 
-  const fs::path dir(o.out);
-  const std::string clip = o.codec == "png" ? (dir / "frames").string() : (dir / (o.codec == "ffv1" ? "clip.mkv" : "clip.avi")).string();
-  const std::string truth_path = (dir / "truth.h5").string();
-  const std::string toml_path = (dir / "track.toml").string();
-  CheckOutputWritable(clip, o.force);
-  CheckOutputWritable(truth_path, o.force);
-  CheckOutputWritable(toml_path, o.force);
-  fs::create_directories(dir);
+  const ClipOutputs outputs(o.out, o.codec, o.force);
+  const std::string& clip = outputs.clip;
+  const std::string& clip_temp = outputs.clip_temp;
+  const std::string& truth_path = outputs.truth_path;
+  const std::string& toml_path = outputs.toml_path;
 
   Provenance provenance = MakeProvenance();
   provenance.command = CommandLine();
   provenance.seed = o.seed;
-  const std::string clip_temp = (dir / fmt::format(".{}.tmp-{}{}", fs::path(clip).filename().string(), ::getpid(),
-                                                   fs::path(clip).extension().string()))
-                                    .string();
-  struct Cleanup {
-    std::string path;
-    ~Cleanup() {
-      std::error_code ec;
-      if (!path.empty()) fs::remove_all(path, ec);
-    }
-  } cleanup{clip_temp};
 
   const double x0 = 0.0, x1 = width - 1.0;
   std::int64_t crossings = 0;
@@ -308,9 +310,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
         fmt::arg("cell", 2.0 * diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * diameter_px * o.mm_per_px));
     WriteTextAtomic(toml_path, toml, o.force);
   }
-  if (o.force) fs::remove_all(clip);
-  fs::rename(clip_temp, clip);
-  cleanup.path.clear();
+  outputs.CommitClip();
   truth_out.Commit();
   fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}), {} and {}\n", clip, frames, o.trajectory, width, height, fps,
              video::ToString(look), truth_path, toml_path);
