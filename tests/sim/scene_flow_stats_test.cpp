@@ -129,5 +129,14 @@ TEST(FlowStats, WarmupDetectedAtTheEndOfTheRamp) {
   EXPECT_EQ(s.status, FlowStatus::kTooShort);
 }
 
+TEST(FlowStats, RunEndingBeforeTheMinimumWarmupIsTooShort) {
+  // --duration-s shorter than time.warmup_min_s: a status, not a failed check.
+  const std::vector<Crossing> events = {{0.01, +1}, {0.02, +1}};
+  const FlowRateEstimate q = EstimateFlowRate(events, 0.0, 0.05, 0.01, 0.5);
+  EXPECT_EQ(q.status, FlowStatus::kTooShort);
+  EXPECT_NE(q.message.find("before the minimum warm-up"), std::string::npos) << q.message;
+  EXPECT_EQ(q.net_crossings, 2);
+}
+
 }  // namespace
 }  // namespace hopper::sim

@@ -94,6 +94,24 @@ TEST(SceneParse, ErrorsNameFileLineKeyValueAndRule) {
   EXPECT_NE(ErrorOf("[geometry\n").find("invalid TOML"), std::string::npos);
 }
 
+TEST(SceneParse, PlateSpringPeriodReachesTheEngineAndTheOldKeyIsAnError) {
+  const Scene s = ParseScene("[contact]\nplate_friction = 0.3\nplate_spring_period_steps = 80\n", "p.toml");
+  EXPECT_DOUBLE_EQ(s.contact.plate_spring_period_steps, 80.0);
+  const SolverOptions o = MakeSolverOptions(s, 1, false);
+  EXPECT_TRUE(o.plate.enabled);
+  EXPECT_DOUBLE_EQ(o.plate.mu_p, 0.3);
+  EXPECT_DOUBLE_EQ(o.plate.spring_period_steps, 80.0);
+  // Default: the engine's own default period.
+  EXPECT_DOUBLE_EQ(ParseScene("[contact]\nplate_friction = 0.3\n", "d.toml").contact.plate_spring_period_steps,
+                   PlateFriction{}.spring_period_steps);
+  EXPECT_EQ(ErrorOf("[contact]\nplate_spring_period_steps = 5\n"),
+            "s.toml:2: contact.plate_spring_period_steps = 5 violates 10 <= plate_spring_period_steps <= 1e6 (below 10 "
+            "steps per period the anchor spring is unstable)");
+  const std::string old_key = ErrorOf("[contact]\nplate_friction = 0.3\nplate_friction_velocity_m_s = 0.001\n");
+  EXPECT_NE(old_key.find("s.toml:3: contact.plate_friction_velocity_m_s = 0.001"), std::string::npos) << old_key;
+  EXPECT_NE(old_key.find("set contact.plate_spring_period_steps"), std::string::npos) << old_key;
+}
+
 TEST(SceneParse, GrainsSceneFromInlineTablesAndCsv) {
   test::ScratchDir dir("scene_parse_csv");
   {

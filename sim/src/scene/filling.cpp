@@ -52,6 +52,7 @@ SolverOptions MakeSolverOptions(const Scene& scene, int threads, bool allow_larg
     o.plate.enabled = true;
     o.plate.mu_p = scene.contact.plate_friction;
     o.plate.normal_accel_m_s2 = kGravity_m_s2 * std::cos(DegToRad(scene.inclination_deg));
+    o.plate.spring_period_steps = scene.contact.plate_spring_period_steps;
   }
   o.skin_m = scene.neighbour.skin_d * scene.grains.MaxDiameter_m();
   int t = threads > 0 ? threads : scene.threads;

@@ -134,6 +134,13 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
   q.window_end_s = t_end;
   for (const Crossing& c : events) q.net_crossings += c.sign;
   const double start = t_begin + warmup_min_s;
+  constexpr std::size_t kMinBins = 32;
+  if (start >= t_end) {  // e.g. --duration-s shorter than time.warmup_min_s
+    q.status = FlowStatus::kTooShort;
+    q.message = fmt::format("the run ends at t = {:.4g} s, before the minimum warm-up ends (t = {:.4g} s); need >= {} bins of {} s after it",
+                            t_end, start, kMinBins, bin_s);
+    return q;
+  }
   const std::vector<double> cumulative = CumulativeCount(events, start, t_end, bin_s);
   std::vector<double> rate(cumulative.size());
   // Net count before `start`, so the first bin's rate is its own crossings only.
@@ -144,7 +151,6 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
     rate[i] = (cumulative[i] - previous) / bin_s;
     previous = cumulative[i];
   }
-  constexpr std::size_t kMinBins = 32;
   if (rate.size() < kMinBins) {
     q.status = FlowStatus::kTooShort;
     q.message = fmt::format("only {} bins of {} s after the minimum warm-up; need >= {}", rate.size(), bin_s, kMinBins);

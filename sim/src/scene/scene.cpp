@@ -132,8 +132,17 @@ Scene Parse(const ConfigFile& file) {
   contact.Check("restitution", s.contact.restitution > 0 && s.contact.restitution <= 1, "0 < restitution <= 1");
   s.contact.plate_friction = contact.Double("plate_friction", 0.0);
   contact.Check("plate_friction", s.contact.plate_friction >= 0 && s.contact.plate_friction <= 10, "0 <= plate_friction <= 10");
-  s.contact.plate_friction_velocity_m_s = contact.Double("plate_friction_velocity_m_s", 1e-3);
-  contact.Check("plate_friction_velocity_m_s", s.contact.plate_friction_velocity_m_s > 0, "plate_friction_velocity_m_s > 0");
+  // The engine regularises plate friction with an anchor spring (docs/model.md "Plate
+  // friction"), not with a velocity scale: the old key would be silently ignored, so it is an error.
+  if (contact.Has("plate_friction_velocity_m_s"))
+    throw InputError(fmt::format(
+        "{}: {} = {} is no longer a scene key: the engine regularises plate friction with an anchor spring, not a "
+        "velocity; remove it, or set contact.plate_spring_period_steps (the spring period in time steps, default 50, >= 10)",
+        contact.Where("plate_friction_velocity_m_s"), contact.Name("plate_friction_velocity_m_s"),
+        contact.ValueText("plate_friction_velocity_m_s")));
+  s.contact.plate_spring_period_steps = contact.Double("plate_spring_period_steps", 50.0);
+  contact.Check("plate_spring_period_steps", s.contact.plate_spring_period_steps >= 10 && s.contact.plate_spring_period_steps <= 1e6,
+                "10 <= plate_spring_period_steps <= 1e6 (below 10 steps per period the anchor spring is unstable)");
 
   // Gravity: inclination or an explicit in-plane g*.
   const ConfigTable gravity = root.Table("gravity");

@@ -59,7 +59,9 @@ struct ContactParams {
   double wall_friction = 0.5;   // μ_w grain–wall and grain–baffle
   double restitution = 0.9;     // e (normal, grain–grain and grain–wall)
   double plate_friction = 0.0;  // μ_p against the lower glass plate (0 = off)
-  double plate_friction_velocity_m_s = 1e-3;  // regularisation speed of the plate friction
+  // Regularisation of the plate friction near v = 0: period of the engine's anchor spring in time
+  // steps (sim/solver.hpp PlateFriction::spring_period_steps; docs/model.md "Plate friction").
+  double plate_spring_period_steps = 50.0;
 };
 
 struct TimeParams {
