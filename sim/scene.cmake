@@ -6,5 +6,6 @@ target_sources(hopperflow_sim PRIVATE
   src/scene/h5md_writer.cpp
   src/scene/filling.cpp
   src/scene/observers.cpp
+  src/scene/fields.cpp
   src/scene/run.cpp)
 target_link_libraries(hopperflow_sim PRIVATE GSL::gsl)

@@ -6,3 +6,5 @@ hopper_add_test(scene_grains_test SOURCES scene_grains_test.cpp LIBS hopperflow:
 hopper_add_test(scene_hopper_test SOURCES scene_hopper_test.cpp LIBS hopperflow::sim LABELS slow)
 hopper_add_test(scene_cli_test SOURCES scene_cli_test.cpp LIBS hopperflow::sim LABELS unit)
 add_dependencies(scene_cli_test hopper)
+hopper_add_test(scene_fields_test SOURCES scene_fields_test.cpp LIBS hopperflow::sim LABELS slow)
+add_dependencies(scene_fields_test hopper)

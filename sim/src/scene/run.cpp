@@ -93,12 +93,19 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
   Solver solver(std::move(world), solver_options);
   std::unique_ptr<FlowCounter> counter;
   std::unique_ptr<Reinjector> reinjector;
+  std::unique_ptr<FieldSampler> sampler;
   std::unique_ptr<H5mdWriter> writer;
   std::unique_ptr<TrajectoryRecorder> recorder;
   if (scene.kind == SceneKind::kHopper) {
     counter = std::make_unique<FlowCounter>(scene, r.dt_s);
     reinjector = std::make_unique<Reinjector>(scene, r.dt_s);
     solver.AddObserver(counter.get());
+    // Fields only when asked for ([fields]); before the re-injection, so that a snapshot's
+    // contacts and positions belong to the same configuration.
+    if (scene.fields.enabled) {
+      sampler = std::make_unique<FieldSampler>(scene, r.dt_s);
+      solver.AddObserver(sampler.get());
+    }
     solver.AddObserver(reinjector.get());
   }
   if (!options.trajectory_write_path.empty()) {
@@ -140,6 +147,7 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.clog_detected_s = counter->clog_detected_s();
     r.arch = counter->arch();
   }
+  if (sampler) r.fields = sampler->Result();
   if (failed) {
     r.status = "failed";
     r.message = r.step_status.message;
@@ -162,6 +170,7 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
       for (const TimeSample& s : r.samples)
         if (s.time_s >= r.flow.warmup_s) sum += s.kinetic_energy_J, ++count;
       r.mean_kinetic_energy_J = count ? sum / count : 0.0;
+      r.fields.started_before_steady = r.fields.enabled && r.fields.snapshots > 0 && r.flow.warmup_s > r.fields.first_s + 1e-12;
     }
   }
   return r;
@@ -241,6 +250,7 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
     g["diameter_mm"] = MToMm(scene.grains.diameter_m);
     j["geometry"] = g;
   }
+  if (r.fields.enabled) j["fields"] = FieldsToJson(scene, r.fields);
   j["provenance"] = ToJson(provenance);
   return j;
 }
@@ -308,6 +318,7 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     H5WriteDoubles(id, "/final/velocity_m_s", v, {m, 2}, "m/s");
     H5WriteDoubles(id, "/final/radius_m", rad, {m}, "m");
     H5WriteInts(id, "/final/id", ids, {m});
+    WriteFieldsH5(id, r.fields);
     f.Close();
   }
   out.Commit();

@@ -248,6 +248,41 @@ Scene Parse(const ConfigFile& file) {
     s.reinject.interval_s = re.Double("interval_s", 1e-3);
     re.Check("interval_s", s.reinject.interval_s > 0, "interval_s > 0");
 
+    if (root.HasTable("fields")) {
+      const ConfigTable f = root.Table("fields");
+      FieldsParams& fp = s.fields;
+      fp.enabled = true;
+      fp.interval_s = f.Double("interval_s", 0.01);
+      f.Check("interval_s", fp.interval_s > 0 && fp.interval_s <= s.time.duration_s, "0 < interval_s <= time.duration_s");
+      fp.start_s = f.Double("start_s", s.time.warmup_min_s);
+      f.Check("start_s", fp.start_s >= 0, "start_s >= 0 (time after the outlet opened)");
+      fp.cell_m = MmToM(f.Double("cell_mm", 2.0));
+      f.Check("cell_mm", fp.cell_m > 0 && fp.cell_m <= s.geometry.width_m, "0 < cell_mm <= width of the hopper");
+      cg::ParseKernelType(f.Choice("kernel", "lucy", {"lucy", "gauss"}), &fp.kernel);
+      fp.width_m = MmToM(f.Double("width_mm", 2.0 * MToMm(d)));
+      f.Check("width_mm", fp.width_m > 0 && fp.width_m <= s.geometry.width_m, "0 < width_mm <= width of the hopper");
+      const std::int64_t block = f.Int("block_snapshots", 10);
+      f.Check("block_snapshots", block >= 1 && block <= 1000000, "1 <= block_snapshots <= 1e6");
+      fp.block_snapshots = static_cast<int>(block);
+      fp.contacts = f.Bool("contacts", true);
+      fp.outlet_band_m = MmToM(f.Double("outlet_band_mm", MToMm(d)));
+      f.Check("outlet_band_mm", fp.outlet_band_m > 0 && fp.outlet_band_m < s.geometry.fill_height_m - s.geometry.baffle_height_m,
+              "0 < outlet_band_mm < fill_height_mm - baffle_height_mm");
+      fp.outlet_cell_m = MmToM(f.Double("outlet_cell_mm", 0.25 * MToMm(d)));
+      f.Check("outlet_cell_mm", fp.outlet_cell_m > 0 && fp.outlet_cell_m <= 0.5 * s.geometry.outlet_m,
+              "0 < outlet_cell_mm <= outlet_mm / 2");
+      fp.outlet_width_m = MmToM(f.Double("outlet_width_mm", MToMm(d)));
+      f.Check("outlet_width_mm", fp.outlet_width_m > 0 && fp.outlet_width_m <= s.geometry.outlet_m,
+              "0 < outlet_width_mm <= outlet_mm (keep it well below R = outlet_mm / 2)");
+      fp.transition_cell_m = MmToM(f.Double("transition_cell_mm", 5.0));
+      f.Check("transition_cell_mm",
+              fp.transition_cell_m > 0 && 3 * fp.transition_cell_m <= s.geometry.width_m &&
+                  2 * fp.transition_cell_m <= s.geometry.height_m - s.geometry.baffle_height_m,
+              "0 < transition_cell_mm, at least 3 columns across the width and 2 rows above the outlet line");
+      fp.transition_fraction = f.Double("transition_fraction", 0.05);
+      f.Check("transition_fraction", fp.transition_fraction > 0 && fp.transition_fraction < 1, "0 < transition_fraction < 1");
+    }
+
     const ConfigTable clog = root.Table("clogging");
     s.clog.no_flow_s = clog.Double("no_flow_s", 1.0);
     clog.Check("no_flow_s", s.clog.no_flow_s > 0, "no_flow_s > 0");

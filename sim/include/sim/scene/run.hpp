@@ -12,7 +12,9 @@
 //
 // Results files (WriteResultsJson / WriteResultsH5) hold Q (grains/s and g/s) with σ, status,
 // N, kinetic energy, max overlap, contacts per grain, warm-up time, wall time, particle-steps per
-// second, the fill report, the time series and the provenance.
+// second, the fill report, the time series and the provenance; with [fields] also the
+// coarse-grained fields, the outlet profile and H_Tr (fields.hpp: /fields, /outlet_fields,
+// /outlet_profile, /transition_fields, /transition_height in results.h5, "fields" in JSON).
 //
 //   hopper::sim::RunOptions opt;  opt.provenance = prov;
 //   hopper::sim::RunResult r = hopper::sim::RunScene(scene, opt);
@@ -28,6 +30,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/provenance.hpp"
+#include "sim/scene/fields.hpp"
 #include "sim/scene/filling.hpp"
 #include "sim/scene/flow_stats.hpp"
 #include "sim/scene/observers.hpp"
@@ -71,6 +74,7 @@ struct RunResult {
   std::vector<TimeSample> samples;
   std::vector<Crossing> crossings;
   Particles final_particles;
+  FieldsResult fields;                   // when the scene has [fields] (fields.enabled)
   std::string xdmf_text;                 // when a trajectory was written
   std::int64_t trajectory_frames = 0;
 };

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "cg/coarse_graining.hpp"
 #include "core/config.hpp"
 
 namespace hopper::sim {
@@ -101,6 +102,25 @@ struct NeighbourParams {
   double skin_d = 0.2;  // neighbour-list skin as a fraction of the largest d
 };
 
+// Coarse-grained fields, outlet profiles and the transition height (DESIGN.md §3; [fields] in
+// the scene, docs/scene.md), sampled by the FieldSampler observer (fields.hpp). Off unless the
+// scene has a [fields] table: then no observer is registered and the run pays nothing.
+struct FieldsParams {
+  bool enabled = false;
+  double interval_s = 0.01;        // time between snapshots
+  double start_s = 0.0;            // first snapshot (default: time.warmup_min_s)
+  double cell_m = 0.002;           // square cells of the full grid /fields
+  cg::KernelType kernel = cg::KernelType::kLucy;
+  double width_m = 0.004;          // kernel width (Lucy cutoff c, Gauss w) of /fields
+  int block_snapshots = 10;        // snapshots per block for the standard errors
+  bool contacts = true;            // contact stress and force in /fields (contacts recorded at snapshots)
+  double outlet_band_m = 0.002;    // height of the band above the outlet line (outlet profile)
+  double outlet_cell_m = 0.0005;   // cell width along x of the outlet profile
+  double outlet_width_m = 0.002;   // 1D kernel width of the outlet profile
+  double transition_cell_m = 0.005;  // square cells of the H_Tr grid (5 mm in the source study)
+  double transition_fraction = 0.05;  // H_Tr threshold: dV < fraction * max dV
+};
+
 struct ExplicitGrain {
   double x_m = 0, y_m = 0, vx_m_s = 0, vy_m_s = 0, omega_rad_s = 0, diameter_m = 0;
 };
@@ -123,6 +143,7 @@ struct Scene {
   ReinjectParams reinject;
   ClogParams clog;
   NeighbourParams neighbour;
+  FieldsParams fields;
   std::uint64_t seed = 1;
   int threads = 0;  // 0 = OpenMP default
   // kind = "grains" only:
