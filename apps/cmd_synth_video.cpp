@@ -12,9 +12,21 @@
 // to pixels with --mm-per-px and the origin --origin-x-m/--origin-y-m (exp/video/trajectory_source.hpp;
 // by default the whole box, y up in metres -> y down in pixels). The truth file has the same
 // layout; flow_rate_per_frame counts the true downward crossings of the line --line-y-m.
+// --exposure-s T adds motion blur: each frame integrates the grains over [t_k - T/2, t_k + T/2],
+// positions between trajectory frames by cubic Hermite interpolation of the stored positions and
+// velocities (rule and jump handling in exp/video/trajectory_source.hpp); the truth stays the
+// position at mid-exposure t_k. In the kinematic mode --exposure-s is --exposure x --fps.
+//
+// hopper synth compare --truth DIR/truth.h5 --tracks tracks.h5: the detections of `hopper track`
+// against that truth (exp/video/synthetic.hpp MatchToTruth), frame by frame: beads found, false
+// detections, RMS localisation error, and the tracked outlet crossings next to the true ones.
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
+#include <map>
+#include <optional>
 #include <random>
 #include <string>
 
@@ -46,6 +58,7 @@ struct SynthVideoOptions {
   double noise = 2.0;
   double psf_sigma_px = 0.7;
   double exposure = 0.0;
+  double exposure_s = 0.0;
   double illumination_gradient = 0.15;
   int bit_depth = 8;
   std::uint64_t seed = 1;
@@ -54,7 +67,7 @@ struct SynthVideoOptions {
   std::string trajectory;
   double origin_x_m = 0.0, origin_y_m = 0.0, line_y_m = 0.0;
   bool frames_given = false, width_given = false, height_given = false, origin_x_given = false, origin_y_given = false,
-       line_given = false, kinematic_given = false;
+       line_given = false, kinematic_given = false, exposure_given = false, exposure_s_given = false;
 };
 
 void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& context);
@@ -118,6 +131,12 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   r.read_noise = o.noise;
   r.psf_sigma_px = o.psf_sigma_px;
   r.exposure_fraction = o.exposure;
+  if (o.exposure_s_given) {
+    if (o.exposure_given) throw InputError("give --exposure (fraction of the frame interval) or --exposure-s (seconds), not both");
+    if (!(o.exposure_s >= 0.0 && o.exposure_s <= 1.0 / o.fps))
+      throw InputError(fmt::format("--exposure-s = {} s violates 0 <= exposure_s <= 1 / fps = {} s", o.exposure_s, 1.0 / o.fps));
+    r.exposure_fraction = o.exposure_s * o.fps;
+  }
   r.illumination_gradient = o.illumination_gradient;
   std::string why;
   if (!r.Validate(&why)) throw InputError(why);
@@ -235,10 +254,24 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   if (look == video::Look::kFrontLit) r.background_level = 40.0;
   r.read_noise = o.noise;
   r.psf_sigma_px = o.psf_sigma_px;
-  r.exposure_fraction = 0.0;  // motion blur needs positions between trajectory frames
+  r.exposure_fraction = 0.0;  // the trajectory path samples the exposure itself (RenderExposure)
   r.illumination_gradient = o.illumination_gradient;
-  if (o.exposure > 0) throw InputError("--exposure (motion blur) is not available with --trajectory");
+  if (o.exposure_given)
+    throw InputError("--trajectory: --exposure is a fraction of the kinematic frame interval; give the exposure time as --exposure-s");
   if (!r.Validate(&why)) throw InputError(why);
+  // Motion blur: the exposure may not exceed the shortest frame interval (only the neighbouring
+  // frames are interpolated) and needs the velocities (cubic Hermite interpolation).
+  double shortest_interval_s = trajectory.time_s()[1] - trajectory.time_s()[0];
+  for (std::size_t k = 2; k < trajectory.time_s().size(); ++k)
+    shortest_interval_s = std::min(shortest_interval_s, trajectory.time_s()[k] - trajectory.time_s()[k - 1]);
+  const double exposure_s = o.exposure_s;
+  if (!(exposure_s >= 0.0 && exposure_s <= shortest_interval_s))
+    throw InputError(fmt::format("--exposure-s = {} s violates 0 <= exposure_s <= {} s (the shortest interval between frames of {})",
+                                 exposure_s, shortest_interval_s, o.trajectory));
+  if (exposure_s > 0.0 && !trajectory.has_velocity())
+    throw InputError(fmt::format("{}: no /particles/all/velocity/value of the shape of the positions; --exposure-s needs the velocities "
+                                 "to interpolate between frames",
+                                 o.trajectory));
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
   const std::string& clip = outputs.clip;
@@ -252,6 +285,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
 
   const double x0 = 0.0, x1 = width - 1.0;
   std::int64_t crossings = 0;
+  int most_samples = 1;  // exposure instants of the most blurred frame
   AtomicOutput truth_out(truth_path, o.force);
   {
     H5File h5 = H5File::Create(truth_out.temp_path());
@@ -260,10 +294,40 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
     video::FrameSink sink(clip_temp, o.codec, cv::Size(width, height), fps);
     std::mt19937_64 rng(o.seed + 1);
     std::vector<double> previous_y(trajectory.grains(), std::nan("")), diameters;
+    // Frames k - 1, k, k + 1 around the one rendered (only k without motion blur).
+    std::optional<video::TrajectoryFrame> previous, next;
+    video::TrajectoryFrame current = trajectory.Read(0);
     Progress progress("synth video", frames, "frames", context.quiet);
     for (int f = 0; f < frames; ++f) {
-      video::TruthFrame t = video::ToPixels(trajectory.Read(f), trajectory.radius_m(), map, dt_s, cv::Size(width, height), &diameters);
-      sink.Write(video::RenderPositions(t.x_px, t.y_px, diameters, cv::Size(width, height), r, rng));
+      if (f > 0) {
+        if (exposure_s > 0.0) previous = std::move(current);
+        current = next ? std::move(*next) : trajectory.Read(f);
+      }
+      next.reset();
+      if (exposure_s > 0.0 && f + 1 < trajectory.frames()) next = trajectory.Read(f + 1);
+      video::TruthFrame t = video::ToPixels(current, trajectory.radius_m(), map, dt_s, cv::Size(width, height), &diameters);
+      if (exposure_s > 0.0) {
+        double fastest_m_s = 0.0;
+        for (std::size_t i = 0; i < t.size(); ++i) {
+          const std::size_t id = static_cast<std::size_t>(t.id[i]);
+          fastest_m_s = std::max(fastest_m_s, std::hypot(current.vx_m_s[id], current.vy_m_s[id]));
+        }
+        const int samples = video::ExposureSamples(fastest_m_s * exposure_s / m_per_px);
+        most_samples = std::max(most_samples, samples);
+        std::vector<video::BeadsAt> instants;
+        for (const double t_s : video::ExposureTimes(current.time_s, exposure_s, samples)) {
+          const video::TrajectoryFrame at =
+              video::PositionAt(previous ? &*previous : nullptr, current, next ? &*next : nullptr, t_s, trajectory.radius_m());
+          video::BeadsAt beads;
+          const video::TruthFrame p = video::ToPixels(at, trajectory.radius_m(), map, dt_s, cv::Size(width, height), &beads.diameters_px);
+          beads.x_px = p.x_px;
+          beads.y_px = p.y_px;
+          instants.push_back(std::move(beads));
+        }
+        sink.Write(video::RenderExposure(instants, cv::Size(width, height), r, rng));
+      } else {
+        sink.Write(video::RenderPositions(t.x_px, t.y_px, diameters, cv::Size(width, height), r, rng));
+      }
       std::vector<double> y_now(trajectory.grains(), std::nan(""));
       for (std::size_t i = 0; i < t.size(); ++i) {
         const std::size_t id = static_cast<std::size_t>(t.id[i]);
@@ -289,12 +353,18 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
     H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
     H5SetAttribute(h5.id(), "/", "line_y_px", line_y_px);
     H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", q_per_frame);
+    H5SetAttribute(h5.id(), "/", "crossings", crossings);
     H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_per_frame * fps);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
     H5SetAttribute(h5.id(), "/", "trajectory", o.trajectory);
     H5SetAttribute(h5.id(), "/", "trajectory_t0_s", trajectory.time_s()[0]);
     H5SetAttribute(h5.id(), "/", "origin_x_m", map.origin_x_m);
     H5SetAttribute(h5.id(), "/", "origin_y_m", map.origin_y_m);
+    H5SetAttribute(h5.id(), "/", "exposure_s", exposure_s);
+    H5SetAttribute(h5.id(), "/", "exposure_samples_max", static_cast<std::int64_t>(most_samples));
+    H5SetAttribute(h5.id(), "/", "exposure_interpolation",
+                   std::string(exposure_s > 0.0 ? "cubic Hermite on positions and velocities; a jump > d moves linearly from the nearer frame"
+                                                : "none"));
     const std::string toml = fmt::format(
         "# Tracks {clip} (written by hopper synth video from {traj}; truth in truth.h5)\n"
         "[video]\nfps = {fps}\n\n"
@@ -312,8 +382,89 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   }
   outputs.CommitClip();
   truth_out.Commit();
-  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}), {} and {}\n", clip, frames, o.trajectory, width, height, fps,
-             video::ToString(look), truth_path, toml_path);
+  const std::string blur = exposure_s > 0.0 ? fmt::format(", exposure {:.6g} s in up to {} instants", exposure_s, most_samples) : "";
+  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}{}), {} and {}\n", clip, frames, o.trajectory, width, height, fps,
+             video::ToString(look), blur, truth_path, toml_path);
+}
+
+struct SynthCompareOptions {
+  std::string truth, tracks;
+  double margin_px = -1.0, max_distance_px = -1.0;
+};
+
+// Per-frame points of a truth (/truth) or tracks (/tracks) group.
+std::map<std::int64_t, video::TruthFrame> PointsByFrame(const H5File& file, const std::string& group) {
+  for (const char* column : {"/frame", "/x_px", "/y_px"})
+    if (!H5Exists(file.id(), group + column))
+      throw InputError(fmt::format("{}: dataset {}{} is missing (expected the {} of hopper {})", file.path(), group, column,
+                                   group == "/truth" ? "truth.h5" : "tracks.h5", group == "/truth" ? "synth video" : "track"));
+  const std::vector<std::int64_t> frame = H5ReadInts(file.id(), group + "/frame");
+  const std::vector<double> x = H5ReadDoubles(file.id(), group + "/x_px"), y = H5ReadDoubles(file.id(), group + "/y_px");
+  if (x.size() != frame.size() || y.size() != frame.size())
+    throw InputError(fmt::format("{}: {}/frame, x_px and y_px have {}, {} and {} rows; expected equal lengths", file.path(), group,
+                                 frame.size(), x.size(), y.size()));
+  std::map<std::int64_t, video::TruthFrame> by_frame;
+  for (std::size_t i = 0; i < frame.size(); ++i) {
+    video::TruthFrame& f = by_frame[frame[i]];
+    f.frame = frame[i];
+    f.id.push_back(static_cast<std::int64_t>(i));
+    f.x_px.push_back(x[i]);
+    f.y_px.push_back(y[i]);
+  }
+  return by_frame;
+}
+
+void RunSynthCompare(const SynthCompareOptions& o) {
+  for (const std::string& path : {o.truth, o.tracks})
+    if (!std::filesystem::is_regular_file(path)) throw InputError(fmt::format("{}: no such file", path));
+  const H5File truth_file = H5File::OpenRead(o.truth), tracks_file = H5File::OpenRead(o.tracks);
+  for (const char* name : {"width_px", "height_px", "diameter_px"})
+    if (!H5HasAttribute(truth_file.id(), "/", name))
+      throw InputError(fmt::format("{}: root attribute {} is missing (expected the truth.h5 of hopper synth video)", o.truth, name));
+  const double diameter_px = H5GetDoubleAttribute(truth_file.id(), "/", "diameter_px");
+  const cv::Size size(static_cast<int>(H5GetDoubleAttribute(truth_file.id(), "/", "width_px")),
+                      static_cast<int>(H5GetDoubleAttribute(truth_file.id(), "/", "height_px")));
+  const double margin_px = o.margin_px >= 0.0 ? o.margin_px : diameter_px;
+  const double max_distance_px = o.max_distance_px > 0.0 ? o.max_distance_px : 0.25 * diameter_px;
+  if (!(max_distance_px < 0.5 * diameter_px * 1.0001))
+    throw InputError(fmt::format("--max-distance-px = {} violates max_distance_px <= d / 2 = {} (pairs would not be unique)", max_distance_px,
+                                 0.5 * diameter_px));
+  const auto truth = PointsByFrame(truth_file, "/truth");
+  const auto tracks = PointsByFrame(tracks_file, "/tracks");
+  if (truth.empty() || tracks.empty())
+    throw InputError(fmt::format("{}: no rows to compare ({} truth frames, {} tracked frames)", truth.empty() ? o.truth : o.tracks,
+                                 truth.size(), tracks.size()));
+  video::TruthMatch total;
+  std::int64_t frames = 0;
+  const video::TruthFrame none;
+  for (const auto& [frame, t] : truth) {
+    const auto it = tracks.find(frame);
+    if (it == tracks.end() && frame > tracks.rbegin()->first) break;  // the tracked part of the clip ended (max_frames)
+    const video::TruthFrame& d = it == tracks.end() ? none : it->second;
+    total.Add(video::MatchToTruth(t, d.x_px, d.y_px, size, margin_px, max_distance_px));
+    ++frames;
+  }
+  const double mm_per_px =
+      H5HasAttribute(truth_file.id(), "/", "mm_per_px") ? H5GetDoubleAttribute(truth_file.id(), "/", "mm_per_px") : std::nan("");
+  const double found = total.truth > 0 ? 100.0 * static_cast<double>(total.matched) / static_cast<double>(total.truth) : 0.0;
+  fmt::print("frames compared     {}\n", frames);
+  fmt::print("true beads          {} (centres at least {:.3g} px inside the frame)\n", total.truth, margin_px);
+  fmt::print("found               {} ({:.2f} %, within {:.3g} px), false detections {} of {}\n", total.matched, found, max_distance_px,
+             total.unmatched_detections, total.detections);
+  const double n = static_cast<double>(std::max<std::int64_t>(total.matched, 1));
+  fmt::print("RMS error           {:.4f} px ({:.4f} mm); mean offset ({:+.4f}, {:+.4f}) px\n", total.rms_px(), total.rms_px() * mm_per_px,
+             total.sum_dx_px / n, total.sum_dy_px / n);
+  if (H5Exists(tracks_file.id(), "/flow_rate")) {
+    const double tracked = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "crossings");
+    const double q = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "Q_grains_per_s");
+    const double q_se = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "Q_se_grains_per_s");
+    std::string true_text = H5HasAttribute(truth_file.id(), "/", "crossings")
+                                ? fmt::format("{:.0f}", H5GetDoubleAttribute(truth_file.id(), "/", "crossings"))
+                                : std::string("-");
+    if (H5HasAttribute(truth_file.id(), "/", "flow_rate_grains_per_s"))
+      true_text += fmt::format(" ({:.4g} grains/s)", H5GetDoubleAttribute(truth_file.id(), "/", "flow_rate_grains_per_s"));
+    fmt::print("outlet crossings    tracked {:.0f} (Q = {:.4g} +- {:.2g} grains/s), true {}\n", tracked, q, q_se, true_text);
+  }
 }
 
 }  // namespace
@@ -337,6 +488,9 @@ void RegisterSynthVideo(CLI::App& synth, AppContext& context) {
   cmd->add_option("--noise", o->noise, "read noise [grey levels, 8-bit scale] (shot noise is added)")->capture_default_str();
   cmd->add_option("--psf-sigma-px", o->psf_sigma_px, "optical blur [px]")->capture_default_str();
   cmd->add_option("--exposure", o->exposure, "motion blur: open-shutter fraction of the frame interval (0..1)")->capture_default_str();
+  cmd->add_option("--exposure-s", o->exposure_s,
+                  "motion blur: open-shutter time [s] centred on each frame (with --trajectory: at most the shortest trajectory "
+                  "interval; positions between frames by cubic Hermite interpolation)");
   cmd->add_option("--illumination-gradient", o->illumination_gradient, "relative illumination change across the frame")
       ->capture_default_str();
   cmd->add_option("--bit-depth", o->bit_depth, "8 or 16 (16 needs --codec png)")->capture_default_str();
@@ -356,10 +510,20 @@ void RegisterSynthVideo(CLI::App& synth, AppContext& context) {
     o->origin_x_given = cmd->count("--origin-x-m") > 0;
     o->origin_y_given = cmd->count("--origin-y-m") > 0;
     o->line_given = cmd->count("--line-y-m") > 0;
+    o->exposure_given = cmd->count("--exposure") > 0;
+    o->exposure_s_given = cmd->count("--exposure-s") > 0;
     o->kinematic_given = cmd->count("--fps") + cmd->count("--diameter-px") + cmd->count("--gap") + cmd->count("--v-outlet-m-s") +
                              cmd->count("--v-far-m-s") > 0;
     RunSynthVideo(*o, context);
   });
+
+  auto c = std::make_shared<SynthCompareOptions>();
+  CLI::App* compare = synth.add_subcommand("compare", "compare the tracks of hopper track with the truth of hopper synth video");
+  compare->add_option("--truth", c->truth, "truth.h5 written by hopper synth video")->required();
+  compare->add_option("--tracks", c->tracks, "tracks.h5 written by hopper track")->required();
+  compare->add_option("--margin-px", c->margin_px, "count beads whose centre is at least this far inside the frame [px] (default: d)");
+  compare->add_option("--max-distance-px", c->max_distance_px, "largest detection-truth distance of a pair [px] (default: d / 4)");
+  compare->callback([c] { RunSynthCompare(*c); });
 }
 
 }  // namespace hopper::apps

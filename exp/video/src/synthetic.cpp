@@ -1,4 +1,5 @@
-// Synthetic bead videos with exact truth: the kinematic chain flow and the analytic renderer
+// Synthetic bead videos with exact truth: the kinematic chain flow, the analytic renderer
+// (single instants and motion-blurred exposures) and the comparison of detections with the truth
 // (equations in exp/video/synthetic.hpp).
 #include "exp/video/synthetic.hpp"
 
@@ -6,8 +7,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include "core/error.hpp"
+#include "exp/video/link.hpp"
 
 namespace hopper::video {
 
@@ -185,6 +188,26 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
   return Finish(scene, options, rng);
 }
 
+cv::Mat RenderExposure(const std::vector<BeadsAt>& instants, cv::Size size, const RenderOptions& options, std::mt19937_64& rng) {
+  Check(options);
+  HOPPER_CHECK(!instants.empty()) << "an exposure needs at least one instant";
+  for (const BeadsAt& b : instants)
+    HOPPER_CHECK(b.diameters_px.size() == b.x_px.size() && b.y_px.size() == b.x_px.size()) << "one diameter per bead";
+  cv::Mat scene(size, CV_32FC1);
+  if (instants.size() == 1) {  // no averaging: exactly RenderPositions
+    DrawInstant(instants[0].x_px, instants[0].y_px, instants[0].diameters_px, options, scene);
+    return Finish(scene, options, rng);
+  }
+  cv::Mat instant(size, CV_32FC1);
+  scene.setTo(0.0f);
+  for (const BeadsAt& b : instants) {
+    DrawInstant(b.x_px, b.y_px, b.diameters_px, options, instant);
+    scene += instant;
+  }
+  scene *= 1.0 / static_cast<double>(instants.size());
+  return Finish(scene, options, rng);
+}
+
 cv::Mat Render(const KinematicFlow& flow, double t_frame, const RenderOptions& options, std::mt19937_64& rng) {
   Check(options);
   const cv::Size size(flow.options().width_px, flow.options().height_px);
@@ -200,6 +223,61 @@ cv::Mat Render(const KinematicFlow& flow, double t_frame, const RenderOptions& o
   }
   scene *= 1.0 / samples;
   return Finish(scene, options, rng);
+}
+
+void TruthMatch::Add(const TruthMatch& o) {
+  truth += o.truth;
+  matched += o.matched;
+  detections += o.detections;
+  unmatched_detections += o.unmatched_detections;
+  sum_sq_px += o.sum_sq_px;
+  sum_dx_px += o.sum_dx_px;
+  sum_dy_px += o.sum_dy_px;
+}
+
+TruthMatch MatchToTruth(const TruthFrame& truth, const std::vector<double>& x_px, const std::vector<double>& y_px, cv::Size size,
+                        double margin_px, double max_distance_px) {
+  HOPPER_CHECK(x_px.size() == y_px.size()) << "one y per x";
+  auto inside = [&](double x, double y) {
+    return x >= margin_px && y >= margin_px && x <= size.width - 1 - margin_px && y <= size.height - 1 - margin_px;
+  };
+  // Candidate pairs (distance, detection, true bead), then nearest first.
+  const std::vector<std::vector<int>> near = FindWithin(x_px, y_px, truth.x_px, truth.y_px, max_distance_px, CandidateSearch::kGrid);
+  struct Pair {
+    double distance;
+    int detection, bead;
+  };
+  std::vector<Pair> pairs;
+  for (std::size_t i = 0; i < near.size(); ++i)
+    for (const int j : near[i])
+      pairs.push_back({std::hypot(x_px[i] - truth.x_px[j], y_px[i] - truth.y_px[j]), static_cast<int>(i), j});
+  std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) {
+    return a.distance != b.distance ? a.distance < b.distance : std::tie(a.detection, a.bead) < std::tie(b.detection, b.bead);
+  });
+  std::vector<int> bead_of(x_px.size(), -1), detection_of(truth.size(), -1);
+  for (const Pair& p : pairs) {
+    if (bead_of[p.detection] >= 0 || detection_of[p.bead] >= 0) continue;
+    bead_of[p.detection] = p.bead;
+    detection_of[p.bead] = p.detection;
+  }
+  TruthMatch m;
+  for (std::size_t j = 0; j < truth.size(); ++j) {
+    if (!inside(truth.x_px[j], truth.y_px[j])) continue;
+    ++m.truth;
+    const int i = detection_of[j];
+    if (i < 0) continue;
+    ++m.matched;
+    const double dx = x_px[i] - truth.x_px[j], dy = y_px[i] - truth.y_px[j];
+    m.sum_sq_px += dx * dx + dy * dy;
+    m.sum_dx_px += dx;
+    m.sum_dy_px += dy;
+  }
+  for (std::size_t i = 0; i < x_px.size(); ++i) {
+    if (!inside(x_px[i], y_px[i])) continue;
+    ++m.detections;
+    if (bead_of[i] < 0) ++m.unmatched_detections;
+  }
+  return m;
 }
 
 TruthFrame RandomPacking(cv::Size size, double diameter_px, double spacing_px, double jitter_px, std::uint64_t seed) {

@@ -1,5 +1,6 @@
-// Streaming reader of H5MD DEM trajectories and the metres -> pixels mapping
-// (equations and layout in exp/video/include/exp/video/trajectory_source.hpp).
+// Streaming reader of H5MD DEM trajectories, the metres -> pixels mapping and the positions
+// between stored frames used for motion blur (equations and layout in
+// exp/video/include/exp/video/trajectory_source.hpp).
 #include "exp/video/trajectory_source.hpp"
 
 #include <fmt/format.h>
@@ -139,6 +140,74 @@ TruthFrame ToPixels(const TrajectoryFrame& frame, const std::vector<double>& rad
     t.vy_px_frame.push_back(-frame.vy_m_s[i] * frame_interval_s / s);
     diameters_px->push_back(d);
   }
+  return t;
+}
+
+namespace {
+
+// Position and velocity of grain i at t from frame f alone: p_f + v_f (t - t_f).
+void Linear(const TrajectoryFrame& f, std::size_t i, double t_s, TrajectoryFrame* out) {
+  const double dt = t_s - f.time_s;
+  out->x_m[i] = f.x_m[i] + f.vx_m_s[i] * dt;
+  out->y_m[i] = f.y_m[i] + f.vy_m_s[i] * dt;
+  out->vx_m_s[i] = f.vx_m_s[i];
+  out->vy_m_s[i] = f.vy_m_s[i];
+}
+
+// Grain i at t_a <= t <= t_b between frames a and b: cubic Hermite, or the linear rule from the
+// nearer frame when the grain jumps (header comment).
+void Between(const TrajectoryFrame& a, const TrajectoryFrame& b, std::size_t i, double t_s, double diameter_m,
+             TrajectoryFrame* out) {
+  const double h = b.time_s - a.time_s;
+  const double miss_x = b.x_m[i] - a.x_m[i] - 0.5 * h * (a.vx_m_s[i] + b.vx_m_s[i]);
+  const double miss_y = b.y_m[i] - a.y_m[i] - 0.5 * h * (a.vy_m_s[i] + b.vy_m_s[i]);
+  const bool nearer_a = t_s - a.time_s <= b.time_s - t_s;
+  if (!(std::hypot(miss_x, miss_y) <= diameter_m)) return Linear(nearer_a ? a : b, i, t_s, out);  // a jump (or NaN)
+  const double u = (t_s - a.time_s) / h, u2 = u * u, u3 = u2 * u;
+  const double h00 = 2 * u3 - 3 * u2 + 1, h10 = u3 - 2 * u2 + u, h01 = 3 * u2 - 2 * u3, h11 = u3 - u2;
+  out->x_m[i] = h00 * a.x_m[i] + h10 * h * a.vx_m_s[i] + h01 * b.x_m[i] + h11 * h * b.vx_m_s[i];
+  out->y_m[i] = h00 * a.y_m[i] + h10 * h * a.vy_m_s[i] + h01 * b.y_m[i] + h11 * h * b.vy_m_s[i];
+  const TrajectoryFrame& near = nearer_a ? a : b;
+  out->vx_m_s[i] = near.vx_m_s[i];
+  out->vy_m_s[i] = near.vy_m_s[i];
+}
+
+}  // namespace
+
+TrajectoryFrame PositionAt(const TrajectoryFrame* previous, const TrajectoryFrame& current, const TrajectoryFrame* next,
+                           double t_s, const std::vector<double>& radius_m) {
+  if (t_s == current.time_s) return current;
+  const std::size_t n = current.x_m.size();
+  HOPPER_CHECK(radius_m.size() == n) << "one radius per grain";
+  const TrajectoryFrame* a = t_s < current.time_s ? previous : &current;
+  const TrajectoryFrame* b = t_s < current.time_s ? &current : next;
+  HOPPER_CHECK(!a || (a->x_m.size() == n && t_s >= a->time_s)) << "t = " << t_s << " s is before the previous frame";
+  HOPPER_CHECK(!b || (b->x_m.size() == n && t_s <= b->time_s)) << "t = " << t_s << " s is after the next frame";
+  TrajectoryFrame out;
+  out.index = current.index;
+  out.time_s = t_s;
+  out.x_m.resize(n);
+  out.y_m.resize(n);
+  out.vx_m_s.resize(n);
+  out.vy_m_s.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (a && b)
+      Between(*a, *b, i, t_s, 2.0 * radius_m[i], &out);
+    else
+      Linear(current, i, t_s, &out);  // no neighbour on this side: along the velocity of the current frame
+  }
+  return out;
+}
+
+int ExposureSamples(double max_travel_px) {
+  if (!(max_travel_px > 0.0)) return 1;
+  return static_cast<int>(std::clamp(std::ceil(max_travel_px / kExposureSamplePx), 1.0, static_cast<double>(kMaxExposureSamples)));
+}
+
+std::vector<double> ExposureTimes(double t_mid_s, double exposure_s, int samples) {
+  HOPPER_CHECK(samples >= 1) << "samples = " << samples;
+  std::vector<double> t(samples);
+  for (int j = 0; j < samples; ++j) t[j] = samples == 1 ? t_mid_s : t_mid_s + exposure_s * ((j + 0.5) / samples - 0.5);
   return t;
 }
 

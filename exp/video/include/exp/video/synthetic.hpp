@@ -22,7 +22,7 @@
 //   B(x, y) = 1 + illumination_gradient (x / W - 0.5) + illumination_vignette (1 - (r/r_max)^2) - ...
 // Motion blur: the exposure (fraction of the frame interval) is sampled at `motion_samples`
 // instants symmetric about the frame time, so the blurred bead stays centred on its true
-// position. Sensor noise: Gaussian with variance read_noise^2 + shot_gain * I (grey levels),
+// position (RenderExposure: the same average over instants given by the caller). Sensor noise: Gaussian with variance read_noise^2 + shot_gain * I (grey levels),
 // then rounding to 8 or 16 bit. All intensities are in grey levels of the chosen depth.
 //
 //   hopper::video::KinematicOptions k;  k.width_px = 320;  k.height_px = 200;
@@ -37,6 +37,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <cmath>
 #include <cstdint>
 #include <random>
 #include <string>
@@ -116,6 +117,33 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
 cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px,
                         const std::vector<double>& diameters_px, cv::Size size, const RenderOptions& options,
                         std::mt19937_64& rng);
+
+// Bead centres and diameters [px] at one instant of an exposure (one diameter per bead).
+struct BeadsAt {
+  std::vector<double> x_px, y_px, diameters_px;
+};
+// Motion blur from explicit instants (e.g. DEM grains between trajectory frames,
+// exp/video/trajectory_source.hpp): the time average of the scenes at `instants` (equal
+// weights: the instants sample the open shutter uniformly), then illumination and noise as in
+// RenderPositions. With one instant the result is RenderPositions' exactly (same pixels for the
+// same rng state).
+cv::Mat RenderExposure(const std::vector<BeadsAt>& instants, cv::Size size, const RenderOptions& options, std::mt19937_64& rng);
+
+// Detections of a synthetic frame against its truth (`hopper synth compare`): true beads and
+// detections are paired one to one, nearest pairs first, among pairs closer than
+// max_distance_px. Counted over the evaluation area (centres at least margin_px inside the
+// frame): a true bead by its true centre, a detection by its detected centre.
+struct TruthMatch {
+  std::int64_t truth = 0;                 // true beads in the area
+  std::int64_t matched = 0;               // of those, paired with a detection
+  std::int64_t detections = 0;            // detections in the area
+  std::int64_t unmatched_detections = 0;  // of those, paired with no true bead (false positives)
+  double sum_sq_px = 0.0, sum_dx_px = 0.0, sum_dy_px = 0.0;  // over the matched true beads (detected - true)
+  void Add(const TruthMatch& other);
+  double rms_px() const { return matched > 0 ? std::sqrt(sum_sq_px / static_cast<double>(matched)) : 0.0; }
+};
+TruthMatch MatchToTruth(const TruthFrame& truth, const std::vector<double>& x_px, const std::vector<double>& y_px, cv::Size size,
+                        double margin_px, double max_distance_px);
 
 // Isolated or touching Gaussian-free test scenes: a triangular packing of spacing `spacing_px`
 // with random sub-pixel offsets (uniform in +-jitter_px) over a size.width x size.height frame.

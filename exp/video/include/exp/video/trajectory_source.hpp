@@ -17,6 +17,26 @@
 //   hopper::video::PixelMapping map{0.1667, 0.0, traj.box_m()[1]};
 //   hopper::video::TrajectoryFrame f = traj.Read(k);
 //   hopper::video::TruthFrame t = ToPixels(f, traj.radius_m(), map, dt_s, cv::Size(w, h), &diameters_px);
+//
+// Motion blur (PositionAt, ExposureTimes): a camera frame integrates the scene while the
+// shutter is open, over [t_k - T/2, t_k + T/2] around the stored frame time t_k (T the exposure
+// time, exposure_s; at most the shortest frame interval, so only the neighbouring frames k - 1
+// and k + 1 are needed). Positions between two stored frames a, b (t_a < t < t_b, h = t_b - t_a,
+// u = (t - t_a) / h) follow the cubic Hermite interpolant of the stored positions p and
+// velocities v:
+//     p(t) = (2u^3 - 3u^2 + 1) p_a + (u^3 - 2u^2 + u) h v_a + (3u^2 - 2u^3) p_b + (u^3 - u^2) h v_b,
+// which matches position and velocity at both frames and is exact for any motion at constant
+// acceleration (uniform motion, free fall). A grain "jumps" between a and b (re-injected at the
+// top after leaving through the outlet, or not finite in one of them) when the trapezoid
+// displacement misses by more than its diameter d:
+//     |p_b - p_a - h (v_a + v_b) / 2| > d        (smooth motion misses by ~ h |dv| / 2 << d);
+// a jumping grain is not drawn between the frames but moved along its velocity from the nearer
+// frame: p_a + v_a (t - t_a) if t - t_a <= t_b - t, else p_b + v_b (t - t_b). Outside the stored
+// frames (before the first, after the last) the same linear rule uses the end frame. The shutter
+// is sampled at n instants t_k + T ((j + 1/2) / n - 1/2), j = 0 .. n-1 (midpoint rule, symmetric
+// about t_k, so a uniformly moving grain's streak is centred on its position at mid-exposure,
+// the truth), with n = ExposureSamples(): one instant per kExposureSamplePx of the fastest
+// grain's travel in the exposure. T = 0 gives the single instant t_k: the unblurred frame.
 #pragma once
 
 #include <hdf5.h>
@@ -72,5 +92,23 @@ struct PixelMapping {
 // diameter), in pixels; ids are the grain ids. `diameters_px` receives their diameters.
 TruthFrame ToPixels(const TrajectoryFrame& frame, const std::vector<double>& radius_m, const PixelMapping& map,
                     double frame_interval_s, cv::Size size, std::vector<double>* diameters_px);
+
+// Position of every grain at time t_s (ordered by grain id like the frames) by the rule above,
+// from the stored frame `current` and its neighbours `previous` (earlier, may be null) and `next`
+// (later, may be null); t_s must lie within those frames' interval around current.time_s when
+// they are given. Velocities are those of the nearer stored frame. At t_s == current.time_s the
+// result is `current` exactly.
+TrajectoryFrame PositionAt(const TrajectoryFrame* previous, const TrajectoryFrame& current, const TrajectoryFrame* next,
+                           double t_s, const std::vector<double>& radius_m);
+
+// Travel per exposure instant [px] that ExposureSamples() aims at: finer than the 1/4 px at
+// which the streak's staircase ends blur into a ramp under the optical blur of a few tenths of a px.
+constexpr double kExposureSamplePx = 0.25;
+constexpr int kMaxExposureSamples = 64;
+// n = clamp(ceil(max_travel_px / kExposureSamplePx), 1, kMaxExposureSamples), with max_travel_px
+// the largest distance a grain in view covers during the exposure (speed x exposure time).
+int ExposureSamples(double max_travel_px);
+// The n instants t_mid_s + exposure_s ((j + 1/2) / n - 1/2), j = 0 .. n-1 (t_mid_s itself for n = 1).
+std::vector<double> ExposureTimes(double t_mid_s, double exposure_s, int samples);
 
 }  // namespace hopper::video
