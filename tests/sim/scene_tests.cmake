@@ -8,3 +8,5 @@ hopper_add_test(scene_cli_test SOURCES scene_cli_test.cpp LIBS hopperflow::sim L
 add_dependencies(scene_cli_test hopper)
 hopper_add_test(scene_fields_test SOURCES scene_fields_test.cpp LIBS hopperflow::sim LABELS slow)
 add_dependencies(scene_fields_test hopper)
+hopper_add_test(scene_grains_file_test SOURCES scene_grains_file_test.cpp LIBS hopperflow::sim LABELS unit)
+add_dependencies(scene_grains_file_test hopper)

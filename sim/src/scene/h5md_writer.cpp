@@ -84,6 +84,8 @@ void H5mdWriter::WriteFrame(std::int64_t step, double time_s, const std::vector<
                             const std::vector<double>& vx_m_s, const std::vector<double>& vy_m_s) {
   HOPPER_CHECK(file_) << "WriteFrame after Close";
   HOPPER_CHECK(x_m.size() == n_ && y_m.size() == n_ && vx_m_s.size() == n_ && vy_m_s.size() == n_);
+  HOPPER_CHECK(!spin_value_ || spin_written_) << "every frame of a trajectory has the spins, or none";
+  spin_written_ = false;
   pos_step_->Append(&step);
   pos_time_->Append(&time_s);
   for (std::size_t i = 0; i < n_; ++i) buffer_[2 * i] = x_m[i], buffer_[2 * i + 1] = y_m[i];
@@ -95,9 +97,33 @@ void H5mdWriter::WriteFrame(std::int64_t step, double time_s, const std::vector<
   times_.push_back(time_s);
 }
 
+void H5mdWriter::WriteFrame(std::int64_t step, double time_s, const std::vector<double>& x_m, const std::vector<double>& y_m,
+                            const std::vector<double>& vx_m_s, const std::vector<double>& vy_m_s,
+                            const std::vector<double>& omega_rad_s) {
+  HOPPER_CHECK(file_) << "WriteFrame after Close";
+  HOPPER_CHECK(omega_rad_s.size() == n_);
+  if (!spin_value_) {
+    HOPPER_CHECK(times_.empty()) << "every frame of a trajectory has the spins, or none";
+    const hid_t f = file_->id();
+    H5EnsureGroup(f, "/particles/all/angular_velocity");
+    spin_step_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/step", std::vector<hsize_t>{}, "", true);
+    spin_time_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/time", std::vector<hsize_t>{}, "s");
+    spin_value_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/value", std::vector<hsize_t>{n_}, "rad s-1",
+                                                 false, 1);
+  }
+  spin_step_->Append(&step);
+  spin_time_->Append(&time_s);
+  spin_value_->Append(omega_rad_s.data());
+  const std::size_t frames_before = times_.size();
+  spin_written_ = true;
+  WriteFrame(step, time_s, x_m, y_m, vx_m_s, vy_m_s);
+  HOPPER_CHECK(times_.size() == frames_before + 1);
+}
+
 void H5mdWriter::Close() {
   pos_step_.reset(), pos_time_.reset(), pos_value_.reset();
   vel_step_.reset(), vel_time_.reset(), vel_value_.reset();
+  spin_step_.reset(), spin_time_.reset(), spin_value_.reset();
   if (file_) file_->Close();
   file_.reset();
 }

@@ -189,13 +189,13 @@ void TrajectoryRecorder::AfterStep(Solver& solver) {
 void TrajectoryRecorder::Write(Solver& solver) {
   const Particles& p = solver.particles();
   const std::size_t n = p.size();
-  x_.assign(n, 0.0), y_.assign(n, 0.0), vx_.assign(n, 0.0), vy_.assign(n, 0.0);
+  x_.assign(n, 0.0), y_.assign(n, 0.0), vx_.assign(n, 0.0), vy_.assign(n, 0.0), omega_.assign(n, 0.0);
   for (std::size_t i = 0; i < n; ++i) {
     const std::uint32_t id = p.id[i];
     HOPPER_CHECK(id < n) << "grain ids must be 0..N-1, got " << id;
-    x_[id] = p.x_m[i], y_[id] = p.y_m[i], vx_[id] = p.vx_m_s[i], vy_[id] = p.vy_m_s[i];
+    x_[id] = p.x_m[i], y_[id] = p.y_m[i], vx_[id] = p.vx_m_s[i], vy_[id] = p.vy_m_s[i], omega_[id] = p.omega_rad_s[i];
   }
-  writer_->WriteFrame(solver.step(), solver.time_s(), x_, y_, vx_, vy_);
+  writer_->WriteFrame(solver.step(), solver.time_s(), x_, y_, vx_, vy_, omega_);
 }
 
 }  // namespace hopper::sim

@@ -5,12 +5,16 @@
 
 #include <fmt/format.h>
 
+#include <fmt/ranges.h>
+
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include "core/error.hpp"
+#include "core/h5.hpp"
 #include "core/units.hpp"
 #include "sim/material.hpp"
 
@@ -95,6 +99,102 @@ std::vector<ExplicitGrain> ReadGrainsCsv(const std::string& path, double default
     grains.push_back({MmToM(v[0]), MmToM(v[1]), v[2], v[3], v[4], MmToM(v[5])});
   }
   return grains;
+}
+
+// Unit attribute of an HDF5 dataset: one of `accepted`, else InputError naming file, dataset and value.
+void CheckUnit(hid_t f, const std::string& path, const std::string& dataset, const std::vector<std::string>& accepted) {
+  const std::string expected = fmt::format("\"{}\"", fmt::join(accepted, "\" or \""));
+  if (!H5HasAttribute(f, dataset, "unit"))
+    throw InputError(fmt::format("{}: dataset {} has no \"unit\" attribute; expected {} (SI)", path, dataset, expected));
+  const std::string unit = H5GetStringAttribute(f, dataset, "unit");
+  if (std::find(accepted.begin(), accepted.end(), unit) == accepted.end())
+    throw InputError(fmt::format("{}: dataset {} has unit = \"{}\"; expected {} (SI)", path, dataset, unit, expected));
+}
+
+// Reads explicit grains from one frame of an H5MD trajectory (the layout `hopper sim` writes,
+// h5md_writer.hpp): /particles/all/position/value (t, N, 2) in m (required),
+// /particles/all/velocity/value (t, N, 2) in m/s, /particles/all/angular_velocity/value (t, N)
+// in rad/s and /particles/all/radius (N) in m (each optional: 0, 0 and grains.diameter_mm / 2).
+// `frame` counts from 0; negative counts from the end (−1 = the last frame).
+std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t frame, double default_diameter_m,
+                                        const std::string& frame_where) {
+  if (!std::filesystem::exists(path)) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
+  const H5File file = H5File::OpenRead(path);
+  const hid_t f = file.id();
+  const std::string pos_path = "/particles/all/position/value";
+  if (!H5Exists(f, pos_path))
+    throw InputError(fmt::format("{}: dataset {} is missing (expected an H5MD trajectory as written by hopper sim: positions "
+                                 "(frames, N, 2) in m)",
+                                 path, pos_path));
+  CheckUnit(f, path, pos_path, {"m"});
+  std::vector<hsize_t> dims;
+  const std::vector<double> pos = H5ReadDoubles(f, pos_path, &dims);
+  if (dims.size() != 3 || dims[2] != 2 || dims[0] < 1 || dims[1] < 1)
+    throw InputError(fmt::format("{}: dataset {} has shape ({}); expected (frames >= 1, N >= 1, 2)", path, pos_path,
+                                 fmt::join(dims, ", ")));
+  const auto frames = static_cast<std::int64_t>(dims[0]);
+  const std::size_t n = dims[1];
+  const std::int64_t k = frame < 0 ? frames + frame : frame;
+  if (k < 0 || k >= frames)
+    throw InputError(fmt::format("{}: scene.grains_frame = {} but {} has {} frames (0 .. {}, or -1 .. -{} from the end)",
+                                 frame_where, frame, path, frames, frames - 1, frames));
+  const auto frame_of = [&](const std::string& dataset, std::size_t components, const std::vector<std::string>& units,
+                            std::vector<double>* out) {
+    if (!H5Exists(f, dataset)) return false;
+    CheckUnit(f, path, dataset, units);
+    std::vector<hsize_t> d;
+    const std::vector<double> all = H5ReadDoubles(f, dataset, &d);
+    const bool shape_ok = components == 1 ? (d.size() == 2) : (d.size() == 3 && d[2] == components);
+    if (!shape_ok || d[0] != dims[0] || d[1] != n)
+      throw InputError(fmt::format("{}: dataset {} has shape ({}); expected ({}, {}{}) like {}", path, dataset, fmt::join(d, ", "),
+                                   frames, n, components == 1 ? "" : ", " + std::to_string(components), pos_path));
+    out->assign(all.begin() + static_cast<std::ptrdiff_t>(k * n * components),
+                all.begin() + static_cast<std::ptrdiff_t>((k + 1) * n * components));
+    return true;
+  };
+  std::vector<double> vel, spin, radius;
+  const bool has_vel = frame_of("/particles/all/velocity/value", 2, {"m s-1", "m/s"}, &vel);
+  const bool has_spin = frame_of("/particles/all/angular_velocity/value", 1, {"rad s-1", "rad/s", "s-1", "1/s"}, &spin);
+  const std::string radius_path = "/particles/all/radius";
+  const bool has_radius = H5Exists(f, radius_path);
+  if (has_radius) {
+    CheckUnit(f, path, radius_path, {"m"});
+    std::vector<hsize_t> d;
+    radius = H5ReadDoubles(f, radius_path, &d);
+    if (d.size() != 1 || d[0] != n)
+      throw InputError(fmt::format("{}: dataset {} has shape ({}); expected ({}) like {}", path, radius_path, fmt::join(d, ", "), n,
+                                   pos_path));
+  }
+  const auto finite = [&](const std::string& dataset, std::size_t row, const char* what, double v) {
+    if (!std::isfinite(v))
+      throw InputError(fmt::format("{}: dataset {}, frame {}, row {}: {} = {} is not a finite number", path, dataset, k, row, what, v));
+  };
+  std::vector<ExplicitGrain> grains(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    ExplicitGrain& g = grains[i];
+    g.x_m = pos[(static_cast<std::size_t>(k) * n + i) * 2];
+    g.y_m = pos[(static_cast<std::size_t>(k) * n + i) * 2 + 1];
+    finite(pos_path, i, "x_m", g.x_m);
+    finite(pos_path, i, "y_m", g.y_m);
+    if (has_vel) {
+      g.vx_m_s = vel[2 * i], g.vy_m_s = vel[2 * i + 1];
+      finite("/particles/all/velocity/value", i, "vx_m_s", g.vx_m_s);
+      finite("/particles/all/velocity/value", i, "vy_m_s", g.vy_m_s);
+    }
+    if (has_spin) {
+      g.omega_rad_s = spin[i];
+      finite("/particles/all/angular_velocity/value", i, "omega_rad_s", g.omega_rad_s);
+    }
+    g.diameter_m = has_radius ? 2.0 * radius[i] : default_diameter_m;
+    if (!(g.diameter_m > 0) || !std::isfinite(g.diameter_m))
+      throw InputError(fmt::format("{}: dataset {}, row {}: radius = {} violates radius > 0", path, radius_path, i, radius[i]));
+  }
+  return grains;
+}
+
+bool IsHdf5Name(const std::filesystem::path& p) {
+  const std::string e = p.extension().string();
+  return e == ".h5" || e == ".hdf5" || e == ".h5md";
 }
 
 Scene Parse(const ConfigFile& file) {
@@ -302,7 +402,12 @@ Scene Parse(const ConfigFile& file) {
     if (meta.Has("grains_file")) {
       std::filesystem::path p = meta.String("grains_file");
       if (p.is_relative()) p = std::filesystem::path(file.path()).parent_path() / p;
-      for (const ExplicitGrain& g : ReadGrainsCsv(p.string(), d)) s.explicit_grains.push_back(g);
+      const std::int64_t frame = meta.Int("grains_frame", -1);
+      const std::vector<ExplicitGrain> read = IsHdf5Name(p) ? ReadGrainsH5(p.string(), frame, d, meta.Where("grains_frame"))
+                                                            : ReadGrainsCsv(p.string(), d);
+      if (meta.Has("grains_frame") && !IsHdf5Name(p))
+        meta.Check("grains_frame", false, "grains_frame applies to an HDF5 grains_file (.h5, .hdf5, .h5md) only");
+      for (const ExplicitGrain& g : read) s.explicit_grains.push_back(g);
     }
     if (s.explicit_grains.empty())
       root.Check("grain", false, "a grains scene needs at least one [[grain]] or scene.grains_file");

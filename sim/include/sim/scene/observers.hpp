@@ -13,7 +13,8 @@
 //                  of 0.05 d, with velocity (0, −speed_m_s) and zero spin. The grain keeps its
 //                  id, so N is conserved; it lands on the surface with a kinetic energy of order
 //                  ½ m (speed² + 2 g* 0.05 d), which does not disturb the pile.
-//   TrajectoryRecorder — writes a H5MD frame (H5mdWriter) every trajectory interval, rows by id.
+//   TrajectoryRecorder — writes a H5MD frame (H5mdWriter) every trajectory interval, rows by id,
+//                  with positions, velocities and spins (a frame can restart a run: grains_file).
 //
 //   hopper::sim::FlowCounter counter(scene, dt);  hopper::sim::Reinjector re(scene, dt);
 //   solver.AddObserver(&counter);  solver.AddObserver(&re);  solver.Run(steps);
@@ -107,7 +108,7 @@ class TrajectoryRecorder : public Observer {
   void Write(Solver& solver);
   H5mdWriter* writer_;
   std::int64_t every_;
-  std::vector<double> x_, y_, vx_, vy_;
+  std::vector<double> x_, y_, vx_, vy_, omega_;
 };
 
 }  // namespace hopper::sim
