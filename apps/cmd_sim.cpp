@@ -3,7 +3,9 @@
 // Outputs (--out DIR, the default out/sim/<scene name>):
 //   DIR/results.json   summary: status, Q ± σ_Q (grains/s and g/s), N, kinetic energy, max
 //                      overlap, contacts per grain, warm-up, wall time, particle-steps/s, provenance
-//   DIR/results.h5     the same values with units, the time series, the crossings, the final state
+//   DIR/results.h5     the same values with units, the time series, the crossings, the final state;
+//                      with a [fields] table also /fields, /outlet_fields, /outlet_profile,
+//                      /transition_fields, /transition_height (cg layout, docs/scene.md)
 //   DIR/series.csv     time, cumulative crossings, kinetic energy, max overlap
 //   DIR/trajectory.h5 + DIR/trajectory.xdmf   H5MD trajectory (when time.trajectory_interval_s > 0)
 // With --out FILE.json the summary goes to FILE.json and the others beside it as FILE.h5,
