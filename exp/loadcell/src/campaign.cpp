@@ -10,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <set>
@@ -57,6 +58,52 @@ char ParseDecimalWord(const std::string& word, const std::string& where) {
   throw InputError(fmt::format("{}: decimal = \"{}\" is not one of: auto, point ('.'), comma (',')", where, word));
 }
 
+// One manifest entry (a TOML [[run]] table with its [defaults], or a CSV row) as the two forms
+// give it to ReadEntry(). The geometry and grain keys are read, checked and converted the same
+// way for both forms; what the forms word differently (a missing or non-positive outlet, the
+// repeat number, the window) stays with the form.
+struct EntryKeys {
+  std::string where;  // "manifest.toml:12" / "manifest.csv:4": the location in messages
+  std::string file;   // the log file as written in the entry
+  // The number under `key` (NaN and *present = false when the entry does not give it); throws
+  // the form's InputError for a value that is not a number.
+  std::function<double(const std::string& key, bool* present)> number;
+  // Throws the form's InputError when outlet_mm is missing or not > 0.
+  std::function<void(double outlet_mm, bool present)> check_outlet;
+  // Sets c->repeat and c->window_s, checked in the form's words.
+  std::function<void(RunConfiguration* c)> repeat_and_window;
+};
+
+// The configuration of one entry: outlet, baffle / width, grain diameter, density and mass in the
+// order both forms have always checked them; `names` collects the file stems (they must differ).
+RunConfiguration ReadEntry(const std::string& manifest_path, const EntryKeys& keys, std::set<std::string>* names) {
+  RunConfiguration c;
+  c.where = keys.where;
+  c.file = ResolvePath(manifest_path, keys.file);
+  c.name = std::filesystem::path(c.file).stem().string();
+  bool has_outlet, has_baffle, has_width, has_d, has_rho, has_mass;
+  const double outlet_mm = keys.number("outlet_mm", &has_outlet);
+  const double baffle_mm = keys.number("baffle_mm", &has_baffle);
+  const double width_mm = keys.number("width_mm", &has_width);
+  const double d_mm = keys.number("grain_diameter_mm", &has_d);
+  const double rho = keys.number("grain_density_kg_m3", &has_rho);
+  const double mass_g = keys.number("grain_mass_g", &has_mass);
+  keys.check_outlet(outlet_mm, has_outlet);
+  c.outlet_m = MmToM(outlet_mm);
+  c.baffle_m = has_baffle ? MmToM(baffle_mm) : kNaN;
+  c.width_m = has_width ? MmToM(width_mm) : kNaN;
+  c.grain_diameter_m = has_d ? MmToM(d_mm) : 2e-3;
+  c.grain_mass_kg = has_mass ? mass_g * kGram_kg : 0.0;
+  if (has_d && !(d_mm > 0)) throw InputError(fmt::format("{}: grain_diameter_mm = {} violates grain_diameter_mm > 0", c.where, d_mm));
+  if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", c.where, mass_g));
+  if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", c.where, rho));
+  keys.repeat_and_window(&c);
+  CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
+  if (!names->insert(c.name).second)
+    throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", c.where, c.name));
+  return c;
+}
+
 Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
   ConfigFile file = ConfigFile::Load(path);
   Manifest m;
@@ -81,7 +128,11 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
   if (runs.empty()) throw InputError(fmt::format("{}: no [[run]] entries (each names a log file and its configuration)", path));
   std::set<std::string> names;
   for (const ConfigTable& run : runs) {
-    auto number = [&](const std::string& key, bool* present) {
+    EntryKeys keys;
+    keys.where = run.Where("file");
+    keys.file = run.String("file");
+    // A key of the run, else of [defaults].
+    keys.number = [&](const std::string& key, bool* present) {
       if (run.Has(key)) {
         *present = true;
         return run.Double(key);
@@ -89,40 +140,22 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
       *present = defaults.Has(key);
       return defaults.Double(key, kNaN);
     };
-    RunConfiguration c;
-    c.where = run.Where("file");
-    c.file = ResolvePath(path, run.String("file"));
-    c.name = std::filesystem::path(c.file).stem().string();
-    bool has_outlet, has_baffle, has_width, has_d, has_rho, has_mass;
-    const double outlet_mm = number("outlet_mm", &has_outlet);
-    const double baffle_mm = number("baffle_mm", &has_baffle);
-    const double width_mm = number("width_mm", &has_width);
-    const double d_mm = number("grain_diameter_mm", &has_d);
-    const double rho = number("grain_density_kg_m3", &has_rho);
-    const double mass_g = number("grain_mass_g", &has_mass);
-    if (!has_outlet) throw InputError(fmt::format("{}: {}: missing outlet_mm (in the run or in [defaults])", run.Where("file"), run.path()));
-    run.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
-    defaults.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
-    c.outlet_m = MmToM(outlet_mm);
-    c.baffle_m = has_baffle ? MmToM(baffle_mm) : kNaN;
-    c.width_m = has_width ? MmToM(width_mm) : kNaN;
-    c.grain_diameter_m = has_d ? MmToM(d_mm) : 2e-3;
-    c.grain_mass_kg = has_mass ? mass_g * kGram_kg : 0.0;
-    if (has_d && !(d_mm > 0)) throw InputError(fmt::format("{}: grain_diameter_mm = {} violates grain_diameter_mm > 0", c.where, d_mm));
-    if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", c.where, mass_g));
-    if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", c.where, rho));
-    const std::int64_t repeat = run.Int("repeat", 0);
-    run.Check("repeat", repeat >= 0, "repeat >= 0");
-    c.repeat = static_cast<int>(repeat);
-    if (run.Has("window_s")) {
-      const std::vector<double> w = run.DoubleArray("window_s");
-      run.Check("window_s", w.size() == 2 && w[0] < w[1], "window_s = [start, end] with start < end");
-      c.window_s = std::make_pair(w[0], w[1]);
-    }
-    CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
-    if (!names.insert(c.name).second)
-      throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", c.where, c.name));
-    m.runs.push_back(c);
+    keys.check_outlet = [&](double outlet_mm, bool present) {
+      if (!present) throw InputError(fmt::format("{}: {}: missing outlet_mm (in the run or in [defaults])", run.Where("file"), run.path()));
+      run.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
+      defaults.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
+    };
+    keys.repeat_and_window = [&](RunConfiguration* c) {
+      const std::int64_t repeat = run.Int("repeat", 0);
+      run.Check("repeat", repeat >= 0, "repeat >= 0");
+      c->repeat = static_cast<int>(repeat);
+      if (run.Has("window_s")) {
+        const std::vector<double> w = run.DoubleArray("window_s");
+        run.Check("window_s", w.size() == 2 && w[0] < w[1], "window_s = [start, end] with start < end");
+        c->window_s = std::make_pair(w[0], w[1]);
+      }
+    };
+    m.runs.push_back(ReadEntry(path, keys, &names));
   }
   file.RejectUnknownKeys();
   return m;
@@ -176,7 +209,7 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
     std::map<std::string, std::string> cell;
     for (std::size_t i = 0; i < header.size(); ++i) cell[header[i]] = i < f.size() ? f[i] : "";
     const std::string where = fmt::format("{}:{}", path, line_number);
-    auto number = [&](const std::string& key, bool* present) {
+    auto parse = [&](const std::string& key, bool* present) {
       const std::string& v = cell[key];
       *present = !v.empty();
       if (v.empty()) return kNaN;
@@ -191,42 +224,40 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
         throw InputError(fmt::format("{}: column \"{}\": \"{}\" is not a number", where, key, v));
       return x;
     };
-    RunConfiguration c;
-    c.where = where;
     if (cell["file"].empty()) throw InputError(fmt::format("{}: column \"file\" is empty", where));
-    c.file = ResolvePath(path, cell["file"]);
-    c.name = std::filesystem::path(c.file).stem().string();
-    bool has_outlet, has_baffle, has_width, has_d, has_rho, has_mass, has_r, has_w0, has_w1;
-    const double outlet_mm = number("outlet_mm", &has_outlet);
-    const double baffle_mm = number("baffle_mm", &has_baffle);
-    const double width_mm = number("width_mm", &has_width);
-    const double d_mm = number("grain_diameter_mm", &has_d);
-    const double rho = number("grain_density_kg_m3", &has_rho);
-    const double mass_g = number("grain_mass_g", &has_mass);
-    const double repeat = number("repeat", &has_r);
-    const double w0 = number("window_start_s", &has_w0);
-    const double w1 = number("window_end_s", &has_w1);
-    if (!has_outlet || !(outlet_mm > 0))
-      throw InputError(fmt::format("{}: column \"outlet_mm\" = \"{}\" violates outlet_mm > 0", where, cell["outlet_mm"]));
-    if (has_d && !(d_mm > 0)) throw InputError(fmt::format("{}: grain_diameter_mm = {} violates grain_diameter_mm > 0", where, d_mm));
-    if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", where, mass_g));
-    if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", where, rho));
-    if (has_r && !(repeat >= 0 && repeat == std::floor(repeat)))
-      throw InputError(fmt::format("{}: repeat = {} violates repeat = 0, 1, 2, ...", where, cell["repeat"]));
-    if (has_w0 != has_w1 || (has_w0 && !(w0 < w1)))
-      throw InputError(fmt::format("{}: window_start_s = \"{}\", window_end_s = \"{}\" violates start < end (both or neither)",
-                                   where, cell["window_start_s"], cell["window_end_s"]));
-    c.outlet_m = MmToM(outlet_mm);
-    c.baffle_m = has_baffle ? MmToM(baffle_mm) : kNaN;
-    c.width_m = has_width ? MmToM(width_mm) : kNaN;
-    c.grain_diameter_m = has_d ? MmToM(d_mm) : 2e-3;
-    c.grain_mass_kg = has_mass ? mass_g * kGram_kg : 0.0;
-    c.repeat = has_r ? static_cast<int>(repeat) : 0;
-    if (has_w0) c.window_s = std::make_pair(w0, w1);
-    CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
-    if (!names.insert(c.name).second)
-      throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", where, c.name));
-    m.runs.push_back(c);
+    // Every number cell is parsed before any value is checked (a cell that is not a number is
+    // reported first, whatever else the row gets wrong).
+    std::map<std::string, std::pair<double, bool>> number;  // key -> (value, present)
+    for (const char* key : {"outlet_mm", "baffle_mm", "width_mm", "grain_diameter_mm", "grain_density_kg_m3", "grain_mass_g", "repeat",
+                            "window_start_s", "window_end_s"}) {
+      bool present = false;
+      const double x = parse(key, &present);
+      number[key] = {x, present};
+    }
+    EntryKeys keys;
+    keys.where = where;
+    keys.file = cell["file"];
+    keys.number = [&](const std::string& key, bool* present) {
+      *present = number.at(key).second;
+      return number.at(key).first;
+    };
+    keys.check_outlet = [&](double outlet_mm, bool present) {
+      if (!present || !(outlet_mm > 0))
+        throw InputError(fmt::format("{}: column \"outlet_mm\" = \"{}\" violates outlet_mm > 0", where, cell["outlet_mm"]));
+    };
+    keys.repeat_and_window = [&](RunConfiguration* c) {
+      const auto [repeat, has_r] = number.at("repeat");
+      const auto [w0, has_w0] = number.at("window_start_s");
+      const auto [w1, has_w1] = number.at("window_end_s");
+      if (has_r && !(repeat >= 0 && repeat == std::floor(repeat)))
+        throw InputError(fmt::format("{}: repeat = {} violates repeat = 0, 1, 2, ...", where, cell["repeat"]));
+      if (has_w0 != has_w1 || (has_w0 && !(w0 < w1)))
+        throw InputError(fmt::format("{}: window_start_s = \"{}\", window_end_s = \"{}\" violates start < end (both or neither)",
+                                     where, cell["window_start_s"], cell["window_end_s"]));
+      c->repeat = has_r ? static_cast<int>(repeat) : 0;
+      if (has_w0) c->window_s = std::make_pair(w0, w1);
+    };
+    m.runs.push_back(ReadEntry(path, keys, &names));
   }
   if (m.runs.empty()) throw InputError(fmt::format("{}: no runs (a header row and one row per log file expected)", path));
   return m;

@@ -87,6 +87,68 @@ TEST(Manifest, CsvWithEmptyCells) {
   EXPECT_THAT(ManifestError(dir / "col.csv"), AllOf(HasSubstr("col.csv:1"), HasSubstr("unknown column \"baffle\"")));
 }
 
+// The two manifest forms share one reader of the geometry and grain keys: the same entries give
+// the same configurations, and the same bad value gives the same message apart from the location.
+TEST(Manifest, TomlAndCsvGiveTheSameConfigurationsAndMessages) {
+  test::ScratchDir dir("loadcell_manifest_forms");
+  Write(dir / "m.toml",
+        "[[run]]\nfile = \"a.csv\"\noutlet_mm = 18\nbaffle_mm = 5\nrepeat = 1\n"
+        "[[run]]\nfile = \"b.csv\"\noutlet_mm = 12\nwidth_mm = 40\nrepeat = 2\ngrain_diameter_mm = 3\ngrain_density_kg_m3 = 2500\n"
+        "window_s = [1.5, 9]\n"
+        "[[run]]\nfile = \"c.csv\"\noutlet_mm = 18\nbaffle_mm = 5\nwidth_mm = 28\ngrain_mass_g = 0.04\n");
+  Write(dir / "m.csv",
+        "file,outlet_mm,baffle_mm,width_mm,repeat,grain_diameter_mm,grain_density_kg_m3,grain_mass_g,window_start_s,window_end_s\n"
+        "a.csv,18,5,,1,,,,,\nb.csv,12,,40,2,3,2500,,1.5,9\nc.csv,18,5,28,,,,0.04,,\n");
+  const Manifest t = ReadManifest(dir / "m.toml", ReadOptions{}), c = ReadManifest(dir / "m.csv", ReadOptions{});
+  ASSERT_EQ(t.runs.size(), 3u);
+  ASSERT_EQ(c.runs.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const RunConfiguration &a = t.runs[i], &b = c.runs[i];
+    EXPECT_EQ(a.file, b.file);
+    EXPECT_EQ(a.name, b.name);
+    EXPECT_DOUBLE_EQ(a.outlet_m, b.outlet_m);
+    EXPECT_DOUBLE_EQ(a.baffle_m, b.baffle_m);
+    EXPECT_DOUBLE_EQ(a.width_m, b.width_m);
+    EXPECT_DOUBLE_EQ(a.grain_diameter_m, b.grain_diameter_m);
+    EXPECT_DOUBLE_EQ(a.grain_mass_kg, b.grain_mass_kg);
+    EXPECT_EQ(a.repeat, b.repeat);
+    EXPECT_EQ(a.window_s, b.window_s);
+  }
+  // b: m = rho pi d^3 / 6 = 2500 * pi * (3e-3)^3 / 6 = 3.534e-5 kg; W_B = (40 - 12) / 2 = 14 mm.
+  EXPECT_NEAR(c.runs[1].grain_mass_kg, 2500 * M_PI * 27e-9 / 6, 1e-15);
+  EXPECT_NEAR(c.runs[1].baffle_m, 14e-3, 1e-12);
+
+  // Bad values of the shared keys, as a TOML run (outlet_mm = 18 first) and as a CSV row.
+  struct Bad {
+    std::string toml, csv_header, csv_row;
+  };
+  const std::vector<Bad> cases = {
+      {"baffle_mm = 5\ngrain_diameter_mm = -2\n", "baffle_mm,grain_diameter_mm", "5,-2"},
+      {"baffle_mm = 5\ngrain_mass_g = 0\n", "baffle_mm,grain_mass_g", "5,0"},
+      {"baffle_mm = 5\ngrain_density_kg_m3 = -7800\n", "baffle_mm,grain_density_kg_m3", "5,-7800"},
+      {"baffle_mm = -1\n", "baffle_mm", "-1"},
+      {"width_mm = 10\n", "width_mm", "10"},
+      {"baffle_mm = 5\nwidth_mm = 30\n", "baffle_mm,width_mm", "5,30"},
+      {"repeat = 1\n", "repeat", "1"},  // neither baffle_mm nor width_mm
+  };
+  auto after_location = [](const std::string& message, const std::string& file) {
+    // "<dir>/bad.toml:2: rest" -> "rest"; the file name must be in the location.
+    const std::size_t at = message.find(file + ":");
+    if (at == std::string::npos) return std::string("no location in: ") + message;
+    const std::size_t colon = message.find(": ", at);
+    return message.substr(colon + 2);
+  };
+  for (const Bad& b : cases) {
+    Write(dir / "bad.toml", "[[run]]\nfile = \"a.csv\"\noutlet_mm = 18\n" + b.toml);
+    Write(dir / "bad.csv", "file,outlet_mm," + b.csv_header + "\na.csv,18," + b.csv_row + "\n");
+    const std::string from_toml = ManifestError(dir / "bad.toml"), from_csv = ManifestError(dir / "bad.csv");
+    ASSERT_FALSE(from_toml.empty()) << b.toml;
+    EXPECT_EQ(after_location(from_toml, "bad.toml"), after_location(from_csv, "bad.csv")) << b.toml;
+    EXPECT_THAT(from_csv, HasSubstr("bad.csv:2: ")) << b.csv_row;
+    EXPECT_THAT(from_toml, HasSubstr("bad.toml:2: ")) << b.toml;  // the run's file line
+  }
+}
+
 RunOutcome Fake(double wb_mm, int repeat, double q_g_s, double se_g_s) {
   RunOutcome r;
   r.config.outlet_m = 18e-3;
