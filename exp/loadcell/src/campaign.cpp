@@ -1,6 +1,7 @@
-// Campaign processing (see campaign.hpp): manifest reading, per-run analysis with errors kept
-// per file, per-configuration statistics (Student t interval, modified z-score outliers) and
-// the JSON / CSV / HDF5 outputs. Units at the boundary: mm, g, g/s, grains/s; SI inside.
+// Campaign processing (see campaign.hpp): manifest reading (TOML and CSV forms, one reader of
+// the per-run keys, ReadEntry), per-run analysis with errors kept per file, per-configuration
+// statistics (Student t interval, leave-one-out outliers) and the JSON / CSV / HDF5 outputs.
+// Units at the boundary: mm, g, g/s, grains/s; SI inside.
 #include "exp/loadcell/campaign.hpp"
 
 #include <fmt/format.h>
