@@ -1,14 +1,18 @@
 // Throughput of the video pipeline on rendered full-size frames (1280 x 800 px): bead detection
-// (both looks), linking, and locate + link + velocities as run by `hopper track` (decoding and
-// HDF5 writing excluded; docs/video.md has the end-to-end figures). Items = frames, so
-// "items_per_second" is frames/s. Bead diameter 18 px gives ~3000 beads per frame; 12 px ~6800.
+// (both looks; back-lit with 1 or 2 fit sweeps), linking, and locate + link + velocities as run
+// by `hopper track` (decoding and HDF5 writing excluded; docs/video.md has the end-to-end
+// figures). Items = frames, so "items_per_second" is frames/s. Bead diameter 18 px gives ~3000
+// beads per frame; 12 px ~6800. BM_LocateAccuracy gives recall, precision and RMS error against
+// the exact truth on the kinematic chain flow and on triangular packings that touch or overlap
+// (DEM-like).
 //
 //   build-*/bench/video/bench_video --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
-#include <map>
 #include <cmath>
+#include <cstdint>
+#include <map>
 #include <random>
 #include <vector>
 
@@ -57,6 +61,7 @@ void BM_Locate(benchmark::State& state) {
   LocateOptions o;
   o.look = look;
   o.diameter_px = d;
+  o.fit_sweeps = static_cast<int>(state.range(2));
   LocateWorkspace ws;
   std::size_t found = 0;
   int f = 0;
@@ -68,7 +73,15 @@ void BM_Locate(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
   state.counters["beads"] = static_cast<double>(found) / state.iterations();
 }
-BENCHMARK(BM_Locate)->Args({0, 18})->Args({1, 18})->Args({0, 12})->Args({1, 12})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Locate)
+    ->ArgNames({"look", "d", "sweeps"})
+    ->Args({0, 18, 1})
+    ->Args({0, 18, 2})
+    ->Args({1, 18, 1})
+    ->Args({0, 12, 1})
+    ->Args({1, 12, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // Locate + link + velocities; frames located `threads` at a time in parallel (OpenMP), linked in
 // order, as RunTracking does.
@@ -110,12 +123,31 @@ BENCHMARK(BM_Pipeline)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// A triangular packing (rows along x) of spacing `spacing_px` with uniform offsets of +-0.3 px.
+TruthFrame Triangular(cv::Size size, double spacing_px, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-0.3, 0.3);
+  TruthFrame t;
+  const double row = spacing_px * std::sqrt(3.0) / 2.0;
+  for (int r = 0; r * row < size.height + spacing_px; ++r)
+    for (double x = (r & 1) * 0.5 * spacing_px; x < size.width + spacing_px; x += spacing_px) {
+      t.id.push_back(static_cast<std::int64_t>(t.id.size()));
+      t.x_px.push_back(x + jitter(rng));
+      t.y_px.push_back(r * row + jitter(rng));
+      t.vx_px_frame.push_back(0.0);
+      t.vy_px_frame.push_back(0.0);
+    }
+  return t;
+}
+
 // Accuracy figures on the full-size frames (counters, not speed): recall, precision and RMS
 // localisation error against the exact truth, over beads at least 2 d inside the frame ("_in")
-// and over all beads at least d/2 inside ("_all").
+// and over all beads at least d/2 inside ("_all"). Scene 0: kinematic chain flow; 1: triangular
+// packing, touching (spacing d); 2: overlapping (spacing 0.98 d, as soft DEM grains).
 void BM_LocateAccuracy(benchmark::State& state) {
   const Look look = state.range(0) == 0 ? Look::kBackLit : Look::kFrontLit;
   const double d = static_cast<double>(state.range(1));
+  const int scene = static_cast<int>(state.range(2));
   KinematicOptions k;
   k.width_px = 1280;
   k.height_px = 800;
@@ -128,12 +160,14 @@ void BM_LocateAccuracy(benchmark::State& state) {
   LocateOptions o;
   o.look = look;
   o.diameter_px = d;
+  o.fit_sweeps = static_cast<int>(state.range(3));
+  const cv::Size size(1280, 800);
   double stats[2][4] = {};  // [area][truth, detected, matched, squared error]
   for (auto _ : state) {
     for (int f = 0; f < 4; ++f) {
-      const cv::Mat frame = Render(flow, 7.3 * f, r, rng);
+      const TruthFrame t = scene == 0 ? flow.At(7.3 * f) : Triangular(size, (scene == 1 ? 1.0 : 0.98) * d, 20 + f);
+      const cv::Mat frame = scene == 0 ? Render(flow, 7.3 * f, r, rng) : RenderPositions(t.x_px, t.y_px, d, size, r, rng);
       const Detections det = Locate(frame, o);
-      const TruthFrame t = flow.At(7.3 * f);
       const auto near = FindWithin(det.x_px, det.y_px, t.x_px, t.y_px, 0.4 * d, CandidateSearch::kGrid);
       for (int a = 0; a < 2; ++a) {
         const double m = a == 0 ? 2.0 * d : 0.5 * d;
@@ -160,7 +194,19 @@ void BM_LocateAccuracy(benchmark::State& state) {
   state.counters["rms_px_all"] = std::sqrt(stats[1][3] / stats[1][2]);
   state.counters["beads"] = stats[1][0] / (4.0 * state.iterations());
 }
-BENCHMARK(BM_LocateAccuracy)->Args({0, 12})->Args({1, 12})->Args({0, 18})->Args({1, 18})->Iterations(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LocateAccuracy)
+    ->ArgNames({"look", "d", "scene", "sweeps"})
+    ->Args({0, 12, 0, 1})
+    ->Args({1, 12, 0, 1})
+    ->Args({0, 18, 0, 1})
+    ->Args({1, 18, 0, 1})
+    ->Args({0, 12, 1, 1})
+    ->Args({0, 12, 2, 1})
+    ->Args({0, 12, 2, 2})
+    ->Args({1, 12, 1, 1})
+    ->Args({1, 12, 2, 1})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 void BM_Link(benchmark::State& state) {
   const CandidateSearch search = state.range(0) == 0 ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;

@@ -1,5 +1,6 @@
 // Bead detection: normalisation by the local brightness envelope, matched filtering, local
-// maxima and centroid refinement with neighbour subtraction (see exp/video/locate.hpp).
+// maxima, then a least-squares fit of every back-lit bead with its neighbours modelled, or the
+// centroid of the front-lit spot (see exp/video/locate.hpp for the method and the conventions).
 #include "exp/video/locate.hpp"
 
 #include <fmt/format.h>
@@ -44,6 +45,7 @@ bool LocateOptions::Validate(std::string* why) const {
     return fail(fmt::format("detect.spot_sigma_px = {} violates 0 <= spot_sigma_px < diameter_px / 2", spot_sigma_px));
   if (refine_iterations < 1 || refine_iterations > 50)
     return fail(fmt::format("detect.refine_iterations = {} violates 1 <= refine_iterations <= 50", refine_iterations));
+  if (fit_sweeps < 1 || fit_sweeps > 10) return fail(fmt::format("detect.fit_sweeps = {} violates 1 <= fit_sweeps <= 10", fit_sweeps));
   if (!mask.empty() && mask.type() != CV_8UC1) return fail("detect.mask must be an 8-bit single-channel image");
   return true;
 }
@@ -93,84 +95,11 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope) {
   cv::max(*envelope, 1e-6, *envelope);
 }
 
-// Radial bead profile tabulated in rho, normalised to 1 on the plateau. With the edge
-// e(rho) = 0.5 erfc((rho - r) / (sqrt(2) s)) and a bead absorbing the fraction a of the light,
-// the optical density of one bead is -ln(1 - a e(rho)); the table holds that over -ln(1 - a).
-// Optical densities of overlapping shadows add (Beer-Lambert), so a sum of such profiles
-// models a dense packing exactly where their edges meet; a = 0 gives e(rho) itself.
-struct EdgeTable {
-  static constexpr double kStep = 1.0 / 64.0;
-  EdgeTable(double r, double s, double reach, double a) : reach_(reach) {
-    const int n = static_cast<int>(reach / kStep) + 2;
-    values_.resize(n);
-    for (int i = 0; i < n; ++i) {
-      const double e = 0.5 * std::erfc((i * kStep - r) / (std::sqrt(2.0) * s));
-      values_[i] = a > 1e-6 ? -std::log(1.0 - a * e) / -std::log(1.0 - a) : e;
-    }
-    BuildSquared();
-  }
-  double operator()(double rho) const {
-    if (rho >= reach_) return 0.0;
-    const double u = rho / kStep;
-    const int i = static_cast<int>(u);
-    const double f = u - i;
-    return values_[i] * (1.0 - f) + values_[i + 1] * f;
-  }
-  // The same profile looked up by the squared distance (no square root in the pixel loops);
-  // the table in rho^2 has steps of 1/32 px^2, i.e. < 0.003 px in rho beyond rho = 6 px, where
-  // the edge lies, and coarser only on the flat plateau.
-  float AtSquared(float rho2) const {
-    if (rho2 >= reach2_) return 0.0f;
-    const float u = rho2 * kInvStep2;
-    const int i = static_cast<int>(u);
-    const float f = u - i;
-    return squared_[i] * (1.0f - f) + squared_[i + 1] * f;
-  }
-  void BuildSquared() {
-    reach2_ = static_cast<float>(reach_ * reach_);
-    const int n = static_cast<int>(reach2_ * kInvStep2) + 2;
-    squared_.resize(n);
-    for (int i = 0; i < n; ++i) squared_[i] = static_cast<float>((*this)(std::sqrt(i / kInvStep2)));
-  }
-  static constexpr float kInvStep2 = 32.0f;
-  double reach_;
-  float reach2_ = 0.0f;
-  std::vector<double> values_;
-  std::vector<float> squared_;
-};
-
-// Adds (sign = +1) or removes (-1) bead model A * edge(|p - c|) to/from `model`.
-void Splat(cv::Mat& model, double cx, double cy, double amplitude, const EdgeTable& edge, double sign) {
-  const double reach = edge.reach_;
-  const int x0 = std::max(0, static_cast<int>(std::floor(cx - reach)));
-  const int x1 = std::min(model.cols - 1, static_cast<int>(std::ceil(cx + reach)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(cy - reach)));
-  const int y1 = std::min(model.rows - 1, static_cast<int>(std::ceil(cy + reach)));
-  for (int y = y0; y <= y1; ++y) {
-    float* row = model.ptr<float>(y);
-    const float dy = static_cast<float>(y - cy);
-    const float a = static_cast<float>(sign * amplitude);
-    for (int x = x0; x <= x1; ++x) {
-      const float dx = static_cast<float>(x - cx);
-      row[x] += a * edge.AtSquared(dx * dx + dy * dy);
-    }
-  }
-}
-
-// One centroid step of `values` (minus `subtract` if given, plus own model) in a disc window
-// of radius w around (cx, cy), with fractional weights at the rim and the ring mean as baseline.
-struct OwnModel {
-  const EdgeTable* edge = nullptr;  // null: no model subtraction
-  double x = 0.0, y = 0.0, amplitude = 0.0;
-};
-
-// Iterative centroid of `values` (minus the neighbours' model: model - own bead, when given) in a
-// disc window of radius w, with fractional weights at the rim and the mean over the ring
-// [w + 0.5, w + 1.5) as baseline. The residual is extracted once into a patch around the start
-// (the own model is fixed during a pass); iterations stop when a step is below 1e-3 px, or keep
-// the last estimate when the window would leave the patch or the bead (a step above r).
-void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel& own, double w, double r, int iterations,
-                    std::vector<float>* patch, double* cx, double* cy) {
+// Iterative centroid of `values` in a disc window of radius w, with fractional weights at the rim
+// and the mean over the ring [w + 0.5, w + 1.5) as baseline; iterations stop when a step is below
+// 1e-3 px, or keep the last estimate when the window would move more than min(r, 2 px) from the
+// start. Used for the front-lit spots and, with `deblend` off, for back-lit beads.
+void RefineCentroid(const cv::Mat& values, double w, double r, int iterations, double* cx, double* cy) {
   constexpr double kMaxShift = 2.0;
   const double reach = w + 1.5 + kMaxShift;
   const double sx = *cx, sy = *cy;
@@ -178,24 +107,6 @@ void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel&
   const int x1 = std::min(values.cols - 1, static_cast<int>(std::ceil(sx + reach)));
   const int y0 = std::max(0, static_cast<int>(std::floor(sy - reach)));
   const int y1 = std::min(values.rows - 1, static_cast<int>(std::ceil(sy + reach)));
-  const int pw = x1 - x0 + 1;
-  patch->resize(static_cast<std::size_t>(pw) * (y1 - y0 + 1));
-  for (int y = y0; y <= y1; ++y) {
-    const float* row = values.ptr<float>(y);
-    const float* mrow = model ? model->ptr<float>(y) : nullptr;
-    float* out = patch->data() + static_cast<std::size_t>(y - y0) * pw;
-    const float ody = static_cast<float>(y - own.y);
-    const float amplitude = static_cast<float>(own.amplitude);
-    for (int x = x0; x <= x1; ++x) {
-      float v = row[x];
-      if (mrow) {
-        // Residual after removing the model of the neighbours: N - (model - own bead).
-        const float odx = static_cast<float>(x - own.x);
-        v -= mrow[x] - amplitude * own.edge->AtSquared(odx * odx + ody * ody);
-      }
-      out[x - x0] = v;
-    }
-  }
   const double inner2 = (w - 0.5) * (w - 0.5), outer2 = (w + 1.5) * (w + 1.5);
   double x = sx, y = sy;
   for (int it = 0; it < iterations; ++it) {
@@ -203,7 +114,7 @@ void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel&
     const int wy0 = std::max(y0, static_cast<int>(std::floor(y - w - 1.5))), wy1 = std::min(y1, static_cast<int>(std::ceil(y + w + 1.5)));
     const int wx0 = std::max(x0, static_cast<int>(std::floor(x - w - 1.5))), wx1 = std::min(x1, static_cast<int>(std::ceil(x + w + 1.5)));
     for (int yy = wy0; yy <= wy1; ++yy) {
-      const float* row = patch->data() + static_cast<std::size_t>(yy - y0) * pw - x0;
+      const float* row = values.ptr<float>(yy);
       const double dy = yy - y;
       for (int xx = wx0; xx <= wx1; ++xx) {
         const double dx = xx - x;
@@ -243,6 +154,290 @@ void RefineCentroid(const cv::Mat& values, const cv::Mat* model, const OwnModel&
   *cy = y;
 }
 
+
+// Single-bead optical-density profile P(q), q = rho^2 the squared distance to the centre,
+// normalised to 1 on the plateau. With the edge e(rho) = 0.5 erfc((rho - r) / (sqrt(2) s)) and a
+// bead absorbing the fraction a of the light, the optical density of one bead is -ln(1 - a e), so
+// P = -ln(1 - a e) / -ln(1 - a) (a = 0: e itself). Optical densities of overlapping shadows add
+// (Beer-Lambert): a sum of such profiles models a dense packing where the shadows meet.
+// P is taken as exactly 1 inside rho_in = r - 3.5 s (1 - P < 1e-3 there) and 0 beyond
+// rho_out = r + 3 s (P < 1e-3); only the annulus in between is tabulated, in steps of 1/32 px^2
+// of q (< 0.003 px of rho at the edge of a bead of d >= 12 px). InAnnulus() interpolates
+// linearly and returns the slope dP/dq of that interpolant, so model and derivative agree.
+struct Profile {
+  static constexpr float kInvStep = 32.0f;
+  Profile(double r, double s, double a) {
+    const double rho_in = std::max(0.0, r - 3.5 * s), rho_out = r + 3.0 * s;
+    inner2 = static_cast<float>(rho_in * rho_in);
+    outer2 = static_cast<float>(rho_out * rho_out);
+    outer = rho_out;
+    const int n = static_cast<int>((outer2 - inner2) * kInvStep) + 2;
+    values.resize(n + 1);
+    const double od = a > 1e-6 ? -std::log(1.0 - a) : 1.0;
+    for (int i = 0; i <= n; ++i) {
+      const double rho = std::sqrt(inner2 + i / kInvStep);
+      const double e = rho >= rho_out ? 0.0 : 0.5 * std::erfc((rho - r) / (std::sqrt(2.0) * s));
+      values[i] = static_cast<float>(a > 1e-6 ? -std::log(1.0 - a * e) / od : e);
+    }
+    values[0] = 1.0f;  // continuous with the plateau
+  }
+  // P(q) and dP/dq for inner2 <= q < outer2 (callers handle the plateau and the outside).
+  void InAnnulus(float q, float* value, float* slope) const {
+    const float u = (q - inner2) * kInvStep;
+    const int i = static_cast<int>(u);
+    const float dv = values[i + 1] - values[i];
+    *value = values[i] + (u - i) * dv;
+    *slope = dv * kInvStep;
+  }
+  float Value(float q) const {
+    if (q <= inner2) return 1.0f;
+    if (q >= outer2) return 0.0f;
+    float v, slope;
+    InAnnulus(q, &v, &slope);
+    return v;
+  }
+  float inner2 = 0.0f, outer2 = 0.0f;
+  double outer = 0.0;
+  std::vector<float> values;
+};
+
+// The profile's table as plain values for the pixel loops (the compiler cannot keep members of
+// a referenced object in registers across stores to the image).
+struct ProfileView {
+  explicit ProfileView(const Profile& p) : table(p.values.data()), inner2(p.inner2), outer2(p.outer2) {}
+  // P(q) for any q.
+  float Value(float q) const {
+    const float u = (std::clamp(q, inner2, outer2) - inner2) * Profile::kInvStep;
+    const int i = static_cast<int>(u);
+    return table[i] + (u - i) * (table[i + 1] - table[i]);
+  }
+  const float* table;
+  float inner2, outer2;
+};
+
+// floor / ceil to int without a library call (the default x86-64 target has no SSE4.1 rounding).
+inline int FloorInt(double v) {
+  const int i = static_cast<int>(v);
+  return i - (v < i);
+}
+inline int CeilInt(double v) {
+  const int i = static_cast<int>(v);
+  return i + (v > i);
+}
+
+// Pixel range [x0, x1] of row y inside the disc of squared radius rad2 around (cx, cy), clipped to
+// [0, cols - 1]; empty (x1 < x0) when the row misses the disc.
+inline void DiscRow(double cx, double cy, double rad2, int y, int cols, int* x0, int* x1) {
+  const double dy = y - cy;
+  const double h2 = rad2 - dy * dy;
+  if (h2 < 0.0) {
+    *x0 = 1;
+    *x1 = 0;
+    return;
+  }
+  const double h = std::sqrt(h2);
+  *x0 = std::max(0, CeilInt(cx - h));
+  *x1 = std::min(cols - 1, FloorInt(cx + h));
+}
+
+// Row y of a disc of squared radius rad2 split at the plateau: pixels [x0, x1] in the disc, of
+// which [p0, p1] (possibly empty) have q <= inner2.
+struct RowSplit {
+  int x0, x1, p0, p1;
+};
+inline RowSplit SplitRow(double cx, double cy, double rad2, const Profile& profile, int y, int cols) {
+  RowSplit s;
+  DiscRow(cx, cy, rad2, y, cols, &s.x0, &s.x1);
+  DiscRow(cx, cy, std::min(rad2, static_cast<double>(profile.inner2)), y, cols, &s.p0, &s.p1);
+  if (s.p1 < s.p0) {  // no plateau on this row: an empty run after the disc
+    s.p0 = s.x1 + 1;
+    s.p1 = s.x1;
+  }
+  return s;
+}
+
+struct Bead {
+  double x, y, amplitude;
+};
+
+// model += amplitude * P(|p - c|^2) (amplitude < 0 removes a bead).
+void Splat(cv::Mat& model, double cx, double cy, double amplitude, const Profile& profile) {
+  const ProfileView view(profile);
+  const float a = static_cast<float>(amplitude);
+  const int y0 = std::max(0, CeilInt(cy - profile.outer)), y1 = std::min(model.rows - 1, FloorInt(cy + profile.outer));
+  for (int y = y0; y <= y1; ++y) {
+    const RowSplit s = SplitRow(cx, cy, profile.outer2, profile, y, model.cols);
+    float* row = model.ptr<float>(y);
+    const float dy = static_cast<float>(y - cy), dy2 = dy * dy;
+    const float fx0 = static_cast<float>(s.x0 - cx);
+    const int left_end = std::min(s.x1, s.p0 - 1), right_start = std::max(s.x0, s.p1 + 1);
+#pragma omp simd
+    for (int x = s.x0; x <= left_end; ++x) {
+      const float dx = fx0 + static_cast<float>(x - s.x0);
+      row[x] += a * view.Value(dx * dx + dy2);
+    }
+    for (int x = s.p0; x <= s.p1; ++x) row[x] += a;
+#pragma omp simd
+    for (int x = right_start; x <= s.x1; ++x) {
+      const float dx = fx0 + static_cast<float>(x - s.x0);
+      row[x] += a * view.Value(dx * dx + dy2);
+    }
+  }
+}
+
+// One Gauss-Newton step of the least-squares fit of `bead` with all its neighbours modelled.
+// `model` holds the sum of every bead's model (this one included, at its current parameters), so
+// the residual N - model - b vanishes at the solution of
+//   N(p) = sum_j A_j P(|p - c_j|^2) + b    for |p - c| < window,
+// b a local baseline (what the brightness envelope got wrong). Unknowns (c_x, c_y, A, b);
+// d/dc_x A P(|p - c|^2) = -2 A dP/dq (x - c_x), no square root. Pixels on the plateau (P = 1,
+// no position information) are summed without look-ups. The position step is capped at 1 px.
+// Returns false when the normal equations are singular (the bead is left unchanged).
+// Steps up to this size update the model linearly (FitStep); larger ones redraw the bead.
+constexpr double kLinearUpdatePx = 0.25;
+
+struct FitScratch {
+  struct Segment {
+    int y, x0, x1;
+    std::size_t offset;  // into the gathered arrays; kPlateau for a plateau run
+  };
+  static constexpr std::size_t kPlateau = ~std::size_t{0};
+  std::vector<float> buffer;
+  std::vector<Segment> segments;
+};
+
+bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, double window, const cv::Point2d& origin, double max_move,
+             bool update_model, FitScratch* scratch, Bead* bead) {
+  const ProfileView view(profile);
+  const double cx = bead->x, cy = bead->y;
+  const double w2 = window * window;
+  const float fa = static_cast<float>(bead->amplitude);
+  const int span = 2 * static_cast<int>(window) + 3;
+  const std::size_t capacity = static_cast<std::size_t>(span) * span;
+  scratch->buffer.resize(4 * capacity);
+  scratch->segments.clear();
+  float* const pv = scratch->buffer.data();  // P
+  float* const jxv = pv + capacity;   // d(model)/dc_x = -2 A dP/dq (x - c_x)
+  float* const jyv = jxv + capacity;  // d(model)/dc_y
+  float* const rv = jyv + capacity;   // residual N - model
+  // Gather the annulus pixels of the window (look-ups, scalar); sum the plateau residuals.
+  std::size_t m = 0;
+  int plateau_n = 0;
+  float plateau_res = 0.0f;
+  const float* table = view.table;
+  const float inner2 = view.inner2, outer2 = view.outer2, k = -2.0f * Profile::kInvStep * fa;
+  const int y0 = std::max(0, CeilInt(cy - window)), y1 = std::min(values.rows - 1, FloorInt(cy + window));
+  for (int y = y0; y <= y1; ++y) {
+    const RowSplit s = SplitRow(cx, cy, w2, profile, y, values.cols);
+    if (s.x1 < s.x0) continue;
+    const float* nrow = values.ptr<float>(y);
+    const float* mrow = model.ptr<float>(y);
+    const float dy = static_cast<float>(y - cy), dy2 = dy * dy;
+    const float fx0 = static_cast<float>(s.x0 - cx);
+    auto gather = [&](int from, int to) {
+#pragma omp simd
+      for (int x = from; x <= to; ++x) {
+        const float dx = fx0 + static_cast<float>(x - s.x0);
+        const float u = (std::clamp(dx * dx + dy2, inner2, outer2) - inner2) * Profile::kInvStep;
+        const int i = static_cast<int>(u);
+        const float dp = table[i + 1] - table[i];
+        const std::size_t j = m + static_cast<std::size_t>(x - from);
+        pv[j] = table[i] + (u - static_cast<float>(i)) * dp;
+        jxv[j] = k * dp * dx;
+        jyv[j] = k * dp * dy;
+        rv[j] = nrow[x] - mrow[x];
+      }
+      if (to >= from) scratch->segments.push_back({y, from, to, m});
+      m += static_cast<std::size_t>(std::max(0, to - from + 1));
+    };
+    gather(s.x0, std::min(s.x1, s.p0 - 1));
+    gather(std::max(s.x0, s.p1 + 1), s.x1);
+    for (int x = s.p0; x <= s.p1; ++x) plateau_res += nrow[x] - mrow[x];
+    plateau_n += std::max(0, s.p1 - s.p0 + 1);
+    if (s.p1 >= s.p0) scratch->segments.push_back({y, s.p0, s.p1, FitScratch::kPlateau});
+  }
+  // Normal equations of (x, y, A, b): upper triangle (xx, xy, xA, xb, yy, yA, yb, AA, Ab, bb).
+  float sxx = 0, sxy = 0, syy = 0, sxa = 0, sya = 0, sxb = 0, syb = 0, saa = 0, sab = 0;
+  float gx = 0, gy = 0, ga = 0, gb = 0;
+#pragma omp simd reduction(+ : sxx, sxy, syy, sxa, sya, sxb, syb, saa, sab, gx, gy, ga, gb)
+  for (std::size_t j = 0; j < m; ++j) {
+    const float jx = jxv[j], jy = jyv[j], p = pv[j], res = rv[j];
+    sxx += jx * jx;
+    sxy += jx * jy;
+    syy += jy * jy;
+    sxa += jx * p;
+    sya += jy * p;
+    sxb += jx;
+    syb += jy;
+    saa += p * p;
+    sab += p;
+    gx += jx * res;
+    gy += jy * res;
+    ga += p * res;
+    gb += res;
+  }
+  const double h[10] = {sxx, sxy, sxa, sxb, syy, sya, syb, static_cast<double>(saa) + plateau_n, static_cast<double>(sab) + plateau_n,
+                        static_cast<double>(m) + plateau_n};
+  const double g[4] = {gx, gy, static_cast<double>(ga) + plateau_res, static_cast<double>(gb) + plateau_res};
+  // Cholesky solve of the symmetric 4 x 4 system.
+  const double a[4][4] = {{h[0], h[1], h[2], h[3]}, {h[1], h[4], h[5], h[6]}, {h[2], h[5], h[7], h[8]}, {h[3], h[6], h[8], h[9]}};
+  double l[4][4] = {};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j <= i; ++j) {
+      double sum = a[i][j];
+      for (int k = 0; k < j; ++k) sum -= l[i][k] * l[j][k];
+      if (i == j) {
+        if (!(sum > 1e-9 * (1.0 + a[i][i]))) return false;
+        l[i][i] = std::sqrt(sum);
+      } else {
+        l[i][j] = sum / l[j][j];
+      }
+    }
+  double z[4], delta[4];
+  for (int i = 0; i < 4; ++i) {
+    double sum = g[i];
+    for (int k = 0; k < i; ++k) sum -= l[i][k] * z[k];
+    z[i] = sum / l[i][i];
+  }
+  for (int i = 3; i >= 0; --i) {
+    double sum = z[i];
+    for (int k = i + 1; k < 4; ++k) sum -= l[k][i] * delta[k];
+    delta[i] = sum / l[i][i];
+  }
+  const double step = std::hypot(delta[0], delta[1]);
+  if (!std::isfinite(step) || !std::isfinite(delta[2])) return false;
+  const double cap = step > 1.0 ? 1.0 / step : 1.0;
+  if (std::hypot(cx + cap * delta[0] - origin.x, cy + cap * delta[1] - origin.y) > max_move) return false;
+  const Bead old = *bead;
+  bead->x = cx + cap * delta[0];
+  bead->y = cy + cap * delta[1];
+  bead->amplitude = std::max(0.0, bead->amplitude + cap * delta[2]);
+  if (!update_model) return true;
+  if (cap * step > kLinearUpdatePx || window < profile.outer - 1e-9) {
+    Splat(model, old.x, old.y, -old.amplitude, profile);
+    Splat(model, bead->x, bead->y, bead->amplitude, profile);
+    return true;
+  }
+  // Small step: the model changes by J delta to first order; the error is even about the centre
+  // (second order), hence orthogonal to the position derivatives of this bead.
+  const float ddx = static_cast<float>(bead->x - old.x), ddy = static_cast<float>(bead->y - old.y);
+  const float dda = static_cast<float>(bead->amplitude - old.amplitude);
+  for (const FitScratch::Segment& seg : scratch->segments) {
+    float* row = model.ptr<float>(seg.y) + seg.x0;
+    const int len = seg.x1 - seg.x0 + 1;
+    if (seg.offset == FitScratch::kPlateau) {
+      for (int k2 = 0; k2 < len; ++k2) row[k2] += dda;
+      continue;
+    }
+    const float* p = pv + seg.offset;
+    const float* jx = jxv + seg.offset;
+    const float* jy = jyv + seg.offset;
+#pragma omp simd
+    for (int k2 = 0; k2 < len; ++k2) row[k2] += dda * p[k2] + ddx * jx[k2] + ddy * jy[k2];
+  }
+  return true;
+}
+
 }  // namespace
 
 Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace) {
@@ -270,7 +465,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   cv::divide(ws.image, ws.envelope, ws.normalised);
   if (back) {
     // Optical density D = -ln(I / B): beads ~ -ln(transmission), gaps ~ 0, and overlapping
-    // blurred shadows add (see EdgeTable).
+    // blurred shadows add (see Profile).
     cv::max(ws.normalised, 1e-3, ws.normalised);
     cv::log(ws.normalised, ws.normalised);
     ws.normalised *= -1.0;
@@ -295,14 +490,21 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   };
   std::vector<Candidate> candidates;
   const cv::Mat& f = ws.filtered;
+  // Pixels at least as high as their 8 neighbours and above min_signal (vectorised), then the
+  // exact test on those few: strict on earlier pixels, non-strict on later ones (one maximum per
+  // plateau), the maximum of its (2 half + 1)^2 window.
+  cv::dilate(f, ws.dilated, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
+  cv::compare(f, ws.dilated, ws.peaks, cv::CMP_GE);
+  cv::compare(f, min_signal, ws.scratch8, cv::CMP_GE);
+  cv::bitwise_and(ws.peaks, ws.scratch8, ws.peaks);
   for (int y = std::max(area.y, 1); y < std::min(area.y + area.height, f.rows - 1); ++y) {
     const float* row = f.ptr<float>(y);
     const float* up = f.ptr<float>(y - 1);
     const float* down = f.ptr<float>(y + 1);
+    const std::uint8_t* peak = ws.peaks.ptr<std::uint8_t>(y);
     for (int x = std::max(area.x, 1); x < std::min(area.x + area.width, f.cols - 1); ++x) {
+      if (!peak[x]) continue;
       const float v = row[x];
-      if (v < min_signal) continue;
-      // Strict on earlier pixels, non-strict on later ones: one maximum per plateau.
       if (!(v > up[x - 1] && v > up[x] && v > up[x + 1] && v > row[x - 1] && v >= row[x + 1] && v >= down[x - 1] &&
             v >= down[x] && v >= down[x + 1]))
         continue;
@@ -317,65 +519,75 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
           }
         }
       }
-      if (is_max) candidates.push_back({static_cast<double>(x), static_cast<double>(y), static_cast<double>(v)});
+      if (!is_max) continue;
+      // Start of the refinement: vertex of the parabola through the maximum and its neighbours.
+      double sx = static_cast<double>(x), sy = static_cast<double>(y);
+      if (back) {
+        const double cxx = row[x - 1] - 2.0 * v + row[x + 1], cyy = up[x] - 2.0 * v + down[x];
+        if (cxx < 0) sx += std::clamp(0.5 * (row[x - 1] - row[x + 1]) / cxx, -0.5, 0.5);
+        if (cyy < 0) sy += std::clamp(0.5 * (up[x] - down[x]) / cyy, -0.5, 0.5);
+      }
+      candidates.push_back({sx, sy, static_cast<double>(v)});
     }
   }
 
   // 3. Refinement.
   const std::size_t n = candidates.size();
-  std::vector<float> patch;
   if (back) {
     const double s_e = options.edge_sigma_px;
-    const double window = r + 2.0 * s_e;
-    std::vector<double> amplitude(n);
+    std::vector<Bead> beads(n);
     for (std::size_t i = 0; i < n; ++i) {
-      // Plateau height: mean of N over the central disc of radius r/2.
+      // Start: plateau height = mean of N over the central disc of radius r/2.
       const int cx = static_cast<int>(candidates[i].x), cy = static_cast<int>(candidates[i].y);
       const int h = std::max(1, static_cast<int>(0.5 * r));
       double sum = 0.0;
       int count = 0;
-      for (int y = std::max(0, cy - h); y <= std::min(frame.rows - 1, cy + h); ++y)
+      for (int y = std::max(0, cy - h); y <= std::min(frame.rows - 1, cy + h); ++y) {
+        const float* row = ws.normalised.ptr<float>(y);
         for (int x = std::max(0, cx - h); x <= std::min(frame.cols - 1, cx + h); ++x)
           if ((x - cx) * (x - cx) + (y - cy) * (y - cy) <= h * h) {
-            sum += ws.normalised.at<float>(y, x);
+            sum += row[x];
             ++count;
           }
-      amplitude[i] = count > 0 ? sum / count : 0.0;
-    }
-    double typical = 0.0;  // median plateau optical density -> absorbed fraction a
-    if (n > 0) {
-      std::vector<double> sorted = amplitude;
-      std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
-      typical = std::max(0.0, sorted[n / 2]);
-    }
-    const EdgeTable edge(r, s_e, r + 4.0 * s_e + 1.0, 1.0 - std::exp(-typical));
-    const int passes = options.deblend ? 2 : 1;
-    for (int pass = 0; pass < passes; ++pass) {
-      const bool use_model = options.deblend;
-      if (use_model) {
-        ws.model.create(frame.size(), CV_32F);
-        ws.model.setTo(0.0f);
-        for (std::size_t i = 0; i < n; ++i) Splat(ws.model, candidates[i].x, candidates[i].y, amplitude[i], edge, +1.0);
       }
-      std::vector<Candidate> next = candidates;
+      beads[i] = {candidates[i].x, candidates[i].y, count > 0 ? sum / count : 0.0};
+    }
+    if (!options.deblend) {
+      for (std::size_t i = 0; i < n; ++i)
+        RefineCentroid(ws.normalised, r + 2.0 * s_e, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
+    } else {
+      // Median plateau optical density -> absorbed fraction a of the profile.
+      double typical = 0.0;
+      if (n > 0) {
+        std::vector<double> sorted(n);
+        for (std::size_t i = 0; i < n; ++i) sorted[i] = beads[i].amplitude;
+        std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
+        typical = std::max(0.0, sorted[n / 2]);
+      }
+      const Profile profile(r, s_e, 1.0 - std::exp(-typical));
+      const double window = profile.outer;  // the whole support of the bead
+      ws.model.create(frame.size(), CV_32F);
+      ws.model.setTo(0.0f);
+      for (const Bead& b : beads) Splat(ws.model, b.x, b.y, b.amplitude, profile);
+      FitScratch scratch;
+      for (int sweep = 0; sweep < options.fit_sweeps; ++sweep) {
+        const bool last = sweep + 1 == options.fit_sweeps;
+        for (std::size_t i = 0; i < n; ++i) {
+          Bead b = beads[i];
+          // A fit that runs off (more than r/2 from the candidate) keeps the last estimate.
+          if (!FitStep(ws.normalised, ws.model, profile, window, {candidates[i].x, candidates[i].y}, 0.5 * r, !last, &scratch, &b))
+            continue;
+          beads[i] = b;
+        }
+      }
       for (std::size_t i = 0; i < n; ++i) {
-        OwnModel own;
-        if (use_model) own = {&edge, candidates[i].x, candidates[i].y, amplitude[i]};
-        double cx = candidates[i].x, cy = candidates[i].y;
-        RefineCentroid(ws.normalised, use_model ? &ws.model : nullptr, own, window, r, options.refine_iterations, &patch, &cx, &cy);
-        next[i].x = cx;
-        next[i].y = cy;
+        candidates[i].x = beads[i].x;
+        candidates[i].y = beads[i].y;
       }
-      candidates.swap(next);
     }
   } else {
     const double window = 2.5 * spot_sigma;
-    for (std::size_t i = 0; i < n; ++i) {
-      double cx = candidates[i].x, cy = candidates[i].y;
-      RefineCentroid(ws.normalised, nullptr, OwnModel{}, window, r, options.refine_iterations, &patch, &cx, &cy);
-      candidates[i].x = cx;
-      candidates[i].y = cy;
-    }
+    for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.normalised, window, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
   }
 
   // Merge refined positions that converged onto one bead (keep the stronger), apply margins

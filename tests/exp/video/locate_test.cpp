@@ -1,8 +1,10 @@
 // Detection on rendered frames with exact truth (tests/exp/video): recall, precision and
-// localisation error for both looks in dense touching packings, isolated beads on a non-square
-// frame, 16-bit frames, and bad input.
+// localisation error for both looks in dense touching packings (chain flow; triangular packings
+// that touch or overlap as in DEM), isolated beads on a non-square frame, 16-bit frames, and bad
+// input.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 #include "core/error.hpp"
@@ -71,6 +73,95 @@ TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
 INSTANTIATE_TEST_SUITE_P(Looks, DenseLocate,
                          ::testing::Values(LookCase{Look::kBackLit, 200.0}, LookCase{Look::kFrontLit, 40.0}),
                          [](const auto& info) { return std::string(ToString(info.param.look)); });
+
+// A triangular packing of spacing `spacing_px` (rows along x) with independent uniform offsets of
+// +-jitter_px in x and y: spacing = d touches, spacing < d overlaps as soft DEM grains do.
+TruthFrame TriangularPacking(cv::Size size, double spacing_px, double jitter_px, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-jitter_px, jitter_px);
+  TruthFrame t;
+  const double row = spacing_px * std::sqrt(3.0) / 2.0;
+  for (int r = 0; r * row < size.height + spacing_px; ++r)
+    for (double x = (r & 1) * 0.5 * spacing_px; x < size.width + spacing_px; x += spacing_px) {
+      t.id.push_back(static_cast<std::int64_t>(t.id.size()));
+      t.x_px.push_back(x + jitter(rng));
+      t.y_px.push_back(r * row + jitter(rng));
+      t.vx_px_frame.push_back(0.0);
+      t.vy_px_frame.push_back(0.0);
+    }
+  return t;
+}
+
+struct PackingCase {
+  Look look;
+  double spacing_d;  // centre distance / diameter
+  int fit_sweeps;
+};
+
+class TriangularLocate : public ::testing::TestWithParam<PackingCase> {};
+
+// DEM packings are nearly triangular: six neighbours touch (or overlap by a few per cent) each
+// bead, the hardest case for the back-lit look, where every shadow merges with six others.
+TEST_P(TriangularLocate, RecallPrecisionAndRmsOnTouchingPackings) {
+  const PackingCase c = GetParam();
+  constexpr double kD = 12.0;
+  const cv::Size size(241, 193);
+  RenderOptions r;
+  r.look = c.look;
+  r.background_level = c.look == Look::kBackLit ? 200.0 : 40.0;
+  LocateOptions o;
+  o.look = c.look;
+  o.diameter_px = kD;
+  o.fit_sweeps = c.fit_sweeps;
+  std::mt19937_64 rng(hopper::test::Seed() + 11);
+  test::MatchStats total;
+  double se = 0.0;
+  for (int f = 0; f < 3; ++f) {
+    const TruthFrame truth = TriangularPacking(size, c.spacing_d * kD, 0.3, hopper::test::Seed() + f);
+    const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, kD, size, r, rng);
+    const test::MatchStats s = test::Match(truth, Locate(frame, o), size, kMarginDiameters * kD, 0.25 * kD);
+    total.truth += s.truth;
+    total.detected += s.detected;
+    total.matched += s.matched;
+    total.matched_detections += s.matched_detections;
+    se += s.rms_px * s.rms_px * s.matched;
+  }
+  const double rms = std::sqrt(se / total.matched);
+  RecordProperty("rms_px", std::to_string(rms));
+  EXPECT_GT(total.truth, 300);
+  EXPECT_GE(total.recall(), kMinRecall) << total.matched << " of " << total.truth;
+  EXPECT_GE(total.precision(), kMinPrecision) << total.matched_detections << " of " << total.detected;
+  EXPECT_LE(rms, kMaxRmsPx);
+}
+
+INSTANTIATE_TEST_SUITE_P(Packings, TriangularLocate,
+                         ::testing::Values(PackingCase{Look::kBackLit, 1.0, 1}, PackingCase{Look::kBackLit, 0.98, 1},
+                                           PackingCase{Look::kBackLit, 0.98, 2}, PackingCase{Look::kFrontLit, 1.0, 1},
+                                           PackingCase{Look::kFrontLit, 0.98, 1}),
+                         [](const auto& info) {
+                           return std::string(ToString(info.param.look)) + (info.param.spacing_d < 1.0 ? "_overlapping" : "_touching") +
+                                  "_sweeps" + std::to_string(info.param.fit_sweeps);
+                         });
+
+TEST(Locate, SecondSweepReducesTheBackLitErrorOnOverlappingBeads) {
+  // The second Gauss-Newton sweep fits every bead against its neighbours' refined models: an
+  // independent check that the first sweep's remaining error comes from the neighbours' starting
+  // positions (it must shrink), not from the bead model.
+  constexpr double kD = 12.0;
+  const cv::Size size(241, 193);
+  const TruthFrame truth = TriangularPacking(size, 0.98 * kD, 0.3, hopper::test::Seed());
+  RenderOptions r;
+  std::mt19937_64 rng(hopper::test::Seed() + 1);
+  const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, kD, size, r, rng);
+  LocateOptions o;
+  o.diameter_px = kD;
+  const test::MatchStats one = test::Match(truth, Locate(frame, o), size, 2.0 * kD, 0.25 * kD);
+  o.fit_sweeps = 2;
+  const test::MatchStats two = test::Match(truth, Locate(frame, o), size, 2.0 * kD, 0.25 * kD);
+  EXPECT_EQ(one.matched, one.truth);
+  EXPECT_EQ(two.matched, two.truth);
+  EXPECT_LT(two.rms_px, 0.9 * one.rms_px) << one.rms_px << " -> " << two.rms_px;
+}
 
 TEST(Locate, IsolatedBeadsOnNonSquareFrameWithinFiveHundredthsOfAPixel) {
   // Beads far apart: nothing but the bead's own symmetric profile and the noise enter the window.
@@ -151,6 +242,10 @@ TEST(Locate, RejectsBadOptionsAndFrames) {
   std::string why;
   EXPECT_FALSE(o.Validate(&why));
   EXPECT_NE(why.find("diameter_px = 1"), std::string::npos) << why;
+  LocateOptions sweeps;
+  sweeps.fit_sweeps = 0;
+  EXPECT_FALSE(sweeps.Validate(&why));
+  EXPECT_NE(why.find("fit_sweeps = 0"), std::string::npos) << why;
   EXPECT_THROW(Locate(cv::Mat(10, 10, CV_8UC1, cv::Scalar(0)), o), InputError);
   LocateOptions good;
   EXPECT_THROW(Locate(cv::Mat(), good), InputError);

@@ -98,10 +98,10 @@ TEST(TrajectorySource, ReadsFramesMapsToPixelsAndDetectionRecoversThem) {
       EXPECT_EQ(m.matched, m.truth) << ToString(look) << " frame " << k;
       EXPECT_GT(m.truth, 150);
       EXPECT_EQ(m.matched_detections, m.detected) << ToString(look) << " frame " << k;
-      // Triangular packing with 5 % gaps: six touching neighbours per bead. Front-lit (the spot)
-      // stays below 0.1 px; back-lit the deblending leaves ~0.11 px here (0.1 px on the chain
-      // flow of locate_test, which has fewer close neighbours), hence 0.15 px.
-      EXPECT_LT(m.rms_px, look == Look::kFrontLit ? 0.1 : 0.15) << ToString(look) << " frame " << k;
+      // Triangular packing with 5 % gaps: six close neighbours per bead. The requirement of the
+      // issue (0.1 px) for both looks; back-lit measures ~0.04 px (all beads fitted with their
+      // neighbours modelled), front-lit ~0.08 px (beads down to d from the border included).
+      EXPECT_LT(m.rms_px, 0.1) << ToString(look) << " frame " << k;
       RecordProperty(fmt::format("rms_px_{}_{}", ToString(look), k), std::to_string(m.rms_px));
       std::fprintf(stderr, "%s frame %d: %ld/%ld found, rms %.4f px, mean (%.4f, %.4f) px\n", ToString(look), k,
                    static_cast<long>(m.matched), static_cast<long>(m.truth), m.rms_px, m.mean_dx_px, m.mean_dy_px);

@@ -19,15 +19,22 @@
 //   2. candidates: F = Gauss(N, sigma) with sigma = d/4 (back-lit) or the spot size (front-lit);
 //      local maxima of F in a (2 k + 1)^2 window, k = round(min_separation / 2), above min_signal;
 //      candidates closer than edge_margin_px to the frame border (or outside the mask) dropped;
-//   3. refinement: iterative centroid of N in a disc window (radius d/2 + 2 edge_sigma back-lit,
-//      2.5 spot sigma front-lit) with anti-aliased (fractional) window weights. In the back-lit
-//      look the neighbours are first subtracted ("deblending"): every bead is modelled as a
-//      plateau of its own height with an erf edge (in optical density) of width edge_sigma_px, the model of all
-//      neighbours is removed before the centroid of bead i is taken; two passes.
+//   3. refinement. Back-lit (beads touch; a centroid would be pulled by the neighbours): a
+//      least-squares fit of the frame with all beads modelled. Each bead is A_i P(|p - c_i|), P
+//      the single-bead optical-density profile -ln(1 - a e(rho)) / -ln(1 - a), e(rho) =
+//      0.5 erfc((rho - r) / (sqrt(2) edge_sigma_px)), a the absorbed fraction (from the median
+//      plateau); the shadows add in N, so the model of the frame is the sum of the beads'. Start:
+//      c_i = vertex of the parabola through the maximum of F, A_i = mean plateau. Then, per bead,
+//      one Gauss-Newton step for (c_x, c_y, A, local baseline b) on N minus the model of all the
+//      other beads, over the bead's whole support (|p - c| < r + 3 edge_sigma); fit_sweeps such
+//      sweeps (from the second on, the model follows each bead's step). Front-lit: iterative
+//      centroid of N in a disc window of radius 2.5 spot sigma with anti-aliased (fractional)
+//      weights at the rim and the ring mean as baseline.
 //   confidence = min(1, signal / median signal of the frame).
 //
-// Reference: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
-// trackpy `locate` (Allan et al., doi:10.5281/zenodo.1213240).
+// References: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
+// trackpy `locate` (Allan et al., doi:10.5281/zenodo.1213240); fitting overlapping models of all
+// objects at once as in crowded-field photometry (Stetson, PASP 99 (1987) 191, DAOPHOT).
 //
 //   hopper::video::LocateOptions o;
 //   o.look = hopper::video::Look::kBackLit;
@@ -57,10 +64,11 @@ struct LocateOptions {
   double min_separation_px = 0.0;  // 0: 0.6 diameter
   double min_signal = 0.0;         // threshold on F (normalised units); 0: 0.3 back-lit, 0.1 front-lit
   double edge_margin_px = -1.0;    // beads whose centre is closer to the border are dropped; <0: d/2
-  double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) used by the deblending
+  double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) of the bead model
   double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
-  int refine_iterations = 6;       // at most this many centroid iterations per pass (stops below 1e-3 px)
-  bool deblend = true;             // back-lit neighbour subtraction
+  int refine_iterations = 6;       // centroid iterations at most (front-lit; back-lit without deblend); stops below 1e-3 px
+  bool deblend = true;             // back-lit: fit every bead with its neighbours modelled (false: plain centroid)
+  int fit_sweeps = 1;              // back-lit Gauss-Newton sweeps over all beads (2: ~30 % smaller error, ~40 % slower)
   cv::Rect roi;                    // empty: whole frame
   cv::Mat mask;                    // optional CV_8UC1 of frame size: 0 = ignore
   // "detect.diameter_px = -3 violates diameter_px >= 3" style messages.
@@ -69,7 +77,7 @@ struct LocateOptions {
 
 // Reusable buffers (one per thread) so that a stream of frames does not reallocate.
 struct LocateWorkspace {
-  cv::Mat image, envelope, normalised, filtered, dilated, model, scratch;
+  cv::Mat image, envelope, normalised, filtered, dilated, model, scratch, peaks, scratch8;
 };
 
 // Detects every bead in `frame` (see the conventions above). frame/time_s of the result are
