@@ -14,10 +14,19 @@
 # Usage:
 #   scripts/speed-vs-error.sh --hopper build/apps/hopper --out out/speed-vs-error --duration-s 10 --jobs 2
 #   scripts/speed-vs-error.sh --out out/speed-vs-error --table-only    # rebuild the table from finished runs
+#   scripts/speed-vs-error.sh ... --seeds "12" --cases "dt1e-6 dt2e-6 dt3e-6"   # second realisations
 # Outputs under --out: <case>/scene.toml (the scene as run), <case>/run/ (results.json, results.h5,
 # series.csv), <case>/cost.txt (user/sys CPU and wall seconds of the whole process, exit status),
-# <case>/log.txt (stderr), and table.md (the table, with provenance). Existing outputs are not
-# overwritten without --force. Needs bash and jq (scripts/debian-packages.txt).
+# <case>/log.txt (stderr), and table.md (the table, with provenance). Runs with another seed go
+# to <case>_seed<N>/. Existing outputs are not overwritten without --force. Needs bash, awk, jq.
+#
+# The table's Q: net crossings over the COMMON window [--window-start-s, end] (default 1.5 s, after
+# every detected warm-up), with σ_Q from batch means over --blocks (8) equal blocks of it. The
+# engine's own estimate (MSER warm-up + automated blocking over 10 ms bins) is listed beside it:
+# in this scene Q fluctuates on time scales of a second (1-s windows scatter by ~3 %), longer than
+# the ~0.3 s the bin blocking can resolve, so the engine's σ_Q is ~2x too small here and its
+# drift test can fire; batch means over ~1 s blocks include those fluctuations. Rows with the
+# same dt and skin are pooled (inverse-variance weights) and compared with the pooled reference.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -29,8 +38,12 @@ jobs=1
 force=0
 table_only=0
 scene="$root/data_samples/scenes/dt_study.toml"
+seeds=""            # extra seeds (besides the scene's own): runs <case>_seed<N>
+only=""             # run only these cases (names), default all
+window_start_s=1.5  # common steady window [window_start_s, end] of the table's Q
+blocks=8            # batch means over this many blocks of the window
 
-usage() { sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,40p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 while (($#)); do
   case "$1" in
     --hopper) hopper=$2; shift 2 ;;
@@ -38,6 +51,10 @@ while (($#)); do
     --duration-s) duration_s=$2; shift 2 ;;
     --jobs) jobs=$2; shift 2 ;;
     --scene) scene=$2; shift 2 ;;
+    --seeds) seeds=$2; shift 2 ;;
+    --cases) only=$2; shift 2 ;;
+    --window-start-s) window_start_s=$2; shift 2 ;;
+    --blocks) blocks=$2; shift 2 ;;
     --force) force=1; shift ;;
     --table-only) table_only=1; shift ;;
     -h|--help) usage; exit 0 ;;
@@ -60,8 +77,9 @@ cases=(
 )
 
 run_case() {
-  local name=$1 dt=$2 skin=$3
+  local name=$1 dt=$2 skin=$3 seed=${4:-}
   local dir="$out/$name"
+  [[ -n "$seed" ]] && dir="$out/${name}_seed$seed"
   mkdir -p "$dir"
   if [[ -e "$dir/cost.txt" && $force -eq 0 ]]; then
     echo "speed-vs-error.sh: $dir/cost.txt exists (use --force to run again)" >&2
@@ -73,7 +91,9 @@ run_case() {
     echo "speed-vs-error.sh: $scene already has a [neighbour] table; remove it (the script sets the skin)" >&2
     return 2
   fi
-  { sed -e "s/^step_s = .*/step_s = $dt  # speed-vs-error case $name/" "$scene"
+  local seed_edit=()
+  [[ -n "$seed" ]] && seed_edit=(-e "s/^seed = .*/seed = $seed  # speed-vs-error second realisation/")
+  { sed -e "s/^step_s = .*/step_s = $dt  # speed-vs-error case $name/" "${seed_edit[@]}" "$scene"
     printf '\n[neighbour]\nskin_d = %s\n' "$skin"; } > "$dir/scene.toml.tmp"
   mv "$dir/scene.toml.tmp" "$dir/scene.toml"
   local force_flag=()
@@ -90,12 +110,16 @@ run_case() {
   echo "speed-vs-error.sh: $name done (exit $status, ${user}s user CPU)" >&2
 }
 
+wanted() { [[ -z "$only" || " $only " == *" $1 "* ]]; }
 if ((table_only == 0)); then
   mkdir -p "$out"
-  for c in "${cases[@]}"; do
-    # shellcheck disable=SC2086
-    run_case $c &
-    while (($(jobs -rp | wc -l) >= jobs)); do wait -n || true; done
+  for seed in "" $seeds; do
+    for c in "${cases[@]}"; do
+      read -r name dt skin <<< "$c"
+      wanted "$name" || continue
+      run_case "$name" "$dt" "$skin" "$seed" &
+      while (($(jobs -rp | wc -l) >= jobs)); do wait -n || true; done
+    done
   done
   wait
 fi
@@ -106,38 +130,84 @@ if [[ -e "$table" && $force -eq 0 && $table_only -eq 0 ]]; then
   echo "speed-vs-error.sh: $table exists (use --force)" >&2
   exit 2
 fi
-ref="$out/dt1e-6/run/results.json"
-[[ -f "$ref" ]] || { echo "speed-vs-error.sh: the reference run $ref is missing" >&2; exit 2; }
-q_ref=$(jq -r '.Q_grains_per_s // empty' "$ref")
-s_ref=$(jq -r '.Q_se_grains_per_s // empty' "$ref")
-[[ -n "$q_ref" ]] || { echo "speed-vs-error.sh: the reference run is not steady ($(jq -r .status "$ref"))" >&2; exit 2; }
+
+# "Q sigma blocks" over the common window from a run's series.csv (batch means).
+window_q() {
+  awk -F, -v t0="$window_start_s" -v nb="$blocks" '
+    /^#/ || /^time_s/ { next }
+    { t[n] = $1; c[n] = $2; n++ }
+    END {
+      i0 = -1; for (i = 0; i < n; i++) if (t[i] >= t0 - 1e-9) { i0 = i; break }
+      if (i0 < 0) { print "nan nan 0"; exit }
+      L = int((n - 1 - i0) / nb); if (L < 1) { print "nan nan 0"; exit }
+      s = 0; ss = 0
+      for (b = 0; b < nb; b++) { a = i0 + b * L; e = a + L; q = (c[e] - c[a]) / (t[e] - t[a]); s += q; ss += q * q }
+      m = s / nb; v = (ss - nb * m * m) / (nb - 1); if (v < 0) v = 0
+      printf "%.6f %.6f %d\n", m, sqrt(v / nb), nb
+    }' "$1"
+}
+
+# One line per run: key name dir (key = "dt skin" of the case, to pool realisations).
+runs=()
+for c in "${cases[@]}"; do
+  read -r name dt skin <<< "$c"
+  for d in "$out/$name" "$out/${name}"_seed*; do
+    [[ -f "$d/run/results.json" && -f "$d/run/series.csv" ]] && runs+=("$name $dt $skin $d")
+  done
+done
+((${#runs[@]})) || { echo "speed-vs-error.sh: no finished runs under $out" >&2; exit 2; }
+
+# Pooled Q per case (inverse-variance weighted over its realisations).
+declare -A pool_q pool_s
+for r in "${runs[@]}"; do
+  read -r name dt skin d <<< "$r"
+  read -r q sq nb < <(window_q "$d/run/series.csv")
+  [[ "$q" == nan ]] && continue
+  pool_q[$name]="${pool_q[$name]:-} $q:$sq"
+done
+for name in "${!pool_q[@]}"; do
+  read -r pq ps < <(tr ' ' '\n' <<< "${pool_q[$name]}" | awk -F: 'NF == 2 { w = 1 / ($2 * $2); s += w * $1; sw += w } END { printf "%.6f %.6f\n", s / sw, sqrt(1 / sw) }')
+  pool_q[$name]=$pq
+  pool_s[$name]=$ps
+done
+q_ref=${pool_q[dt1e-6]:-}
+s_ref=${pool_s[dt1e-6]:-}
+[[ -n "$q_ref" ]] || { echo "speed-vs-error.sh: the reference case dt1e-6 has no usable run" >&2; exit 2; }
+
 {
   echo "<!-- generated by scripts/speed-vs-error.sh on $(date -u +%Y-%m-%dT%H:%M:%SZ) -->"
-  echo "<!-- hopper: $("$hopper" --version | head -1); scene: $(basename "$scene"), --duration-s $duration_s, 1 thread, nice -n 19 -->"
-  echo "<!-- provenance of each run: <case>/run/results.json (\"provenance\") -->"
+  echo "<!-- hopper: $("$hopper" --version | head -1); scene: $(basename "$scene"); 1 thread each, nice -n 19 -->"
+  echo "<!-- window [$window_start_s s, end], $blocks batch-mean blocks; provenance of each run: <dir>/run/results.json -->"
   echo
-  echo "| case | dt (s) | skin (d) | status | Q ± σ_Q (grains/s) | σ_Q/Q (%) | ΔQ/Q_ref ± σ (%) | ΔQ/σ | warm-up (s) | steady (s) | wall of flow (s) | CPU of process (s) | max overlap (d) |"
-  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+  echo "| run | dt (s) | skin (d) | seed | simulated (s) | Q ± σ_Q, common window (grains/s) | σ_Q/Q (%) | engine: status, Q ± σ_Q | detected warm-up (s) | wall of flow (s) | CPU of process (s) | max overlap (d) |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
+  for r in "${runs[@]}"; do
+    read -r name dt skin d <<< "$r"
+    read -r q sq nb < <(window_q "$d/run/series.csv")
+    cpu=$(awk '/cpu_user_s|cpu_sys_s/ {s += $2} END {printf "%.0f", s}' "$d/cost.txt" 2> /dev/null || echo "?")
+    seed=$(sed -n 's/^seed = \([0-9]*\).*/\1/p' "$d/scene.toml")
+    jq -r --arg run "$(basename "$d")" --arg dt "$dt" --arg skin "$skin" --arg seed "$seed" --arg cpu "$cpu" \
+       --arg q "$q" --arg sq "$sq" '
+      def f(n; p): if n == null then "—" else (n * pow(10; p) | round / pow(10; p) | tostring) end;
+      ($q | tonumber? // null) as $qq | ($sq | tonumber? // null) as $ss |
+      "| \($run) | \($dt) | \($skin) | \($seed) | \(f(.simulated_s; 2)) | " +
+      (if $qq == null then "—" else "\(f($qq; 1)) ± \(f($ss; 1))" end) + " | " +
+      (if $qq == null then "—" else f(100 * $ss / $qq; 2) end) + " | \(.status)" +
+      (if .status == "steady" then ", \(f(.Q_grains_per_s; 1)) ± \(f(.Q_se_grains_per_s; 1))" else " (drift z = \(f(.drift_z; 1)))" end) +
+      " | \(f(.warmup_s; 3)) | \(f(.wall_s; 0)) | \($cpu) | \(f(.max_overlap_d; 4)) |"' "$d/run/results.json"
+  done
+  echo
+  echo "Pooled over realisations, against the pooled reference dt = 1e-6 s, skin 0.2 d:"
+  echo
+  echo "| case | dt (s) | skin (d) | Q ± σ_Q (grains/s) | ΔQ/Q_ref ± σ (%) | ΔQ/σ |"
+  echo "|---|---|---|---|---|---|"
   for c in "${cases[@]}"; do
     read -r name dt skin <<< "$c"
-    j="$out/$name/run/results.json"
-    cost="$out/$name/cost.txt"
-    if [[ ! -f "$j" ]]; then echo "| $name | $dt | $skin | not run | | | | | | | | | |"; continue; fi
-    cpu=$(awk '/cpu_user_s|cpu_sys_s/ {s += $2} END {printf "%.0f", s}' "$cost" 2> /dev/null || echo "?")
-    jq -r --arg name "$name" --arg dt "$dt" --arg skin "$skin" --arg cpu "$cpu" \
-       --argjson qr "$q_ref" --argjson sr "$s_ref" --argjson dur "$duration_s" '
-      def f(n; p): if n == null then "—" else (n * pow(10; p) | round / pow(10; p) | tostring) end;
-      if .status == "steady" then
-        (.Q_grains_per_s) as $q | (.Q_se_grains_per_s) as $s |
-        (100 * ($q - $qr) / $qr) as $d |
-        (100 * (($s / $qr) * ($s / $qr) + ($q * $sr / ($qr * $qr)) * ($q * $sr / ($qr * $qr))) | sqrt) as $ds |
-        "| \($name) | \($dt) | \($skin) | steady | \(f($q; 1)) ± \(f($s; 1)) | \(f(100 * $s / $q; 2)) | " +
-        (if $name == "dt1e-6" then "reference" else "\(f($d; 2)) ± \(f($ds; 2))" end) + " | " +
-        (if $name == "dt1e-6" then "—" else f($d / $ds; 1) end) +
-        " | \(f(.warmup_s; 3)) | \(f(.simulated_s - .warmup_s; 2)) | \(f(.wall_s; 0)) | \($cpu) | \(f(.max_overlap_d; 4)) |"
-      else
-        "| \($name) | \($dt) | \($skin) | \(.status) | — | — | — | — | — | — | \(f(.wall_s; 0)) | \($cpu) | \(f(.max_overlap_d; 4)) |"
-      end' "$j"
+    [[ -n "${pool_q[$name]:-}" ]] || continue
+    awk -v n="$name" -v dt="$dt" -v sk="$skin" -v q="${pool_q[$name]}" -v s="${pool_s[$name]}" -v qr="$q_ref" -v sr="$s_ref" 'BEGIN {
+      if (n == "dt1e-6") { printf "| %s | %s | %s | %.1f ± %.1f | reference | — |\n", n, dt, sk, q, s; exit }
+      d = 100 * (q - qr) / qr; ds = 100 * sqrt((s / qr)^2 + (q * sr / qr^2)^2)
+      printf "| %s | %s | %s | %.1f ± %.1f | %+.2f ± %.2f | %+.1f |\n", n, dt, sk, q, s, d, ds, d / ds }'
   done
 } > "$table.tmp"
 mv "$table.tmp" "$table"
