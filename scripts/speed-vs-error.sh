@@ -38,7 +38,7 @@ jobs=1
 force=0
 table_only=0
 scene="$root/data_samples/scenes/dt_study.toml"
-seeds=""            # extra seeds (besides the scene's own): runs <case>_seed<N>
+seeds=""            # other seeds instead of the scene's own: runs <case>_seed<N>
 only=""             # run only these cases (names), default all
 window_start_s=1.5  # common steady window [window_start_s, end] of the table's Q
 blocks=8            # batch means over this many blocks of the window
@@ -113,7 +113,10 @@ run_case() {
 wanted() { [[ -z "$only" || " $only " == *" $1 "* ]]; }
 if ((table_only == 0)); then
   mkdir -p "$out"
-  for seed in "" $seeds; do
+  # No --seeds: the scene's own seed (runs <case>/); with --seeds: only those (runs <case>_seed<N>/).
+  seed_list=("")
+  [[ -n "$seeds" ]] && read -r -a seed_list <<< "$seeds"
+  for seed in "${seed_list[@]}"; do
     for c in "${cases[@]}"; do
       read -r name dt skin <<< "$c"
       wanted "$name" || continue
