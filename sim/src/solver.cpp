@@ -9,16 +9,23 @@
 //     forces on partners j beyond its chunk go to its private spill buffer, which the owning thread
 //     adds after a barrier in thread order. The summation order is fixed: bit-identical results
 //     for the same inputs and thread count.
+// A step is one job of the solver's thread team (StepTeam: persistent threads, adaptive
+// spin-then-sleep hand-over and barriers): kick + drift of the own chunk | barrier | rebuild by
+// thread 0 if needed (two more barriers) | per block of 64 grains: pass A (branch-free,
+// vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter, walls, plate) |
+// barrier | spills of lower threads + second half kick. Observers run on the calling thread
+// between steps.
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i, for the pair (i, j) as listed.
 // Across a rebuild springs are keyed by (lower id, higher id) and stored in the orientation
 // "i = lower id", so that sorting the grains (which may swap i and j) cannot flip their sign.
 #include "sim/solver.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <limits>
+#include <thread>
 #include <type_traits>
 #include <utility>
 #include <variant>
@@ -127,6 +134,110 @@ struct Problem {
   double value = 0.0;
 };
 
+
+// Waiting of the step team: spin while the partner is expected within microseconds, else sleep on
+// the atomic (futex; an idle solver costs no CPU). The spin budget adapts per thread: it doubles
+// (up to kMaxSpinUs) after a wait that ended while spinning and halves (down to kMinSpinUs) after
+// one that had to sleep, so on an idle machine threads hand over without system calls, and on a
+// loaded one, where the partner is often descheduled, they stop burning the CPU it needs.
+constexpr double kMinSpinUs = 1.0;
+constexpr double kMaxSpinUs = 100.0;
+
+inline void CpuRelax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#endif
+}
+
+// Waits until `word` differs from `old`; *spin_us is the spin budget of the calling thread.
+void AwaitChange(const std::atomic<std::uint32_t>& word, std::uint32_t old, double* spin_us) {
+  if (word.load(std::memory_order_acquire) != old) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (unsigned k = 1;; ++k) {
+    CpuRelax();
+    if (word.load(std::memory_order_acquire) != old) {
+      *spin_us = std::min(kMaxSpinUs, 2.0 * *spin_us);
+      return;
+    }
+    if ((k & 31) == 0 &&
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() > *spin_us)
+      break;
+  }
+  *spin_us = std::max(kMinSpinUs, 0.5 * *spin_us);
+  while (word.load(std::memory_order_acquire) == old) word.wait(old, std::memory_order_acquire);
+}
+
+// The threads of one solver: `count` − 1 persistent workers and the calling thread. Run(job) runs
+// job(t) for t = 0 .. count − 1 (t = 0 on the caller) and returns when every thread has finished;
+// Barrier() inside a job waits for all of them. One hand-over per step instead of an OpenMP
+// fork/join per parallel region: with a passive wait policy each of those costs a system call and
+// the wake-up latency of a sleeping thread (tens of microseconds in a VM, on steps of ~100 µs).
+class StepTeam {
+ public:
+  explicit StepTeam(int count) : count_(count), spin_us_(count) {
+    for (int t = 1; t < count; ++t) workers_.emplace_back([this, t] { WorkerLoop(t); });
+  }
+  ~StepTeam() {
+    stop_.store(true, std::memory_order_release);
+    Publish(job_gen_);
+    for (std::thread& w : workers_) w.join();
+  }
+  StepTeam(const StepTeam&) = delete;
+  StepTeam& operator=(const StepTeam&) = delete;
+
+  template <typename Job>
+  void Run(Job& job) {
+    fn_ = [](void* context, int t) { (*static_cast<Job*>(context))(t); };
+    context_ = &job;
+    done_.store(0, std::memory_order_relaxed);
+    Publish(job_gen_);
+    job(0);
+    for (std::uint32_t d = done_.load(std::memory_order_acquire); d != static_cast<std::uint32_t>(count_ - 1);
+         d = done_.load(std::memory_order_acquire))
+      AwaitChange(done_, d, &spin_us_[0].value);
+  }
+
+  void Barrier(int t) {
+    const std::uint32_t gen = barrier_gen_.load(std::memory_order_acquire);
+    if (barrier_count_.fetch_add(1, std::memory_order_acq_rel) == static_cast<std::uint32_t>(count_ - 1)) {
+      barrier_count_.store(0, std::memory_order_relaxed);
+      Publish(barrier_gen_);
+    } else {
+      AwaitChange(barrier_gen_, gen, &spin_us_[t].value);
+    }
+  }
+
+ private:
+  static void Publish(std::atomic<std::uint32_t>& word) {
+    word.fetch_add(1, std::memory_order_acq_rel);
+    word.notify_all();
+  }
+  void WorkerLoop(int t) {
+    std::uint32_t seen = 0;
+    for (;;) {
+      AwaitChange(job_gen_, seen, &spin_us_[t].value);
+      seen = job_gen_.load(std::memory_order_acquire);
+      if (stop_.load(std::memory_order_acquire)) return;
+      fn_(context_, t);
+      Publish(done_);
+    }
+  }
+
+  struct alignas(64) SpinBudget {
+    double value = kMaxSpinUs;
+  };
+  const int count_;
+  std::vector<SpinBudget> spin_us_;  // per thread
+  std::vector<std::thread> workers_;
+  void (*fn_)(void*, int) = nullptr;
+  void* context_ = nullptr;
+  std::atomic<bool> stop_{false};
+  alignas(64) std::atomic<std::uint32_t> job_gen_{0};
+  alignas(64) std::atomic<std::uint32_t> done_{0};
+  alignas(64) std::atomic<std::uint32_t> barrier_gen_{0};
+  alignas(64) std::atomic<std::uint32_t> barrier_count_{0};
+};
+
 }  // namespace
 
 struct Solver::Impl {
@@ -164,6 +275,7 @@ struct Solver::Impl {
   std::vector<std::uint32_t> cell_of, cell_start, cell_items, order;
   std::vector<KeyValue> old_pairs, old_walls;
   bool record_next = false;
+  std::unique_ptr<StepTeam> team;  // threads > 1
 };
 
 Solver::Solver(World world, SolverOptions options)
@@ -222,6 +334,7 @@ Solver::Solver(World world, SolverOptions options)
     m.plate_mu_g = options_.plate.mu_p * options_.plate.normal_accel_m_s2;
   }
   m.threads = options_.threads;
+  if (m.threads > 1) m.team = std::make_unique<StepTeam>(m.threads);
   m.anchor_x.assign(n, 0.0);
   m.anchor_y.assign(n, 0.0);
   m.moved.assign(n, 0);
@@ -560,16 +673,53 @@ void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_
   }
 }
 
+// Largest of 0 and v[k0 .. k1). Eight independent maxima, so there is no loop-carried dependency
+// through one register (a single running maximum costs a compare-and-select latency per pair).
+inline double RangeMax(const double* __restrict v, std::size_t k0, std::size_t k1) {
+  double m[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  std::size_t k = k0;
+  for (; k + 8 <= k1; k += 8)
+    for (int l = 0; l < 8; ++l) m[l] = v[k + l] > m[l] ? v[k + l] : m[l];
+  for (; k < k1; ++k) m[0] = v[k] > m[0] ? v[k] : m[0];
+  double r = 0.0;
+  for (int l = 0; l < 8; ++l) r = m[l] > r ? m[l] : r;
+  return r;
+}
+
+// Largest of 0 and the overlap fraction δ / min(r_i, r_j) over the pairs k0 .. k1 (polydisperse).
+inline double RangeMaxFraction(const double* __restrict pov, const std::uint32_t* __restrict pi,
+                               const std::uint32_t* __restrict pj, const double* __restrict inv_rad, std::size_t k0,
+                               std::size_t k1) {
+  double m[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  std::size_t k = k0;
+  for (; k + 8 <= k1; k += 8)
+    for (int l = 0; l < 8; ++l) {
+      const double a = inv_rad[pi[k + l]], b = inv_rad[pj[k + l]];
+      const double f = pov[k + l] * (a > b ? a : b);
+      m[l] = f > m[l] ? f : m[l];
+    }
+  for (; k < k1; ++k) {
+    const double a = inv_rad[pi[k]], b = inv_rad[pj[k]];
+    const double f = pov[k] * (a > b ? a : b);
+    m[0] = f > m[0] ? f : m[0];
+  }
+  double r = 0.0;
+  for (int l = 0; l < 8; ++l) r = m[l] > r ? m[l] : r;
+  return r;
+}
+
+// Grains per block of the force pass: pass A on the pairs of the block, then pass B on its grains,
+// so the per-pair forces (≈ 4 doubles per pair, ≈ 8 kB per block) never leave the L1 cache.
+constexpr std::size_t kBlockGrains = 64;
+
 }  // namespace
 
-void Solver::ComputeForces(bool half_kick) {
+void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
   Impl& m = *impl_;
   Particles& p = particles_;
   const std::size_t n = p.size();
   const double dt = options_.time_step_s;
   const double overlap_limit = options_.max_overlap_fraction;
-  const bool record = m.record_next;
-  m.record_next = false;
   const std::vector<Wall>& walls = walls_;
 
   auto run = [&](auto law, auto mono_flag, auto plate_flag, auto record_flag) {
@@ -591,49 +741,48 @@ void Solver::ComputeForces(bool half_kick) {
     const double* __restrict rad = p.radius_m.data();
     const double* __restrict mass = p.mass_kg.data();
     const std::uint32_t* __restrict pstart = m.pair_start.data();
+    const std::uint32_t* __restrict pi = m.pair_i.data();
     const std::uint32_t* __restrict pj = m.pair_j.data();
     const double* __restrict pfx = m.pair_fx.data();
     const double* __restrict pfy = m.pair_fy.data();
     const double* __restrict pft = m.pair_ft.data();
+    const double* __restrict pov = m.pair_overlap.data();
+    const double* __restrict inv_rad = m.inv_radius.data();
     const std::uint32_t* __restrict wstart = m.wall_start.data();
     const std::uint32_t* __restrict widx = m.wall_index.data();
     double* __restrict wspring = m.wall_spring.data();
-    const int t_count = m.threads;
 
-#pragma omp parallel num_threads(t_count) if (t_count > 1)
-    {
-      const int t = omp_get_thread_num();
-      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
-      double max_overlap = 0.0, max_fraction = 0.0;
-      PairForces<Law, kMono>(gg, m.mono_r_star, m.mono_m_star, dt, x, y, vx, vy, om, rad, mass, m.inv_radius.data(),
-                             m.pair_i.data(), pj, m.pair_spring.data(), m.pair_fx.data(), m.pair_fy.data(),
-                             m.pair_ft.data(), m.pair_overlap.data(), pstart[begin], pstart[end]);
-      const double* __restrict pov = m.pair_overlap.data();
-      const double* __restrict inv_rad = m.inv_radius.data();
-      Problem overlap_problem;
+    const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+    double max_overlap = 0.0, max_fraction = 0.0;
+    Problem overlap_problem;
+    double* __restrict sp = m.spill[t].data();
+    const std::size_t spill_n = m.spill[t].size();
+    std::fill(sp, sp + spill_n, 0.0);
+    for (std::size_t i = begin; i < end; ++i) fx[i] = fy[i] = tq[i] = 0.0;
+    std::vector<ContactRecord>& rec = m.records[t];
+    if constexpr (kRecord) rec.clear();
+
+    for (std::size_t g0 = begin; g0 < end; g0 += kBlockGrains) {
+      const std::size_t g1 = std::min(end, g0 + kBlockGrains);
+      // Pass A on the pairs of this block.
+      PairForces<Law, kMono>(gg, m.mono_r_star, m.mono_m_star, dt, x, y, vx, vy, om, rad, mass, inv_rad, pi, pj,
+                             m.pair_spring.data(), m.pair_fx.data(), m.pair_fy.data(), m.pair_ft.data(),
+                             m.pair_overlap.data(), pstart[g0], pstart[g1]);
+      const double block_overlap = RangeMax(pov, pstart[g0], pstart[g1]);
+      max_overlap = block_overlap > max_overlap ? block_overlap : max_overlap;
+      if constexpr (!kMono) {
+        const double f = RangeMaxFraction(pov, pi, pj, inv_rad, pstart[g0], pstart[g1]);
+        max_fraction = f > max_fraction ? f : max_fraction;
+      }
 
       // Pass B: accumulate per grain (Newton's third law), walls and plate friction.
-      double* __restrict sp = m.spill[t].data();
-      const std::size_t spill_n = m.spill[t].size();
-      std::fill(sp, sp + spill_n, 0.0);
-      for (std::size_t i = begin; i < end; ++i) fx[i] = fy[i] = tq[i] = 0.0;
-      std::vector<ContactRecord>& rec = m.records[t];
-      if constexpr (kRecord) rec.clear();
-
-      for (std::size_t i = begin; i < end; ++i) {
+      for (std::size_t i = g0; i < g1; ++i) {
         const double xi = x[i], yi = y[i], vxi = vx[i], vyi = vy[i], ri = rad[i];
         const double wi = kTangential ? om[i] : 0.0;
         double fxi = 0.0, fyi = 0.0, tqi = 0.0;
         for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
           const std::uint32_t j = pj[k];
           const double cfx = pfx[k], cfy = pfy[k];
-          // branch-free maxima (maxsd); the offending grain is looked up afterwards if needed
-          const double d = pov[k];
-          max_overlap = d > max_overlap ? d : max_overlap;
-          if constexpr (!kMono) {
-            const double frac = d * (inv_rad[i] > inv_rad[j] ? inv_rad[i] : inv_rad[j]);
-            max_fraction = frac > max_fraction ? frac : max_fraction;
-          }
           fxi += cfx;
           fyi += cfy;
           if (j < end) {
@@ -653,6 +802,7 @@ void Solver::ComputeForces(bool half_kick) {
               sp[3 * (j - end) + 2] -= rj * ft;
           }
           if constexpr (kRecord) {
+            const double d = pov[k];
             const double dx = xi - x[j], dy = yi - y[j];
             const double r = std::sqrt(dx * dx + dy * dy);
             if (d > 0.0) {
@@ -724,57 +874,60 @@ void Solver::ComputeForces(bool half_kick) {
         fy[i] += fyi;
         if constexpr (kTangential) tq[i] += tqi;
       }
-      if constexpr (kMono) {
-        const double pair_fraction = n > 0 ? max_overlap * inv_rad[0] : 0.0;
-        max_fraction = pair_fraction > max_fraction ? pair_fraction : max_fraction;
-      }
-      if (max_fraction > overlap_limit && overlap_problem.index > n) {
-        // Rare: find the first grain of this chunk with a pair beyond the limit.
-        for (std::size_t i = begin; i < end && overlap_problem.index > n; ++i)
-          for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
-            const std::uint32_t j = pj[k];
-            const double frac = pov[k] * std::max(inv_rad[i], inv_rad[j]);
-            if (frac > overlap_limit) {
-              overlap_problem = {i, frac};
-              break;
-            }
+    }
+    if constexpr (kMono) {
+      const double pair_fraction = n > 0 ? max_overlap * inv_rad[0] : 0.0;
+      max_fraction = pair_fraction > max_fraction ? pair_fraction : max_fraction;
+    }
+    if (max_fraction > overlap_limit && overlap_problem.index > n) {
+      // Rare: find the first grain of this chunk with a pair beyond the limit.
+      for (std::size_t i = begin; i < end && overlap_problem.index > n; ++i)
+        for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
+          const std::uint32_t j = pj[k];
+          const double frac = pov[k] * std::max(inv_rad[i], inv_rad[j]);
+          if (frac > overlap_limit) {
+            overlap_problem = {i, frac};
+            break;
           }
-      }
-      m.thread_max_overlap[t] = max_overlap;
-      m.thread_max_fraction[t] = max_fraction;
-      m.thread_overlap_problem[t] = overlap_problem;
+        }
+    }
+    m.thread_max_overlap[t] = max_overlap;
+    m.thread_max_fraction[t] = max_fraction;
+    m.thread_overlap_problem[t] = overlap_problem;
 
-#pragma omp barrier
-      // Add the spills of lower threads into this chunk, in thread order (fixed summation order).
-      for (int s = 0; s < t; ++s) {
-        const std::size_t s_begin = m.chunk[s + 1], s_end = m.spill_end[s];
-        const std::size_t lo = std::max(s_begin, begin), hi = std::min(s_end, end);
-        const double* ss = m.spill[s].data();
-        for (std::size_t i = lo; i < hi; ++i) {
-          fx[i] += ss[3 * (i - s_begin)];
-          fy[i] += ss[3 * (i - s_begin) + 1];
-          tq[i] += ss[3 * (i - s_begin) + 2];
-        }
+    Barrier(t);
+    // Add the spills of lower threads into this chunk, in thread order (fixed summation order).
+    for (int s = 0; s < t; ++s) {
+      const std::size_t s_begin = m.chunk[s + 1], s_end = m.spill_end[s];
+      const std::size_t lo = std::max(s_begin, begin), hi = std::min(s_end, end);
+      const double* ss = m.spill[s].data();
+      for (std::size_t i = lo; i < hi; ++i) {
+        fx[i] += ss[3 * (i - s_begin)];
+        fy[i] += ss[3 * (i - s_begin) + 1];
+        tq[i] += ss[3 * (i - s_begin) + 2];
       }
-      // Second half kick of velocity Verlet on this chunk, whose forces are now complete.
-      if (half_kick) {
-        const double half = 0.5 * dt;
-        const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
-        double* __restrict vxw = p.vx_m_s.data();
-        double* __restrict vyw = p.vy_m_s.data();
-        double* __restrict omw = p.omega_rad_s.data();
-        const double* __restrict im = p.inv_mass.data();
-        const double* __restrict ii = p.inv_inertia.data();
-        for (std::size_t i = begin; i < end; ++i) {
-          vxw[i] += half * (fx[i] * im[i] + gx);
-          vyw[i] += half * (fy[i] * im[i] + gy);
-          if constexpr (kTangential) omw[i] += half * tq[i] * ii[i];
-        }
+    }
+    // Second half kick of velocity Verlet on this chunk, whose forces are now complete.
+    if (half_kick) {
+      const double half = 0.5 * dt;
+      const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
+      double* __restrict vxw = p.vx_m_s.data();
+      double* __restrict vyw = p.vy_m_s.data();
+      double* __restrict omw = p.omega_rad_s.data();
+      const double* __restrict im = p.inv_mass.data();
+      const double* __restrict ii = p.inv_inertia.data();
+      for (std::size_t i = begin; i < end; ++i) {
+        vxw[i] += half * (fx[i] * im[i] + gx);
+        vyw[i] += half * (fy[i] * im[i] + gy);
+        if constexpr (kTangential) omw[i] += half * tq[i] * ii[i];
       }
     }
   };
   std::visit(run, m.law, ToFlag(m.mono), ToFlag(options_.plate.enabled), ToFlag(record));
+}
 
+void Solver::FinishForces(bool record) {
+  Impl& m = *impl_;
   max_overlap_m_ = 0.0;
   max_overlap_fraction_ = 0.0;
   for (int t = 0; t < m.threads; ++t) {
@@ -788,61 +941,138 @@ void Solver::ComputeForces(bool half_kick) {
   }
 }
 
+void Solver::Barrier(int t) {
+  if (impl_->team) impl_->team->Barrier(t);
+}
+
+void Solver::ComputeForces(bool half_kick) {
+  Impl& m = *impl_;
+  const bool record = m.record_next;
+  m.record_next = false;
+  auto job = [&](int t) { ForcesOnChunk(t, half_kick, record); };
+  if (m.team)
+    m.team->Run(job);
+  else
+    job(0);
+  FinishForces(record);
+}
+
+namespace {
+
+// First half kick and drift of grains [0, count) (pointers offset to the chunk); plain loops over
+// restrict pointers, so that they vectorise.
+void KickDrift(std::size_t count, double dt, double gx, double gy, bool rotation, double* __restrict x,
+               double* __restrict y, double* __restrict vx, double* __restrict vy, double* __restrict om,
+               const double* __restrict fx, const double* __restrict fy, const double* __restrict tq,
+               const double* __restrict im, const double* __restrict ii) {
+  const double half = 0.5 * dt;
+  for (std::size_t i = 0; i < count; ++i) {
+    vx[i] += half * (fx[i] * im[i] + gx);
+    vy[i] += half * (fy[i] * im[i] + gy);
+    x[i] += dt * vx[i];
+    y[i] += dt * vy[i];
+  }
+  if (rotation)
+    for (std::size_t i = 0; i < count; ++i) om[i] += half * tq[i] * ii[i];
+}
+
+inline bool Outside(const Box& box, double x, double y) {
+  return !(x >= box.x_min_m && x <= box.x_max_m && y >= box.y_min_m && y <= box.y_max_m);  // true for NaN
+}
+
+// Largest squared displacement from (xr, yr) over grains [0, count), and whether one is outside
+// the box. Eight running maxima and an OR: no loop-carried compare-and-select chain.
+double MaxDisplacement2(std::size_t count, const Box& box, const double* __restrict x, const double* __restrict y,
+                        const double* __restrict xr, const double* __restrict yr, bool* outside) {
+  double d2max[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  int out = 0;
+  std::size_t i = 0;
+  for (; i + 8 <= count; i += 8)
+    for (int l = 0; l < 8; ++l) {
+      const double ddx = x[i + l] - xr[i + l], ddy = y[i + l] - yr[i + l];
+      const double d2 = ddx * ddx + ddy * ddy;
+      d2max[l] = d2 > d2max[l] ? d2 : d2max[l];
+      out |= Outside(box, x[i + l], y[i + l]);
+    }
+  for (; i < count; ++i) {
+    const double ddx = x[i] - xr[i], ddy = y[i] - yr[i];
+    const double d2 = ddx * ddx + ddy * ddy;
+    d2max[0] = d2 > d2max[0] ? d2 : d2max[0];
+    out |= Outside(box, x[i], y[i]);
+  }
+  double max_d2 = 0.0;
+  for (int l = 0; l < 8; ++l) max_d2 = d2max[l] > max_d2 ? d2max[l] : max_d2;
+  *outside = out != 0;
+  return max_d2;
+}
+
+}  // namespace
+
+void Solver::KickDriftChunk(int t) {
+  Impl& m = *impl_;
+  Particles& p = particles_;
+  const std::size_t n = p.size();
+  const Box box = options_.domain;
+  const std::size_t begin = m.chunk[t], end = m.chunk[t + 1], count = end - begin;
+  KickDrift(count, options_.time_step_s, options_.gravity_x_m_s2, options_.gravity_y_m_s2,
+            std::holds_alternative<HertzMindlinLaw>(m.law), p.x_m.data() + begin, p.y_m.data() + begin,
+            p.vx_m_s.data() + begin, p.vy_m_s.data() + begin, p.omega_rad_s.data() + begin, p.fx_N.data() + begin,
+            p.fy_N.data() + begin, p.torque_N_m.data() + begin, p.inv_mass.data() + begin,
+            p.inv_inertia.data() + begin);
+  bool outside = false;
+  m.thread_max_disp2[t] = MaxDisplacement2(count, box, p.x_m.data() + begin, p.y_m.data() + begin,
+                                           m.x_ref.data() + begin, m.y_ref.data() + begin, &outside);
+  Problem bad;
+  if (outside)
+    for (std::size_t k = begin; k < end && bad.index > n; ++k)
+      if (Outside(box, p.x_m[k], p.y_m[k])) bad.index = k;
+  m.thread_position_problem[t] = bad;
+}
+
 StepStatus Solver::Step() {
   if (!started_) Start();
   Impl& m = *impl_;
   Particles& p = particles_;
   const std::size_t n = p.size();
-  const double dt = options_.time_step_s, half = 0.5 * dt;
-  const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
   const Box box = options_.domain;
-  const bool rotation = std::holds_alternative<HertzMindlinLaw>(m.law);
+  const double half_skin = 0.5 * m.skin;
+  const bool record = m.record_next;
+  m.record_next = false;
   StepStatus status;
 
-  // 1. Half kick and drift; track the displacement since the last rebuild and the domain.
-  {
-    double* __restrict x = p.x_m.data();
-    double* __restrict y = p.y_m.data();
-    double* __restrict vx = p.vx_m_s.data();
-    double* __restrict vy = p.vy_m_s.data();
-    double* __restrict om = p.omega_rad_s.data();
-    const double* __restrict fx = p.fx_N.data();
-    const double* __restrict fy = p.fy_N.data();
-    const double* __restrict tq = p.torque_N_m.data();
-    const double* __restrict im = p.inv_mass.data();
-    const double* __restrict ii = p.inv_inertia.data();
-    const double* __restrict xr = m.x_ref.data();
-    const double* __restrict yr = m.y_ref.data();
-#pragma omp parallel num_threads(m.threads) if (m.threads > 1)
-    {
-      const int t = omp_get_thread_num();
-      const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
-      double max_d2 = 0.0;
-      Problem bad;
-      for (std::size_t i = begin; i < end; ++i) {
-        vx[i] += half * (fx[i] * im[i] + gx);
-        vy[i] += half * (fy[i] * im[i] + gy);
-        if (rotation) om[i] += half * tq[i] * ii[i];
-        x[i] += dt * vx[i];
-        y[i] += dt * vy[i];
-        const double ddx = x[i] - xr[i], ddy = y[i] - yr[i];
-        const double d2 = ddx * ddx + ddy * ddy;
-        max_d2 = d2 > max_d2 ? d2 : max_d2;
-        // also false for NaN
-        if (!(x[i] >= box.x_min_m && x[i] <= box.x_max_m && y[i] >= box.y_min_m && y[i] <= box.y_max_m) &&
-            bad.index > n)
-          bad.index = i;
+  // One job per step on every thread: half kick and drift of its chunk, barrier, the rebuild
+  // decision (taken identically by every thread from the per-thread results), the rebuild by thread
+  // 0 if needed, then forces and the second half kick (ForcesOnChunk, one more barrier inside).
+  bool escaped = false;
+  auto job = [&](int t) {
+    KickDriftChunk(t);
+    Barrier(t);
+    double max_d2 = 0.0;
+    for (int s = 0; s < m.threads; ++s) {
+      if (m.thread_position_problem[s].index < n) {
+        if (t == 0) escaped = true;
+        return;
       }
-      m.thread_max_disp2[t] = max_d2;
-      m.thread_position_problem[t] = bad;
+      max_d2 = std::max(max_d2, m.thread_max_disp2[s]);
     }
-  }
+    if (m.need_rebuild || max_d2 > half_skin * half_skin) {
+      Barrier(t);  // every thread has read need_rebuild before thread 0 clears it
+      if (t == 0) Rebuild();
+      Barrier(t);
+    }
+    ForcesOnChunk(t, /*half_kick=*/true, record);
+  };
+  if (m.team)
+    m.team->Run(job);
+  else
+    job(0);
   ++step_;
-  double max_d2 = 0.0;
-  for (int t = 0; t < m.threads; ++t) {
-    max_d2 = std::max(max_d2, m.thread_max_disp2[t]);
-    const std::size_t i = m.thread_position_problem[t].index;
-    if (i < n && status.ok()) {
+
+  if (escaped) {
+    m.record_next = record;  // no force evaluation took place
+    for (int t = 0; t < m.threads; ++t) {
+      const std::size_t i = m.thread_position_problem[t].index;
+      if (i >= n) continue;
       status.step = step_;
       status.grain_id = p.id[i];
       if (!std::isfinite(p.x_m[i]) || !std::isfinite(p.y_m[i]) || !std::isfinite(p.vx_m_s[i]) ||
@@ -859,17 +1089,12 @@ StepStatus Solver::Step() {
                                      step_, p.id[i], p.x_m[i], p.y_m[i], box.x_min_m, box.x_max_m, box.y_min_m,
                                      box.y_max_m);
       }
+      return status;
     }
   }
-  if (!status.ok()) return status;
-  const double half_skin = 0.5 * m.skin;
-  if (max_d2 > half_skin * half_skin) m.need_rebuild = true;
-  EnsureNeighbours();
+  FinishForces(record);
 
-  // 2. Forces at the new positions, then the second half kick (same parallel region).
-  ComputeForces(/*half_kick=*/true);
-
-  // 4. Overlap check.
+  // Overlap check.
   for (int t = 0; t < m.threads; ++t) {
     const Problem& q = m.thread_overlap_problem[t];
     if (q.index < n) {

@@ -1,6 +1,6 @@
 // The 2D DEM engine: grains (Particles), static walls (Wall), Hertz–Mindlin contacts with
 // Cundall–Strack history, optional plate friction, velocity-Verlet integration in double precision,
-// cell-list + Verlet-list neighbour search, OpenMP over `threads`, and observers.
+// cell-list + Verlet-list neighbour search, `threads` persistent threads per solver, and observers.
 //
 // Integration (velocity Verlet, one step of dt):
 //   v ← v + ½ dt (F/m + g);  ω ← ω + ½ dt T/I;  x ← x + dt v
@@ -13,7 +13,8 @@
 // the grain ids (min id, max id), so they survive rebuilds and sorting, and are zeroed when a
 // contact opens. Forces use Newton's third law; with several threads each thread accumulates into
 // its own buffer and the buffers are summed in thread order: results are bit-identical for the
-// same inputs and thread count.
+// same inputs and thread count. A step is handed to the solver's threads once (no fork/join per
+// loop); waiting threads spin briefly, then sleep, so OMP_WAIT_POLICY no longer matters here.
 //
 // "Model only what a scene needs": the contact model (registry keyword), friction on/off, plate
 // friction on/off, monodisperse/polydisperse and contact recording are chosen once per run and
@@ -201,6 +202,11 @@ class Solver {
   void Rebuild();
   // Forces at the current positions; with half_kick, also the second half kick of the step.
   void ComputeForces(bool half_kick);
+  // Per-thread parts of a step (thread t of the solver's team, on its chunk of grains).
+  void KickDriftChunk(int t);
+  void ForcesOnChunk(int t, bool half_kick, bool record);
+  void FinishForces(bool record);  // after all threads: maxima and contact records
+  void Barrier(int t);             // thread t waits for all threads of the team (nothing with one)
 
   SolverOptions options_;
   Particles particles_;
