@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include "sim/contact/hertz_mindlin_kernel.hpp"
 #include "sim/material.hpp"
@@ -46,8 +48,9 @@ SolverOptions DenseOptions(int threads) {
 }
 
 TEST(Neighbours, ForcesEqualBruteForceEvaluation) {
-  for (double poly : {0.0, 0.1}) {
-    SolverOptions o = DenseOptions(2);
+  // 3 threads on a 2-core machine: the step team's threads also wait by sleeping, not only spinning.
+  for (auto [poly, threads] : {std::pair{0.0, 2}, std::pair{0.1, 2}, std::pair{0.1, 3}}) {
+    SolverOptions o = DenseOptions(threads);
     o.contact_model = "hertz_frictionless";
     o.friction = o.wall_friction = 0.0;
     o.restitution = o.wall_restitution = 1.0;  // forces depend on positions only
@@ -90,7 +93,7 @@ TEST(Neighbours, ForcesEqualBruteForceEvaluation) {
       worst = std::max(worst, std::hypot(fx - p.fx_N[i], fy - p.fy_N[i]));
     }
     EXPECT_GT(touching, 400);  // each touching pair counted from both sides
-    EXPECT_LT(worst, 1e-11 * scale) << "polydispersity " << poly;
+    EXPECT_LT(worst, 1e-11 * scale) << "polydispersity " << poly << ", " << threads << " threads";
   }
 }
 
@@ -104,7 +107,7 @@ std::vector<double> State(const Solver& s) {
 }
 
 TEST(Neighbours, BitIdenticalForSameInputsAndThreadCount) {
-  for (int threads : {1, 2}) {
+  for (int threads : {1, 2, 3}) {
     SolverOptions o = DenseOptions(threads);
     o.plate.enabled = true;
     o.plate.mu_p = 0.1;
@@ -118,6 +121,26 @@ TEST(Neighbours, BitIdenticalForSameInputsAndThreadCount) {
     EXPECT_GT(a.rebuild_count(), 1);
     EXPECT_TRUE(State(a) == State(b)) << threads << " threads";
   }
+}
+
+TEST(Neighbours, MoreThreadsThanGrains) {
+  // Two grains in contact on four threads: two threads own no grain; the collision still
+  // conserves momentum to rounding, exactly as on one thread.
+  std::vector<std::vector<double>> states;
+  for (int threads : {1, 4}) {
+    World w;
+    w.particles.Add(0.0100, 0.01, 1e-3, 7800.0, 0.1, 0.0);
+    w.particles.Add(0.0121, 0.01, 1e-3, 7800.0, -0.1, 0.0);
+    SolverOptions o = DenseOptions(threads);
+    o.gravity_y_m_s2 = 0.0;
+    Solver s(std::move(w), o);
+    ASSERT_TRUE(s.Run(4000).ok());
+    const Particles& p = s.particles();
+    EXPECT_NEAR(p.mass_kg[0] * p.vx_m_s[0] + p.mass_kg[1] * p.vx_m_s[1], 0.0, 1e-18);
+    EXPECT_LT(p.vx_m_s[s.IndexOfId(0)], 0.0);  // they have bounced
+    states.push_back(State(s));
+  }
+  EXPECT_TRUE(states[0] == states[1]);  // one grain per thread chunk or both in one: same sums
 }
 
 TEST(Neighbours, ContactRecordsAddUpToGrainForces) {
