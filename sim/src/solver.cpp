@@ -708,6 +708,20 @@ inline double RangeMaxFraction(const double* __restrict pov, const std::uint32_t
   return r;
 }
 
+// Second half kick of grains [0, count) (pointers offset to the chunk): v += ½ dt (F/m + g),
+// ω += ½ dt T/I. A free function over restrict pointers, so that it vectorises.
+void HalfKick(std::size_t count, double dt, double gx, double gy, bool rotation, double* __restrict vx,
+              double* __restrict vy, double* __restrict om, const double* __restrict fx, const double* __restrict fy,
+              const double* __restrict tq, const double* __restrict im, const double* __restrict ii) {
+  const double half = 0.5 * dt;
+  for (std::size_t i = 0; i < count; ++i) {
+    vx[i] += half * (fx[i] * im[i] + gx);
+    vy[i] += half * (fy[i] * im[i] + gy);
+  }
+  if (rotation)
+    for (std::size_t i = 0; i < count; ++i) om[i] += half * tq[i] * ii[i];
+}
+
 // Grains per block of the force pass: pass A on the pairs of the block, then pass B on its grains,
 // so the per-pair forces (≈ 4 doubles per pair, ≈ 8 kB per block) never leave the L1 cache.
 constexpr std::size_t kBlockGrains = 64;
@@ -758,7 +772,9 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
     double* __restrict sp = m.spill[t].data();
     const std::size_t spill_n = m.spill[t].size();
     std::fill(sp, sp + spill_n, 0.0);
-    for (std::size_t i = begin; i < end; ++i) fx[i] = fy[i] = tq[i] = 0.0;
+    std::fill(fx + begin, fx + end, 0.0);
+    std::fill(fy + begin, fy + end, 0.0);
+    std::fill(tq + begin, tq + end, 0.0);
     std::vector<ContactRecord>& rec = m.records[t];
     if constexpr (kRecord) rec.clear();
 
@@ -908,20 +924,10 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
       }
     }
     // Second half kick of velocity Verlet on this chunk, whose forces are now complete.
-    if (half_kick) {
-      const double half = 0.5 * dt;
-      const double gx = options_.gravity_x_m_s2, gy = options_.gravity_y_m_s2;
-      double* __restrict vxw = p.vx_m_s.data();
-      double* __restrict vyw = p.vy_m_s.data();
-      double* __restrict omw = p.omega_rad_s.data();
-      const double* __restrict im = p.inv_mass.data();
-      const double* __restrict ii = p.inv_inertia.data();
-      for (std::size_t i = begin; i < end; ++i) {
-        vxw[i] += half * (fx[i] * im[i] + gx);
-        vyw[i] += half * (fy[i] * im[i] + gy);
-        if constexpr (kTangential) omw[i] += half * tq[i] * ii[i];
-      }
-    }
+    if (half_kick)
+      HalfKick(end - begin, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential,
+               p.vx_m_s.data() + begin, p.vy_m_s.data() + begin, p.omega_rad_s.data() + begin, fx + begin,
+               fy + begin, tq + begin, p.inv_mass.data() + begin, p.inv_inertia.data() + begin);
   };
   std::visit(run, m.law, ToFlag(m.mono), ToFlag(options_.plate.enabled), ToFlag(record));
 }
