@@ -160,14 +160,15 @@ void RefineCentroid(const cv::Mat& values, double w, double r, int iterations, d
 // bead absorbing the fraction a of the light, the optical density of one bead is -ln(1 - a e), so
 // P = -ln(1 - a e) / -ln(1 - a) (a = 0: e itself). Optical densities of overlapping shadows add
 // (Beer-Lambert): a sum of such profiles models a dense packing where the shadows meet.
-// P is taken as exactly 1 inside rho_in = r - 3.5 s (1 - P < 1e-3 there) and 0 beyond
-// rho_out = r + 3 s (P < 1e-3); only the annulus in between is tabulated, in steps of 1/32 px^2
+// P is taken as exactly 1 inside rho_in = r - 3 s (1 - P < 0.005 there for a = 0.85) and 0
+// beyond rho_out = r + 2.5 s (P < 0.003; wider bounds change no position by more than 0.001 px
+// on the test packings); only the annulus in between is tabulated, in steps of 1/32 px^2
 // of q (< 0.003 px of rho at the edge of a bead of d >= 12 px). InAnnulus() interpolates
 // linearly and returns the slope dP/dq of that interpolant, so model and derivative agree.
 struct Profile {
   static constexpr float kInvStep = 32.0f;
   Profile(double r, double s, double a) {
-    const double rho_in = std::max(0.0, r - 3.5 * s), rho_out = r + 3.0 * s;
+    const double rho_in = std::max(0.0, r - 3.0 * s), rho_out = r + 2.5 * s;
     inner2 = static_cast<float>(rho_in * rho_in);
     outer2 = static_cast<float>(rho_out * rho_out);
     outer = rho_out;

@@ -26,7 +26,7 @@
 //      plateau); the shadows add in N, so the model of the frame is the sum of the beads'. Start:
 //      c_i = vertex of the parabola through the maximum of F, A_i = mean plateau. Then, per bead,
 //      one Gauss-Newton step for (c_x, c_y, A, local baseline b) on N minus the model of all the
-//      other beads, over the bead's whole support (|p - c| < r + 3 edge_sigma); fit_sweeps such
+//      other beads, over the bead's whole support (|p - c| < r + 2.5 edge_sigma); fit_sweeps such
 //      sweeps (from the second on, the model follows each bead's step). Front-lit: iterative
 //      centroid of N in a disc window of radius 2.5 spot sigma with anti-aliased (fractional)
 //      weights at the rim and the ring mean as baseline.
