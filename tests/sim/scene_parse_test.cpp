@@ -64,7 +64,7 @@ TEST(SceneParse, AutoTimeStepIsHertzContactTimeOverFifty) {
 }
 
 TEST(SceneParse, PresetsLoadAndFit) {
-  for (const char* name : {"paper", "quick", "clog"}) {
+  for (const char* name : {"paper", "quick", "clog", "dt_study", "fields"}) {
     SCOPED_TRACE(name);
     const Scene s = LoadScene(test::SourceDir() + "/data_samples/scenes/" + name + ".toml");
     EXPECT_EQ(s.kind, SceneKind::kHopper);
