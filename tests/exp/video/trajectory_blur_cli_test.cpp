@@ -62,7 +62,7 @@ TEST(SynthVideoTrajectoryBlurCli, BlurredClipIsTrackedAtMidExposure) {
     const auto r = RunHopper(fmt::format("--quiet synth video --trajectory {} --mm-per-px {} --look {} --exposure-s 0.0016 --out {}",
                                          dir / "trajectory.h5", 1.0 / 6.0, look, out));
     ASSERT_EQ(r.status, 0) << r.err;
-    EXPECT_NE(r.out.find("exposure 0.0016 s in up to 10 instants"), std::string::npos) << r.out;  // 2.4 px / 0.25 px
+    EXPECT_NE(r.out.find("exposure 0.0016 s in up to 5 instants"), std::string::npos) << r.out;  // 2.4 px / 0.5 px
     H5File truth = H5File::OpenRead(out + "/truth.h5");
     EXPECT_DOUBLE_EQ(H5GetDoubleAttribute(truth.id(), "/", "exposure_s"), 0.0016);
     // The truth is the stored (mid-exposure) position: frame 5, y down from the box top.

@@ -110,8 +110,8 @@ TEST(TrajectoryBlur, ExposureInstantsAreSymmetricMidpoints) {
   for (std::size_t j = 1; j < t.size(); ++j) EXPECT_NEAR(t[j] - t[j - 1], 0.0005, 1e-15);
   EXPECT_EQ(ExposureTimes(2.0, 0.004, 1), std::vector<double>{2.0});
   EXPECT_EQ(ExposureSamples(0.0), 1);
-  EXPECT_EQ(ExposureSamples(0.2), 1);
-  EXPECT_EQ(ExposureSamples(3.0), 12);  // 3 px of travel in steps of 1/4 px
+  EXPECT_EQ(ExposureSamples(0.4), 1);
+  EXPECT_EQ(ExposureSamples(3.0), 6);  // 3 px of travel in steps of 1/2 px
   EXPECT_EQ(ExposureSamples(1e4), kMaxExposureSamples);
 }
 
@@ -187,7 +187,7 @@ TEST(TrajectoryBlur, ConstantVelocityGivesTheAnalyticStreak) {
   const PixelMapping map{kMmPerPx, 0.0, 30.0 * kS_m};  // the bead's row is pixel row 30 exactly
   const RenderOptions r = Clean();
   const Blurred b = RenderBlurred(m, 0.0, h, exposure, radius, cv::Size(81, 61), map, r);
-  EXPECT_EQ(b.samples, 60);
+  EXPECT_EQ(b.samples, 30);
   ASSERT_NEAR(b.y_px, 30.0, 1e-9);
   const Moments mo = MomentsOf(b.darkness);
   // Centroid at mid-exposure (16-bit rounding leaves < 1e-3 px).

@@ -101,9 +101,11 @@ TruthFrame ToPixels(const TrajectoryFrame& frame, const std::vector<double>& rad
 TrajectoryFrame PositionAt(const TrajectoryFrame* previous, const TrajectoryFrame& current, const TrajectoryFrame* next,
                            double t_s, const std::vector<double>& radius_m);
 
-// Travel per exposure instant [px] that ExposureSamples() aims at: finer than the 1/4 px at
-// which the streak's staircase ends blur into a ramp under the optical blur of a few tenths of a px.
-constexpr double kExposureSamplePx = 0.25;
+// Travel per exposure instant [px] that ExposureSamples() aims at. n discs a step delta apart,
+// seen through the edge blur s_e (synthetic.hpp: s_e^2 = psf_sigma^2 + 1/12), differ from the
+// continuous streak by a ripple of relative size ~ 2 exp(-2 pi^2 s_e^2 / delta^2): 1e-19 for
+// delta = 0.5 px at the default psf_sigma_px = 0.7, 3e-3 even without optical blur (s_e = 0.29 px).
+constexpr double kExposureSamplePx = 0.5;
 constexpr int kMaxExposureSamples = 64;
 // n = clamp(ceil(max_travel_px / kExposureSamplePx), 1, kMaxExposureSamples), with max_travel_px
 // the largest distance a grain in view covers during the exposure (speed x exposure time).
