@@ -11,7 +11,7 @@
 //     for the same inputs and thread count.
 // A step is one job of the solver's thread team (StepTeam: persistent threads, adaptive
 // spin-then-sleep hand-over and barriers): kick + drift of the own chunk | barrier | rebuild by
-// thread 0 if needed (two more barriers) | per block of 64 grains: pass A (branch-free,
+// thread 0 if needed (two more barriers) | per block of 256 grains: pass A (branch-free,
 // vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter, walls, plate) |
 // barrier | spills of lower threads + second half kick. Observers run on the calling thread
 // between steps.
@@ -723,8 +723,8 @@ void HalfKick(std::size_t count, double dt, double gx, double gy, bool rotation,
 }
 
 // Grains per block of the force pass: pass A on the pairs of the block, then pass B on its grains,
-// so the per-pair forces (≈ 4 doubles per pair, ≈ 8 kB per block) never leave the L1 cache.
-constexpr std::size_t kBlockGrains = 64;
+// so the per-pair forces (4 doubles per pair, ≈ 30 kB per block) stay in the L1 cache.
+constexpr std::size_t kBlockGrains = 256;
 
 }  // namespace
 
