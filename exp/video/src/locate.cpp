@@ -477,10 +477,15 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 2. Matched filter and local maxima.
   if (back) {
-    // Two box passes of width ~0.43 d approximate a Gaussian of sigma ~ d/4 at O(1) cost per pixel.
+    // Two box passes of width ~0.43 d approximate a Gaussian of sigma ~ d/4 at O(1) cost per pixel,
+    // in 16-bit fixed point (steps of 1/4096 in optical density, N <= -ln(1e-3) = 6.9 fits;
+    // OpenCV's integer box filter takes half the time of the float one).
+    constexpr double kFixed = 4096.0;
     const int k = Odd(0.43 * d);
-    cv::blur(ws.normalised, ws.filtered, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    cv::blur(ws.filtered, ws.filtered, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
+    ws.normalised.convertTo(ws.fixed, CV_16S, kFixed);
+    cv::blur(ws.fixed, ws.fixed_blurred, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
+    cv::blur(ws.fixed_blurred, ws.fixed, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
+    ws.fixed.convertTo(ws.filtered, CV_32F, 1.0 / kFixed);
   } else {
     cv::GaussianBlur(ws.normalised, ws.filtered, cv::Size(0, 0), spot_sigma, spot_sigma, cv::BORDER_REFLECT);
   }

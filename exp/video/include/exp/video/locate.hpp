@@ -77,7 +77,7 @@ struct LocateOptions {
 
 // Reusable buffers (one per thread) so that a stream of frames does not reallocate.
 struct LocateWorkspace {
-  cv::Mat image, envelope, normalised, filtered, dilated, model, scratch, peaks, scratch8;
+  cv::Mat image, envelope, normalised, filtered, dilated, model, scratch, peaks, scratch8, fixed, fixed_blurred;
 };
 
 // Detects every bead in `frame` (see the conventions above). frame/time_s of the result are
