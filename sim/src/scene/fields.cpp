@@ -174,10 +174,10 @@ FieldsResult FieldSampler::Result() const {
     tg.right_wall_x_m = g.width_m;
     tg.outlet_y_m = g.baffle_height_m;
     tg.fraction = scene_.fields.transition_fraction;
-    r.transition_height = cg::FindTransitionHeight(r.transition, tg);
-    // A transition found at the free surface is the end of the pile, not the end of the funnel:
-    // above the pile dV vanishes because there are no grains. Dense rows: mean packing fraction
-    // at least half that of the densest row.
+    // Rows of the pile only: dense rows have a mean packing fraction of at least half that of
+    // the densest row. Above the pile dV vanishes because there are no grains (and the
+    // velocities have no standard error), so a "transition" there is the end of the pile, not of
+    // the funnel; FindTransitionHeight sees the pile rows only.
     const cg::Fields& t = r.transition;
     std::vector<double> row_phi(t.grid.ny, 0.0);
     double phi_max = 0;
@@ -189,11 +189,18 @@ FieldsResult FieldSampler::Result() const {
     for (int iy = 0; iy < t.grid.ny; ++iy)
       if (row_phi[iy] >= 0.5 * phi_max) top = iy;
     const double top_h = top >= 0 ? t.grid.YCentre_m(top) - g.baffle_height_m : 0.0;
-    if (r.transition_height.ok && r.transition_height.height_m > top_h - 0.5 * t.grid.dy_m) {
+    cg::Fields pile = t;
+    pile.grid.ny = std::max(1, top + 1);
+    for (std::vector<double>* v : {&pile.vy_m_s, &pile.vy_m_s_se, &pile.vx_m_s, &pile.vx_m_s_se, &pile.packing_fraction,
+                                   &pile.packing_fraction_se, &pile.density_kg_m2, &pile.density_kg_m2_se})
+      v->resize(pile.grid.cells());
+    r.transition_height = cg::FindTransitionHeight(pile, tg);
+    const bool at_top = r.transition_height.ok && r.transition_height.height_m > top_h - 0.5 * t.grid.dy_m;
+    if (at_top || (!r.transition_height.ok && r.transition_height.max_dv_m_s > 0)) {
       r.transition_height.ok = false;
       r.transition_height.message = fmt::format(
-          "dV falls below {} of its maximum only at the top of the pile ({:.1f} mm above the outlet line, the last row with at "
-          "least half the largest packing fraction): the pile is too low for a mass-flow region, H_Tr not measured",
+          "dV does not fall below {} of its maximum within the pile (top row with at least half the largest packing "
+          "fraction: {:.1f} mm above the outlet line): the pile is too low for a mass-flow region, H_Tr not measured",
           scene_.fields.transition_fraction, MToMm(top_h));
     }
   }
