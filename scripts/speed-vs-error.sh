@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Speed-versus-error study of the time step and the neighbour-list skin (docs/speed-vs-error.md).
 #
-# Runs data_samples/scenes/dt_study.toml (paper material and stiffness, ~1 000 grains, Q ~ 900
+# Runs data_samples/scenes/dt_study.toml (paper material and stiffness, ~1 000 grains, Q ~ 990
 # grains/s) at dt = 1e-6 s (the reference of the source study), 2e-6, 3e-6 and 5e-6 s with the
 # default skin 0.2 d, and at dt = 2e-6 s with skins 0.1 d and 0.5 d. Every run uses ONE thread,
 # under `nice -n 19`, with --allow-unsafe-dt (dt above the engine's bound t_c/40 = 1.27e-6 s is
