@@ -13,7 +13,7 @@
 #
 # Usage:
 #   scripts/speed-vs-error.sh --hopper build/apps/hopper --out out/speed-vs-error --duration-s 10 --jobs 2
-#   scripts/speed-vs-error.sh --out out/speed-vs-error --table-only    # rebuild the table from finished runs
+#   scripts/speed-vs-error.sh --out out/speed-vs-error --table-only --force  # rebuild table.md from finished runs
 #   scripts/speed-vs-error.sh ... --seeds "12" --cases "dt1e-6 dt2e-6 dt3e-6"   # second realisations
 # Outputs under --out: <case>/scene.toml (the scene as run), <case>/run/ (results.json, results.h5,
 # series.csv), <case>/cost.txt (user/sys CPU and wall seconds of the whole process, exit status),
@@ -129,7 +129,7 @@ fi
 
 # ---- the table ----
 table="$out/table.md"
-if [[ -e "$table" && $force -eq 0 && $table_only -eq 0 ]]; then
+if [[ -e "$table" && $force -eq 0 ]]; then
   echo "speed-vs-error.sh: $table exists (use --force)" >&2
   exit 2
 fi
