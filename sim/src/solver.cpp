@@ -20,9 +20,14 @@
 // "i = lower id", so that sorting the grains (which may swap i and j) cannot flip their sign.
 #include "sim/solver.hpp"
 
+#include <linux/futex.h>  // the step team sleeps on a futex (Linux)
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -136,7 +141,7 @@ struct Problem {
 
 
 // Waiting of the step team: spin while the partner is expected within microseconds, else sleep on
-// the atomic (futex; an idle solver costs no CPU). The spin budget adapts per thread: it doubles
+// a futex (an idle solver costs no CPU). The spin budget adapts per thread: it doubles
 // (up to kMaxSpinUs) after a wait that ended while spinning and halves (down to kMinSpinUs) after
 // one that had to sleep, so on an idle machine threads hand over without system calls, and on a
 // loaded one, where the partner is often descheduled, they stop burning the CPU it needs.
@@ -149,13 +154,31 @@ inline void CpuRelax() {
 #endif
 }
 
-// Waits until `word` differs from `old`; *spin_us is the spin budget of the calling thread.
-void AwaitChange(const std::atomic<std::uint32_t>& word, std::uint32_t old, double* spin_us) {
-  if (word.load(std::memory_order_acquire) != old) return;
+// A 32-bit generation counter that threads wait on: spinning first, then the Linux futex
+// directly. Not std::atomic::wait: libstdc++ yields the core (sched_yield) a dozen times before it
+// sleeps, and on a loaded machine a yielding thread loses its core for a whole time slice of
+// another process (milliseconds) even after its partner has arrived, whereas a sleeping thread
+// is woken and scheduled at once. `sleepers` lets Publish skip the system call when nobody sleeps
+// (both sides use sequentially consistent operations: either the waiter sees the new value or
+// the publisher sees the sleeper).
+struct WaitWord {
+  alignas(64) std::atomic<std::uint32_t> value{0};
+  std::atomic<int> sleepers{0};
+};
+
+void Publish(WaitWord& w) {
+  w.value.fetch_add(1, std::memory_order_seq_cst);
+  if (w.sleepers.load(std::memory_order_seq_cst) > 0)
+    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&w.value), FUTEX_WAKE_PRIVATE, INT_MAX, nullptr, nullptr, 0);
+}
+
+// Waits until w.value differs from `old`; *spin_us is the spin budget of the calling thread.
+void AwaitChange(WaitWord& w, std::uint32_t old, double* spin_us) {
+  if (w.value.load(std::memory_order_acquire) != old) return;
   const auto t0 = std::chrono::steady_clock::now();
   for (unsigned k = 1;; ++k) {
     CpuRelax();
-    if (word.load(std::memory_order_acquire) != old) {
+    if (w.value.load(std::memory_order_acquire) != old) {
       *spin_us = std::min(kMaxSpinUs, 2.0 * *spin_us);
       return;
     }
@@ -164,7 +187,10 @@ void AwaitChange(const std::atomic<std::uint32_t>& word, std::uint32_t old, doub
       break;
   }
   *spin_us = std::max(kMinSpinUs, 0.5 * *spin_us);
-  while (word.load(std::memory_order_acquire) == old) word.wait(old, std::memory_order_acquire);
+  w.sleepers.fetch_add(1, std::memory_order_seq_cst);
+  while (w.value.load(std::memory_order_seq_cst) == old)
+    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&w.value), FUTEX_WAIT_PRIVATE, old, nullptr, nullptr, 0);
+  w.sleepers.fetch_sub(1, std::memory_order_seq_cst);
 }
 
 // The threads of one solver: `count` − 1 persistent workers and the calling thread. Run(job) runs
@@ -189,16 +215,16 @@ class StepTeam {
   void Run(Job& job) {
     fn_ = [](void* context, int t) { (*static_cast<Job*>(context))(t); };
     context_ = &job;
-    done_.store(0, std::memory_order_relaxed);
+    done_.value.store(0, std::memory_order_relaxed);
     Publish(job_gen_);
     job(0);
-    for (std::uint32_t d = done_.load(std::memory_order_acquire); d != static_cast<std::uint32_t>(count_ - 1);
-         d = done_.load(std::memory_order_acquire))
+    for (std::uint32_t d = done_.value.load(std::memory_order_acquire); d != static_cast<std::uint32_t>(count_ - 1);
+         d = done_.value.load(std::memory_order_acquire))
       AwaitChange(done_, d, &spin_us_[0].value);
   }
 
   void Barrier(int t) {
-    const std::uint32_t gen = barrier_gen_.load(std::memory_order_acquire);
+    const std::uint32_t gen = barrier_gen_.value.load(std::memory_order_acquire);
     if (barrier_count_.fetch_add(1, std::memory_order_acq_rel) == static_cast<std::uint32_t>(count_ - 1)) {
       barrier_count_.store(0, std::memory_order_relaxed);
       Publish(barrier_gen_);
@@ -208,15 +234,11 @@ class StepTeam {
   }
 
  private:
-  static void Publish(std::atomic<std::uint32_t>& word) {
-    word.fetch_add(1, std::memory_order_acq_rel);
-    word.notify_all();
-  }
   void WorkerLoop(int t) {
     std::uint32_t seen = 0;
     for (;;) {
       AwaitChange(job_gen_, seen, &spin_us_[t].value);
-      seen = job_gen_.load(std::memory_order_acquire);
+      seen = job_gen_.value.load(std::memory_order_acquire);
       if (stop_.load(std::memory_order_acquire)) return;
       fn_(context_, t);
       Publish(done_);
@@ -232,9 +254,7 @@ class StepTeam {
   void (*fn_)(void*, int) = nullptr;
   void* context_ = nullptr;
   std::atomic<bool> stop_{false};
-  alignas(64) std::atomic<std::uint32_t> job_gen_{0};
-  alignas(64) std::atomic<std::uint32_t> done_{0};
-  alignas(64) std::atomic<std::uint32_t> barrier_gen_{0};
+  WaitWord job_gen_, done_, barrier_gen_;
   alignas(64) std::atomic<std::uint32_t> barrier_count_{0};
 };
 
