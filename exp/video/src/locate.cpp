@@ -77,7 +77,7 @@ void ToFloat(const cv::Mat& frame, cv::Mat* out) {
 
 // Local brightness envelope: maxima over blocks of ~d, dilated 3x3 and smoothed, then
 // interpolated back to full size (cheap and independent of the bead density).
-void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope) {
+void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::Mat* scratch) {
   const int b = std::max(2, static_cast<int>(std::lround(diameter_px)));
   const int bw = (image.cols + b - 1) / b, bh = (image.rows + b - 1) / b;
   cv::Mat blocks(bh, bw, CV_32F, cv::Scalar(0.0f));
@@ -91,7 +91,12 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope) {
   }
   cv::dilate(blocks, blocks, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
   cv::blur(blocks, blocks, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE);
-  cv::resize(blocks, *envelope, image.size(), 0, 0, cv::INTER_LINEAR);
+  // Upsampling by exactly b maps block k's value to pixel k b + (b - 1) / 2, the centre of the
+  // block (OpenCV: src = (dst + 0.5) / b - 0.5); the frame is the top-left part of the result.
+  // Resizing to the frame size instead would stretch the blocks by bw b / cols (up to a block
+  // off at the far border), which tilts B across isolated beads.
+  cv::resize(blocks, *scratch, cv::Size(bw * b, bh * b), 0, 0, cv::INTER_LINEAR);
+  (*scratch)(cv::Rect(0, 0, image.cols, image.rows)).copyTo(*envelope);
   cv::max(*envelope, 1e-6, *envelope);
 }
 
@@ -110,7 +115,7 @@ void RefineCentroid(const cv::Mat& values, double w, double r, int iterations, d
   const double inner2 = (w - 0.5) * (w - 0.5), outer2 = (w + 1.5) * (w + 1.5);
   double x = sx, y = sy;
   for (int it = 0; it < iterations; ++it) {
-    double ring_sum = 0.0, ring_n = 0.0, m = 0.0, mx = 0.0, my = 0.0, area = 0.0;
+    double ring_sum = 0.0, ring_n = 0.0, m = 0.0, mx = 0.0, my = 0.0, area = 0.0, ax = 0.0, ay = 0.0;
     const int wy0 = std::max(y0, static_cast<int>(std::floor(y - w - 1.5))), wy1 = std::min(y1, static_cast<int>(std::ceil(y + w + 1.5)));
     const int wx0 = std::max(x0, static_cast<int>(std::floor(x - w - 1.5))), wx1 = std::min(x1, static_cast<int>(std::ceil(x + w + 1.5)));
     for (int yy = wy0; yy <= wy1; ++yy) {
@@ -135,15 +140,19 @@ void RefineCentroid(const cv::Mat& values, double w, double r, int iterations, d
           mx += cover * v * dx;
           my += cover * v * dy;
           area += cover;
+          ax += cover * dx;
+          ay += cover * dy;
         }
       }
     }
-    // Baseline removal: sum cover (v - b) (x - c) = mx, since the window's first moment about
-    // its own centre vanishes; only the zeroth moment changes.
+    // Baseline removal: sum cover (v - b) (x - c) = mx - b ax. The window's own first moment
+    // (ax, ay) vanishes for a continuous disc but not for its pixel sampling off the pixel grid
+    // (up to ~0.3 px^2 here); left in, it pulls the centroid by b ax / mass toward the grid
+    // (0.01-0.02 px for front-lit spots on their disc, b ~ 1/3 of the spot height).
     const double base = ring_n > 0 ? ring_sum / ring_n : 0.0;
     const double mass = m - base * area;
     if (!(mass > 1e-9)) break;
-    const double nx = x + mx / mass, ny = y + my / mass;
+    const double nx = x + (mx - base * ax) / mass, ny = y + (my - base * ay) / mass;
     if (!std::isfinite(nx) || !std::isfinite(ny) || std::hypot(nx - sx, ny - sy) > std::min(r, kMaxShift)) break;
     const double step = std::hypot(nx - x, ny - y);
     x = nx;
@@ -462,17 +471,23 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 1. Normalise.
   ToFloat(frame, &ws.image);
-  Envelope(ws.image, d, &ws.envelope);
-  cv::divide(ws.image, ws.envelope, ws.normalised);
+  Envelope(ws.image, d, &ws.envelope, &ws.scratch);
   if (back) {
     // Optical density D = -ln(I / B): beads ~ -ln(transmission), gaps ~ 0, and overlapping
     // blurred shadows add (see Profile).
+    cv::divide(ws.image, ws.envelope, ws.normalised);
     cv::max(ws.normalised, 1e-3, ws.normalised);
     cv::log(ws.normalised, ws.normalised);
     ws.normalised *= -1.0;
   } else {
-    cv::blur(ws.normalised, ws.scratch, cv::Size(Odd(2 * d), Odd(2 * d)), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    cv::subtract(ws.normalised, ws.scratch, ws.normalised);
+    // (I - box(I, 2 d)) / B: the local mean is removed before dividing by the envelope. (The
+    // reverse order, I / B - box(I / B), turns the plate next to a pile into a bright band: where
+    // B falls from the beads' level to the plate's within a block, I / B rises from ~0.2 to ~1
+    // and the box mean lags behind it.) Here the plate is ~0 wherever it is, with noise
+    // read_noise / B, and a spot is its height over the local mean in units of B.
+    cv::blur(ws.image, ws.scratch, cv::Size(Odd(2 * d), Odd(2 * d)), cv::Point(-1, -1), cv::BORDER_REFLECT);
+    cv::subtract(ws.image, ws.scratch, ws.normalised);
+    cv::divide(ws.normalised, ws.envelope, ws.normalised);
   }
 
   // 2. Matched filter and local maxima.
@@ -592,8 +607,13 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       }
     }
   } else {
+    // The centroid is taken on the frame itself, not on N: a centroid does not depend on the
+    // scale of the values, but it does on a scale that varies across the spot, and B does (next
+    // to empty regions, around isolated beads: 0.055 px RMS on a pile's edge beads against 0.030
+    // px on I). The slow illumination gradient of I shifts a spot by ~ grad(ln I) sigma^2, a few
+    // 1e-3 px for 15 % across the frame.
     const double window = 2.5 * spot_sigma;
-    for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.normalised, window, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
+    for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.image, window, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
   }
 
   // Merge refined positions that converged onto one bead (keep the stronger), apply margins

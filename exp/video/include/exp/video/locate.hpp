@@ -13,9 +13,10 @@
 //               (coaxial or ring light; the spot is taken as the centre).
 //
 // Pipeline per frame:
-//   1. normalise: B = the local brightness envelope (maxima over blocks of ~d, dilated, smoothed:
-//      handles uneven illumination); back-lit N = -ln(I/B), the optical density (beads ~
-//      -ln(transmission), gaps ~ 0; overlapping shadows add), front-lit N = I/B - box(I/B, 2d);
+//   1. normalise: B = the local brightness envelope (maxima over blocks of ~d, dilated, smoothed,
+//      upsampled with each block's value at its centre: handles uneven illumination); back-lit
+//      N = -ln(I/B), the optical density (beads ~ -ln(transmission), gaps ~ 0; overlapping
+//      shadows add), front-lit N = (I - box(I, 2d)) / B (the plate ~ 0 also next to empty areas);
 //   2. candidates: F = Gauss(N, sigma) with sigma = d/4 (back-lit) or the spot size (front-lit);
 //      local maxima of F in a (2 k + 1)^2 window, k = round(min_separation / 2), above min_signal;
 //      candidates closer than edge_margin_px to the frame border (or outside the mask) dropped;
@@ -28,8 +29,9 @@
 //      one Gauss-Newton step for (c_x, c_y, A, local baseline b) on N minus the model of all the
 //      other beads, over the bead's whole support (|p - c| < r + 2.5 edge_sigma); fit_sweeps such
 //      sweeps (from the second on, the model follows each bead's step). Front-lit: iterative
-//      centroid of N in a disc window of radius 2.5 spot sigma with anti-aliased (fractional)
-//      weights at the rim and the ring mean as baseline.
+//      centroid of the frame I (not N: B varies across spots next to empty areas) in a disc
+//      window of radius 2.5 spot sigma with anti-aliased (fractional) weights at the rim and the
+//      ring mean as baseline, subtracted with the window's own first moment.
 //   confidence = min(1, signal / median signal of the frame).
 //
 // References: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
