@@ -171,7 +171,9 @@ void Reinjector::AfterStep(Solver& solver) {
     if (placed) {
       ++reinjected_;
     } else if (failures_++ == 0) {
-      LogWarning("{}: no free spot below the top of the box (y < {} mm) to re-inject grain {}; the pile is too high",
+      LogWarning("{}: no free spot below the top of the box (y < {} mm) to re-inject grain {}: the pile, or the re-injected "
+                 "grains still falling onto it, reach the top (too many grains for the box, or a flow rate too high for the "
+                 "re-injection: see reinjection_failures in results.json); the grain waits below the outlet",
                  scene_.path, g.height_m * 1e3, p.id[i]);
     }
   }
