@@ -99,8 +99,9 @@ TEST(TrajectorySource, ReadsFramesMapsToPixelsAndDetectionRecoversThem) {
       EXPECT_GT(m.truth, 150);
       EXPECT_EQ(m.matched_detections, m.detected) << ToString(look) << " frame " << k;
       // Triangular packing with 5 % gaps: six close neighbours per bead. The requirement of the
-      // issue (0.1 px) for both looks; back-lit measures ~0.04 px (all beads fitted with their
-      // neighbours modelled), front-lit ~0.08 px (beads down to d from the border included).
+      // issue (0.1 px) for both looks; back-lit measures ~0.035 px (all beads fitted with their
+      // neighbours modelled), front-lit ~0.03 px (spot centroid on the frame itself; 0.08 px when
+      // it was taken on I / B, whose envelope B is tilted across the beads near empty areas).
       EXPECT_LT(m.rms_px, 0.1) << ToString(look) << " frame " << k;
       RecordProperty(fmt::format("rms_px_{}_{}", ToString(look), k), std::to_string(m.rms_px));
       std::fprintf(stderr, "%s frame %d: %ld/%ld found, rms %.4f px, mean (%.4f, %.4f) px\n", ToString(look), k,
