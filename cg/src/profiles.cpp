@@ -167,7 +167,16 @@ TransitionHeight FindTransitionHeight(const Fields& f, const TransitionGeometry&
   }
   h.resolution_m = g.dy_m / std::sqrt(12.0);
   // dV(y) = V_C - V_W with V = -v_y (downward speed); V_W = (V_left + V_right)/2.
-  bool have_se = true;
+  // Rows without data are skipped: a non-finite velocity in one of the three cells, or (when
+  // any row above the outlet line has a finite error at all) a non-finite error — the
+  // coarse-graining gives v = 0 with se = NaN in cells no grain visited, so such rows carry no
+  // information about dV. When no row has a finite error (fewer than 2 blocks), every row
+  // with finite velocities is used and the height has no standard error.
+  struct Row {
+    double y, dv, se;
+  };
+  std::vector<Row> rows;
+  bool any_finite_se = false;
   for (int iy = 0; iy < g.ny; ++iy) {
     const double y = g.YCentre_m(iy);
     if (y < geo.outlet_y_m) continue;
@@ -176,13 +185,26 @@ TransitionHeight FindTransitionHeight(const Fields& f, const TransitionGeometry&
     const double sc = f.vy_m_s_se[f.Index(ic, iy)];
     const double sw = 0.5 * std::hypot(f.vy_m_s_se[f.Index(il, iy)], f.vy_m_s_se[f.Index(ir, iy)]);
     const double se = std::hypot(sc, sw);
-    if (!std::isfinite(se)) have_se = false;
-    h.y_m.push_back(y - geo.outlet_y_m);
-    h.dv_m_s.push_back(vc - vw);
-    h.dv_m_s_se.push_back(se);
+    if (!std::isfinite(vc) || !std::isfinite(vw)) {
+      ++h.rows_skipped;
+      continue;
+    }
+    if (std::isfinite(se)) any_finite_se = true;
+    rows.push_back({y - geo.outlet_y_m, vc - vw, se});
+  }
+  const bool have_se = any_finite_se;
+  for (const Row& row : rows) {
+    if (have_se && !std::isfinite(row.se)) {
+      ++h.rows_skipped;
+      continue;
+    }
+    h.y_m.push_back(row.y);
+    h.dv_m_s.push_back(row.dv);
+    h.dv_m_s_se.push_back(have_se ? row.se : kNaN);
   }
   if (h.y_m.size() < 2) {
-    h.message = "transition height: fewer than 2 grid rows above the outlet line y = " + Num(geo.outlet_y_m) + " m";
+    h.message = "transition height: fewer than 2 grid rows with data above the outlet line y = " + Num(geo.outlet_y_m) +
+                " m (" + std::to_string(h.rows_skipped) + " rows without data skipped)";
     return h;
   }
   const std::size_t kmax = std::max_element(h.dv_m_s.begin(), h.dv_m_s.end()) - h.dv_m_s.begin();

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "core/error.hpp"
@@ -159,6 +160,49 @@ TEST(TransitionHeight, StandardErrorMatchesMonteCarloSpread) {
   const double mean = sum / trials, sd = std::sqrt(sum2 / trials - mean * mean);
   EXPECT_NEAR((sum_se / trials) / sd, 1.0, kSeRelativeTolerance) << "reported " << sum_se / trials << " vs " << sd;
   EXPECT_NEAR(mean, 2.5e-3 + kLambda * std::log(20.0), 3 * sd);
+}
+
+TEST(TransitionHeight, RowsWithoutDataAreIgnored) {
+  std::mt19937_64 rng(hopper::test::Seed() + 8);
+  const double sigma = 5e-4;
+  const Fields clean = ExponentialColumns(sigma, &rng);
+  const TransitionHeight reference = FindTransitionHeight(clean, {0.039, 0.0, 0.078, kOutletY});
+  ASSERT_TRUE(reference.ok) << reference.message;
+  ASSERT_TRUE(std::isfinite(reference.height_se_m));
+  // Empty cells as the coarse-graining leaves them (v = 0, se = NaN): every row above 300 mm
+  // (the space above a pile) and one row at h = 52.5 mm inside the funnel. Counted there, that
+  // row's dV = 0 would end the funnel at ~50 mm instead of lambda ln 20 + 2.5 mm = 122 mm.
+  Fields f = clean;
+  int empty_rows = 0;
+  for (int iy = 0; iy < f.grid.ny; ++iy) {
+    const double h = f.grid.YCentre_m(iy) - kOutletY;
+    if (h < 0) continue;
+    if (h > 0.3 || std::fabs(h - 0.0525) < 1e-9) {
+      ++empty_rows;
+      for (int ix = 0; ix < f.grid.nx; ++ix) {
+        f.vy_m_s[f.Index(ix, iy)] = 0.0;
+        f.vy_m_s_se[f.Index(ix, iy)] = std::numeric_limits<double>::quiet_NaN();
+      }
+    }
+  }
+  ASSERT_GT(empty_rows, 10);
+  const TransitionHeight h = FindTransitionHeight(f, {0.039, 0.0, 0.078, kOutletY});
+  ASSERT_TRUE(h.ok) << h.message;
+  EXPECT_EQ(h.rows_skipped, empty_rows);
+  // The crossing lies between the same two rows with data: height and error are unchanged.
+  EXPECT_NEAR(h.height_m, reference.height_m, 1e-12);
+  EXPECT_NEAR(h.height_se_m, reference.height_se_m, 1e-15);
+  EXPECT_GT(h.height_se_m, 0.0);
+  EXPECT_EQ(h.y_m.size() + empty_rows, reference.y_m.size());
+
+  // No finite error anywhere (fewer than 2 blocks): all rows with finite velocities, no error.
+  Fields no_se = clean;
+  for (auto& v : no_se.vy_m_s_se) v = std::numeric_limits<double>::quiet_NaN();
+  const TransitionHeight n = FindTransitionHeight(no_se, {0.039, 0.0, 0.078, kOutletY});
+  ASSERT_TRUE(n.ok) << n.message;
+  EXPECT_NEAR(n.height_m, reference.height_m, 1e-12);
+  EXPECT_TRUE(std::isnan(n.height_se_m));
+  EXPECT_EQ(n.rows_skipped, 0);
 }
 
 TEST(TransitionHeight, NoDecayOrNoSpeedUpIsReportedNotGuessed) {

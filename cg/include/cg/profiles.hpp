@@ -21,6 +21,12 @@
 // largest dV, interpolated linearly between the two rows that bracket the crossing.
 // Its standard error propagates the standard errors of V through that interpolation (first
 // order); the grid resolution dy / sqrt(12) is reported separately.
+// Rows without data are ignored (counted in `rows_skipped`): a row is skipped when one of its
+// three velocities (centre, two wall columns) is not finite, or — when at least one row above
+// the outlet line has finite errors — when its dV error is NaN (the coarse-graining's mark of
+// cells that no grain visited, e.g. above the pile). The crossing is then interpolated between
+// the nearest rows with data. Only when no row has a finite error (fewer than 2 blocks) are
+// all rows with finite velocities used, and height_se_m is NaN.
 //
 //   hopper::cg::OutletProfile p = hopper::cg::ExtractOutletProfile(band_fields, 0.039, 0.018);
 //   hopper::cg::JandaFit j = hopper::cg::FitJanda(p, 0.9);
@@ -72,7 +78,8 @@ struct TransitionHeight {
   double height_se_m = 0.0;    // propagated from the velocity standard errors (NaN if none)
   double resolution_m = 0.0;   // dy / sqrt(12)
   double max_dv_m_s = 0.0;
-  std::vector<double> y_m, dv_m_s, dv_m_s_se;  // the dV(y) profile above the outlet line
+  int rows_skipped = 0;        // rows above the outlet line without data (see above)
+  std::vector<double> y_m, dv_m_s, dv_m_s_se;  // the dV(y) profile above the outlet line (rows with data)
 };
 TransitionHeight FindTransitionHeight(const Fields& fields, const TransitionGeometry& geometry);
 
