@@ -12,3 +12,4 @@ hopper_add_test(video_trajectory_blur_test SOURCES trajectory_blur_test.cpp LIBS
 hopper_add_test(video_trajectory_blur_cli_test SOURCES trajectory_blur_cli_test.cpp LIBS hopperflow::exp_video hopperflow::sim)
 add_dependencies(video_trajectory_blur_cli_test hopper)
 hopper_add_test(video_synth_compare_test SOURCES synth_compare_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_track_config_test SOURCES track_config_test.cpp LIBS hopperflow::exp_video LABELS unit)

@@ -9,8 +9,9 @@
 //             (checked against diameter_px * scale within 25 %); origin_px = [x, y] (image
 //             point of the physical origin; default: centre of the bottom-left pixel)
 //   [detect]  look = "backlit" | "frontlit", diameter_px (required), min_signal, min_separation_px,
-//             edge_sigma_px, spot_sigma_px, edge_margin_px, roi_px = [x, y, w, h], mask = "mask.png"
-//             (path relative to the config file; nonzero = use)
+//             edge_sigma_px, spot_sigma_px, edge_margin_px, fit_sweeps = 1 (back-lit fit sweeps,
+//             1..10), roi_px = [x, y, w, h], mask = "mask.png" (path relative to the config file;
+//             nonzero = use)
 //   [link]    search_radius_px (default 0.5 diameter_px), memory_frames = 2,
 //             prior_velocity_px_frame = [vx, vy], neighbour_velocity_radius_px, search = "grid" | "brute"
 //   [outlet]  y_px, x0_px, x1_px (optional table: the line whose crossings give Q)
