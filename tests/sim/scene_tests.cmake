@@ -10,3 +10,4 @@ hopper_add_test(scene_fields_test SOURCES scene_fields_test.cpp LIBS hopperflow:
 add_dependencies(scene_fields_test hopper)
 hopper_add_test(scene_grains_file_test SOURCES scene_grains_file_test.cpp LIBS hopperflow::sim LABELS unit)
 add_dependencies(scene_grains_file_test hopper)
+hopper_add_test(scene_reinject_test SOURCES scene_reinject_test.cpp LIBS hopperflow::sim LABELS slow)

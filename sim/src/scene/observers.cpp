@@ -138,10 +138,10 @@ void FlowCounter::AfterStep(Solver& solver) {
 Reinjector::Reinjector(const Scene& scene, double dt_s)
     : scene_(scene), every_(EverySteps(scene.reinject.interval_s, dt_s)), rng_(scene.seed ^ 0x9e3779b97f4a7c15ull) {}
 
-double Reinjector::ColumnTop(const Particles& p, std::size_t skip, double x, double r) const {
+double Reinjector::ColumnTop(const Particles& p, double x, double r, bool pile_only, std::size_t skip) const {
   double top = -std::numeric_limits<double>::infinity();
   for (std::size_t j = 0; j < p.size(); ++j) {
-    if (j == skip) continue;
+    if (j == skip || (pile_only && !in_pile_[j])) continue;
     const double reach = r + p.radius_m[j];
     const double dx = p.x_m[j] - x;
     if (std::abs(dx) >= reach) continue;
@@ -150,31 +150,78 @@ double Reinjector::ColumnTop(const Particles& p, std::size_t skip, double x, dou
   return top;
 }
 
+bool Reinjector::OverlapsAny(const Particles& p, std::size_t skip, double x, double y, double r) const {
+  for (std::size_t j = 0; j < p.size(); ++j) {
+    if (j == skip) continue;
+    const double reach = r + p.radius_m[j];
+    const double dx = p.x_m[j] - x, dy = p.y_m[j] - y;
+    if (dx * dx + dy * dy < reach * reach) return true;
+  }
+  return false;
+}
+
 void Reinjector::AfterStep(Solver& solver) {
   if (solver.step() % every_ != 0) return;
   const HopperGeometry& g = scene_.geometry;
-  const double gap = 0.05 * scene_.grains.diameter_m;
+  const double gap = kGap_d * scene_.grains.diameter_m;
   const std::size_t n = solver.particles().size();
+  bool any = false;
+  for (std::size_t i = 0; i < n && !any; ++i) any = solver.particles().y_m[i] < scene_.reinject.below_m;
+  if (!any) return;
+  // The pile: every grain except the re-injected ones still in free fall since their placement.
+  // A grain in free fall has exactly vx = 0 and vy = −v0 − g* (t − t_placed) (the integrator is
+  // exact for a constant force); the first contact changes that, and the grain counts as landed
+  // from then on. Contacts at the pass alone would not do: grains of a draining surface touch
+  // nothing most of the time (dt_study: 0.7 contacts per grain), and the jet grains move fast.
+  // Every placement is still checked against all grains, airborne ones included.
+  const Particles& p0 = solver.particles();
+  const double v0 = scene_.reinject.speed_m_s, g_star = scene_.gravity_m_s2, t = solver.time_s();
+  in_pile_.assign(n, 1);
+  for (std::size_t j = 0; j < n; ++j) {
+    const std::uint32_t id = p0.id[j];
+    if (id >= placed_at_s_.size()) placed_at_s_.resize(id + 1, -1.0);
+    if (placed_at_s_[id] < 0) continue;
+    const double vy_free = -v0 - g_star * (t - placed_at_s_[id]);
+    const double tol = 1e-3 * std::abs(vy_free) + 1e-6;
+    if (std::abs(p0.vx_m_s[j]) > tol || std::abs(p0.vy_m_s[j] - vy_free) > tol || p0.omega_rad_s[j] != 0) {
+      placed_at_s_[id] = -1.0;
+    } else {
+      in_pile_[j] = 0;
+    }
+  }
   for (std::size_t i = 0; i < n; ++i) {
     const Particles& p = solver.particles();
     if (p.y_m[i] >= scene_.reinject.below_m) continue;
+    in_pile_[i] = 0;  // about to move: not part of the pile
     const double r = p.radius_m[i];
     std::uniform_real_distribution<double> pick_x(r, g.width_m - r);
     bool placed = false;
-    for (int attempt = 0; attempt < 20 && !placed; ++attempt) {
+    for (int attempt = 0; attempt < kAttempts && !placed; ++attempt) {
       const double x = pick_x(rng_);
-      const double y = std::max(ColumnTop(p, i, x, r), g.baffle_height_m + r) + gap;
-      if (y > g.height_m - r) continue;
+      const double floor = g.baffle_height_m + r;
+      double y = std::max(ColumnTop(p, x, r, true, i), floor) + gap;
+      // A grain in the air just above the surface there: on top of it if that is at most one
+      // diameter higher (it lands within a few ms; never higher, or grains would stack on
+      // grains in the air again and build the rain).
+      if (OverlapsAny(p, i, x, y, r)) {
+        const double above_all = std::max(ColumnTop(p, x, r, false, i), floor) + gap;
+        if (above_all <= y + scene_.grains.diameter_m) y = above_all;
+      }
+      if (y > g.height_m - r || OverlapsAny(p, i, x, y, r)) {
+        ++failed_attempts_;
+        continue;
+      }
       solver.MoveGrain(i, x, y, 0.0, -scene_.reinject.speed_m_s);
+      placed_at_s_[p.id[i]] = t;
       placed = true;
     }
     if (placed) {
       ++reinjected_;
     } else if (failures_++ == 0) {
-      LogWarning("{}: no free spot below the top of the box (y < {} mm) to re-inject grain {}: the pile, or the re-injected "
-                 "grains still falling onto it, reach the top (too many grains for the box, or a flow rate too high for the "
-                 "re-injection: see reinjection_failures in results.json); the grain waits below the outlet",
-                 scene_.path, g.height_m * 1e3, p.id[i]);
+      LogWarning("{}: no free spot on the pile surface below the top of the box (y < {} mm) for grain {} after {} tries "
+                 "(the pile reaches the top, or grains still falling onto the surface cover it); the grain waits below the "
+                 "outlet and is tried again (reinjection_failures in results.json counts these deferrals)",
+                 scene_.path, g.height_m * 1e3, p.id[i], kAttempts);
     }
   }
 }

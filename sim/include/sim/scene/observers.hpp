@@ -8,11 +8,21 @@
 //                  crossing for `no_flow_s` while grains remain above the outlet -> clogged, with
 //                  the time the flow stopped and the arch (FindArch), and stops the run if asked.
 //   Reinjector   — every `interval_s`, grains below the re-injection line are moved to the top
-//                  of the pile at a random x (seeded) in a free spot: y = the lowest height at
-//                  which a disc of radius r at x overlaps no grain (its "column top") plus a gap
-//                  of 0.05 d, with velocity (0, −speed_m_s) and zero spin. The grain keeps its
-//                  id, so N is conserved; it lands on the surface with a kinetic energy of order
-//                  ½ m (speed² + 2 g* 0.05 d), which does not disturb the pile.
+//                  of the PILE at a random x (seeded): y = the lowest height at which a disc of
+//                  radius r at x overlaps no pile grain (the pile = all grains but re-injected
+//                  ones still in free fall: vx = 0, vy = −v0 − g* t) plus a gap of 0.05 d, with velocity
+//                  (0, −speed_m_s) and zero spin. If a falling grain is in the way, the grain goes
+//                  on top of it when that is at most 1 d higher. The spot must overlap no grain
+//                  (falling ones included) and lie below H − r, else another x is drawn (at most
+//                  20 tries; then the grain waits below the outlet for the next pass, counted in
+//                  failures()). The grain keeps its id, so N is conserved. It falls its gap (plus
+//                  at most 1 d on a grain in the air) and what the surface under it sinks or
+//                  opens meanwhile, so it reaches the pile with a kinetic energy of at most
+//                  ½ m speed² + m g* h, h = 5 d (measured drops ≤ 3.6 d in the dilute surface of
+//                  dt_study.toml; docs/scene.md). The old rule (top of everything in the column,
+//                  falling grains included) stacked each grain on the previous ones still in the
+//                  air: at high Q a rain up to the top of the box, grains arriving at ~0.4 m/s and
+//                  hundreds of deferrals per second.
 //   TrajectoryRecorder — writes a H5MD frame (H5mdWriter) every trajectory interval, rows by id,
 //                  with positions, velocities and spins (a frame can restart a run: grains_file).
 //
@@ -83,18 +93,29 @@ class FlowCounter : public Observer {
 
 class Reinjector : public Observer {
  public:
+  static constexpr double kGap_d = 0.05;  // height of a placed grain above the pile surface, in d
+  static constexpr int kAttempts = 20;    // random x tried per grain and pass
+
   Reinjector(const Scene& scene, double dt_s);
   void AfterStep(Solver& solver) override;
   std::int64_t reinjected() const { return reinjected_; }
-  std::int64_t failures() const { return failures_; }  // no free spot below the top of the box
+  // Grains that found no free spot in a pass (each waits for the next pass: a deferral).
+  std::int64_t failures() const { return failures_; }
+  // Rejected tries (spot overlapping a grain, or above H − r), placed or deferred.
+  std::int64_t failed_attempts() const { return failed_attempts_; }
 
  private:
-  // Lowest y at which a disc of radius r centred at x overlaps no grain (except `skip`).
-  double ColumnTop(const Particles& p, std::size_t skip, double x, double r) const;
+  // Lowest y at which a disc of radius r centred at x overlaps no pile grain (in_pile_), or no
+  // grain at all (pile_only false); grain `skip` is ignored.
+  double ColumnTop(const Particles& p, double x, double r, bool pile_only, std::size_t skip) const;
+  // Whether a disc of radius r at (x, y) overlaps any grain other than `skip`.
+  bool OverlapsAny(const Particles& p, std::size_t skip, double x, double y, double r) const;
   Scene scene_;
   std::int64_t every_;
   std::mt19937_64 rng_;
-  std::int64_t reinjected_ = 0, failures_ = 0;
+  std::vector<char> in_pile_;   // by index, for the current pass
+  std::vector<double> placed_at_s_;  // by id: time of placement while in free fall, else −1
+  std::int64_t reinjected_ = 0, failures_ = 0, failed_attempts_ = 0;
 };
 
 class TrajectoryRecorder : public Observer {
