@@ -141,30 +141,61 @@ void OutletCounter::Push(const Detections& linked) {
   counts_.push_back(count);
 }
 
+// Upper 99 % quantile of chi-squared with `dof` degrees of freedom by the Wilson-Hilferty cube
+// (Abramowitz & Stegun 26.4.17): dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3, z = 2.3263 the 99 %
+// normal quantile. Against gsl_cdf_chisq_Pinv(0.99, dof): 6.586 vs 6.635 at dof 1 (-0.7 %),
+// within 0.22 % for dof 2..60; only the plateau test below uses it (exp_video does not link GSL).
+static double ChiSquared99(int dof) {
+  const double k = static_cast<double>(dof), a = 2.0 / (9.0 * k);
+  return k * std::pow(1.0 - a + 2.3263478740 * std::sqrt(a), 3);
+}
+
 double BlockStandardError(const std::vector<double>& values, int* block_length) {
-  std::vector<double> v = values;
-  double best = std::numeric_limits<double>::quiet_NaN();
-  int length = 1, best_length = 1;
-  while (v.size() >= 8) {
+  if (block_length) *block_length = 0;
+  if (values.size() < 16) return std::numeric_limits<double>::quiet_NaN();
+  // Level j: n_j block means of 2^j values (pairs of level j-1; an odd last value is dropped),
+  // their variance s_j^2 (1/n_j), lag-1 autocovariance g_j, and the standard error of the
+  // mean of the n_j 2^j values covered, sqrt(s_j^2 / (n_j - 1)), scaled by sqrt(n_j 2^j / n) to
+  // the mean of all n values.
+  const double n_all = static_cast<double>(values.size());
+  std::vector<double> v = values, s2, g, count, se;
+  for (double length = 1.0; v.size() >= 2; length *= 2.0) {
     const double n = static_cast<double>(v.size());
     double mean = 0.0;
     for (double x : v) mean += x;
     mean /= n;
-    double var = 0.0;
-    for (double x : v) var += (x - mean) * (x - mean);
-    var /= (n - 1.0);
-    const double se = std::sqrt(var / n);
-    if (!(se <= best)) {  // also replaces the initial NaN
-      best = se;
-      best_length = length;
-    }
+    double var = 0.0, cov = 0.0;
+    for (std::size_t i = 0; i < v.size(); ++i) var += (v[i] - mean) * (v[i] - mean);
+    for (std::size_t i = 0; i + 1 < v.size(); ++i) cov += (v[i] - mean) * (v[i + 1] - mean);
+    s2.push_back(var / n);
+    g.push_back(cov / n);
+    count.push_back(n);
+    se.push_back(std::sqrt(var / (n * (n - 1.0)) * (n * length / n_all)));
     std::vector<double> half(v.size() / 2);
     for (std::size_t i = 0; i < half.size(); ++i) half[i] = 0.5 * (v[2 * i] + v[2 * i + 1]);
     v.swap(half);
-    length *= 2;
   }
-  if (block_length) *block_length = best_length;
-  return best;
+  const int levels = static_cast<int>(s2.size());
+  // Jonsson's test: M_j = sum_{i >= j} n_i ((n_i - 1) s_i^2 / n_i^2 + g_i)^2 / s_i^4 is chi-squared
+  // with (levels - j) degrees of freedom when the block means from level j on are uncorrelated.
+  std::vector<double> m(levels + 1, 0.0);
+  for (int j = levels - 1; j >= 0; --j) {
+    const double t = (count[j] - 1.0) * s2[j] / (count[j] * count[j]) + g[j];
+    m[j] = m[j + 1] + (s2[j] > 0.0 ? count[j] * t * t / (s2[j] * s2[j]) : 0.0);
+  }
+  int chosen = levels - 1;
+  for (int j = 0; j < levels; ++j)
+    if (m[j] < ChiSquared99(levels - j)) {
+      chosen = j;
+      break;
+    }
+  // The first uncorrelated level is still biased low by about tau / B (the correlation across
+  // block boundaries); the largest of levels j, j+1, j+2 that keep >= 32 blocks is taken.
+  int used = chosen;
+  for (int j = chosen + 1; j < std::min(levels, chosen + 3); ++j)
+    if (count[j] >= 32.0 && se[j] > se[used]) used = j;
+  if (block_length) *block_length = 1 << used;
+  return se[used];
 }
 
 FlowRateResult OutletCounter::Result() const {

@@ -10,10 +10,18 @@
 // Flow rate: a crossing is a track whose consecutive points go from above (y_px < line) to on
 // or below the line with x between outlet_x0_px and outlet_x1_px (interpolated at the line).
 // Q = N / T (grains/s) over the frames seen; its standard error comes from block averaging of the
-// per-frame counts (Flyvbjerg & Petersen, J. Chem. Phys. 91 (1989) 461): blocks are doubled
-// until fewer than 8 remain and the largest standard error is kept (correlations between
-// successive frames, e.g. a bead crossing over two frames, inflate short-block estimates less
-// than they would a naive sqrt(N)); it is never below the Poisson value sqrt(N)/T.
+// per-frame rates (Flyvbjerg & Petersen, J. Chem. Phys. 91 (1989) 461) and is never below the
+// Poisson value sqrt(N)/T. Blocks are doubled (level j: blocks of 2^j frames) and the level is
+// chosen by Jonsson's test (Phys. Rev. E 98 (2018) 043304): the first level j whose
+// M_j = sum_{i>=j} n_i ((n_i-1) s_i^2/n_i^2 + g_i)^2 / s_i^4 (s_i^2 variance, g_i lag-1
+// autocovariance of the n_i block means) is below the 99 % quantile of chi^2 with (levels - j)
+// degrees of freedom; the estimate is the largest of levels j..j+2 that keep >= 32 blocks, each
+// sqrt(sum (y - mean)^2 / (m (m - 1))) of its m block means y. The first uncorrelated level is
+// biased low by about tau/B; the two further levels remove most of it (AR(1) with rho = 0.9,
+// 2^14 values: mean -1 %, spread 8 %; white noise: +0.5 %, 1.3 %; 300 values at rho = 0.5, where
+// 32 blocks cap B at 8: -9 %). Keeping the largest estimate of ALL levels down to 8 blocks (as
+// earlier) biased it high by 11-14 % with a 14-16 % spread: the few-block levels, relative
+// spread 1/sqrt(2 (m - 1)) for m blocks, dominate the maximum.
 //
 //   hopper::video::PixelScale s{1.667e-4, 0.0, 199.0, 1000.0};
 //   hopper::video::VelocityStage velocities(s, memory_frames);
@@ -77,7 +85,7 @@ struct FlowRateResult {
   std::int64_t crossings = 0;
   std::int64_t frames = 0;
   double duration_s = 0.0;
-  int block_frames = 0;  // block length behind the standard error
+  int block_frames = 0;  // block length behind the standard error (0: too few frames, Poisson only)
   std::vector<std::int64_t> counts_per_frame;
 };
 
@@ -99,7 +107,8 @@ class OutletCounter {
   std::vector<std::int64_t> counts_;
 };
 
-// Block-averaged standard error of the mean of `values` (see the header comment).
+// Block-averaged standard error of the mean of `values` (see the header comment); NaN for fewer
+// than 16 values. `block_length` (if given) receives the block length of the estimate (0 if NaN).
 double BlockStandardError(const std::vector<double>& values, int* block_length = nullptr);
 
 // Feeds completed track rows (points with a finite velocity) to the cg time average as grains of
