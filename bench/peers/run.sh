@@ -173,9 +173,10 @@ for nt in $THREADS; do
   json="$OUT/hopper_t${nt}.json"
   status=0
   TIMEFORMAT='%U %S %R'
-  # OMP_WAIT_POLICY=passive is the OpenMP counterpart of the MPI ranks' yield when idle: spinning
-  # threads collapse on a shared machine just as busy-polling ranks do.
-  { time OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}" "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" "${warm[@]}" \
+  # OpenMP's default wait policy (spin, then sleep) is right on the idle machine this comparison
+  # wants; on a shared machine set OMP_WAIT_POLICY=passive (spinning threads collapse there just as
+  # busy-polling MPI ranks do; the mpirun above has the ranks yield when idle).
+  { time OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-active}" "$HOPPER" --quiet bench --scene "$SCENE" --threads "$nt" --steps "$STEPS" --json "$json" "${force[@]}" "${warm[@]}" \
       >"$OUT/hopper_t${nt}.stdout" 2>&1 || status=$?; } 2>"$OUT/hopper_t${nt}.cpu"
   if [ "$status" != 0 ]; then
     say "hopper threads=$nt: failed (exit $status), see $OUT/hopper_t${nt}.stdout"

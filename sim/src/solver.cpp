@@ -9,33 +9,26 @@
 //     forces on partners j beyond its chunk go to its private spill buffer, which the owning thread
 //     adds after a barrier in thread order. The summation order is fixed: bit-identical results
 //     for the same inputs and thread count.
-// A step is one job of the solver's thread team (StepTeam: persistent threads, adaptive
-// spin-then-sleep hand-over and barriers): kick + drift of the own chunk | barrier | rebuild by
-// thread 0 if needed (two more barriers) | per block of 256 grains: pass A (branch-free,
-// vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter, walls, plate) |
-// barrier | spills of lower threads + second half kick. Observers run on the calling thread
-// between steps.
+// A step is one OpenMP parallel region (one fork/join per step): kick + drift of the own chunk |
+// barrier | rebuild by thread 0 if needed (two more barriers) | per block of 256 grains: pass A
+// (branch-free, vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter,
+// walls, plate) | barrier | spills of lower threads + second half kick. Observers run on the
+// calling thread between steps.
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i, for the pair (i, j) as listed.
 // Across a rebuild springs are keyed by (lower id, higher id) and stored in the orientation
 // "i = lower id", so that sorting the grains (which may swap i and j) cannot flip their sign.
 #include "sim/solver.hpp"
 
-#include <linux/futex.h>  // the step team sleeps on a futex (Linux)
-#include <sys/syscall.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
-#include <climits>
 #include <cmath>
 #include <limits>
-#include <thread>
 #include <type_traits>
 #include <utility>
 #include <variant>
 
 #include <fmt/format.h>
+#include <omp.h>
 
 #include "core/error.hpp"
 #include "core/log.hpp"
@@ -140,123 +133,17 @@ struct Problem {
 };
 
 
-// Waiting of the step team: spin while the partner is expected within microseconds, else sleep on
-// a futex (an idle solver costs no CPU). The spin budget adapts per thread: it doubles
-// (up to kMaxSpinUs) after a wait that ended while spinning and halves (down to kMinSpinUs) after
-// one that had to sleep, so on an idle machine threads hand over without system calls, and on a
-// loaded one, where the partner is often descheduled, they stop burning the CPU it needs.
-constexpr double kMinSpinUs = 1.0;
-constexpr double kMaxSpinUs = 100.0;
-
-inline void CpuRelax() {
-#if defined(__x86_64__) || defined(__i386__)
-  __builtin_ia32_pause();
-#endif
-}
-
-// A 32-bit generation counter that threads wait on: spinning first, then the Linux futex
-// directly. Not std::atomic::wait: libstdc++ yields the core (sched_yield) a dozen times before it
-// sleeps, and on a loaded machine a yielding thread loses its core for a whole time slice of
-// another process (milliseconds) even after its partner has arrived, whereas a sleeping thread
-// is woken and scheduled at once. `sleepers` lets Publish skip the system call when nobody sleeps
-// (both sides use sequentially consistent operations: either the waiter sees the new value or
-// the publisher sees the sleeper).
-struct WaitWord {
-  alignas(64) std::atomic<std::uint32_t> value{0};
-  std::atomic<int> sleepers{0};
-};
-
-void Publish(WaitWord& w) {
-  w.value.fetch_add(1, std::memory_order_seq_cst);
-  if (w.sleepers.load(std::memory_order_seq_cst) > 0)
-    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&w.value), FUTEX_WAKE_PRIVATE, INT_MAX, nullptr, nullptr, 0);
-}
-
-// Waits until w.value differs from `old`; *spin_us is the spin budget of the calling thread.
-void AwaitChange(WaitWord& w, std::uint32_t old, double* spin_us) {
-  if (w.value.load(std::memory_order_acquire) != old) return;
-  const auto t0 = std::chrono::steady_clock::now();
-  for (unsigned k = 1;; ++k) {
-    CpuRelax();
-    if (w.value.load(std::memory_order_acquire) != old) {
-      *spin_us = std::min(kMaxSpinUs, 2.0 * *spin_us);
-      return;
-    }
-    if ((k & 31) == 0 &&
-        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() > *spin_us)
-      break;
-  }
-  *spin_us = std::max(kMinSpinUs, 0.5 * *spin_us);
-  w.sleepers.fetch_add(1, std::memory_order_seq_cst);
-  while (w.value.load(std::memory_order_seq_cst) == old)
-    syscall(SYS_futex, reinterpret_cast<std::uint32_t*>(&w.value), FUTEX_WAIT_PRIVATE, old, nullptr, nullptr, 0);
-  w.sleepers.fetch_sub(1, std::memory_order_seq_cst);
-}
-
-// The threads of one solver: `count` − 1 persistent workers and the calling thread. Run(job) runs
-// job(t) for t = 0 .. count − 1 (t = 0 on the caller) and returns when every thread has finished;
-// Barrier() inside a job waits for all of them. One hand-over per step instead of an OpenMP
-// fork/join per parallel region: with a passive wait policy each of those costs a system call and
-// the wake-up latency of a sleeping thread (tens of microseconds in a VM, on steps of ~100 µs).
-class StepTeam {
- public:
-  explicit StepTeam(int count) : count_(count), spin_us_(count) {
-    for (int t = 1; t < count; ++t) workers_.emplace_back([this, t] { WorkerLoop(t); });
-  }
-  ~StepTeam() {
-    stop_.store(true, std::memory_order_release);
-    Publish(job_gen_);
-    for (std::thread& w : workers_) w.join();
-  }
-  StepTeam(const StepTeam&) = delete;
-  StepTeam& operator=(const StepTeam&) = delete;
-
-  template <typename Job>
-  void Run(Job& job) {
-    fn_ = [](void* context, int t) { (*static_cast<Job*>(context))(t); };
-    context_ = &job;
-    done_.value.store(0, std::memory_order_relaxed);
-    Publish(job_gen_);
+// Runs job(t) for t = 0 .. threads − 1, one OpenMP thread each, and returns when all have
+// finished; Solver::Barrier() inside the job is an (orphaned) `omp barrier` of this region.
+template <typename Job>
+void RunOnThreads(int threads, Job& job) {
+  if (threads == 1) {
     job(0);
-    for (std::uint32_t d = done_.value.load(std::memory_order_acquire); d != static_cast<std::uint32_t>(count_ - 1);
-         d = done_.value.load(std::memory_order_acquire))
-      AwaitChange(done_, d, &spin_us_[0].value);
+    return;
   }
-
-  void Barrier(int t) {
-    const std::uint32_t gen = barrier_gen_.value.load(std::memory_order_acquire);
-    if (barrier_count_.fetch_add(1, std::memory_order_acq_rel) == static_cast<std::uint32_t>(count_ - 1)) {
-      barrier_count_.store(0, std::memory_order_relaxed);
-      Publish(barrier_gen_);
-    } else {
-      AwaitChange(barrier_gen_, gen, &spin_us_[t].value);
-    }
-  }
-
- private:
-  void WorkerLoop(int t) {
-    std::uint32_t seen = 0;
-    for (;;) {
-      AwaitChange(job_gen_, seen, &spin_us_[t].value);
-      seen = job_gen_.value.load(std::memory_order_acquire);
-      if (stop_.load(std::memory_order_acquire)) return;
-      fn_(context_, t);
-      Publish(done_);
-    }
-  }
-
-  struct alignas(64) SpinBudget {
-    double value = kMaxSpinUs;
-  };
-  const int count_;
-  std::vector<SpinBudget> spin_us_;  // per thread
-  std::vector<std::thread> workers_;
-  void (*fn_)(void*, int) = nullptr;
-  void* context_ = nullptr;
-  std::atomic<bool> stop_{false};
-  WaitWord job_gen_, done_, barrier_gen_;
-  alignas(64) std::atomic<std::uint32_t> barrier_count_{0};
-};
+#pragma omp parallel num_threads(threads)
+  job(omp_get_thread_num());
+}
 
 }  // namespace
 
@@ -295,7 +182,6 @@ struct Solver::Impl {
   std::vector<std::uint32_t> cell_of, cell_start, cell_items, order;
   std::vector<KeyValue> old_pairs, old_walls;
   bool record_next = false;
-  std::unique_ptr<StepTeam> team;  // threads > 1
 };
 
 Solver::Solver(World world, SolverOptions options)
@@ -354,7 +240,6 @@ Solver::Solver(World world, SolverOptions options)
     m.plate_mu_g = options_.plate.mu_p * options_.plate.normal_accel_m_s2;
   }
   m.threads = options_.threads;
-  if (m.threads > 1) m.team = std::make_unique<StepTeam>(m.threads);
   m.anchor_x.assign(n, 0.0);
   m.anchor_y.assign(n, 0.0);
   m.moved.assign(n, 0);
@@ -967,8 +852,10 @@ void Solver::FinishForces(bool record) {
   }
 }
 
-void Solver::Barrier(int t) {
-  if (impl_->team) impl_->team->Barrier(t);
+void Solver::Barrier(int /*t*/) {
+  if (impl_->threads > 1) {
+#pragma omp barrier
+  }
 }
 
 void Solver::ComputeForces(bool half_kick) {
@@ -976,10 +863,7 @@ void Solver::ComputeForces(bool half_kick) {
   const bool record = m.record_next;
   m.record_next = false;
   auto job = [&](int t) { ForcesOnChunk(t, half_kick, record); };
-  if (m.team)
-    m.team->Run(job);
-  else
-    job(0);
+  RunOnThreads(m.threads, job);
   FinishForces(record);
 }
 
@@ -1088,10 +972,7 @@ StepStatus Solver::Step() {
     }
     ForcesOnChunk(t, /*half_kick=*/true, record);
   };
-  if (m.team)
-    m.team->Run(job);
-  else
-    job(0);
+  RunOnThreads(m.threads, job);
   ++step_;
 
   if (escaped) {

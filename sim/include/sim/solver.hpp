@@ -1,6 +1,6 @@
 // The 2D DEM engine: grains (Particles), static walls (Wall), Hertz–Mindlin contacts with
 // Cundall–Strack history, optional plate friction, velocity-Verlet integration in double precision,
-// cell-list + Verlet-list neighbour search, `threads` persistent threads per solver, and observers.
+// cell-list + Verlet-list neighbour search, OpenMP threads (`threads` per solver), and observers.
 //
 // Integration (velocity Verlet, one step of dt):
 //   v ← v + ½ dt (F/m + g);  ω ← ω + ½ dt T/I;  x ← x + dt v
@@ -13,8 +13,8 @@
 // the grain ids (min id, max id), so they survive rebuilds and sorting, and are zeroed when a
 // contact opens. Forces use Newton's third law; with several threads each thread accumulates into
 // its own buffer and the buffers are summed in thread order: results are bit-identical for the
-// same inputs and thread count. A step is handed to the solver's threads once (no fork/join per
-// loop); waiting threads spin briefly, then sleep, so OMP_WAIT_POLICY no longer matters here.
+// same inputs and thread count. A step is one OpenMP parallel region (one fork/join per step, the
+// phases separated by `omp barrier`); OMP_WAIT_POLICY=passive makes each hand-over a system call.
 //
 // "Model only what a scene needs": the contact model (registry keyword), friction on/off, plate
 // friction on/off, monodisperse/polydisperse and contact recording are chosen once per run and
