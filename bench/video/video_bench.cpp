@@ -123,23 +123,6 @@ BENCHMARK(BM_Pipeline)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-// A triangular packing (rows along x) of spacing `spacing_px` with uniform offsets of +-0.3 px.
-TruthFrame Triangular(cv::Size size, double spacing_px, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> jitter(-0.3, 0.3);
-  TruthFrame t;
-  const double row = spacing_px * std::sqrt(3.0) / 2.0;
-  for (int r = 0; r * row < size.height + spacing_px; ++r)
-    for (double x = (r & 1) * 0.5 * spacing_px; x < size.width + spacing_px; x += spacing_px) {
-      t.id.push_back(static_cast<std::int64_t>(t.id.size()));
-      t.x_px.push_back(x + jitter(rng));
-      t.y_px.push_back(r * row + jitter(rng));
-      t.vx_px_frame.push_back(0.0);
-      t.vy_px_frame.push_back(0.0);
-    }
-  return t;
-}
-
 // Accuracy figures on the full-size frames (counters, not speed): recall, precision and RMS
 // localisation error against the exact truth, over beads at least 2 d inside the frame ("_in")
 // and over all beads at least d/2 inside ("_all"). Scene 0: kinematic chain flow; 1: triangular
@@ -165,7 +148,7 @@ void BM_LocateAccuracy(benchmark::State& state) {
   double stats[2][4] = {};  // [area][truth, detected, matched, squared error]
   for (auto _ : state) {
     for (int f = 0; f < 4; ++f) {
-      const TruthFrame t = scene == 0 ? flow.At(7.3 * f) : Triangular(size, (scene == 1 ? 1.0 : 0.98) * d, 20 + f);
+      const TruthFrame t = scene == 0 ? flow.At(7.3 * f) : TriangularPacking(size, (scene == 1 ? 1.0 : 0.98) * d, 0.3, 20 + f);
       const cv::Mat frame = scene == 0 ? Render(flow, 7.3 * f, r, rng) : RenderPositions(t.x_px, t.y_px, d, size, r, rng);
       const Detections det = Locate(frame, o);
       const auto near = FindWithin(det.x_px, det.y_px, t.x_px, t.y_px, 0.4 * d, CandidateSearch::kGrid);

@@ -280,6 +280,23 @@ TruthMatch MatchToTruth(const TruthFrame& truth, const std::vector<double>& x_px
   return m;
 }
 
+TruthFrame TriangularPacking(cv::Size size, double spacing_px, double jitter_px, std::uint64_t seed) {
+  HOPPER_CHECK(spacing_px > 0.0 && jitter_px >= 0.0) << "spacing " << spacing_px << " px, jitter " << jitter_px << " px";
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-jitter_px, jitter_px);
+  TruthFrame t;
+  const double row = spacing_px * std::sqrt(3.0) / 2.0;
+  for (int r = 0; r * row < size.height + spacing_px; ++r)
+    for (double x = (r & 1) * 0.5 * spacing_px; x < size.width + spacing_px; x += spacing_px) {
+      t.id.push_back(static_cast<std::int64_t>(t.id.size()));
+      t.x_px.push_back(x + jitter(rng));
+      t.y_px.push_back(r * row + jitter(rng));
+      t.vx_px_frame.push_back(0.0);
+      t.vy_px_frame.push_back(0.0);
+    }
+  return t;
+}
+
 TruthFrame RandomPacking(cv::Size size, double diameter_px, double spacing_px, double jitter_px, std::uint64_t seed) {
   HOPPER_CHECK(spacing_px >= diameter_px + 2.0 * jitter_px) << "beads would overlap";
   std::mt19937_64 rng(seed);

@@ -46,22 +46,17 @@ TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
   o.look = r.look;
   o.diameter_px = k.diameter_px;
   test::MatchStats total;
-  double se = 0.0;
   for (int f = 0; f < 4; ++f) {
     const cv::Mat frame = Render(flow, f * 3.3, r, rng);
     const Detections d = Locate(frame, o);
     const test::MatchStats s = test::Match(flow.At(f * 3.3), d, frame.size(), kMarginDiameters * k.diameter_px, 0.4 * k.diameter_px);
-    total.truth += s.truth;
-    total.detected += s.detected;
-    total.matched += s.matched;
-    total.matched_detections += s.matched_detections;
-    se += s.rms_px * s.rms_px * s.matched;
+    total.Pool(s);
     for (double c : d.confidence) {
       ASSERT_GE(c, 0.0);
       ASSERT_LE(c, 1.0);
     }
   }
-  const double rms = std::sqrt(se / total.matched);
+  const double rms = total.rms_px;
   RecordProperty("rms_px", std::to_string(rms));
   RecordProperty("recall", std::to_string(total.recall()));
   RecordProperty("precision", std::to_string(total.precision()));
@@ -75,24 +70,6 @@ TEST_P(DenseLocate, RecallPrecisionAndRmsOnDenseFlow) {
 INSTANTIATE_TEST_SUITE_P(Looks, DenseLocate,
                          ::testing::Values(LookCase{Look::kBackLit, 200.0}, LookCase{Look::kFrontLit, 40.0}),
                          [](const auto& info) { return std::string(ToString(info.param.look)); });
-
-// A triangular packing of spacing `spacing_px` (rows along x) with independent uniform offsets of
-// +-jitter_px in x and y: spacing = d touches, spacing < d overlaps as soft DEM grains do.
-TruthFrame TriangularPacking(cv::Size size, double spacing_px, double jitter_px, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> jitter(-jitter_px, jitter_px);
-  TruthFrame t;
-  const double row = spacing_px * std::sqrt(3.0) / 2.0;
-  for (int r = 0; r * row < size.height + spacing_px; ++r)
-    for (double x = (r & 1) * 0.5 * spacing_px; x < size.width + spacing_px; x += spacing_px) {
-      t.id.push_back(static_cast<std::int64_t>(t.id.size()));
-      t.x_px.push_back(x + jitter(rng));
-      t.y_px.push_back(r * row + jitter(rng));
-      t.vx_px_frame.push_back(0.0);
-      t.vy_px_frame.push_back(0.0);
-    }
-  return t;
-}
 
 struct PackingCase {
   Look look;
@@ -117,18 +94,13 @@ TEST_P(TriangularLocate, RecallPrecisionAndRmsOnTouchingPackings) {
   o.fit_sweeps = c.fit_sweeps;
   std::mt19937_64 rng(hopper::test::Seed() + 11);
   test::MatchStats total;
-  double se = 0.0;
   for (int f = 0; f < 3; ++f) {
     const TruthFrame truth = TriangularPacking(size, c.spacing_d * kD, 0.3, hopper::test::Seed() + f);
     const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, kD, size, r, rng);
     const test::MatchStats s = test::Match(truth, Locate(frame, o), size, kMarginDiameters * kD, 0.25 * kD);
-    total.truth += s.truth;
-    total.detected += s.detected;
-    total.matched += s.matched;
-    total.matched_detections += s.matched_detections;
-    se += s.rms_px * s.rms_px * s.matched;
+    total.Pool(s);
   }
-  const double rms = std::sqrt(se / total.matched);
+  const double rms = total.rms_px;
   RecordProperty("rms_px", std::to_string(rms));
   EXPECT_GT(total.truth, 300);
   EXPECT_GE(total.recall(), kMinRecall) << total.matched << " of " << total.truth;
@@ -163,7 +135,6 @@ TEST_P(PileLocate, NoFalseDetectionsNextToEmptyAreas) {
   o.diameter_px = kD;
   std::mt19937_64 rng(hopper::test::Seed() + 17);
   test::MatchStats total;
-  double se = 0.0;
   for (int f = 0; f < 3; ++f) {
     const TruthFrame packing = TriangularPacking(size, kD, 0.3, hopper::test::Seed() + 31 * f);
     TruthFrame truth;
@@ -177,13 +148,9 @@ TEST_P(PileLocate, NoFalseDetectionsNextToEmptyAreas) {
       }
     const cv::Mat frame = RenderPositions(truth.x_px, truth.y_px, kD, size, r, rng);
     const test::MatchStats s = test::Match(truth, Locate(frame, o), size, kMarginDiameters * kD, 0.25 * kD);
-    total.truth += s.truth;
-    total.detected += s.detected;
-    total.matched += s.matched;
-    total.matched_detections += s.matched_detections;
-    se += s.rms_px * s.rms_px * s.matched;
+    total.Pool(s);
   }
-  const double rms = std::sqrt(se / total.matched);
+  const double rms = total.rms_px;
   RecordProperty("rms_px", std::to_string(rms));
   RecordProperty("precision", std::to_string(total.precision()));
   EXPECT_GT(total.truth, 400);

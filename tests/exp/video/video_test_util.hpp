@@ -22,6 +22,20 @@ struct MatchStats {
   // Recall is counted by the true position, precision by the detected one (a bead on the rim of
   // the area can be inside by one and outside by the other).
   double precision() const { return detected > 0 ? static_cast<double>(matched_detections) / detected : 0.0; }
+  // Pools the matches of another frame into this one: counts summed, RMS and mean offsets over all
+  // matches.
+  void Pool(const MatchStats& o) {
+    const std::int64_t n = matched + o.matched;
+    if (n > 0) {
+      rms_px = std::sqrt((rms_px * rms_px * matched + o.rms_px * o.rms_px * o.matched) / n);
+      mean_dx_px = (mean_dx_px * matched + o.mean_dx_px * o.matched) / n;
+      mean_dy_px = (mean_dy_px * matched + o.mean_dy_px * o.matched) / n;
+    }
+    truth += o.truth;
+    detected += o.detected;
+    matched = n;
+    matched_detections += o.matched_detections;
+  }
 };
 
 // Matches detections to truth one-to-one (nearest within max_distance, via the Hungarian

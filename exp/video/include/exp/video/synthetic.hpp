@@ -149,4 +149,9 @@ TruthMatch MatchToTruth(const TruthFrame& truth, const std::vector<double>& x_px
 // with random sub-pixel offsets (uniform in +-jitter_px) over a size.width x size.height frame.
 TruthFrame RandomPacking(cv::Size size, double diameter_px, double spacing_px, double jitter_px, std::uint64_t seed);
 
+// A triangular packing (rows along x, the first row on y = 0 starting at x = 0) of centre spacing
+// `spacing_px` with independent uniform offsets in +-jitter_px in x and y, over the frame plus one
+// spacing: spacing = diameter touches, spacing < diameter overlaps as soft DEM grains do.
+TruthFrame TriangularPacking(cv::Size size, double spacing_px, double jitter_px, std::uint64_t seed);
+
 }  // namespace hopper::video
