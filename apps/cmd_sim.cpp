@@ -1,7 +1,8 @@
 // hopper sim SCENE.toml: runs the DEM simulation of a scene (docs/scene.md) and writes its results.
 //
 // Outputs (--out DIR, the default out/sim/<scene name>):
-//   DIR/results.json   summary: status, Q ± σ_Q (grains/s and g/s), N, kinetic energy, max
+//   DIR/results.json   summary: status, Q ± σ_Q (grains/s and g/s) with the method of σ_Q, its
+//                      degrees of freedom and 68/95 % intervals, N, kinetic energy, max
 //                      overlap, contacts per grain, warm-up, wall time, particle-steps/s, provenance
 //   DIR/results.h5     the same values with units, the time series, the crossings, the final state;
 //                      with a [fields] table also /fields, /outlet_fields, /outlet_profile,
@@ -142,6 +143,8 @@ void RunSim(const SimOptions& o, AppContext& context) {
                r.dt_s, r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
                r.particle_steps_per_s, paths.json.c_str());
   if (!r.message.empty()) std::fprintf(stderr, "hopper sim: %s: %s\n", r.status.c_str(), r.message.c_str());
+  const std::string note = sim::SigmaQNote(r.flow);
+  if (!note.empty()) std::fprintf(stderr, "hopper sim: %s\n", note.c_str());
   if (r.status == "failed") throw NumericalError(fmt::format("{}: {} (results written to {})", scene.path, r.message, paths.json));
 }
 

@@ -1,14 +1,26 @@
 // hopper sim on the command line: bad scenes (unknown key, wrong type, out-of-range value,
 // missing file, broken TOML, dt above the stable bound) exit 2 with the location in the message
 // and write nothing; an existing output is not overwritten without --force; a small grains
-// scene runs and writes results with provenance.
+// scene runs and writes results with provenance; the σ_Q fields (method, plateau flag,
+// correlation time, degrees of freedom, 68/95 % half-widths) are written to results.json and
+// results.h5 — read back from a short quick.toml run (plateau) and from a synthetic stream with
+// a slow Ornstein-Uhlenbeck modulation (no plateau: the blocking-curve fit), checked against
+// Student's t from GSL and the note that `hopper sim` prints.
+#include <fmt/format.h>
+#include <gsl/gsl_cdf.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include <nlohmann/json.hpp>
 
+#include "core/h5.hpp"
+#include "core/units.hpp"
+#include "sim/scene/run.hpp"
 #include "test_util.hpp"
 
 namespace hopper {
@@ -72,6 +84,154 @@ TEST(SceneCli, GrainsSceneRunsAndRefusesToOverwrite) {
   EXPECT_NE(again.err.find("--force"), std::string::npos) << again.err;
   const test::CommandResult forced = test::RunHopper("--quiet sim " + scene + " --out " + out + " --force --threads 1");
   EXPECT_EQ(forced.status, 0) << forced.err;
+}
+
+// The σ_Q fields of results.json and results.h5 agree with each other and are consistent:
+// ci95 >= ci68 > 0, each half-width = t_ν σ_Q (GSL's Student t, an independent evaluation),
+// ν > 0, the method one of the two names, and the plateau flag true exactly for "blocking".
+void CheckSigmaQFields(const nlohmann::json& j, const std::string& h5_path, double grain_mass_kg) {
+  ASSERT_EQ(j.at("status"), "steady");
+  const double q = j.at("Q_grains_per_s"), se = j.at("Q_se_grains_per_s");
+  const double ci68 = j.at("Q_ci68_grains_per_s"), ci95 = j.at("Q_ci95_grains_per_s"), dof = j.at("Q_se_dof");
+  const double tau = j.at("correlation_time_s");
+  const std::string method = j.at("Q_se_method");
+  const bool plateau = j.at("sigma_Q_plateau");
+  EXPECT_GT(q, 0);
+  EXPECT_GT(se, 0);
+  EXPECT_GT(dof, 0);
+  EXPECT_GE(tau, 0);
+  EXPECT_GT(ci68, 0);
+  EXPECT_GE(ci95, ci68);
+  EXPECT_TRUE(method == "blocking" || method == "blocking_curve_fit") << method;
+  EXPECT_EQ(plateau, method == "blocking") << method;
+  if (!plateau) {
+    EXPECT_GT(tau, 0) << "the fit found a slow part, so tau > 0";
+  }
+  EXPECT_NEAR(ci68, gsl_cdf_tdist_Pinv(0.84135, dof) * se, 1e-3 * ci68);
+  EXPECT_NEAR(ci95, gsl_cdf_tdist_Pinv(0.975, dof) * se, 1e-9 * ci95);
+  const double to_g = grain_mass_kg / kGram_kg;
+  EXPECT_NEAR(j.at("Q_ci68_g_per_s").get<double>(), ci68 * to_g, 1e-12 * ci68 * to_g);
+  EXPECT_NEAR(j.at("Q_ci95_g_per_s").get<double>(), ci95 * to_g, 1e-12 * ci95 * to_g);
+
+  H5File f = H5File::OpenRead(h5_path);
+  const auto one = [&](const std::string& name, const std::string& unit) {
+    EXPECT_EQ(H5GetStringAttribute(f.id(), "/results/" + name, "unit"), unit) << name;
+    const std::vector<double> v = H5ReadDoubles(f.id(), "/results/" + name);
+    EXPECT_EQ(v.size(), 1u) << name;
+    return v.empty() ? std::nan("") : v[0];
+  };
+  EXPECT_DOUBLE_EQ(one("Q_se_grains_per_s", "1/s"), se);
+  EXPECT_DOUBLE_EQ(one("Q_ci68_grains_per_s", "1/s"), ci68);
+  EXPECT_DOUBLE_EQ(one("Q_ci95_grains_per_s", "1/s"), ci95);
+  EXPECT_DOUBLE_EQ(one("Q_ci68_g_per_s", "g/s"), j.at("Q_ci68_g_per_s").get<double>());
+  EXPECT_DOUBLE_EQ(one("Q_ci95_g_per_s", "g/s"), j.at("Q_ci95_g_per_s").get<double>());
+  EXPECT_DOUBLE_EQ(one("Q_se_dof", "1"), dof);
+  EXPECT_DOUBLE_EQ(one("correlation_time_s", "s"), tau);
+  EXPECT_EQ(H5ReadInts(f.id(), "/results/sigma_Q_plateau"), std::vector<std::int64_t>{plateau ? 1 : 0});
+  EXPECT_EQ(H5GetStringAttribute(f.id(), "/results", "Q_se_method"), method);
+}
+
+// A short quick.toml run (0.8 s of flow, steady): the fields are in both files and consistent;
+// no plateau note unless the method says so.
+TEST(SceneCli, QuickSceneWritesSigmaQFields) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "a 0.8 s DEM run; the Release build runs it, the writers are covered below under the sanitizers";
+#endif
+  test::ScratchDir dir("scene_cli_sigma_q");
+  const std::string out = dir / "quick";
+  const test::CommandResult r = test::RunHopper("--quiet sim " + test::SourceDir() + "/data_samples/scenes/quick.toml --out " +
+                                                out + " --threads 1 --duration-s 0.8");
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::ifstream in(out + "/results.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_EQ(j.at("status"), "steady") << j.at("message");
+  CheckSigmaQFields(j, out + "/results.h5", j.at("mean_grain_mass_kg"));
+  EXPECT_EQ(r.err.find("reached no plateau") != std::string::npos, !j.at("sigma_Q_plateau").get<bool>()) << r.err;
+}
+
+// A rate of 1000 grains/s modulated by 5 % with correlation time 0.5 s over 20 s: the blocking
+// sees blocks of <= 0.6 s and reaches no plateau (in > 80 % of realisations,
+// scene_flow_stats_test), so σ_Q comes from the fit. The results files carry that, and the
+// note names τ and ν.
+TEST(SceneCli, NoPlateauIsWrittenAndExplained) {
+  std::mt19937_64 rng(test::Seed() + 11);
+  constexpr double kQ = 1000.0, kAmplitude = 0.05, kTau = 0.5, kBin = 0.01, kT = 20.0;
+  sim::FlowRateEstimate q;
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    std::normal_distribution<double> normal(0.0, 1.0);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const double phi = std::exp(-kBin / kTau);
+    double z = normal(rng);
+    std::vector<sim::Crossing> events;
+    for (int i = 0; i < static_cast<int>(kT / kBin); ++i) {
+      std::poisson_distribution<int> count(std::max(0.0, kQ * (1 + kAmplitude * z)) * kBin);
+      std::vector<double> times(static_cast<std::size_t>(count(rng)));
+      for (double& t : times) t = (i + u(rng)) * kBin;
+      std::sort(times.begin(), times.end());
+      for (double t : times) events.push_back({t, +1});
+      z = phi * z + std::sqrt(1 - phi * phi) * normal(rng);
+    }
+    q = sim::EstimateFlowRate(events, 0.0, kT, kBin, 0.0);
+    if (q.status == sim::FlowStatus::kSteady && !q.se_plateau) break;
+  }
+  ASSERT_EQ(q.status, sim::FlowStatus::kSteady) << q.message;
+  ASSERT_FALSE(q.se_plateau) << "20 realisations all reached a plateau";
+
+  sim::Scene scene;
+  scene.name = "synthetic";
+  scene.kind = sim::SceneKind::kGrains;
+  scene.time.sample_interval_s = kBin;
+  sim::RunResult r;
+  r.status = "steady";
+  r.flow = q;
+  r.mean_grain_mass_kg = 3.2e-5;
+  Provenance provenance = MakeProvenance();
+  test::ScratchDir dir("scene_cli_no_plateau");
+  sim::WriteResultsJson(dir / "results.json", scene, r, provenance, false);
+  sim::WriteResultsH5(dir / "results.h5", scene, r, provenance, false);
+  std::ifstream in(dir / "results.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j.at("Q_se_method"), "blocking_curve_fit");
+  EXPECT_FALSE(j.at("sigma_Q_plateau").get<bool>());
+  CheckSigmaQFields(j, dir / "results.h5", r.mean_grain_mass_kg);
+  // Few degrees of freedom: the 95 % half-width is wider than the normal 1.96 σ_Q.
+  EXPECT_GT(j.at("Q_ci95_grains_per_s").get<double>(), 1.96 * j.at("Q_se_grains_per_s").get<double>());
+
+  const std::string note = sim::SigmaQNote(q);
+  EXPECT_EQ(note.find('\n'), std::string::npos) << "one line";
+  EXPECT_NE(note.find("no plateau"), std::string::npos) << note;
+  EXPECT_NE(note.find("blocking-curve fit"), std::string::npos) << note;
+  EXPECT_NE(note.find(fmt::format("τ = {:.3g} s", q.correlation_time_s)), std::string::npos) << note;
+  EXPECT_NE(note.find(fmt::format("ν = {:.3g}", q.se_dof)), std::string::npos) << note;
+  EXPECT_NE(note.find("longer run"), std::string::npos) << note;
+  // No note with a plateau or without a Q.
+  sim::FlowRateEstimate plateau = q;
+  plateau.se_plateau = true;
+  EXPECT_EQ(sim::SigmaQNote(plateau), "");
+  sim::FlowRateEstimate not_steady = q;
+  not_steady.status = sim::FlowStatus::kNotSteady;
+  EXPECT_EQ(sim::SigmaQNote(not_steady), "");
+}
+
+// Without a steady Q the new fields are null in JSON and NaN / -1 / "" in HDF5.
+TEST(SceneCli, NotSteadyHasNoSigmaQFields) {
+  sim::Scene scene;
+  scene.name = "synthetic";
+  scene.kind = sim::SceneKind::kGrains;
+  sim::RunResult r;
+  r.status = "not_steady";
+  const Provenance provenance = MakeProvenance();
+  test::ScratchDir dir("scene_cli_not_steady");
+  sim::WriteResultsH5(dir / "results.h5", scene, r, provenance, false);
+  const nlohmann::json j = sim::ResultsToJson(scene, r, provenance);
+  for (const char* key : {"sigma_Q_plateau", "Q_se_method", "correlation_time_s", "Q_se_dof", "Q_ci68_grains_per_s",
+                          "Q_ci95_grains_per_s", "Q_ci68_g_per_s", "Q_ci95_g_per_s"})
+    EXPECT_TRUE(j.at(key).is_null()) << key;
+  H5File f = H5File::OpenRead(dir / "results.h5");
+  EXPECT_TRUE(std::isnan(H5ReadDoubles(f.id(), "/results/Q_ci95_grains_per_s").at(0)));
+  EXPECT_TRUE(std::isnan(H5ReadDoubles(f.id(), "/results/Q_se_dof").at(0)));
+  EXPECT_EQ(H5ReadInts(f.id(), "/results/sigma_Q_plateau"), std::vector<std::int64_t>{-1});
+  EXPECT_EQ(H5GetStringAttribute(f.id(), "/results", "Q_se_method"), "");
 }
 
 }  // namespace

@@ -195,6 +195,16 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["Q_g_per_s"] = steady ? json(r.flow.rate_per_s * to_g_s) : json(nullptr);
   j["Q_se_g_per_s"] = steady ? json(r.flow.rate_se_per_s * to_g_s) : json(nullptr);
   j["Q_naive_se_grains_per_s"] = steady ? json(r.flow.naive_se_per_s) : json(nullptr);
+  // How σ_Q was obtained (flow_stats.hpp): the blocking plateau, or the blocking-curve fit when
+  // Q fluctuates too slowly for a plateau; its degrees of freedom and the Student-t half-widths.
+  j["sigma_Q_plateau"] = steady ? json(r.flow.se_plateau) : json(nullptr);
+  j["Q_se_method"] = steady ? json(r.flow.se_method) : json(nullptr);
+  j["correlation_time_s"] = steady ? json(r.flow.correlation_time_s) : json(nullptr);
+  j["Q_se_dof"] = steady ? json(r.flow.se_dof) : json(nullptr);
+  j["Q_ci68_grains_per_s"] = steady ? json(r.flow.rate_ci68_per_s) : json(nullptr);
+  j["Q_ci95_grains_per_s"] = steady ? json(r.flow.rate_ci95_per_s) : json(nullptr);
+  j["Q_ci68_g_per_s"] = steady ? json(r.flow.rate_ci68_per_s * to_g_s) : json(nullptr);
+  j["Q_ci95_g_per_s"] = steady ? json(r.flow.rate_ci95_per_s * to_g_s) : json(nullptr);
   j["warmup_s"] = steady ? json(r.flow.warmup_s) : json(nullptr);
   j["steady_bins"] = r.flow.bins_used;
   j["bin_s"] = scene.time.sample_interval_s;
@@ -278,6 +288,15 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     scalar("Q_se_grains_per_s", steady ? r.flow.rate_se_per_s : nan, "1/s");
     scalar("Q_g_per_s", steady ? r.flow.rate_per_s * to_g_s : nan, "g/s");
     scalar("Q_se_g_per_s", steady ? r.flow.rate_se_per_s * to_g_s : nan, "g/s");
+    scalar("correlation_time_s", steady ? r.flow.correlation_time_s : nan, "s");
+    scalar("Q_se_dof", steady ? r.flow.se_dof : nan, "1");
+    scalar("Q_ci68_grains_per_s", steady ? r.flow.rate_ci68_per_s : nan, "1/s");
+    scalar("Q_ci95_grains_per_s", steady ? r.flow.rate_ci95_per_s : nan, "1/s");
+    scalar("Q_ci68_g_per_s", steady ? r.flow.rate_ci68_per_s * to_g_s : nan, "g/s");
+    scalar("Q_ci95_g_per_s", steady ? r.flow.rate_ci95_per_s * to_g_s : nan, "g/s");
+    // 1 = σ_Q from the blocking plateau, 0 = from the blocking-curve fit, -1 = no Q (not steady).
+    H5WriteInts(id, "/results/sigma_Q_plateau", {steady ? (r.flow.se_plateau ? 1 : 0) : -1}, {1}, "1");
+    H5SetAttribute(id, "/results", "Q_se_method", steady ? r.flow.se_method : std::string());
     scalar("warmup_s", steady ? r.flow.warmup_s : nan, "s");
     scalar("clog_time_s", r.clogged ? r.clog_time_s : nan, "s");
     scalar("kinetic_energy_J", r.kinetic_energy_J, "J");
@@ -322,6 +341,15 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     f.Close();
   }
   out.Commit();
+}
+
+std::string SigmaQNote(const FlowRateEstimate& q) {
+  if (q.status != FlowStatus::kSteady || q.se_plateau) return "";
+  return fmt::format(
+      "the blocking error of Q reached no plateau (Q fluctuates slowly): σ_Q = {:.3g} grains/s is an estimate from "
+      "a blocking-curve fit, correlation time τ = {:.3g} s, ν = {:.3g} degrees of freedom (95 % interval "
+      "±{:.3g} grains/s); a longer run or pooled independent runs give a firmer error",
+      q.rate_se_per_s, q.correlation_time_s, q.se_dof, q.rate_ci95_per_s);
 }
 
 void WriteSeriesCsv(const std::string& path, const RunResult& r, const Provenance& provenance, bool force) {

@@ -10,7 +10,10 @@
 // Grains scene: the explicit grains run `duration_s` in free space / against the scene's walls;
 // status "completed" (or "failed"); final_particles holds the end state.
 //
-// Results files (WriteResultsJson / WriteResultsH5) hold Q (grains/s and g/s) with σ, status,
+// Results files (WriteResultsJson / WriteResultsH5) hold Q (grains/s and g/s) with σ_Q and how
+// it was obtained (sigma_Q_plateau, Q_se_method "blocking" or "blocking_curve_fit",
+// correlation_time_s, Q_se_dof, the Student-t half-widths Q_ci68_/Q_ci95_ in grains/s and g/s;
+// flow_stats.hpp), status,
 // N, kinetic energy, max overlap, contacts per grain, warm-up time, wall time, particle-steps per
 // second, the fill report, the time series and the provenance; with [fields] also the
 // coarse-grained fields, the outlet profile and H_Tr (fields.hpp: /fields, /outlet_fields,
@@ -86,6 +89,9 @@ RunResult RunScene(const Scene& scene, const RunOptions& options);
 nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance);
 void WriteResultsJson(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);
 void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);
+// One line for the user when σ_Q comes from the blocking-curve fit (no plateau): that it is an
+// estimate, with tau, nu and the 95 % half-width; "" when Q is not steady or the plateau was reached.
+std::string SigmaQNote(const FlowRateEstimate& q);
 // The time series (time, cumulative count, kinetic energy, max overlap) as CSV.
 void WriteSeriesCsv(const std::string& path, const RunResult& r, const Provenance& provenance, bool force);
 
