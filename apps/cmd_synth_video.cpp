@@ -143,21 +143,17 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   const video::KinematicFlow flow(k, o.seed);  // InputError if invalid
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
-  const std::string& clip = outputs.clip;
-  const std::string& clip_temp = outputs.clip_temp;
-  const std::string& truth_path = outputs.truth_path;
-  const std::string& toml_path = outputs.toml_path;
 
   Provenance provenance = MakeProvenance();
   provenance.command = CommandLine();
   provenance.seed = o.seed;
 
-  AtomicOutput truth_out(truth_path, o.force);
+  AtomicOutput truth_out(outputs.truth_path, o.force);
   {
     H5File h5 = H5File::Create(truth_out.temp_path());
     WriteProvenance(h5.id(), provenance);
     video::TruthWriter truth(h5.id());
-    video::FrameSink sink(clip_temp, o.codec, cv::Size(o.width_px, o.height_px), o.fps);
+    video::FrameSink sink(outputs.clip_temp, o.codec, cv::Size(o.width_px, o.height_px), o.fps);
     std::mt19937_64 rng(o.seed + 1);
     Progress progress("synth video", o.frames, "frames", context.quiet);
     for (int f = 0; f < o.frames; ++f) {
@@ -191,16 +187,16 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
         "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
         "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
         "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
-        fmt::arg("clip", fs::path(clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
+        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
         fmt::arg("dmm", o.diameter_px * o.mm_per_px), fmt::arg("look", video::ToString(look)), fmt::arg("d", o.diameter_px),
         fmt::arg("sr", 0.5 * o.diameter_px), fmt::arg("oy", 0.75 * (o.height_px - 1)), fmt::arg("x0", x0), fmt::arg("x1", x1),
         fmt::arg("cell", 2.0 * o.diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * o.diameter_px * o.mm_per_px));
-    WriteTextAtomic(toml_path, toml, o.force);
+    WriteTextAtomic(outputs.toml_path, toml, o.force);
   }
   outputs.CommitClip();
   truth_out.Commit();
-  fmt::print("wrote {} ({} frames, {}x{} px, {}), {} and {}\n", clip, o.frames, o.width_px, o.height_px, video::ToString(look), truth_path,
-             toml_path);
+  fmt::print("wrote {} ({} frames, {}x{} px, {}), {} and {}\n", outputs.clip, o.frames, o.width_px, o.height_px, video::ToString(look), outputs.truth_path,
+             outputs.toml_path);
 }
 
 // Renders the grains of an H5MD trajectory (see the file comment).
@@ -274,10 +270,6 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
                                  o.trajectory));
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
-  const std::string& clip = outputs.clip;
-  const std::string& clip_temp = outputs.clip_temp;
-  const std::string& truth_path = outputs.truth_path;
-  const std::string& toml_path = outputs.toml_path;
 
   Provenance provenance = MakeProvenance();
   provenance.command = CommandLine();
@@ -286,12 +278,12 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   const double x0 = 0.0, x1 = width - 1.0;
   std::int64_t crossings = 0;
   int most_samples = 1;  // exposure instants of the most blurred frame
-  AtomicOutput truth_out(truth_path, o.force);
+  AtomicOutput truth_out(outputs.truth_path, o.force);
   {
     H5File h5 = H5File::Create(truth_out.temp_path());
     WriteProvenance(h5.id(), provenance);
     video::TruthWriter truth(h5.id());
-    video::FrameSink sink(clip_temp, o.codec, cv::Size(width, height), fps);
+    video::FrameSink sink(outputs.clip_temp, o.codec, cv::Size(width, height), fps);
     std::mt19937_64 rng(o.seed + 1);
     std::vector<double> previous_y(trajectory.grains(), std::nan("")), diameters;
     // Frames k - 1, k, k + 1 around the one rendered (only k without motion blur).
@@ -373,18 +365,18 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
         "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
         "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
         "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
-        fmt::arg("clip", fs::path(clip).filename().string()), fmt::arg("traj", fs::path(o.trajectory).filename().string()),
+        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("traj", fs::path(o.trajectory).filename().string()),
         fmt::arg("fps", fps), fmt::arg("mm", o.mm_per_px), fmt::arg("dmm", diameter_px * o.mm_per_px),
         fmt::arg("ox", 0.0 - map.origin_x_m / m_per_px + 0.0), fmt::arg("oy0", map.origin_y_m / m_per_px), fmt::arg("look", video::ToString(look)),
         fmt::arg("d", diameter_px), fmt::arg("sr", 0.5 * diameter_px), fmt::arg("oy", line_y_px), fmt::arg("x0", x0), fmt::arg("x1", x1),
         fmt::arg("cell", 2.0 * diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * diameter_px * o.mm_per_px));
-    WriteTextAtomic(toml_path, toml, o.force);
+    WriteTextAtomic(outputs.toml_path, toml, o.force);
   }
   outputs.CommitClip();
   truth_out.Commit();
   const std::string blur = exposure_s > 0.0 ? fmt::format(", exposure {:.6g} s in up to {} instants", exposure_s, most_samples) : "";
-  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}{}), {} and {}\n", clip, frames, o.trajectory, width, height, fps,
-             video::ToString(look), blur, truth_path, toml_path);
+  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}{}), {} and {}\n", outputs.clip, frames, o.trajectory, width, height, fps,
+             video::ToString(look), blur, outputs.truth_path, outputs.toml_path);
 }
 
 struct SynthCompareOptions {
