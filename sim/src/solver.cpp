@@ -14,9 +14,10 @@
 // (branch-free, vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter,
 // walls, plate) | barrier | spills of lower threads + second half kick. Observers run on the
 // calling thread between steps.
-// A pair spring is a scalar along t = (−n_y, n_x), n from j to i, for the pair (i, j) as listed.
-// Across a rebuild springs are keyed by (lower id, higher id) and stored in the orientation
-// "i = lower id", so that sorting the grains (which may swap i and j) cannot flip their sign.
+// A pair spring is a scalar along t = (−n_y, n_x), n from j to i. Swapping the roles of i and j
+// flips both n and t, and the relative tangential velocity (v_i − v_j)·t − r_i ω_i − r_j ω_j, the
+// spring and F_t along t are unchanged: the spring needs no orientation. Across a rebuild springs
+// are keyed by (lower id, higher id), so that sorting the grains (which may swap i and j) keeps them.
 #include "sim/solver.hpp"
 
 
@@ -317,10 +318,7 @@ double Solver::TangentialSpring_m(std::uint32_t id_a, std::uint32_t id_b) const 
   if (a >= particles_.size() || b >= particles_.size() || impl_->pair_start.empty()) return 0.0;
   const std::size_t i = std::min(a, b), j = std::max(a, b);
   for (std::uint32_t k = impl_->pair_start[i]; k < impl_->pair_start[i + 1]; ++k)
-    if (impl_->pair_j[k] == j) {
-      // stored in the orientation of the pair (i, j); report it for "id_a first"
-      return particles_.id[i] == id_a ? impl_->pair_spring[k] : -impl_->pair_spring[k];
-    }
+    if (impl_->pair_j[k] == j) return impl_->pair_spring[k];
   return 0.0;
 }
 
@@ -376,8 +374,7 @@ void Solver::Rebuild() {
         const double s = m.pair_spring[k];
         const std::uint32_t j = m.pair_j[k];
         if (s == 0.0 || m.moved[i] || m.moved[j]) continue;
-        // orientation "i = lower id"
-        m.old_pairs.push_back({PairKey(p.id[i], p.id[j]), p.id[i] < p.id[j] ? s : -s});
+        m.old_pairs.push_back({PairKey(p.id[i], p.id[j]), s});
       }
       for (std::uint32_t k = m.wall_start[i]; k < m.wall_start[i + 1]; ++k)
         if (m.wall_spring[k] != 0.0 && !m.moved[i])
@@ -475,8 +472,7 @@ void Solver::Rebuild() {
     for (std::size_t i = 0; i < n; ++i)
       for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) {
         const std::uint32_t j = m.pair_j[k];
-        const double s = LookUp(m.old_pairs, PairKey(p.id[i], p.id[j]));
-        m.pair_spring[k] = p.id[i] < p.id[j] ? s : -s;
+        m.pair_spring[k] = LookUp(m.old_pairs, PairKey(p.id[i], p.id[j]));
       }
   }
 

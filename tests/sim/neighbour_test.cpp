@@ -229,7 +229,7 @@ TEST(Neighbours, ReinjectionDropsHistoryRebuildKeepsIt) {
   }
   const double spring = a.TangentialSpring_m(0, 1);
   ASSERT_NE(spring, 0.0);
-  EXPECT_EQ(a.TangentialSpring_m(1, 0), -spring);  // orientation follows the argument order
+  EXPECT_EQ(a.TangentialSpring_m(1, 0), spring);  // no orientation
   const std::int64_t rebuilds = b.rebuild_count();
   const std::size_t far = b.IndexOfId(2);
   b.MoveGrain(far, 0.05, 0.05, 0.0, 0.0);
@@ -245,6 +245,55 @@ TEST(Neighbours, ReinjectionDropsHistoryRebuildKeepsIt) {
   ASSERT_TRUE(b.Step().ok());
   const double fresh = b.TangentialSpring_m(0, 1), kept = a.TangentialSpring_m(0, 1);
   EXPECT_LT(std::fabs(fresh), 0.2 * std::fabs(kept));
+}
+
+// The tangential spring is a scalar along t = (−n_y, n_x) with n from j to i; swapping the roles
+// of i and j flips both n and t and leaves it unchanged. Two grains in a sheared contact, and a far
+// grain moved so that the rebuild's sort by cell puts them in the other order: the contact goes on
+// exactly as in a run without sorting (no jump of the tangential force).
+TEST(Neighbours, SpringSurvivesASortThatSwapsThePair) {
+  auto make = [](bool sort) {
+    World w;
+    w.particles.Add(0.0, 0.2e-3, 1e-3, kRho, 0.0, 0.0, 0.0);             // id 0, left and higher
+    w.particles.Add(1.989e-3, 0.0, 1e-3, kRho, -0.002, 0.02, 30.0);      // id 1: pressed, sheared, spinning
+    w.particles.Add(-0.02, -0.02, 1e-3, kRho);                           // id 2, far away: sets the grid
+    SolverOptions o;
+    o.time_step_s = 1e-7;
+    o.sort_grains = sort;
+    return Solver(std::move(w), o);
+  };
+  Solver a = make(true), ref = make(false);
+  for (int k = 0; k < 30; ++k) {
+    ASSERT_TRUE(a.Step().ok());
+    ASSERT_TRUE(ref.Step().ok());
+  }
+  ASSERT_NE(ref.TangentialSpring_m(0, 1), 0.0);
+  const bool order0 = a.IndexOfId(0) < a.IndexOfId(1);
+  // Shift the grid's origin (the far grain is the lowest and leftmost) until the order flips.
+  bool swapped = false;
+  for (int shift = 1; shift <= 40 && !swapped; ++shift) {
+    const double y = -0.02 - shift * 0.11e-3;
+    a.MoveGrain(a.IndexOfId(2), -0.02, y, 0.0, 0.0);
+    ref.MoveGrain(ref.IndexOfId(2), -0.02, y, 0.0, 0.0);
+    ASSERT_TRUE(a.Step().ok());
+    ASSERT_TRUE(ref.Step().ok());
+    swapped = (a.IndexOfId(0) < a.IndexOfId(1)) != order0;
+  }
+  ASSERT_TRUE(swapped) << "the test set-up no longer swaps the pair";
+  for (int k = 0; k < 30; ++k) {
+    ASSERT_TRUE(a.Step().ok());
+    ASSERT_TRUE(ref.Step().ok());
+  }
+  ASSERT_NE(ref.TangentialSpring_m(0, 1), 0.0);  // still in contact
+  const Particles& pa = a.particles();
+  const Particles& pr = ref.particles();
+  for (std::uint32_t id = 0; id < 2; ++id) {
+    const std::size_t ia = a.IndexOfId(id), ir = ref.IndexOfId(id);
+    EXPECT_NEAR(pa.omega_rad_s[ia], pr.omega_rad_s[ir], 1e-9 * 30.0) << "grain " << id;
+    EXPECT_NEAR(pa.vx_m_s[ia], pr.vx_m_s[ir], 1e-12) << "grain " << id;
+    EXPECT_NEAR(pa.vy_m_s[ia], pr.vy_m_s[ir], 1e-12) << "grain " << id;
+  }
+  EXPECT_NEAR(a.TangentialSpring_m(0, 1), ref.TangentialSpring_m(0, 1), 1e-9 * std::fabs(ref.TangentialSpring_m(0, 1)));
 }
 
 }  // namespace

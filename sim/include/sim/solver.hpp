@@ -192,7 +192,8 @@ class Solver {
   std::vector<int> ContactsPerGrain() const;
   // Index of the grain with this id (linear search; for tests and rare look-ups).
   std::size_t IndexOfId(std::uint32_t id) const;
-  // Tangential spring δ_t (m) of the grain pair with these ids (0 if none), for tests.
+  // Tangential spring δ_t (m) of the grain pair with these ids (0 if none), for tests. It does not
+  // depend on the order of the ids (see solver.cpp).
   double TangentialSpring_m(std::uint32_t id_a, std::uint32_t id_b) const;
   double WallTangentialSpring_m(std::uint32_t id, int wall) const;
 
