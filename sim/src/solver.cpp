@@ -33,6 +33,7 @@
 
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "pair_forces_avx512.hpp"
 
 namespace hopper::sim {
 
@@ -127,6 +128,10 @@ double LookUp(const std::vector<KeyValue>& table, std::uint64_t key) {
   return (it != table.end() && it->key == key) ? it->value : 0.0;
 }
 
+// Grains per block of the force pass: pass A on the pairs of the block, then pass B on its grains,
+// so the per-pair results (4 doubles per pair, ≈ 30 kB per block) stay in the L1 cache.
+constexpr std::size_t kBlockGrains = 256;
+
 // First problem found by one thread (lowest index wins inside a thread; threads merged in order).
 struct Problem {
   std::size_t index = std::numeric_limits<std::size_t>::max();
@@ -160,8 +165,6 @@ struct Solver::Impl {
   // Neighbour data.
   std::vector<std::uint32_t> pair_start, pair_i, pair_j;
   std::vector<double> pair_spring;
-  std::vector<double> pair_fx, pair_fy, pair_ft;  // force on i of every listed pair (last evaluation)
-  std::vector<double> pair_overlap;                // r_i + r_j − |x_i − x_j| (negative: apart)
   std::vector<double> inv_radius;                  // 1/r per grain (overlap fraction)
   std::vector<std::uint32_t> wall_start, wall_index;
   std::vector<double> wall_spring;
@@ -174,6 +177,10 @@ struct Solver::Impl {
   int threads = 1;
   std::vector<std::size_t> chunk, spill_end;
   std::vector<std::vector<double>> spill;   // per thread: 3 values (fx, fy, torque) per spilled grain
+  // Per thread, the pass-A results of one block of grains (L1-resident): for each of its pairs the
+  // force on i (x, y), F_t and the overlap r_i + r_j − |x_i − x_j| (negative: apart).
+  std::vector<std::vector<double>> block_pairs;
+  std::size_t block_capacity = 0;            // largest number of pairs in one block
   std::vector<std::vector<ContactRecord>> records;
   std::vector<double> thread_max_overlap, thread_max_fraction;
   std::vector<Problem> thread_overlap_problem, thread_position_problem;
@@ -462,10 +469,6 @@ void Solver::Rebuild() {
   m.pair_i.resize(m.pair_j.size());
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) m.pair_i[k] = static_cast<std::uint32_t>(i);
-  m.pair_fx.assign(m.pair_j.size(), 0.0);
-  m.pair_fy.assign(m.pair_j.size(), 0.0);
-  m.pair_ft.assign(m.pair_j.size(), 0.0);
-  m.pair_overlap.assign(m.pair_j.size(), 0.0);
   m.inv_radius.resize(n);
   for (std::size_t i = 0; i < n; ++i) m.inv_radius[i] = 1.0 / p.radius_m[i];
   if (!m.old_pairs.empty()) {
@@ -520,6 +523,14 @@ void Solver::Rebuild() {
     m.spill_end[t] = end;
     m.spill[t].assign(3 * (end - m.chunk[t + 1]), 0.0);
   }
+  m.block_capacity = 0;
+  for (int t = 0; t < t_count; ++t)
+    for (std::size_t g0 = m.chunk[t]; g0 < m.chunk[t + 1]; g0 += kBlockGrains) {
+      const std::size_t g1 = std::min(m.chunk[t + 1], g0 + kBlockGrains);
+      m.block_capacity = std::max<std::size_t>(m.block_capacity, m.pair_start[g1] - m.pair_start[g0]);
+    }
+  m.block_pairs.resize(t_count);
+  for (int t = 0; t < t_count; ++t) m.block_pairs[t].assign(4 * m.block_capacity + 8, 0.0);
   m.records.resize(t_count);
   m.thread_max_overlap.assign(t_count, 0.0);
   m.thread_max_fraction.assign(t_count, 0.0);
@@ -539,9 +550,20 @@ void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_
                 const double* __restrict om, const double* __restrict rad, const double* __restrict mass,
                 const double* __restrict inv_rad, const std::uint32_t* __restrict pi, const std::uint32_t* __restrict pj,
                 double* __restrict spring, double* __restrict pfx, double* __restrict pfy, double* __restrict pft,
-                double* __restrict pov, std::size_t k0, std::size_t k1) {
+                double* __restrict pov, std::size_t n, std::size_t k0, std::size_t k1) {
+  // pfx, pfy, pft, pov: the results of pair k at k − k0 (one block's buffers)
   constexpr bool kTangential = Law::kTangential;
+  const std::size_t base = k0;
   const double mono_r = 2.0 * mono_r_star;
+#if defined(__AVX512F__)
+  // Whole groups of eight pairs through the AVX-512 kernel, the rest below.
+  const std::size_t groups = (k1 - k0) / 8;
+  avx512::PairForces8<kTangential, kMono>(gg, mono_r_star, mono_m_star, dt, n, x, y, vx, vy, om, rad, mass, pi, pj,
+                                          spring, pfx, pfy, pft, pov, base, k0, groups);
+  k0 += 8 * groups;
+#else
+  (void)n;
+#endif
   for (std::size_t k = k0; k < k1; ++k) {
     const std::uint32_t i = pi[k], j = pj[k];
     const double dx = x[i] - x[j], dy = y[i] - y[j];
@@ -567,10 +589,10 @@ void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_
     }
     const ContactForce f = Law::Evaluate(gg, g, dt, spring + k);
     // F on i = F_n n + F_t t
-    pfx[k] = f.f_n_N * nx - f.f_t_N * ny;
-    pfy[k] = f.f_n_N * ny + f.f_t_N * nx;
-    if constexpr (kTangential) pft[k] = f.f_t_N;
-    pov[k] = g.overlap_m;  // the maximum is taken in pass B (a max reduction here blocks vectorisation)
+    pfx[k - base] = f.f_n_N * nx - f.f_t_N * ny;
+    pfy[k - base] = f.f_n_N * ny + f.f_t_N * nx;
+    if constexpr (kTangential) pft[k - base] = f.f_t_N;
+    pov[k - base] = g.overlap_m;  // the maximum is taken after the loop (a reduction here blocks vectorisation)
   }
 }
 
@@ -587,7 +609,8 @@ inline double RangeMax(const double* __restrict v, std::size_t k0, std::size_t k
   return r;
 }
 
-// Largest of 0 and the overlap fraction δ / min(r_i, r_j) over the pairs k0 .. k1 (polydisperse).
+// Largest of 0 and the overlap fraction δ / min(r_i, r_j) over the pairs k0 .. k1 (polydisperse),
+// the overlap of pair k at pov[k − k0].
 inline double RangeMaxFraction(const double* __restrict pov, const std::uint32_t* __restrict pi,
                                const std::uint32_t* __restrict pj, const double* __restrict inv_rad, std::size_t k0,
                                std::size_t k1) {
@@ -596,12 +619,12 @@ inline double RangeMaxFraction(const double* __restrict pov, const std::uint32_t
   for (; k + 8 <= k1; k += 8)
     for (int l = 0; l < 8; ++l) {
       const double a = inv_rad[pi[k + l]], b = inv_rad[pj[k + l]];
-      const double f = pov[k + l] * (a > b ? a : b);
+      const double f = pov[k + l - k0] * (a > b ? a : b);
       m[l] = f > m[l] ? f : m[l];
     }
   for (; k < k1; ++k) {
     const double a = inv_rad[pi[k]], b = inv_rad[pj[k]];
-    const double f = pov[k] * (a > b ? a : b);
+    const double f = pov[k - k0] * (a > b ? a : b);
     m[0] = f > m[0] ? f : m[0];
   }
   double r = 0.0;
@@ -622,10 +645,6 @@ void HalfKick(std::size_t count, double dt, double gx, double gy, bool rotation,
   if (rotation)
     for (std::size_t i = 0; i < count; ++i) om[i] += half * tq[i] * ii[i];
 }
-
-// Grains per block of the force pass: pass A on the pairs of the block, then pass B on its grains,
-// so the per-pair forces (4 doubles per pair, ≈ 30 kB per block) stay in the L1 cache.
-constexpr std::size_t kBlockGrains = 256;
 
 }  // namespace
 
@@ -658,10 +677,12 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
     const std::uint32_t* __restrict pstart = m.pair_start.data();
     const std::uint32_t* __restrict pi = m.pair_i.data();
     const std::uint32_t* __restrict pj = m.pair_j.data();
-    const double* __restrict pfx = m.pair_fx.data();
-    const double* __restrict pfy = m.pair_fy.data();
-    const double* __restrict pft = m.pair_ft.data();
-    const double* __restrict pov = m.pair_overlap.data();
+    // this thread's block buffers: pair k of the block at k − (first pair of the block)
+    const std::size_t cap = m.block_capacity;
+    double* __restrict bfx = m.block_pairs[t].data();
+    double* __restrict bfy = bfx + cap;
+    double* __restrict bft = bfy + cap;
+    double* __restrict bov = bft + cap;
     const double* __restrict inv_rad = m.inv_radius.data();
     const std::uint32_t* __restrict wstart = m.wall_start.data();
     const std::uint32_t* __restrict widx = m.wall_index.data();
@@ -682,14 +703,24 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
     for (std::size_t g0 = begin; g0 < end; g0 += kBlockGrains) {
       const std::size_t g1 = std::min(end, g0 + kBlockGrains);
       // Pass A on the pairs of this block.
+      const std::size_t kb = pstart[g0];  // first pair of the block
       PairForces<Law, kMono>(gg, m.mono_r_star, m.mono_m_star, dt, x, y, vx, vy, om, rad, mass, inv_rad, pi, pj,
-                             m.pair_spring.data(), m.pair_fx.data(), m.pair_fy.data(), m.pair_ft.data(),
-                             m.pair_overlap.data(), pstart[g0], pstart[g1]);
-      const double block_overlap = RangeMax(pov, pstart[g0], pstart[g1]);
+                             m.pair_spring.data(), bfx, bfy, bft, bov, n, kb, pstart[g1]);
+      const double block_overlap = RangeMax(bov, 0, pstart[g1] - kb);
       max_overlap = block_overlap > max_overlap ? block_overlap : max_overlap;
-      if constexpr (!kMono) {
-        const double f = RangeMaxFraction(pov, pi, pj, inv_rad, pstart[g0], pstart[g1]);
-        max_fraction = f > max_fraction ? f : max_fraction;
+      const double block_fraction =
+          kMono ? block_overlap * inv_rad[0] : RangeMaxFraction(bov, pi, pj, inv_rad, kb, pstart[g1]);
+      max_fraction = block_fraction > max_fraction ? block_fraction : max_fraction;
+      if (block_fraction > overlap_limit && overlap_problem.index > n) {
+        // Rare: the first grain of this block with a pair beyond the limit.
+        for (std::size_t i = g0; i < g1 && overlap_problem.index > n; ++i)
+          for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
+            const double frac = bov[k - kb] * std::max(inv_rad[i], inv_rad[pj[k]]);
+            if (frac > overlap_limit) {
+              overlap_problem = {i, frac};
+              break;
+            }
+          }
       }
 
       // Pass B: accumulate per grain (Newton's third law), walls and plate friction.
@@ -699,7 +730,7 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
         double fxi = 0.0, fyi = 0.0, tqi = 0.0;
         for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
           const std::uint32_t j = pj[k];
-          const double cfx = pfx[k], cfy = pfy[k];
+          const double cfx = bfx[k - kb], cfy = bfy[k - kb];
           fxi += cfx;
           fyi += cfy;
           if (j < end) {
@@ -710,7 +741,7 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
             sp[3 * (j - end) + 1] -= cfy;
           }
           if constexpr (kTangential) {
-            const double ft = pft[k];
+            const double ft = bft[k - kb];
             const double rj = kMono ? ri : rad[j];
             tqi -= ri * ft;
             if (j < end)
@@ -719,7 +750,7 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
               sp[3 * (j - end) + 2] -= rj * ft;
           }
           if constexpr (kRecord) {
-            const double d = pov[k];
+            const double d = bov[k - kb];
             const double dx = xi - x[j], dy = yi - y[j];
             const double r = std::sqrt(dx * dx + dy * dy);
             if (d > 0.0) {
@@ -791,22 +822,6 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
         fy[i] += fyi;
         if constexpr (kTangential) tq[i] += tqi;
       }
-    }
-    if constexpr (kMono) {
-      const double pair_fraction = n > 0 ? max_overlap * inv_rad[0] : 0.0;
-      max_fraction = pair_fraction > max_fraction ? pair_fraction : max_fraction;
-    }
-    if (max_fraction > overlap_limit && overlap_problem.index > n) {
-      // Rare: find the first grain of this chunk with a pair beyond the limit.
-      for (std::size_t i = begin; i < end && overlap_problem.index > n; ++i)
-        for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
-          const std::uint32_t j = pj[k];
-          const double frac = pov[k] * std::max(inv_rad[i], inv_rad[j]);
-          if (frac > overlap_limit) {
-            overlap_problem = {i, frac};
-            break;
-          }
-        }
     }
     m.thread_max_overlap[t] = max_overlap;
     m.thread_max_fraction[t] = max_fraction;

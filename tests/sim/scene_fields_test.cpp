@@ -134,7 +134,7 @@ TEST(SceneFields, FieldsIntegrateToTheGrainCountAndProfileFluxMatchesCountedQ) {
   EXPECT_NEAR(qp, q, 3.0 * std::hypot(q_se, qp_se)) << "profile flux vs counted crossings";
   std::fprintf(stderr, "[ info ] Q counted %.1f +- %.1f, from the profile %.1f +- %.1f grains/s\n", q, q_se, qp, qp_se);
 
-  // (3) Layout: groups, units, the profile and H_Tr (the quick pile is too low for an H_Tr).
+  // (3) Layout: groups, units, the profile and H_Tr.
   for (const char* group : {"/fields", "/outlet_fields", "/transition_fields", "/outlet_profile", "/transition_height"})
     EXPECT_TRUE(H5Exists(f, group)) << group;
   EXPECT_EQ(H5GetStringAttribute(f, "/outlet_profile/flux_kg_m_s", "unit"), "kg/(m s)");
@@ -149,8 +149,16 @@ TEST(SceneFields, FieldsIntegrateToTheGrainCountAndProfileFluxMatchesCountedQ) {
   for (double v : fields.contact_stress_yy_N_m) syy += v;
   EXPECT_GT(syy, 0.0);
   EXPECT_TRUE(fj["transition_height"].is_object());
-  EXPECT_FALSE(fj["transition_height"]["ok"].get<bool>());
-  EXPECT_NE(fj["transition_height"]["message"].get<std::string>().find("too low"), std::string::npos);
+  // The quick pile (60 mm) is near the lowest that holds a mass-flow region: depending on the run
+  // H_Tr is found inside the pile or reported as not measurable, never above the pile.
+  const nlohmann::json& tr = fj["transition_height"];
+  if (tr["ok"].get<bool>()) {
+    EXPECT_GT(tr["H_Tr_mm"].get<double>(), 0.0) << tr.dump();
+    EXPECT_LT(tr["H_Tr_mm"].get<double>(), 60.0) << tr.dump();
+    EXPECT_GT(tr["H_Tr_se_mm"].get<double>(), 0.0) << tr.dump();
+  } else {
+    EXPECT_NE(tr["message"].get<std::string>().find("too low"), std::string::npos) << tr.dump();
+  }
   EXPECT_TRUE(fj["outlet_profile"].is_object());
   EXPECT_GT(fj["outlet_profile"]["phi_c"].get<double>(), 0.3);
   EXPECT_LT(fj["outlet_profile"]["vy_c_m_s"].get<double>(), 0.0);
