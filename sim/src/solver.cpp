@@ -1,19 +1,21 @@
 // The 2D DEM engine (see sim/solver.hpp for the equations and the usage).
 //
 // Layout of the hot data (all flat arrays, no allocation inside a step):
-//   - half Verlet list in CSR form: pairs of grain i are pair_j_[pair_start_[i] .. pair_start_[i+1]),
-//     every j > i, with the tangential spring in pair_spring_ at the same position;
-//   - wall candidates per grain in CSR form (wall_start_, wall_index_, wall_spring_);
+//   - half Verlet list in CSR form: pairs of grain i are pair_j[pair_start[i] .. pair_start[i+1]),
+//     every j > i, with pair_i the i of each pair and the tangential spring in pair_spring at the
+//     same position;
+//   - wall candidates per grain in CSR form (wall_start, wall_index, wall_spring);
 //   - the grains are split into `threads` contiguous chunks balanced by pair count. A thread
 //     accumulates forces on grains of its own chunk directly into Particles::fx_N/fy_N/torque_N_m;
 //     forces on partners j beyond its chunk go to its private spill buffer, which the owning thread
 //     adds after a barrier in thread order. The summation order is fixed: bit-identical results
 //     for the same inputs and thread count.
-// A step is one OpenMP parallel region (one fork/join per step): kick + drift of the own chunk |
-// barrier | rebuild by thread 0 if needed (two more barriers) | per block of 256 grains: pass A
-// (branch-free, vectorised pair kernel into L1-resident per-pair arrays) and pass B (scatter,
-// walls, plate) | barrier | spills of lower threads + second half kick. Observers run on the
-// calling thread between steps.
+// A step on each thread: kick + drift of the own chunk | barrier | rebuild by thread 0 if needed
+// (two more barriers) | per block of 256 grains: pass A (branch-free pair kernel, AVX-512 where
+// the build allows, into the thread's L1-resident block buffers) and pass B (scatter, walls,
+// plate) | barrier | spills of lower threads + second half kick. Steps(n) runs n such steps in
+// one OpenMP parallel region; after each, thread 0 alone checks the results and runs the
+// observers between two barriers (StepBarrier: a spinning barrier, see there why).
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i. Swapping the roles of i and j
 // flips both n and t, and the relative tangential velocity (v_i − v_j)·t − r_i ω_i − r_j ω_j, the
 // spring and F_t along t are unchanged: the spring needs no orientation. Across a rebuild springs
@@ -22,8 +24,11 @@
 
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <thread>
 #include <type_traits>
 #include <utility>
 #include <variant>
@@ -139,8 +144,39 @@ struct Problem {
 };
 
 
+// The barrier between the phases of a step (sense reversal by a generation counter). Measured on
+// the benchmark machine (AMD EPYC, 2 cores, GCC 12 libgomp): `omp barrier` 1.40 µs per crossing,
+// this one 0.19 µs, with two or four crossings per step of about 100 µs. A waiting thread spins
+// for a few microseconds, then yields its core at every check, so that more threads than free
+// cores (a shared machine) slow down instead of stalling.
+class StepBarrier {
+ public:
+  void Wait(int threads) {
+    const unsigned generation = generation_.load(std::memory_order_acquire);
+    if (count_.fetch_add(1, std::memory_order_acq_rel) == threads - 1) {
+      count_.store(0, std::memory_order_relaxed);
+      generation_.store(generation + 1, std::memory_order_release);
+      return;
+    }
+    for (int spin = 0; generation_.load(std::memory_order_acquire) == generation; ++spin) {
+      if (spin < kSpins) {
+#if defined(__x86_64__) || defined(__i386__)
+        __builtin_ia32_pause();
+#endif
+      } else {
+        std::this_thread::yield();
+      }
+    }
+  }
+
+ private:
+  static constexpr int kSpins = 20000;
+  alignas(64) std::atomic<int> count_{0};
+  alignas(64) std::atomic<unsigned> generation_{0};
+};
+
 // Runs job(t) for t = 0 .. threads − 1, one OpenMP thread each, and returns when all have
-// finished; Solver::Barrier() inside the job is an (orphaned) `omp barrier` of this region.
+// finished; Solver::Barrier() inside the job is a StepBarrier crossing of this team.
 template <typename Job>
 void RunOnThreads(int threads, Job& job) {
   if (threads == 1) {
@@ -185,6 +221,7 @@ struct Solver::Impl {
   std::vector<double> thread_max_overlap, thread_max_fraction;
   std::vector<Problem> thread_overlap_problem, thread_position_problem;
   std::vector<double> thread_max_disp2;
+  StepBarrier barrier;
 
   // Scratch for rebuilds.
   std::vector<std::uint32_t> cell_of, cell_start, cell_items, order;
@@ -864,9 +901,7 @@ void Solver::FinishForces(bool record) {
 }
 
 void Solver::Barrier(int /*t*/) {
-  if (impl_->threads > 1) {
-#pragma omp barrier
-  }
+  if (impl_->threads > 1) impl_->barrier.Wait(impl_->threads);
 }
 
 void Solver::ComputeForces(bool half_kick) {
@@ -950,43 +985,38 @@ void Solver::KickDriftChunk(int t) {
   m.thread_position_problem[t] = bad;
 }
 
-StepStatus Solver::Step() {
-  if (!started_) Start();
+bool Solver::StepOnThread(int t, bool record) {
+  // Half kick and drift of this thread's chunk, barrier, the rebuild decision (taken identically
+  // by every thread from the per-thread results), the rebuild by thread 0 if needed, then forces
+  // and the second half kick (ForcesOnChunk, one more barrier inside). False when a grain left
+  // the domain (no force evaluation took place).
+  Impl& m = *impl_;
+  const std::size_t n = particles_.size();
+  const double half_skin = 0.5 * m.skin;
+  KickDriftChunk(t);
+  Barrier(t);
+  double max_d2 = 0.0;
+  for (int s = 0; s < m.threads; ++s) {
+    if (m.thread_position_problem[s].index < n) return false;
+    max_d2 = std::max(max_d2, m.thread_max_disp2[s]);
+  }
+  if (m.need_rebuild || max_d2 > half_skin * half_skin) {
+    Barrier(t);  // every thread has read need_rebuild before thread 0 clears it
+    if (t == 0) Rebuild();
+    Barrier(t);
+  }
+  ForcesOnChunk(t, /*half_kick=*/true, record);
+  return true;
+}
+
+StepStatus Solver::EndStep(bool forces_done, bool record) {
   Impl& m = *impl_;
   Particles& p = particles_;
   const std::size_t n = p.size();
   const Box box = options_.domain;
-  const double half_skin = 0.5 * m.skin;
-  const bool record = m.record_next;
-  m.record_next = false;
   StepStatus status;
-
-  // One job per step on every thread: half kick and drift of its chunk, barrier, the rebuild
-  // decision (taken identically by every thread from the per-thread results), the rebuild by thread
-  // 0 if needed, then forces and the second half kick (ForcesOnChunk, one more barrier inside).
-  bool escaped = false;
-  auto job = [&](int t) {
-    KickDriftChunk(t);
-    Barrier(t);
-    double max_d2 = 0.0;
-    for (int s = 0; s < m.threads; ++s) {
-      if (m.thread_position_problem[s].index < n) {
-        if (t == 0) escaped = true;
-        return;
-      }
-      max_d2 = std::max(max_d2, m.thread_max_disp2[s]);
-    }
-    if (m.need_rebuild || max_d2 > half_skin * half_skin) {
-      Barrier(t);  // every thread has read need_rebuild before thread 0 clears it
-      if (t == 0) Rebuild();
-      Barrier(t);
-    }
-    ForcesOnChunk(t, /*half_kick=*/true, record);
-  };
-  RunOnThreads(m.threads, job);
   ++step_;
-
-  if (escaped) {
+  if (!forces_done) {
     m.record_next = record;  // no force evaluation took place
     for (int t = 0; t < m.threads; ++t) {
       const std::size_t i = m.thread_position_problem[t].index;
@@ -1037,13 +1067,53 @@ StepStatus Solver::Step() {
   return status;
 }
 
+StepStatus Solver::Step() { return Steps(1); }
+
+StepStatus Solver::Steps(std::int64_t n_steps) {
+  if (!started_) Start();
+  Impl& m = *impl_;
+  StepStatus status;
+  if (n_steps <= 0) return status;
+  if (m.threads == 1) {
+    for (std::int64_t k = 0; k < n_steps && status.ok(); ++k) {
+      const bool record = m.record_next;
+      m.record_next = false;
+      status = EndStep(StepOnThread(0, record), record);
+    }
+    return status;
+  }
+  // All steps in one parallel region: after each step thread 0 alone checks the results and runs
+  // the observers (which may move grains) between two barriers.
+  bool record = m.record_next;
+  m.record_next = false;
+  bool stop = false;
+  std::exception_ptr failure;
+  auto job = [&](int t) {
+    for (std::int64_t k = 0; k < n_steps; ++k) {
+      const bool forces_done = StepOnThread(t, record);
+      Barrier(t);
+      if (t == 0) {
+        try {  // an exception must not leave the parallel region (observers write files)
+          status = EndStep(forces_done, record);
+        } catch (...) {
+          failure = std::current_exception();
+        }
+        stop = failure || !status.ok() || k + 1 == n_steps;
+        record = m.record_next;
+        if (!stop) m.record_next = false;
+      }
+      Barrier(t);
+      if (stop) break;
+    }
+  };
+  RunOnThreads(m.threads, job);
+  if (failure) std::rethrow_exception(failure);
+  return status;
+}
+
 StepStatus Solver::Run(std::int64_t n_steps) {
   Start();
-  StepStatus status;
-  for (std::int64_t k = 0; k < n_steps; ++k) {
-    status = Step();
-    if (!status.ok()) break;
-  }
+  const StepStatus status = Steps(n_steps);
   Finish();
   return status;
 }

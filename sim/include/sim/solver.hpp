@@ -13,8 +13,8 @@
 // the grain ids (min id, max id), so they survive rebuilds and sorting, and are zeroed when a
 // contact opens. Forces use Newton's third law; with several threads each thread accumulates into
 // its own buffer and the buffers are summed in thread order: results are bit-identical for the
-// same inputs and thread count. A step is one OpenMP parallel region (one fork/join per step, the
-// phases separated by `omp barrier`); OMP_WAIT_POLICY=passive makes each hand-over a system call.
+// same inputs and thread count. Steps(n) runs n steps in one OpenMP parallel region, the phases
+// separated by a spinning barrier that yields the core after a few microseconds.
 //
 // "Model only what a scene needs": the contact model (registry keyword), friction on/off, plate
 // friction on/off, monodisperse/polydisperse and contact recording are chosen once per run and
@@ -151,6 +151,10 @@ class Solver {
 
   // Advances one step (runs Start() first if needed); then the AfterStep observers.
   StepStatus Step();
+  // Up to n steps as by Step(), stopping at the first non-ok status, which it returns. With
+  // several threads all n steps run in one parallel region (observers on the calling thread
+  // between steps), which saves the fork and join of a region per step.
+  StepStatus Steps(std::int64_t n_steps);
   // Start() if needed, up to n steps (stopping at the first non-ok status), then Finish().
   // OnStart and OnFinish fire once per solver: a later Run() keeps stepping (AfterStep still
   // fires) without firing them again, so chunked runs should call Step() and Finish() themselves.
@@ -207,6 +211,8 @@ class Solver {
   void KickDriftChunk(int t);
   void ForcesOnChunk(int t, bool half_kick, bool record);
   void FinishForces(bool record);  // after all threads: maxima and contact records
+  bool StepOnThread(int t, bool record);           // thread t's part of a step; false: a grain escaped
+  StepStatus EndStep(bool forces_done, bool record);  // serial end of a step: checks and observers
   void Barrier(int t);             // thread t waits for all threads of the team (nothing with one)
 
   SolverOptions options_;

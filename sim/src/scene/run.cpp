@@ -31,10 +31,7 @@ StepStatus RunChunked(Solver& solver, std::int64_t steps, const RunOptions& opti
   solver.Start();
   while (solver.step() - first < steps) {
     const std::int64_t n = std::min(chunk, steps - (solver.step() - first));
-    for (std::int64_t k = 0; k < n; ++k) {
-      status = solver.Step();
-      if (!status.ok()) break;
-    }
+    status = solver.Steps(n);
     const double done_s = static_cast<double>(solver.step() - first) * solver.options().time_step_s;
     if (options.progress) options.progress(phase, done_s, total_s);
     LogDebug("{}: t = {:.4f} of {:.4f} s, step {}", phase, done_s, total_s, solver.step());
