@@ -20,7 +20,12 @@
 
 #if defined(__AVX512F__)
 
+// GCC 12 reports the undefined source registers inside the intrinsics' own definitions as
+// -Wmaybe-uninitialized when they are inlined (GCC bug 105593, fixed in GCC 13).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <immintrin.h>
+#pragma GCC diagnostic pop
 
 #include <cstddef>
 #include <cstdint>
@@ -39,6 +44,9 @@ inline __m512d InvSqrt(__m512d x) {
   y = _mm512_mul_pd(hy, _mm512_fnmadd_pd(_mm512_mul_pd(x, y), y, three));
   return y;
 }
+
+// v[idx[l]] for the eight lanes.
+inline __m512d Gather(__m256i idx, const double* v) { return _mm512_i32gather_pd(idx, v, 8); }
 
 // v[i[l]] for the eight lanes, where i are the ascending grain indices of eight consecutive pairs
 // (i0 = i[0] ≤ i[l]) and v has n entries: from the 16 values v[i0 .. i0 + 15] when they cover them.
@@ -59,7 +67,7 @@ struct RowWindow {
     rel = _mm512_cvtepu32_epi64(_mm256_sub_epi32(idx, _mm256_set1_epi32(static_cast<int>(i0))));
   }
   __m512d Get(const double* v) const {
-    if (!fits) return _mm512_i32gather_pd(idx, v, 8);
+    if (!fits) return Gather(idx, v);
     const __m512d lo = _mm512_maskz_loadu_pd(lo_mask, v + i0);
     const __m512d hi = _mm512_maskz_loadu_pd(hi_mask, v + i0 + 8);
     return _mm512_permutex2var_pd(lo, rel, hi);
@@ -85,16 +93,16 @@ void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m
     const std::size_t k = k0 + 8 * b, o = k - out0;
     const RowWindow wi(pi + k, n);
     const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pj + k));
-    const __m512d dx = _mm512_sub_pd(wi.Get(x), _mm512_i32gather_pd(j, x, 8));
-    const __m512d dy = _mm512_sub_pd(wi.Get(y), _mm512_i32gather_pd(j, y, 8));
-    const __m512d dvx = _mm512_sub_pd(wi.Get(vx), _mm512_i32gather_pd(j, vx, 8));
-    const __m512d dvy = _mm512_sub_pd(wi.Get(vy), _mm512_i32gather_pd(j, vy, 8));
+    const __m512d dx = _mm512_sub_pd(wi.Get(x), Gather(j, x));
+    const __m512d dy = _mm512_sub_pd(wi.Get(y), Gather(j, y));
+    const __m512d dvx = _mm512_sub_pd(wi.Get(vx), Gather(j, vx));
+    const __m512d dvy = _mm512_sub_pd(wi.Get(vy), Gather(j, vy));
     __m512d ri = mono_r, rj = mono_r, r_star = mono_rs, m_star = mono_ms;
     if constexpr (!kMono) {
       ri = wi.Get(rad);
-      rj = _mm512_i32gather_pd(j, rad, 8);
+      rj = Gather(j, rad);
       r_star = _mm512_div_pd(_mm512_mul_pd(ri, rj), _mm512_add_pd(ri, rj));
-      const __m512d mi = wi.Get(mass), mj = _mm512_i32gather_pd(j, mass, 8);
+      const __m512d mi = wi.Get(mass), mj = Gather(j, mass);
       m_star = _mm512_div_pd(_mm512_mul_pd(mi, mj), _mm512_add_pd(mi, mj));
     }
     const __m512d r2 = _mm512_max_pd(_mm512_fmadd_pd(dx, dx, _mm512_mul_pd(dy, dy)), tiny);
@@ -122,7 +130,7 @@ void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m
       const __m512d inv_eight_g = _mm512_set1_pd(1.0 / (8.0 * gg.g_star_Pa));
       const __m512d ratio = _mm512_set1_pd(gg.tangential_ratio), mu = _mm512_set1_pd(gg.mu);
       const __m512d vdt = _mm512_set1_pd(dt), sign_bit = _mm512_set1_pd(-0.0);
-      const __m512d wi_om = wi.Get(om), wj_om = _mm512_i32gather_pd(j, om, 8);
+      const __m512d wi_om = wi.Get(om), wj_om = Gather(j, om);
       // v_t = Δv·t − r_i ω_i − r_j ω_j, t = (−n_y, n_x)
       __m512d v_t = _mm512_fmsub_pd(dvy, nx, _mm512_mul_pd(dvx, ny));
       v_t = _mm512_fnmadd_pd(ri, wi_om, v_t);
