@@ -7,10 +7,14 @@
 // gather of 8 doubles costs 1.76 ns, a 512-bit square root 2.08 ns, a division 1.14 ns, and an
 // FMA or an approximate reciprocal square root (vrsqrt14pd) 0.14 ns. The compiled loop spent most
 // of its time in 10 gathers, 3 square roots and 2 divisions per 8 pairs. Here:
-//   - the square roots and divisions are replaced by one reciprocal square root per quantity,
-//     refined by two Newton steps (relative error ≤ 2e-16, against 1.1e-16 for a correctly rounded
-//     square root): 1/r from r², √(R*δ) and 1/√(R*δ) from R*δ, √(S_n m*) from S_n m*; the spring
-//     rewrite −F_t/S_t uses 1/S_t = 1/(8 G* √(R*δ)) from the same reciprocal;
+//   - the square roots and divisions are replaced by approximate reciprocal square roots refined
+//     by Newton steps: 1/r from r² (two steps, relative error ≤ 2e-16 against 1.1e-16 for a
+//     correctly rounded square root) and √(R*δ) (one step and one Heron correction, ≤ 2e-16), so
+//     the distance, the overlap and the Hertz force are as exact as before; the damping factor
+//     √(S_n m*) and 1/S_t = 1/(8 G* √(R*δ)) of the Cundall–Strack rewrite take one step (≤ 6e-9):
+//     that changes γ_n by less than 1e-8 of itself, far below what e is known to, and the force
+//     stays a deterministic function of the contact state (measured: one step instead of two
+//     there makes the one-thread paper benchmark 6 % faster);
 //   - grain i's operands are not gathered: the pairs are listed by ascending i, so the i of eight
 //     consecutive pairs usually lie within 16 consecutive grains; two loads and one permutation
 //     give them (a gather only when they do not).
@@ -34,14 +38,16 @@
 
 namespace hopper::sim::avx512 {
 
-// 1/√x for x > 0: vrsqrt14pd (relative error < 2^-14) and two Newton steps y ← y (3 − x y²)/2.
+// 1/√x for x > 0: vrsqrt14pd (relative error < 2^-14) and kSteps Newton steps
+// y ← y (3 − x y²)/2, each squaring the error: 1 step ≤ 6e-9, 2 steps ≤ 2e-16.
+template <int kSteps>
 inline __m512d InvSqrt(__m512d x) {
   const __m512d half = _mm512_set1_pd(0.5), three = _mm512_set1_pd(3.0);
   __m512d y = _mm512_rsqrt14_pd(x);
-  __m512d hy = _mm512_mul_pd(half, y);
-  y = _mm512_mul_pd(hy, _mm512_fnmadd_pd(_mm512_mul_pd(x, y), y, three));
-  hy = _mm512_mul_pd(half, y);
-  y = _mm512_mul_pd(hy, _mm512_fnmadd_pd(_mm512_mul_pd(x, y), y, three));
+  for (int step = 0; step < kSteps; ++step) {
+    const __m512d hy = _mm512_mul_pd(half, y);
+    y = _mm512_mul_pd(hy, _mm512_fnmadd_pd(_mm512_mul_pd(x, y), y, three));
+  }
   return y;
 }
 
@@ -106,7 +112,7 @@ void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m
       m_star = _mm512_div_pd(_mm512_mul_pd(mi, mj), _mm512_add_pd(mi, mj));
     }
     const __m512d r2 = _mm512_max_pd(_mm512_fmadd_pd(dx, dx, _mm512_mul_pd(dy, dy)), tiny);
-    const __m512d inv_r = InvSqrt(r2);
+    const __m512d inv_r = InvSqrt<2>(r2);
     const __m512d overlap = _mm512_sub_pd(_mm512_add_pd(ri, rj), _mm512_mul_pd(r2, inv_r));
     const __mmask8 touching = _mm512_cmp_pd_mask(overlap, zero, _CMP_GT_OQ);
     const __m512d nx = _mm512_mul_pd(dx, inv_r), ny = _mm512_mul_pd(dy, inv_r);
@@ -115,12 +121,15 @@ void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m
     // a = √(R* δ) and 1/a, zero when apart
     const __m512d ov = _mm512_max_pd(overlap, zero);
     const __m512d rd = _mm512_mask_blend_pd(touching, one, _mm512_mul_pd(r_star, ov));
-    const __m512d inv_a = InvSqrt(rd);
-    const __m512d a = _mm512_maskz_mul_pd(touching, rd, inv_a);
+    const __m512d inv_a = InvSqrt<1>(rd);  // relative error ≤ 6e-9: used for 1/S_t only
+    // √(R*δ) from it with one Newton (Heron) correction a ← a + (R*δ − a²)/(2a): ≤ 2e-16
+    const __m512d a1 = _mm512_mul_pd(rd, inv_a);
+    const __m512d a = _mm512_maskz_mov_pd(
+        touching, _mm512_fmadd_pd(_mm512_mul_pd(_mm512_set1_pd(0.5), inv_a), _mm512_fnmadd_pd(a1, a1, rd), a1));
     const __m512d s_n = _mm512_mul_pd(two_e, a);
     // √(S_n m*), zero when apart
     const __m512d q = _mm512_mask_blend_pd(touching, one, _mm512_mul_pd(s_n, m_star));
-    const __m512d sq = _mm512_maskz_mul_pd(touching, q, InvSqrt(q));
+    const __m512d sq = _mm512_maskz_mul_pd(touching, q, InvSqrt<1>(q));  // damping only: ≤ 6e-9
     const __m512d gamma_n = _mm512_mul_pd(damp, sq);
     __m512d f_n = _mm512_fmadd_pd(_mm512_mul_pd(two_thirds, s_n), ov, _mm512_mul_pd(gamma_n, v_n));
     f_n = _mm512_max_pd(f_n, zero);
