@@ -726,6 +726,9 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
     double* __restrict wspring = m.wall_spring.data();
 
     const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+    // Grains [begin, kick_from) receive forces from lower threads' spills (after the barrier).
+    std::size_t kick_from = begin;
+    for (int s = 0; s < t; ++s) kick_from = std::max(kick_from, std::min(m.spill_end[s], end));
     double max_overlap = 0.0, max_fraction = 0.0;
     Problem overlap_problem;
     double* __restrict sp = m.spill[t].data();
@@ -859,6 +862,15 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
         fy[i] += fyi;
         if constexpr (kTangential) tq[i] += tqi;
       }
+      // Grains of the block past the spill ranges of lower threads have their forces complete now
+      // (partners j > i only): their second half kick while they are in L1. Lower threads never
+      // read them (they read only their own spill ranges).
+      if (half_kick && g1 > kick_from) {
+        const std::size_t k0 = std::max(g0, kick_from);
+        HalfKick(g1 - k0, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential, p.vx_m_s.data() + k0,
+                 p.vy_m_s.data() + k0, p.omega_rad_s.data() + k0, fx + k0, fy + k0, tq + k0, p.inv_mass.data() + k0,
+                 p.inv_inertia.data() + k0);
+      }
     }
     m.thread_max_overlap[t] = max_overlap;
     m.thread_max_fraction[t] = max_fraction;
@@ -876,9 +888,9 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
         tq[i] += ss[3 * (i - s_begin) + 2];
       }
     }
-    // Second half kick of velocity Verlet on this chunk, whose forces are now complete.
-    if (half_kick)
-      HalfKick(end - begin, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential,
+    // Second half kick of velocity Verlet on the rest of this chunk, whose forces are now complete.
+    if (half_kick && kick_from > begin)
+      HalfKick(kick_from - begin, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential,
                p.vx_m_s.data() + begin, p.vy_m_s.data() + begin, p.omega_rad_s.data() + begin, fx + begin,
                fy + begin, tq + begin, p.inv_mass.data() + begin, p.inv_inertia.data() + begin);
   };
