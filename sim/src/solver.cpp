@@ -13,7 +13,8 @@
 // A step on each thread: kick + drift of the own chunk | barrier | rebuild by thread 0 if needed
 // (two more barriers) | per block of 256 grains: pass A (branch-free pair kernel, AVX-512 where
 // the build allows, into the thread's L1-resident block buffers) and pass B (scatter, walls,
-// plate) | barrier | spills of lower threads + second half kick. Steps(n) runs n such steps in
+// plate; then the second half kick of the block's grains that no lower thread's spill reaches) |
+// barrier | spills of lower threads + the remaining half kicks. Steps(n) runs n such steps in
 // one OpenMP parallel region; after each, thread 0 alone checks the results and runs the
 // observers between two barriers (StepBarrier: a spinning barrier, see there why).
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i. Swapping the roles of i and j
