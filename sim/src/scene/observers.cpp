@@ -82,8 +82,14 @@ void FlowCounter::OnStart(Solver& solver) {
   const Particles& p = solver.particles();
   std::uint32_t max_id = 0;
   for (std::uint32_t id : p.id) max_id = std::max(max_id, id);
-  previous_y_.assign(p.size() ? max_id + 1 : 0, 0.0);
-  for (std::size_t i = 0; i < p.size(); ++i) previous_y_[p.id[i]] = p.y_m[i];
+  previous_y_.assign(p.size() ? max_id + 1 : 0, std::numeric_limits<double>::quiet_NaN());
+  near_ids_.clear();
+  const double line = scene_.geometry.baffle_height_m, jump = scene_.grains.diameter_m;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (std::abs(p.y_m[i] - line) < jump) {
+      previous_y_[p.id[i]] = p.y_m[i];
+      near_ids_.push_back(p.id[i]);
+    }
   start_time_s_ = last_down_s_ = solver.time_s();
   Sample(solver);
 }
@@ -99,9 +105,13 @@ void FlowCounter::AfterStep(Solver& solver) {
     const double line = scene_.geometry.baffle_height_m;
     const double jump = scene_.grains.diameter_m;
     const double t = solver.time_s();
+    next_near_ids_.clear();
+    next_near_y_.clear();
     for (std::size_t i = 0; i < p.size(); ++i) {
-      double& prev = previous_y_[p.id[i]];
       const double y = p.y_m[i];
+      if (!(std::abs(y - line) < jump)) continue;
+      const std::uint32_t id = p.id[i];
+      const double prev = previous_y_[id];  // NaN: the grain was farther than d from the line
       if (std::abs(y - prev) < jump) {
         if (prev >= line && y < line) {
           crossings_.push_back({t, +1});
@@ -112,8 +122,12 @@ void FlowCounter::AfterStep(Solver& solver) {
           net_ -= 1;
         }
       }
-      prev = y;
+      next_near_ids_.push_back(id);
+      next_near_y_.push_back(y);
     }
+    for (std::uint32_t id : near_ids_) previous_y_[id] = std::numeric_limits<double>::quiet_NaN();
+    for (std::size_t k = 0; k < next_near_ids_.size(); ++k) previous_y_[next_near_ids_[k]] = next_near_y_[k];
+    near_ids_.swap(next_near_ids_);
     max_overlap_m_ = std::max(max_overlap_m_, solver.max_overlap_m());
     if (t - last_down_s_ >= scene_.clog.no_flow_s) {
       const HopperGeometry& g = scene_.geometry;

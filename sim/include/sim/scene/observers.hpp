@@ -80,7 +80,12 @@ class FlowCounter : public Observer {
   void Sample(Solver& solver);
   Scene scene_;
   std::int64_t check_every_, sample_every_;
-  std::vector<double> previous_y_;  // by id
+  // y at the last check, by id, of the grains then within one diameter of the outlet line (NaN for
+  // the others), and their ids. A crossing counts only when |Δy| < d, so both ends lie within d of
+  // the line: grains farther away need no history, and a check reads y sequentially.
+  std::vector<double> previous_y_;
+  std::vector<std::uint32_t> near_ids_, next_near_ids_;
+  std::vector<double> next_near_y_;
   std::vector<Crossing> crossings_;
   std::vector<TimeSample> samples_;
   double start_time_s_ = 0, last_down_s_ = 0;
