@@ -80,7 +80,7 @@ struct RowWindow {
   }
 };
 
-// Pairs k0 .. k0 + 8·blocks − 1 of the half list (see solver.cpp PairForces for the arguments);
+// Pairs k0 .. k0 + 8·groups − 1 of the half list (see solver.cpp PairForces for the arguments);
 // the results of pair k go to pfx, pfy, pft, pov at k − out0.
 template <bool kTangential, bool kMono>
 void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m_star, double dt, std::size_t n,
@@ -88,15 +88,15 @@ void PairForces8(const HertzMindlinParams& gg, double mono_r_star, double mono_m
                  const double* __restrict vy, const double* __restrict om, const double* __restrict rad,
                  const double* __restrict mass, const std::uint32_t* __restrict pi, const std::uint32_t* __restrict pj,
                  double* __restrict spring, double* __restrict pfx, double* __restrict pfy, double* __restrict pft,
-                 double* __restrict pov, std::size_t out0, std::size_t k0, std::size_t blocks) {
+                 double* __restrict pov, std::size_t out0, std::size_t k0, std::size_t groups) {
   const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0), tiny = _mm512_set1_pd(1e-300);
   const __m512d two_e = _mm512_set1_pd(2.0 * gg.e_star_Pa);
   const __m512d damp = _mm512_set1_pd(-2.0 * kSqrtFiveSixths * gg.beta);
   const __m512d two_thirds = _mm512_set1_pd(2.0 / 3.0);
   const __m512d mono_r = _mm512_set1_pd(2.0 * mono_r_star);
   const __m512d mono_rs = _mm512_set1_pd(mono_r_star), mono_ms = _mm512_set1_pd(mono_m_star);
-  for (std::size_t b = 0; b < blocks; ++b) {
-    const std::size_t k = k0 + 8 * b, o = k - out0;
+  for (std::size_t group = 0; group < groups; ++group) {
+    const std::size_t k = k0 + 8 * group, o = k - out0;
     const RowWindow wi(pi + k, n);
     const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pj + k));
     const __m512d dx = _mm512_sub_pd(wi.Get(x), Gather(j, x));

@@ -23,7 +23,6 @@
 // are keyed by (lower id, higher id), so that sorting the grains (which may swap i and j) keeps them.
 #include "sim/solver.hpp"
 
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -568,7 +567,7 @@ void Solver::Rebuild() {
       m.block_capacity = std::max<std::size_t>(m.block_capacity, m.pair_start[g1] - m.pair_start[g0]);
     }
   m.block_pairs.resize(t_count);
-  for (int t = 0; t < t_count; ++t) m.block_pairs[t].assign(4 * m.block_capacity + 8, 0.0);
+  for (int t = 0; t < t_count; ++t) m.block_pairs[t].assign(4 * m.block_capacity, 0.0);
   m.records.resize(t_count);
   m.thread_max_overlap.assign(t_count, 0.0);
   m.thread_max_fraction.assign(t_count, 0.0);
@@ -1087,16 +1086,9 @@ StepStatus Solver::Steps(std::int64_t n_steps) {
   Impl& m = *impl_;
   StepStatus status;
   if (n_steps <= 0) return status;
-  if (m.threads == 1) {
-    for (std::int64_t k = 0; k < n_steps && status.ok(); ++k) {
-      const bool record = m.record_next;
-      m.record_next = false;
-      status = EndStep(StepOnThread(0, record), record);
-    }
-    return status;
-  }
-  // All steps in one parallel region: after each step thread 0 alone checks the results and runs
-  // the observers (which may move grains) between two barriers.
+  // All steps in one parallel region (on the calling thread alone with one thread, where the
+  // barriers do nothing): after each step thread 0 alone checks the results and runs the
+  // observers (which may move grains) between two barriers.
   bool record = m.record_next;
   m.record_next = false;
   bool stop = false;
