@@ -133,21 +133,19 @@ BlockingCurveFit FitBlockingCurve(const std::vector<double>& series, double bin_
   std::vector<CurvePoint> points;
   std::vector<std::size_t> sizes = {1};
   for (std::size_t base = 2; base <= n / 4; base *= 2) sizes.push_back(base), sizes.push_back(3 * base / 2);
-  {
-    for (std::size_t k : sizes) {
-      if (n / k < 4) continue;
-      const std::size_t m = n / k, offset = n - m * k;
-      std::vector<double> y(m, 0.0);
-      for (std::size_t i = 0; i < m; ++i) {
-        for (std::size_t j = 0; j < k; ++j) y[i] += series[offset + i * k + j];
-        y[i] /= static_cast<double>(k);
-      }
-      const double mean = std::accumulate(y.begin(), y.end(), 0.0) / static_cast<double>(m);
-      double ss = 0;
-      for (double v : y) ss += (v - mean) * (v - mean);
-      const double md = static_cast<double>(m);
-      points.push_back({static_cast<double>(k) * bin_s, md * static_cast<double>(k) * bin_s, ss / (md * md), md});
+  for (std::size_t k : sizes) {
+    if (n / k < 4) continue;
+    const std::size_t m = n / k, offset = n - m * k;
+    std::vector<double> y(m, 0.0);
+    for (std::size_t i = 0; i < m; ++i) {
+      for (std::size_t j = 0; j < k; ++j) y[i] += series[offset + i * k + j];
+      y[i] /= static_cast<double>(k);
     }
+    const double mean = std::accumulate(y.begin(), y.end(), 0.0) / static_cast<double>(m);
+    double ss = 0;
+    for (double v : y) ss += (v - mean) * (v - mean);
+    const double md = static_cast<double>(m);
+    points.push_back({static_cast<double>(k) * bin_s, md * static_cast<double>(k) * bin_s, ss / (md * md), md});
   }
   double e_max = 0;
   for (const CurvePoint& p : points) e_max = std::max(e_max, p.e);
@@ -159,14 +157,19 @@ BlockingCurveFit FitBlockingCurve(const std::vector<double>& series, double bin_
   const double tau_min = 0.5 * bin_s, tau_max = kTauMaxFraction * total_s;
   double best = std::numeric_limits<double>::infinity();
   const std::size_t np = points.size();
-  std::vector<double> x1(np), x2(np), w(np), model(np);
+  // E[e] = (g(B) - g(T_m) B/T_m) / T_m with g = A + C h: x1 is the white part's term (h = B),
+  // x2 (per tau) the slow part's.
+  // Every fit starts from weights of the measured e (Var e = 2 e² / (m - 1)), then iterates
+  // with those of its model.
+  std::vector<double> x1(np), x2(np), w0(np), w(np), model(np);
+  for (std::size_t i = 0; i < np; ++i) {
+    x1[i] = (1.0 - points[i].block_s / points[i].span_s) / points[i].span_s;
+    w0[i] = (points[i].blocks - 1.0) / (2.0 * std::pow(std::max(points[i].e, 1e-9 * e_max), 2));
+  }
   // White noise only (C = 0), the reference for the significance of the slow part.
   double white_chi2 = std::numeric_limits<double>::infinity();
   {
-    for (std::size_t i = 0; i < np; ++i) {
-      x1[i] = (1.0 - points[i].block_s / points[i].span_s) / points[i].span_s;
-      w[i] = (points[i].blocks - 1.0) / (2.0 * std::pow(std::max(points[i].e, 1e-9 * e_max), 2));
-    }
+    w = w0;
     double a = 0;
     for (int iteration = 0; iteration < 5; ++iteration) {
       double s11 = 0, b1 = 0;
@@ -183,12 +186,9 @@ BlockingCurveFit FitBlockingCurve(const std::vector<double>& series, double bin_
     const double tau = tau_min * std::pow(tau_max / tau_min, it / (kTauGrid - 1.0));
     for (std::size_t i = 0; i < np; ++i) {
       const CurvePoint& p = points[i];
-      // E[e] = (g(B) - g(T_m) B/T_m) / T_m with g = A + C h.
-      x1[i] = (1.0 - p.block_s / p.span_s) / p.span_s;
       x2[i] = (SlowShape(p.block_s, tau) - SlowShape(p.span_s, tau) * p.block_s / p.span_s) / p.span_s;
-      const double e = std::max(p.e, 1e-9 * e_max);
-      w[i] = (p.blocks - 1.0) / (2.0 * e * e);
     }
+    w = w0;
     double a = 0, c = 0;
     bool valid = true;
     for (int iteration = 0; iteration < 5 && valid; ++iteration) {
