@@ -73,11 +73,22 @@ struct EntryKeys {
   std::function<void(double outlet_mm, bool present)> check_outlet;
   // Sets c->repeat and c->window_s, checked in the form's words.
   std::function<void(RunConfiguration* c)> repeat_and_window;
+  // The entry's time_unit and mass_unit ("" when not given) and where each is written.
+  std::string time_unit, mass_unit, time_unit_where, mass_unit_where;
 };
 
+// Checks a run's unit words against the reader's vocabulary.
+void CheckRunUnits(const EntryKeys& keys) {
+  double f = 0.0;
+  if (!keys.time_unit.empty() && !TimeUnitToSeconds(keys.time_unit, &f))
+    throw InputError(fmt::format("{}: time_unit = \"{}\" is not one of s, ms, us, min", keys.time_unit_where, keys.time_unit));
+  if (!keys.mass_unit.empty() && !MassUnitToKilograms(keys.mass_unit, 9.80665, &f))
+    throw InputError(fmt::format("{}: mass_unit = \"{}\" is not one of g, kg, mg, N, mN", keys.mass_unit_where, keys.mass_unit));
+}
+
 // The configuration of one entry: outlet, baffle / width, grain diameter, density and mass in the
-// order both forms have always checked them; `names` collects the file stems (they must differ).
-RunConfiguration ReadEntry(const std::string& manifest_path, const EntryKeys& keys, std::set<std::string>* names) {
+// order both forms have always checked them.
+RunConfiguration ReadEntry(const std::string& manifest_path, const EntryKeys& keys) {
   RunConfiguration c;
   c.where = keys.where;
   c.file = ResolvePath(manifest_path, keys.file);
@@ -99,9 +110,10 @@ RunConfiguration ReadEntry(const std::string& manifest_path, const EntryKeys& ke
   if (has_mass && !(mass_g > 0)) throw InputError(fmt::format("{}: grain_mass_g = {} violates grain_mass_g > 0", c.where, mass_g));
   if (has_rho && !(rho > 0)) throw InputError(fmt::format("{}: grain_density_kg_m3 = {} violates grain_density_kg_m3 > 0", c.where, rho));
   keys.repeat_and_window(&c);
+  CheckRunUnits(keys);
+  c.time_unit = keys.time_unit;
+  c.mass_unit = keys.mass_unit;
   CompleteConfiguration(&c, has_rho ? rho : kDefaultDensity_kg_m3, has_baffle, has_width);
-  if (!names->insert(c.name).second)
-    throw InputError(fmt::format("{}: two runs have the file name \"{}\" (per-file outputs are named after it)", c.where, c.name));
   return c;
 }
 
@@ -127,7 +139,6 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
   ConfigTable defaults = root.Table("defaults");
   const std::vector<ConfigTable> runs = root.TableArray("run");
   if (runs.empty()) throw InputError(fmt::format("{}: no [[run]] entries (each names a log file and its configuration)", path));
-  std::set<std::string> names;
   for (const ConfigTable& run : runs) {
     EntryKeys keys;
     keys.where = run.Where("file");
@@ -146,6 +157,12 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
       run.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
       defaults.Check("outlet_mm", outlet_mm > 0, "outlet_mm > 0");
     };
+    for (const auto& [key, value, where] : {std::tuple{"time_unit", &keys.time_unit, &keys.time_unit_where},
+                                            std::tuple{"mass_unit", &keys.mass_unit, &keys.mass_unit_where}}) {
+      const ConfigTable& from = run.Has(key) ? run : defaults;
+      *value = from.String(key, "");
+      *where = from.Where(key);
+    }
     keys.repeat_and_window = [&](RunConfiguration* c) {
       const std::int64_t repeat = run.Int("repeat", 0);
       run.Check("repeat", repeat >= 0, "repeat >= 0");
@@ -156,7 +173,7 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
         c->window_s = std::make_pair(w[0], w[1]);
       }
     };
-    m.runs.push_back(ReadEntry(path, keys, &names));
+    m.runs.push_back(ReadEntry(path, keys));
   }
   file.RejectUnknownKeys();
   return m;
@@ -178,8 +195,8 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
   std::int64_t line_number = 0;
   std::vector<std::string> header;
   const std::set<std::string> known = {"file", "outlet_mm", "baffle_mm", "width_mm", "repeat", "grain_diameter_mm",
-                                       "grain_density_kg_m3", "grain_mass_g", "window_start_s", "window_end_s"};
-  std::set<std::string> names;
+                                       "grain_density_kg_m3", "grain_mass_g", "window_start_s", "window_end_s",
+                                       "time_unit", "mass_unit"};
   auto split = [](const std::string& l) {
     std::vector<std::string> f;
     std::string cell;
@@ -238,6 +255,9 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
     EntryKeys keys;
     keys.where = where;
     keys.file = cell["file"];
+    keys.time_unit = cell["time_unit"];
+    keys.mass_unit = cell["mass_unit"];
+    keys.time_unit_where = keys.mass_unit_where = where;
     keys.number = [&](const std::string& key, bool* present) {
       *present = number.at(key).second;
       return number.at(key).first;
@@ -258,7 +278,7 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
       c->repeat = has_r ? static_cast<int>(repeat) : 0;
       if (has_w0) c->window_s = std::make_pair(w0, w1);
     };
-    m.runs.push_back(ReadEntry(path, keys, &names));
+    m.runs.push_back(ReadEntry(path, keys));
   }
   if (m.runs.empty()) throw InputError(fmt::format("{}: no runs (a header row and one row per log file expected)", path));
   return m;
@@ -289,18 +309,35 @@ void CompleteConfiguration(RunConfiguration* c, double grain_density_kg_m3, bool
   if (c->grain_mass_kg <= 0.0) c->grain_mass_kg = SphereMass_kg(c->grain_diameter_m, grain_density_kg_m3);
 }
 
+void CheckDistinctOutputNames(const std::vector<RunConfiguration>& runs) {
+  std::map<std::string, const RunConfiguration*> seen;
+  for (const RunConfiguration& c : runs) {
+    const auto [it, inserted] = seen.emplace(c.name, &c);
+    if (!inserted)
+      throw InputError(fmt::format("{}: {} and {} (listed at {}) would both write files/{}.json (per-file outputs are "
+                                   "named after the file name; rename one of them)",
+                                   c.where, it->second->file, c.file, it->second->where, c.name));
+  }
+}
+
 Manifest ReadManifest(const std::string& path, const ReadOptions& base) {
   const std::string ext = std::filesystem::path(path).extension().string();
-  if (ext == ".toml") return ReadTomlManifest(path, base);
-  if (ext == ".csv") return ReadCsvManifest(path, base);
-  throw InputError(fmt::format("{}: a manifest is a .toml or .csv file (extension \"{}\")", path, ext));
+  Manifest m;
+  if (ext == ".toml") m = ReadTomlManifest(path, base);
+  else if (ext == ".csv") m = ReadCsvManifest(path, base);
+  else throw InputError(fmt::format("{}: a manifest is a .toml or .csv file (extension \"{}\")", path, ext));
+  CheckDistinctOutputNames(m.runs);
+  return m;
 }
 
 RunOutcome ProcessRun(const RunConfiguration& config, const ReadOptions& read, const FlowRateOptions& flow) {
   RunOutcome out;
   out.config = config;
   try {
-    const LoadcellLog log = ReadLoadcellLog(config.file, read);
+    ReadOptions run_read = read;
+    if (!config.time_unit.empty()) run_read.time_unit = config.time_unit;
+    if (!config.mass_unit.empty()) run_read.mass_unit = config.mass_unit;
+    const LoadcellLog log = ReadLoadcellLog(config.file, run_read);
     FlowRateOptions f = flow;
     if (config.window_s) f.window_s = config.window_s;
     out.result = EstimateFlowRate(log, f);

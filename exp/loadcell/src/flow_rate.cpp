@@ -160,6 +160,37 @@ bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_fr
   return true;
 }
 
+// Robust noise sd of a local rate over `rate_window_s` from the second differences at lag `lag`
+// (in blocks) of the block medians (see EstimateFlowRate); +inf when there are too few blocks.
+double LocalRateNoise(const Blocks& b, const std::vector<std::size_t>& existing, std::size_t lag, double rate_window_s) {
+  std::vector<double> d;
+  const std::size_t nb = b.count.size();
+  for (std::size_t j : existing) {
+    if (j < lag || j + lag >= nb || b.count[j - lag] == 0 || b.count[j + lag] == 0) continue;
+    d.push_back(b.mass_kg[j] - 0.5 * (b.mass_kg[j - lag] + b.mass_kg[j + lag]));
+  }
+  if (d.size() < 10) return std::numeric_limits<double>::infinity();
+  return RobustSigma(d, 0.0) * std::sqrt(2.0 / 1.5) / rate_window_s;
+}
+
+// The resolution q of the reading: the smallest non-zero step between consecutive samples, when
+// (nearly) every step is a whole multiple of it; 0 for a reading that is not quantised.
+double ReadingQuantum(const LoadcellLog& log) {
+  double q = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 1; i < log.size(); ++i) {
+    const double dm = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]);
+    if (dm > 0.0) q = std::min(q, dm);
+  }
+  if (!std::isfinite(q)) return 0.0;
+  std::size_t steps = 0, whole = 0;
+  for (std::size_t i = 1; i < log.size(); ++i) {
+    const double r = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]) / q;
+    ++steps;
+    whole += std::abs(r - std::round(r)) < 1e-3;
+  }
+  return whole >= 0.99 * static_cast<double>(steps) ? q : 0.0;
+}
+
 }  // namespace
 
 bool FlowRateOptions::Validate(std::string* why) const {
@@ -359,6 +390,14 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // 2.-3. Local rates (centred, rate_window_s apart) and the plateau rate. When the local rate is
   //       too noisy for the tolerance (slow flow, strong vibration) the rate window is doubled,
   //       up to 8 times the nominal one.
+  // Quantisation floor of the local-rate scatter. A block median of readings quantised to q
+  // (1 g) is off the true mass by a rounding error e, about uniform in +-q/2 (variance q^2/12)
+  // when the noise is below q; a local rate over T is the difference of two such medians over
+  // T, so its quantisation error has variance 2 q^2/12 / T^2: sd q / (T sqrt 6), at most q/T.
+  // On a clean log most local rates are then the same whole number of g/s, their MAD is 0, and
+  // the scatter must not be taken below this floor (4 sd = 1.63 q/T > q/T, the largest error).
+  const double quantum_kg = ReadingQuantum(log);
+  res.reading_quantum_kg = quantum_kg;
   const std::size_t nb = blocks.count.size();
   std::vector<double> rate(nb, kNaN);
   double q_ref = 0.0, tol = 0.0, sigma_rate = 0.0, rate_window_s = nominal_rate_window_s;
@@ -392,8 +431,20 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
     for (double r : finite_rates)
       if (r >= 0.5 * r_hi && r <= 1.5 * r_hi) cand.push_back(r);
     q_ref = Median(cand);
+    const double sigma_quantum = quantum_kg / (rate_window_s * std::sqrt(6.0));
+    // Noise of a local rate from the block medians themselves: d_j = m_j - (m_{j-h} + m_{j+h})/2
+    // cancels the line wherever the mass rises linearly, so its scatter (Var d = 1.5 s_b^2 for
+    // block errors s_b independent over h blocks) is the noise of the blocks, whatever part of
+    // the log the rate-window-long ramps of the gate and the drain take; a local rate has
+    // Var r = 2 s_b^2 / T^2, i.e. sd_r = sd_d sqrt(2 / 1.5) / T. The scatter of the rates
+    // themselves includes those ramps (a large part of the log when T is several seconds), so the
+    // smaller of the two is used, never below the quantisation floor. The lag h is at most 0.5 s
+    // (5 blocks): long enough for the vibration (0.2 s) to decorrelate, short enough that the
+    // curvature at the gate and the drain touches few blocks.
+    const std::size_t lag = std::min<std::size_t>(half, std::max<std::size_t>(1, std::lround(0.5 / block_s)));
+    const double sigma_from_medians = LocalRateNoise(blocks, existing, lag, rate_window_s);
     for (int iter = 0; iter < 3; ++iter) {
-      sigma_rate = RobustSigma(cand, q_ref);
+      sigma_rate = std::max(std::min(RobustSigma(cand, q_ref), sigma_from_medians), sigma_quantum);
       tol = std::max(options.rate_tolerance * q_ref, 4.0 * sigma_rate);
       std::vector<double> next;
       for (double r : finite_rates)
@@ -686,12 +737,6 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   }
   res.tare_kg = res.tare_se_kg = res.discharged_mass_kg = res.discharged_mass_se_kg = kNaN;
   double final_kg = kNaN, final_se = kNaN;
-  double quantum_kg = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 1; i < n; ++i) {
-    const double dm = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]);
-    if (dm > 0.0) quantum_kg = std::min(quantum_kg, dm);
-  }
-  if (!std::isfinite(quantum_kg)) quantum_kg = 0.0;
   const bool have_tare =
       std::isfinite(t_on) && Plateau(log, spike, t_first, t_on - 0.5 * rate_window_s - block_s, quantum_kg, &res.tare_kg,
                                      &res.tare_se_kg);

@@ -170,20 +170,21 @@ Column ResolveColumn(const std::string& source, std::int64_t header_line, const 
 
 bool TimeUnitToSeconds(const std::string& unit, double* seconds) {
   const std::string u = Lower(unit);
-  if (u == "s" || u == "sec") *seconds = 1.0;
-  else if (u == "ms") *seconds = 1e-3;
-  else if (u == "min") *seconds = 60.0;
+  if (u == "s" || u == "sec" || u == "secs" || u == "second" || u == "seconds") *seconds = 1.0;
+  else if (u == "ms" || u == "msec" || u == "millisecond" || u == "milliseconds") *seconds = 1e-3;
+  else if (u == "us" || u == "\xC2\xB5s" || u == "\xCE\xBCs" || u == "microsecond" || u == "microseconds") *seconds = 1e-6;
+  else if (u == "min" || u == "minute" || u == "minutes") *seconds = 60.0;
   else return false;
   return true;
 }
 
 bool MassUnitToKilograms(const std::string& unit, double gravity_m_s2, double* kilograms) {
   const std::string u = Lower(unit);
-  if (u == "g") *kilograms = 1e-3;
-  else if (u == "kg") *kilograms = 1.0;
-  else if (u == "mg") *kilograms = 1e-6;
-  else if (u == "n") *kilograms = 1.0 / gravity_m_s2;
-  else if (u == "mn") *kilograms = 1e-3 / gravity_m_s2;
+  if (u == "g" || u == "gram" || u == "grams") *kilograms = 1e-3;
+  else if (u == "kg" || u == "kilogram" || u == "kilograms") *kilograms = 1.0;
+  else if (u == "mg" || u == "milligram" || u == "milligrams") *kilograms = 1e-6;
+  else if (u == "n" || u == "newton" || u == "newtons") *kilograms = 1.0 / gravity_m_s2;
+  else if (u == "mn" || u == "millinewton" || u == "millinewtons") *kilograms = 1e-3 / gravity_m_s2;
   else return false;
   return true;
 }
@@ -233,7 +234,7 @@ bool ReadOptions::Validate(std::string* why) const {
   }
   double f;
   if (!time_unit.empty() && !TimeUnitToSeconds(time_unit, &f)) {
-    *why = fmt::format("time unit \"{}\" is not one of s, ms, min", time_unit);
+    *why = fmt::format("time unit \"{}\" is not one of s, ms, us, min", time_unit);
     return false;
   }
   if (!mass_unit.empty() && !MassUnitToKilograms(mass_unit, 9.8, &f)) {
@@ -269,8 +270,24 @@ LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source,
       static_cast<unsigned char>(all[2]) == 0xBF)
     all.remove_prefix(3);
 
+  // A last line without a line end was cut while the logger wrote it (it stopped, or is still
+  // writing): it is not read, even when what is there parses ("12.340,1" may be the start of
+  // "12.340,153"). A complete log ends every row with a line end.
+  std::int64_t incomplete_line = 0;
+  {
+    const std::size_t last_nl = all.rfind('\n');
+    if (last_nl != std::string_view::npos && last_nl + 1 < all.size() && !IsCommentOrBlank(all.substr(last_nl + 1))) {
+      incomplete_line = 1 + static_cast<std::int64_t>(std::count(all.begin(), all.begin() + last_nl + 1, '\n'));
+      LogWarning("{}:{}: the last line has no line end (the logger stopped, or is still writing, in the middle of "
+                 "it): \"{}\" is not read; the log is read up to line {}",
+                 source, incomplete_line, all.substr(last_nl + 1, 40), incomplete_line - 1);
+      all = all.substr(0, last_nl + 1);
+    }
+  }
+
   LoadcellLog log;
   log.source = source;
+  log.incomplete_last_line = incomplete_line;
   // Pre-size: one sample per ~12 bytes is typical.
   log.time_s.reserve(all.size() / 12 + 1);
   log.mass_kg.reserve(all.size() / 12 + 1);
@@ -293,8 +310,28 @@ LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source,
     if (time_col.index == mass_col.index)
       throw InputError(fmt::format("{}:{}: the time and mass columns are the same column ({})", source, header_line,
                                    time_col.name));
-    if (!options.time_unit.empty()) time_col.unit = options.time_unit;
-    if (!options.mass_unit.empty()) mass_col.unit = options.mass_unit;
+    // A unit option may supply a unit the header does not declare (or spells in a way not
+    // understood), never contradict one it declares.
+    auto apply_option = [&](Column* col, const std::string& option_unit, const char* option, bool is_time) {
+      if (option_unit.empty()) return;
+      if (!col->unit.empty()) {
+        double header_factor = 0.0, option_factor = 0.0;
+        const bool header_known = is_time ? TimeUnitToSeconds(col->unit, &header_factor)
+                                          : MassUnitToKilograms(col->unit, options.gravity_m_s2, &header_factor);
+        const bool option_known = is_time ? TimeUnitToSeconds(option_unit, &option_factor)
+                                          : MassUnitToKilograms(option_unit, options.gravity_m_s2, &option_factor);
+        if (header_known && option_known && std::abs(header_factor - option_factor) > 1e-12 * header_factor)
+          throw InputError(fmt::format("{}:{}: {} {} contradicts the unit \"{}\" that column \"{}\" declares in the "
+                                       "header (drop the option, or correct the header)",
+                                       source, header_line, option, option_unit, col->unit, col->name));
+        if (!header_known)
+          LogWarning("{}:{}: column \"{}\": header unit \"{}\" is not understood; using {} {}", source, header_line,
+                     col->name, col->unit, option, option_unit);
+      }
+      col->unit = option_unit;
+    };
+    apply_option(&time_col, options.time_unit, "--time-unit", true);
+    apply_option(&mass_col, options.mass_unit, "--mass-unit", false);
     if (time_col.unit.empty())
       throw InputError(fmt::format("{}:{}: time column \"{}\" declares no unit (expected e.g. time_s, \"t [ms]\" or --time-unit s|ms|min)",
                                    source, header_line, time_col.name));
@@ -302,7 +339,7 @@ LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source,
       throw InputError(fmt::format("{}:{}: mass column \"{}\" declares no unit (expected e.g. mass_g, \"mass [kg]\", force_N or --mass-unit g|kg|mg|N)",
                                    source, header_line, mass_col.name));
     if (!TimeUnitToSeconds(time_col.unit, &time_factor))
-      throw InputError(fmt::format("{}:{}: time column \"{}\": unit \"{}\" is not one of s, ms, min", source,
+      throw InputError(fmt::format("{}:{}: time column \"{}\": unit \"{}\" is not one of s, ms, us, min", source,
                                    header_line, time_col.name, time_col.unit));
     if (!MassUnitToKilograms(mass_col.unit, options.gravity_m_s2, &mass_factor))
       throw InputError(fmt::format("{}:{}: mass column \"{}\": unit \"{}\" is not one of g, kg, mg, N, mN", source,

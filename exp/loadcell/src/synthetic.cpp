@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <vector>
 
 #include "core/error.hpp"
 #include "core/units.hpp"
@@ -20,6 +21,38 @@ namespace {
 struct RngDeleter {
   void operator()(gsl_rng* r) const { gsl_rng_free(r); }
 };
+
+// 1/f noise, drift and settling (synthetic.hpp), from their own random stream so that the rest
+// of the log is the same with and without them.
+void AddSlowNoise(const SyntheticLoadcellOptions& o, double t_gate, double dt, std::vector<double>* reading) {
+  if (o.flicker_kg == 0.0 && o.drift_kg_per_sqrt_s == 0.0 && o.settle_kg == 0.0) return;
+  std::unique_ptr<gsl_rng, RngDeleter> rng(gsl_rng_alloc(gsl_rng_mt19937));
+  gsl_rng_set(rng.get(), static_cast<unsigned long>((o.seed * 2654435761ull + 97) % 4294967291ull) + 1);
+  std::vector<double> tau;
+  for (double t = o.flicker_tau_min_s; t <= o.flicker_tau_max_s * (1 + 1e-12); t *= 2.0) tau.push_back(t);
+  const double component_sd = o.flicker_kg / std::sqrt(static_cast<double>(tau.size()));
+  std::vector<double> state(tau.size()), phi(tau.size()), innovation(tau.size());
+  for (std::size_t k = 0; k < tau.size(); ++k) {
+    phi[k] = std::exp(-dt / tau[k]);
+    innovation[k] = component_sd * std::sqrt(1.0 - phi[k] * phi[k]);
+    state[k] = o.flicker_kg > 0.0 ? component_sd * gsl_ran_ugaussian(rng.get()) : 0.0;  // stationary start
+  }
+  const double settle = o.settle_kg * (2.0 * gsl_rng_uniform(rng.get()) - 1.0);
+  double walk = 0.0;
+  for (std::size_t i = 0; i < reading->size(); ++i) {
+    const double t = static_cast<double>(i) * dt;
+    double f = 0.0;
+    if (o.flicker_kg > 0.0) {
+      for (std::size_t k = 0; k < tau.size(); ++k) {
+        if (i > 0) state[k] = phi[k] * state[k] + innovation[k] * gsl_ran_ugaussian(rng.get());
+        f += state[k];
+      }
+    }
+    if (o.drift_kg_per_sqrt_s > 0.0 && i > 0) walk += o.drift_kg_per_sqrt_s * std::sqrt(dt) * gsl_ran_ugaussian(rng.get());
+    const double s = t >= t_gate ? settle * (1.0 - std::exp(-(t - t_gate) / o.settle_tau_s)) : 0.0;
+    (*reading)[i] += f + walk + s;
+  }
+}
 
 }  // namespace
 
@@ -47,6 +80,13 @@ bool SyntheticLoadcellOptions::Validate(std::string* why) const {
          rule(n_gaps >= 0, "n_gaps", n_gaps, "n_gaps >= 0") && rule(gap_s >= 0, "gap_s", gap_s, "gap_s >= 0") &&
          rule(n_pauses >= 0 && n_pauses <= 5, "n_pauses", n_pauses, "0 <= n_pauses <= 5") &&
          rule(pause_s > 0, "pause_s", pause_s, "pause_s > 0") &&
+         rule(flicker_kg >= 0, "flicker_kg", flicker_kg, "flicker_kg >= 0") &&
+         rule(flicker_tau_min_s > 0, "flicker_tau_min_s", flicker_tau_min_s, "flicker_tau_min_s > 0") &&
+         rule(flicker_tau_max_s >= flicker_tau_min_s, "flicker_tau_max_s", flicker_tau_max_s,
+              "flicker_tau_max_s >= flicker_tau_min_s") &&
+         rule(drift_kg_per_sqrt_s >= 0, "drift_kg_per_sqrt_s", drift_kg_per_sqrt_s, "drift_kg_per_sqrt_s >= 0") &&
+         rule(settle_kg >= 0, "settle_kg", settle_kg, "settle_kg >= 0") &&
+         rule(settle_tau_s > 0, "settle_tau_s", settle_tau_s, "settle_tau_s > 0") &&
          rule(steady_s >= 8.0 + (n_pauses + 1) * 4.0, "steady_s", steady_s,
               "steady_s >= 8 + 4 (n_pauses + 1) (room for the artefacts)");
 }
@@ -126,6 +166,7 @@ LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoa
       if (t >= tk) r += o.knock_kg * std::exp(-(t - tk) / 0.15) * std::sin(2.0 * kPi * 8.0 * (t - tk));
     reading[i] = r;
   }
+  AddSlowNoise(o, t_gate, dt, &reading);
   for (int k = 0; k < o.n_spikes; ++k) {
     const std::size_t i = static_cast<std::size_t>(gsl_rng_uniform_int(rng.get(), static_cast<unsigned long>(n - 1)));
     const double a = (gsl_rng_uniform(rng.get()) < 0.5 ? -1.0 : 1.0) * uniform(5e-3, o.spike_max_kg);

@@ -65,7 +65,7 @@ TEST(Manifest, TomlErrorsNameTheLine) {
   Write(dir / "neg.toml", "[[run]]\nfile = \"a.csv\"\noutlet_mm = -3\nbaffle_mm = 5\n");
   EXPECT_THAT(ManifestError(dir / "neg.toml"), AllOf(HasSubstr("neg.toml:3"), HasSubstr("outlet_mm > 0")));
   Write(dir / "dup.toml", "[defaults]\noutlet_mm = 18\n[[run]]\nfile = \"a.csv\"\nbaffle_mm = 5\n[[run]]\nfile = \"x/a.csv\"\nbaffle_mm = 6\n");
-  EXPECT_THAT(ManifestError(dir / "dup.toml"), HasSubstr("two runs have the file name \"a\""));
+  EXPECT_THAT(ManifestError(dir / "dup.toml"), AllOf(HasSubstr("would both write files/a.json"), HasSubstr("x/a.csv"), HasSubstr("dup.toml:")));
   Write(dir / "empty.toml", "[defaults]\noutlet_mm = 18\n");
   EXPECT_THAT(ManifestError(dir / "empty.toml"), HasSubstr("no [[run]] entries"));
   EXPECT_THAT(ManifestError(dir / "m.yaml"), HasSubstr("a manifest is a .toml or .csv file"));

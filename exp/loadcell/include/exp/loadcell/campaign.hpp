@@ -6,9 +6,10 @@
 //   TOML:  [defaults] outlet_mm = 18.0, grain_diameter_mm = 2.0, grain_density_kg_m3 = 7800.0
 //          [read]     time_column, mass_column, delimiter, decimal, time_unit, mass_unit, has_header
 //          [[run]]    file = "D18_WB1_r1.csv", baffle_mm = 1.0, repeat = 1  (any default may be
-//                     overridden per run; window_s = [a, b] overrides the automatic window)
+//                     overridden per run; window_s = [a, b] overrides the automatic window;
+//                     time_unit, mass_unit give the units of this run's log)
 //   CSV:   header file,outlet_mm,baffle_mm,width_mm,repeat,grain_diameter_mm,grain_density_kg_m3,
-//          grain_mass_g,window_start_s,window_end_s (only file, outlet_mm, repeat and one of
+//          grain_mass_g,window_start_s,window_end_s,time_unit,mass_unit (only file, outlet_mm, repeat and one of
 //          baffle_mm / width_mm are required; empty cells mean "not given").
 // Paths are relative to the manifest's folder.
 //
@@ -52,6 +53,9 @@ struct RunConfiguration {
   double grain_mass_kg = 0.0;
   int repeat = 0;
   std::optional<std::pair<double, double>> window_s;
+  // Units of this run's log when its header declares none ("" = the manifest's [read] or the
+  // command line); like those, they may not contradict a unit the header declares.
+  std::string time_unit, mass_unit;
 };
 
 // Fills baffle/width from each other (W = D + 2 W_B) and the grain mass from d and rho when
@@ -65,8 +69,12 @@ struct Manifest {
   std::vector<RunConfiguration> runs;
 };
 
-// Reads a TOML (.toml) or CSV manifest. Throws InputError with file:line for a bad entry.
+// Reads a TOML (.toml) or CSV manifest. Throws InputError with file:line for a bad entry, and
+// for two runs that would write the same per-file output (CheckDistinctOutputNames).
 Manifest ReadManifest(const std::string& path, const ReadOptions& base);
+// Throws InputError naming both files and where they are listed when two runs have the same
+// output name (files/<name>.json), e.g. a/run1.csv and b/run1.csv.
+void CheckDistinctOutputNames(const std::vector<RunConfiguration>& runs);
 
 struct RunOutcome {
   RunConfiguration config;

@@ -91,6 +91,7 @@ struct FlowRateResult {
   double q_ci95_high_kg_s = 0.0;
   double q_reference_kg_s = 0.0;   // plateau rate used to find the window
   double rate_window_used_s = 0.0; // span of the local rate after any doubling
+  double reading_quantum_kg = 0.0; // resolution of the reading (0: not quantised); floors the rate scatter
   double window_start_s = 0.0;     // first fitted time
   double window_end_s = 0.0;       // last fitted time
   double steady_duration_s = 0.0;  // sum of the fitted runs

@@ -9,6 +9,9 @@
 //   - units declared in the header: `time_s`, `t [ms]`, `time (min)`, `mass_g`, `mass [kg]`,
 //     `weight/mg`, `force_N` (a force F is converted to the mass F/g, g = gravity_m_s2), or by
 //     ReadOptions::time_unit / mass_unit. A column without a unit is an error, never a guess.
+//   - a last line without a line end (the logger stopped, or is still writing, mid-line) is not
+//     read: the log is read up to its last complete line, with a warning.
+//   - a unit option that contradicts a unit the header declares is an error naming both.
 // Validation (each an InputError "file:line: ..." naming the column, the value and the rule):
 // non-numeric fields, empty fields, NaN/Inf, time stamps that repeat or go backwards, too few
 // samples. Gaps (dropped samples: an interval > 1.5 median intervals) are accepted and counted;
@@ -41,6 +44,8 @@ struct LoadcellLog {
   std::int64_t n_gaps = 0;             // intervals longer than 1.5 median intervals
   std::int64_t n_dropped_samples = 0;  // sum over gaps of round(dt / median) - 1
   double longest_gap_s = 0.0;
+  // Line number of a last line without a line end (cut mid-write), which was not read; 0 if none.
+  std::int64_t incomplete_last_line = 0;
   std::size_t size() const { return time_s.size(); }
 };
 
@@ -53,8 +58,10 @@ struct ReadOptions {
   std::string mass_column;
   char delimiter = 0;  // ',', ';', '\t', ' ' (runs of blanks); 0 = detect
   char decimal = 0;    // '.', ','; 0 = detect
-  std::string time_unit;  // "s", "ms", "min"; empty = from the header
-  std::string mass_unit;  // "g", "kg", "mg", "N"; empty = from the header
+  // Units for columns whose header declares none; an option that contradicts a declared unit is
+  // an InputError naming both (a header unit that is not understood is replaced, with a warning).
+  std::string time_unit;  // "s", "ms", "us", "min"; empty = from the header
+  std::string mass_unit;  // "g", "kg", "mg", "N", "mN"; empty = from the header
   double gravity_m_s2 = 9.80665;  // converts a force column to mass (standard gravity, as scales do)
   std::int64_t min_samples = 100;
 
@@ -67,7 +74,8 @@ LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options)
 // Same from text in memory; `source` names it in messages.
 LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source, const ReadOptions& options);
 
-// Parses "s", "ms", "min" -> seconds per unit; "g", "kg", "mg", "N" (mass per unit, N uses g).
+// Parses "s", "ms", "us", "min" (also sec, seconds, msec, minutes, ...) -> seconds per unit;
+// "g", "kg", "mg", "N", "mN" (also grams, newtons, ...) -> mass per unit (N uses g).
 // Return false for an unknown spelling.
 bool TimeUnitToSeconds(const std::string& unit, double* seconds);
 bool MassUnitToKilograms(const std::string& unit, double gravity_m_s2, double* kilograms);

@@ -13,6 +13,18 @@
 //   w: white electronic noise (sd white_noise_kg); knock: a damped 8 Hz oscillation;
 //   spikes: n_spikes glitches of 1-2 samples, amplitude uniform in +-[5 g, spike_max_kg];
 //   gaps: n_gaps runs of dropped samples of gap_s each, inside the steady part.
+// Slowly varying noise (off by default; drawn from a second MT19937 stream seeded from `seed`,
+// so switching it on adds it to the same log):
+//   f: 1/f ("flicker") noise of stationary sd flicker_kg: the sum of K AR(1) processes with time
+//      constants tau_k = flicker_tau_min_s 2^k up to flicker_tau_max_s, each of variance
+//      flicker_kg^2 / K. A Lorentzian 2 tau s^2 / (1 + (2 pi f tau)^2) per octave of tau gives,
+//      summed over the ladder (uniform in ln tau), S(f) ~ 1/f between 1/(2 pi tau_max) and
+//      1/(2 pi tau_min);
+//   drift: a random walk of the reading, sd drift_kg_per_sqrt_s sqrt(t) (a drifting sensor);
+//   settle: a container settling on the sensor after the gate opens, A (1 - exp(-(t - t_gate) /
+//      settle_tau_s)), A uniform in +-settle_kg per log.
+// They have zero mean over many logs, so the true steady slope stays q_kg_s on average; a single
+// log's slope carries their realisation (the error estimate must cover it).
 // The true steady slope is exactly q_kg_s (the impact offset is constant there). Flow-rate
 // fluctuations at the grain scale are not modelled (the noise is stationary in the reading).
 // Random numbers: GSL's MT19937 and Gaussian/uniform routines, so a seed gives the same log on
@@ -58,6 +70,12 @@ struct SyntheticLoadcellOptions {
   double gap_s = 0.4;
   int n_pauses = 0;
   double pause_s = 1.5;
+  double flicker_kg = 0.0;          // sd of the 1/f noise (0 = none)
+  double flicker_tau_min_s = 0.1;   // shortest and longest time constants of its AR(1) ladder
+  double flicker_tau_max_s = 100.0;
+  double drift_kg_per_sqrt_s = 0.0; // random-walk drift of the reading
+  double settle_kg = 0.0;           // largest amplitude of the container settling
+  double settle_tau_s = 5.0;
   std::uint64_t seed = 1;
 
   bool Validate(std::string* why) const;
