@@ -6,9 +6,15 @@
 //          file was skipped.
 //   hopper rate FILE.csv [FILE2.csv ...] [--window 2.0:12.5] [--time-col t] [--mass-col 2] ...
 //       -> one summary line per file on stdout; with --out DIR also DIR/files/<name>.json.
+// Before any analysis: two inputs that would write the same files/<name>.json are an error naming
+// both, and the output folder is created and test-written (an unwritable --out is an error).
 #include <fmt/format.h>
 
+#include <unistd.h>
+
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -102,6 +108,28 @@ std::pair<double, double> ParseWindow(const std::string& text) {
   return {a, b};
 }
 
+// Creates `folder` (and its parents) and writes and removes a probe file in it, so that an
+// output location that cannot be written is an InputError before the analysis, not after it.
+void ProbeWritableFolder(const std::string& folder) {
+  std::error_code ec;
+  std::filesystem::create_directories(folder, ec);
+  if (ec || !std::filesystem::is_directory(folder))
+    throw InputError(fmt::format("--out: cannot create the output folder {}: {}", folder,
+                                 ec ? ec.message() : "a file of that name exists"));
+  const std::string probe = fmt::format("{}/.hopper-write-probe-{}", folder, ::getpid());
+  {
+    std::ofstream f(probe, std::ios::binary);
+    f << "probe\n";
+    f.flush();
+    if (!f) {
+      std::remove(probe.c_str());
+      throw InputError(fmt::format("--out: cannot write into the output folder {} (permissions, or a read-only or full "
+                                   "file system)", folder));
+    }
+  }
+  std::remove(probe.c_str());
+}
+
 std::string Summary(const loadcell::RunOutcome& r) {
   const auto& q = r.result;
   std::string flags;
@@ -156,14 +184,16 @@ void Run(const RateOptions& o, AppContext& context) {
     }
   }
 
-  // Refuse to overwrite before doing any work.
+  // Refuse to overwrite, and find an output that cannot be written, before doing any work.
   const std::string out_dir = o.out;
   if (!out_dir.empty()) {
+    loadcell::CheckDistinctOutputNames(manifest.runs);
     if (!o.manifest.empty()) {
       CheckOutputWritable(out_dir + "/campaign.csv", o.force);
       CheckOutputWritable(out_dir + "/campaign.h5", o.force);
     }
     for (const auto& c : manifest.runs) CheckOutputWritable(out_dir + "/files/" + c.name + ".json", o.force);
+    ProbeWritableFolder(out_dir + "/files");
   }
 
   Provenance provenance = MakeProvenance();
@@ -229,8 +259,12 @@ void RegisterRate(CLI::App& app, AppContext& context) {
   cmd->add_option("--mass-col", o->mass_col, "mass column: header name or number; default: mass/weight/m/load/force");
   cmd->add_option("--delimiter", o->delimiter, "auto (default), comma, semicolon, tab, space");
   cmd->add_option("--decimal", o->decimal, "auto (default), point, comma");
-  cmd->add_option("--time-unit", o->time_unit, "s, ms or min (overrides the header)");
-  cmd->add_option("--mass-unit", o->mass_unit, "g, kg, mg, N or mN (force is divided by --gravity-m-s2)");
+  cmd->add_option("--time-unit", o->time_unit,
+                  "s, ms, us or min, for a time column whose header declares no unit (contradicting the header is "
+                  "an error)");
+  cmd->add_option("--mass-unit", o->mass_unit,
+                  "g, kg, mg, N or mN, for a mass column whose header declares no unit (force is divided by "
+                  "--gravity-m-s2; contradicting the header is an error)");
   cmd->add_option("--gravity-m-s2", o->gravity_m_s2, "g used to turn a force into a mass")->capture_default_str();
   cmd->add_option("--outlet-mm", o->outlet_mm, "single files: outlet width D [mm] (recorded in the JSON)");
   cmd->add_option("--baffle-mm", o->baffle_mm, "single files: baffle length W_B [mm]");

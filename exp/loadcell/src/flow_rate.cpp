@@ -32,6 +32,14 @@ constexpr double kHuberK = 1.345;                   // Huber threshold in robust
 constexpr int kHuberMaxIterations = 200;
 constexpr int kHuberScaleIterations = 5;            // iterations that re-estimate the scale
 constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate tolerance, relative to Q_ref
+// Variance-ratio test of the error (see EstimateFlowRate): the quantile of F(G_L - 1, G_1 - 1)
+// above which the longer batches are taken, and the smallest ratio that counts. With ~16 s of
+// steady flow there are only 4-8 long batches, so the test has little power at 95 %: the level
+// was chosen on synthetic logs (tests/exp/loadcell/real_data_test.cpp) as the lowest at which
+// 1/f noise, drift and settling give >= 90 % coverage, at the price of wider intervals on about
+// half of the logs with the standard noise (coverage 95 % -> 98 %).
+constexpr double kVarianceRatioLevel = 0.65;
+constexpr double kMinVarianceRatio = 1.1;
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
 double MedianInPlace(std::vector<double>& v) {
@@ -610,13 +618,19 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // of error_batch_s inside each run; batches much longer than the noise correlation time are
   // nearly independent, so Var(q) = sum_b (sum_{i in b} a_i psi_i)^2 over the G batches (with
   // the leverage correction below), and the interval uses Student's t with G - 1 degrees of freedom.
-  std::vector<double> batch_sum, batch_leverage;
-  {
+  // Residual scores sum to zero over the fit, which biases the batch variance low, most for the
+  // batches at the ends of a run (high leverage). Each batch is scaled by 1 / (1 - h_b), h_b its
+  // leverage (intercept + slope) — the jackknife-like "CR3" correction of cluster-robust errors
+  // (MacKinnon & White 1985; Bell & McCaffrey 2002).
+  // `power` 2: CR3, the error estimate; 1: CR2 (each batch / sqrt(1 - h_b)), nearly unbiased for
+  // independent batches at every batch length, so the variance-ratio test below compares like with like.
+  auto batch_variance = [&](double batch_s, int* batches, int power) {
+    std::vector<double> batch_sum, batch_leverage;
     int current_seg = -1;
     double batch_start = 0.0;
     for (std::size_t r = 0; r < nu; ++r) {
       const double t = log.time_s[used[r]];
-      if (seg_of[r] != current_seg || t >= batch_start + options.error_batch_s) {
+      if (seg_of[r] != current_seg || t >= batch_start + batch_s) {
         batch_sum.push_back(0.0);
         batch_leverage.push_back(0.0);
         current_seg = seg_of[r];
@@ -626,23 +640,59 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       batch_sum.back() += d / a00 * psi[r];
       batch_leverage.back() += 1.0 / std::max(wsum[seg_of[r]], 1.0) + d * d / a00;
     }
+    double v = 0.0;
+    for (std::size_t b = 0; b < batch_sum.size(); ++b) {
+      const double h = std::min(batch_leverage[b], 0.9);
+      v += batch_sum[b] * batch_sum[b] / std::pow(1.0 - h, power);
+    }
+    *batches = static_cast<int>(batch_sum.size());
+    return *batches > 1 ? v : kNaN;
+  };
+  int batches = 0;
+  double var_q = batch_variance(options.error_batch_s, &batches, 2);
+  double g = static_cast<double>(batches);
+  // Slowly varying noise (1/f, drift, a settling container) is correlated over more than a batch:
+  // the batches are then not independent and Var(q) above is too small. Variance-ratio test: the
+  // same estimate with batches of 2, 4, 8, ... times error_batch_s (while there are >= 4 of
+  // them). Without correlation beyond a batch both estimate the same variance, and V(L)/V(1)
+  // follows about an F(G_L - 1, G_1 - 1) law; a ratio above its kVarianceRatioLevel quantile
+  // (and above kMinVarianceRatio) means the
+  // residuals are correlated beyond what the error model assumes. The error is then taken from
+  // the batch length with the largest such variance, with its own (fewer) degrees of freedom,
+  // and the result is flagged "error_widened".
+  res.error_variance_ratio = 1.0;
+  res.error_batch_used_s = options.error_batch_s;
+  if (std::isfinite(var_q) && var_q > 0.0) {
+    double best = var_q;
+    int g1 = 0;
+    const double v1 = batch_variance(options.error_batch_s, &g1, 1);
+    for (double batch_s = 2.0 * options.error_batch_s;; batch_s *= 2.0) {
+      int gl = 0;
+      const double vl2 = batch_variance(batch_s, &gl, 1);
+      if (gl < 4 || !std::isfinite(vl2)) break;
+      const double ratio = vl2 / v1;
+      res.error_variance_ratio = std::max(res.error_variance_ratio, ratio);
+      const double vl = batch_variance(batch_s, &gl, 2);
+      if (ratio > std::max(kMinVarianceRatio, gsl_cdf_fdist_Pinv(kVarianceRatioLevel, gl - 1.0, g1 - 1.0)) && vl > best) {
+        best = vl;
+        res.error_batch_used_s = batch_s;
+        batches = gl;
+      }
+    }
+    if (best > var_q) {
+      LogWarning("{}: the residuals are correlated beyond {:g} s batches (variance ratio {:.3g}); the standard error "
+                 "is taken from {:g} s batches ({} of them) and is {:.3g} times larger",
+                 log.source, options.error_batch_s, best / var_q, res.error_batch_used_s, batches, std::sqrt(best / var_q));
+      var_q = best;
+      g = static_cast<double>(batches);
+      res.flags.push_back("error_widened");
+    }
   }
-  // Residual scores sum to zero over the fit, which biases the batch variance low, most for the
-  // batches at the ends of a run (high leverage). Each batch is scaled by 1 / (1 - h_b), h_b its
-  // leverage (intercept + slope) — the jackknife-like "CR3" correction of cluster-robust errors
-  // (MacKinnon & White 1985; Bell & McCaffrey 2002).
-  const double g = static_cast<double>(batch_sum.size());
-  double var_q = 0.0;
-  for (std::size_t b = 0; b < batch_sum.size(); ++b) {
-    const double h = std::min(batch_leverage[b], 0.9);
-    var_q += std::pow(batch_sum[b] / (1.0 - h), 2);
-  }
-  if (!(g > 1)) var_q = kNaN;
   int ar_order = 0;
   double lag1 = 0.0;
   LongRunVariance(psi, breaks, &ar_order, &lag1);
   res.noise_ar_order = ar_order;
-  res.error_batches = static_cast<int>(batch_sum.size());
+  res.error_batches = batches;
   const double t_quantile = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
   res.q_kg_s = q;
   res.q_se_kg_s = std::sqrt(var_q);

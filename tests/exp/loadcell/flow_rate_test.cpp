@@ -93,7 +93,7 @@ TEST(FlowRate, AccuracyAndCoverageOverManySeeds) {
                100 * sorted.back(), coverage);
   EXPECT_LT(median, 0.003);
   EXPECT_GE(coverage, 0.90);
-  EXPECT_LE(coverage, 0.98);
+  EXPECT_LE(coverage, 0.99);  // 0.98 before the variance-ratio widening (docs/loadcell.md)
 }
 
 TEST(FlowRate, HuberFitAgreesWithGslRobustRegression) {

@@ -6,12 +6,15 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <filesystem>
+#include <fstream>
 #include <cmath>
 #include <string>
 #include <vector>
 
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "exp/loadcell/campaign.hpp"
 #include "exp/loadcell/flow_rate.hpp"
 #include "exp/loadcell/log_reader.hpp"
 #include "exp/loadcell/synthetic.hpp"
@@ -19,6 +22,9 @@
 
 namespace hopper::loadcell {
 namespace {
+
+using ::testing::AllOf;
+using ::testing::HasSubstr;
 
 // A clean log: no spikes, knocks, gaps or pauses; `noise_kg` sets both the white noise and the
 // vibration (0: a pure 1 g staircase apart from the impact transients).
@@ -78,6 +84,184 @@ TEST(CleanLogs, AcceptedOver2To60GramsPerSecond) {
   }
   std::fprintf(stderr, "clean logs 2-60 g/s: %d of %d accepted, %d with |Q - q| <= 4 SE; window loses at most %.2f s "
                "after the gate and %.2f s before the drain\n", accepted, total, within, worst_start, worst_end);
+}
+
+
+// Coverage of the 95 % interval over `runs` logs with the standard artefacts of the existing
+// tests (tare, transients, spikes, a knock, a gap) plus the slow noise that `slow` sets.
+struct Coverage {
+  int runs = 0, covered = 0, widened = 0, rejected = 0;
+  double fraction() const { return runs > 0 ? static_cast<double>(covered) / runs : 0.0; }
+};
+template <typename Slow>
+Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
+  Coverage c;
+  for (int k = 0; k < runs; ++k) {
+    SyntheticLoadcellOptions o;
+    o.seed = seed0 + k;
+    o.q_kg_s = 8e-3 + 32e-3 * static_cast<double>(k % 17) / 16.0;
+    o.steady_s = 16.0;
+    slow(&o);
+    FlowRateResult r;
+    try {
+      r = EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{});
+    } catch (const InputError&) {
+      ++c.rejected;
+      continue;
+    }
+    ++c.runs;
+    if (r.q_ci95_low_kg_s <= o.q_kg_s && o.q_kg_s <= r.q_ci95_high_kg_s) ++c.covered;
+    if (std::find(r.flags.begin(), r.flags.end(), "error_widened") != r.flags.end()) ++c.widened;
+  }
+  return c;
+}
+
+TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
+  const std::uint64_t seed = test::Seed() * 1000;
+  const Coverage flicker = MeasureCoverage(200, seed, [](SyntheticLoadcellOptions* o) { o->flicker_kg = 1.0e-3; });
+  const Coverage drift = MeasureCoverage(200, seed + 500, [](SyntheticLoadcellOptions* o) { o->drift_kg_per_sqrt_s = 0.3e-3; });
+  const Coverage settle = MeasureCoverage(200, seed + 1000, [](SyntheticLoadcellOptions* o) { o->settle_kg = 3e-3; });
+  const Coverage standard = MeasureCoverage(200, seed + 1500, [](SyntheticLoadcellOptions*) {});
+  for (const auto& [name, c] : {std::pair{"1/f noise 1 g", flicker}, std::pair{"drift 0.3 g/sqrt(s)", drift},
+                                std::pair{"settling 3 g", settle}, std::pair{"standard noise", standard}})
+    std::fprintf(stderr, "%-22s coverage %.3f of %d logs (%d rejected), error widened in %d\n", name, c.fraction(), c.runs,
+                 c.rejected, c.widened);
+  EXPECT_GE(flicker.fraction(), 0.90);
+  EXPECT_GE(drift.fraction(), 0.90);
+  EXPECT_GE(standard.fraction(), 0.90);
+  EXPECT_LE(standard.fraction(), 0.98);
+}
+
+
+std::string InputErrorOf(const std::string& text, const ReadOptions& o) {
+  try {
+    ParseLoadcellLog(text, "log.csv", o);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Units, AnOptionThatContradictsTheHeaderIsAnErrorNamingBoth) {
+  // A log in ms read with --time-unit s gave Q 1000 times too small without a word.
+  SyntheticLoadcellOptions so;
+  so.seed = test::Seed();
+  const LoadcellLog truth = GenerateSyntheticLog(so, nullptr);
+  LogFormat f;
+  f.time_unit = "ms";
+  const std::string ms = FormatLoadcellCsv(truth, f, {});
+  ReadOptions o;
+  o.time_unit = "s";
+  EXPECT_THAT(InputErrorOf(ms, o), AllOf(HasSubstr("log.csv:1"), HasSubstr("--time-unit s"), HasSubstr("\"ms\""),
+                                         HasSubstr("\"time_ms\"")));
+  o.time_unit = "ms";  // agreeing with the header: fine
+  EXPECT_EQ(InputErrorOf(ms, o), "");
+  f = LogFormat{};
+  f.mass_unit = "N";
+  const std::string newton = FormatLoadcellCsv(truth, f, {});
+  o = ReadOptions{};
+  o.mass_unit = "g";
+  EXPECT_THAT(InputErrorOf(newton, o), AllOf(HasSubstr("--mass-unit g"), HasSubstr("\"N\""), HasSubstr("\"force_N\"")));
+  f = LogFormat{};
+  f.mass_unit = "kg";
+  f.bracket_units = true;
+  o.mass_unit = "g";
+  EXPECT_THAT(InputErrorOf(FormatLoadcellCsv(truth, f, {}), o), AllOf(HasSubstr("--mass-unit g"), HasSubstr("\"kg\"")));
+  // Long spellings in the header are units, and an option spelled differently but equal agrees.
+  const std::string text = "time (seconds),weight [grams]\n0.00,100\n0.02,101\n0.04,102\n";
+  o = ReadOptions{};
+  o.min_samples = 3;
+  o.time_unit = "s";
+  o.mass_unit = "g";
+  const LoadcellLog log = ParseLoadcellLog(text, "log.csv", o);
+  EXPECT_DOUBLE_EQ(log.mass_kg[2], 0.102);
+  EXPECT_DOUBLE_EQ(log.time_s[1], 0.02);
+  o.time_unit = "ms";
+  EXPECT_THAT(InputErrorOf(text, o), AllOf(HasSubstr("--time-unit ms"), HasSubstr("\"seconds\"")));
+}
+
+void WriteFile(const std::string& path, const std::string& text) { std::ofstream(path, std::ios::binary) << text; }
+
+TEST(Units, GivenPerRunInTomlAndCsvManifests) {
+  // Two logs whose headers declare no units, one in ms and g, one in s and kg: per-run units in
+  // the manifest read both right (the same Q as the generator's).
+  test::ScratchDir dir("loadcell_run_units");
+  SyntheticLoadcellOptions so;
+  so.seed = test::Seed() + 7;
+  so.q_kg_s = 20e-3;
+  const LoadcellLog truth = GenerateSyntheticLog(so, nullptr);
+  LogFormat f;
+  f.time_unit = "ms";
+  std::string a = FormatLoadcellCsv(truth, f, {});
+  a.replace(0, a.find('\n'), "t,reading");
+  f = LogFormat{};
+  f.mass_unit = "kg";
+  std::string b = FormatLoadcellCsv(truth, f, {});
+  b.replace(0, b.find('\n'), "t,reading");
+  WriteFile(dir / "a.csv", a);
+  WriteFile(dir / "b.csv", b);
+  WriteFile(dir / "m.toml",
+            "[defaults]\noutlet_mm = 18\nbaffle_mm = 2\nmass_unit = \"g\"\n"
+            "[[run]]\nfile = \"a.csv\"\ntime_unit = \"ms\"\nrepeat = 1\n"
+            "[[run]]\nfile = \"b.csv\"\ntime_unit = \"s\"\nmass_unit = \"kg\"\nrepeat = 2\n");
+  WriteFile(dir / "m.csv", "file,outlet_mm,baffle_mm,repeat,time_unit,mass_unit\na.csv,18,2,1,ms,g\nb.csv,18,2,2,s,kg\n");
+  for (const char* name : {"m.toml", "m.csv"}) {
+    SCOPED_TRACE(name);
+    const Manifest m = ReadManifest(dir / name, ReadOptions{});
+    ASSERT_EQ(m.runs.size(), 2u);
+    EXPECT_EQ(m.runs[0].time_unit, "ms");
+    EXPECT_EQ(m.runs[1].mass_unit, "kg");
+    const std::vector<RunOutcome> runs = ProcessRuns(m, FlowRateOptions{}, nullptr);
+    for (const RunOutcome& r : runs) {
+      ASSERT_TRUE(r.ok) << r.error;
+      EXPECT_NEAR(r.result.q_kg_s, so.q_kg_s, 4 * r.result.q_se_kg_s);
+    }
+  }
+  WriteFile(dir / "bad.toml", "[[run]]\nfile = \"a.csv\"\noutlet_mm = 18\nbaffle_mm = 2\ntime_unit = \"hours\"\n");
+  try {
+    ReadManifest(dir / "bad.toml", ReadOptions{});
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_THAT(std::string(e.what()), AllOf(HasSubstr("bad.toml:5"), HasSubstr("\"hours\"")));
+  }
+}
+
+TEST(IncompleteFiles, ALastLineCutMidWriteIsNotReadAndWarned) {
+  // The logger stopped (or is still writing) in the middle of the last row: the log is read up
+  // to the last complete line with a warning, whatever part of the row is there, and gives the
+  // same flow rate as the log without that row.
+  SyntheticLoadcellOptions so;
+  so.seed = test::Seed() + 11;
+  so.q_kg_s = 12e-3;
+  const LoadcellLog truth = GenerateSyntheticLog(so, nullptr);
+  const std::string full = FormatLoadcellCsv(truth, LogFormat{}, {"rig 1"});
+  const std::size_t last_start = full.rfind('\n', full.size() - 2) + 1;
+  const std::string complete = full.substr(0, last_start);
+  const LoadcellLog reference = ParseLoadcellLog(complete, "log.csv", ReadOptions{});
+  const FlowRateResult q_ref = EstimateFlowRate(reference, FlowRateOptions{});
+  const std::string last = full.substr(last_start);  // e.g. "24.480,443\n"
+  std::vector<std::string> warnings;
+  LogSink previous = SetLogSink([&](LogLevel level, std::string_view m) {
+    if (level == LogLevel::kWarning) warnings.emplace_back(m);
+  });
+  for (std::size_t cut = 1; cut + 1 < last.size(); ++cut) {
+    SCOPED_TRACE("cut after " + last.substr(0, cut));
+    warnings.clear();
+    const LoadcellLog log = ParseLoadcellLog(complete + last.substr(0, cut), "log.csv", ReadOptions{});
+    EXPECT_EQ(log.size(), reference.size());
+    EXPECT_GT(log.incomplete_last_line, 0);
+    bool warned = false;
+    for (const std::string& w : warnings)
+      warned = warned || (w.find("no line end") != std::string::npos &&
+                          w.find(fmt::format("log.csv:{}", log.incomplete_last_line)) != std::string::npos);
+    EXPECT_TRUE(warned);
+    EXPECT_DOUBLE_EQ(EstimateFlowRate(log, FlowRateOptions{}).q_kg_s, q_ref.q_kg_s);
+  }
+  // A complete log (every row ends with a line end) gives no such warning.
+  warnings.clear();
+  EXPECT_EQ(ParseLoadcellLog(full, "log.csv", ReadOptions{}).incomplete_last_line, 0);
+  for (const std::string& w : warnings) EXPECT_EQ(w.find("no line end"), std::string::npos) << w;
+  SetLogSink(previous);
 }
 
 }  // namespace
