@@ -2,9 +2,11 @@
 // status 2, a message with file:line (or the reason) and no output for that file; in a campaign
 // a bad file is skipped, the others are processed and the exit status says so; outputs are not
 // overwritten without --force; the campaign table has the documented columns.
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -157,6 +159,61 @@ TEST(RateCli, CampaignSkipsABadFileAndWritesTheRest) {
   // within the 0.8 % repeat scatter.
   EXPECT_NEAR(q[0], 541.1, 0.02 * 541.1);
   EXPECT_NEAR(q[1], 477.1, 0.02 * 477.1);
+}
+
+
+TEST(RateCli, UnitsOutputsAndCutLinesAreCheckedBeforeTheAnalysis) {
+  test::ScratchDir dir("loadcell_cli_real");
+  const std::string clean = CleanLog(dir);
+  // The same log with its time stamps in ms (header time_ms): --time-unit s contradicts it.
+  std::stringstream in(clean);
+  std::string line, ms;
+  while (std::getline(in, line)) {
+    if (line.rfind("time_s,", 0) == 0) {
+      ms += "time_ms,mass_g\n";
+    } else if (!line.empty() && line[0] != '#') {
+      const std::size_t comma = line.find(',');
+      ms += std::to_string(std::lround(std::stod(line.substr(0, comma)) * 1000)) + line.substr(comma) + "\n";
+    } else {
+      ms += line + "\n";
+    }
+  }
+  Write(dir / "ms.csv", ms);
+  const test::CommandResult unit = test::RunHopper("rate " + (dir / "ms.csv") + " --time-unit s");
+  EXPECT_EQ(unit.status, 2) << unit.err;
+  EXPECT_THAT(unit.err, AllOf(HasSubstr("ms.csv:8:"), HasSubstr("--time-unit s contradicts"), HasSubstr("\"ms\""),
+                              HasSubstr("\"time_ms\"")));  // line 8: the header, after 7 comment lines
+  EXPECT_EQ(unit.out, "");
+  EXPECT_EQ(test::RunHopper("rate " + (dir / "ms.csv") + " --time-unit ms").status, 0);
+
+  // Two inputs with the same output name: an error naming both, before any file is analysed.
+  std::filesystem::create_directories(dir / "a");
+  std::filesystem::create_directories(dir / "b");
+  Write(dir / "a/run1.csv", clean);
+  Write(dir / "b/run1.csv", clean);
+  const test::CommandResult dup =
+      test::RunHopper("rate " + (dir / "a/run1.csv") + " " + (dir / "b/run1.csv") + " --out " + (dir / "out"));
+  EXPECT_EQ(dup.status, 2) << dup.err;
+  EXPECT_THAT(dup.err, AllOf(HasSubstr(dir / "a/run1.csv"), HasSubstr(dir / "b/run1.csv"), HasSubstr("files/run1.json")));
+  EXPECT_EQ(dup.out, "");  // no summary line: nothing was analysed
+  EXPECT_FALSE(std::filesystem::exists(dir / "out/files/run1.json"));
+
+  // An output folder that cannot be created (a file is in the way): found before the analysis.
+  Write(dir / "blocked", "a file, not a folder\n");
+  const test::CommandResult blocked = test::RunHopper("rate " + (dir / "clean.csv") + " --out " + (dir / "blocked/out"));
+  EXPECT_EQ(blocked.status, 2) << blocked.err;
+  EXPECT_THAT(blocked.err, HasSubstr("blocked/out"));
+  EXPECT_EQ(blocked.out, "");
+
+  // The logger stopped in the middle of the last row: read up to the last complete line.
+  // (the next row would be "<last time + 0.02>,<mass>"; only "<time>,4" of it was written).
+  const std::size_t last_row = clean.rfind('\n', clean.size() - 2) + 1;
+  const double last_time = std::stod(clean.substr(last_row, clean.find(',', last_row) - last_row));
+  Write(dir / "cut.csv", clean + fmt::format("{:.3f},4", last_time + 0.02));
+  const test::CommandResult cut = test::RunHopper("rate " + (dir / "cut.csv"));
+  EXPECT_EQ(cut.status, 0) << cut.err;
+  EXPECT_THAT(cut.err, AllOf(HasSubstr("cut.csv:"), HasSubstr("no line end")));
+  EXPECT_THAT(cut.out, HasSubstr("Q = "));
 }
 
 }  // namespace
