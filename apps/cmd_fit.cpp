@@ -5,8 +5,10 @@
 //
 // Units are the lab's: D and W_B in mm, d in mm, g* in m/s², Q in grains/s. The method, the
 // uncertainty model and the identifiability rule are in docs/fitting.md and fit/fit_report.hpp.
-// Exit status: 0 converged, 2 bad input (file, line, column and value named), 3 the fit did not
-// converge (the JSON is still written, with "converged": false and the termination status).
+// Exit status: 0 converged, 2 bad input (file, line, column and value named; negative y, magnitudes
+// beyond 1e100), 3 the fit did not converge or did not move from its start (NO_PROGRESS; the JSON
+// is still written, with "converged": false and the termination status). Rows without a value in
+// any used column (empty, nan, NA) are skipped alike for x, y, sigma and d, and listed.
 #include <fmt/format.h>
 
 #include <cmath>
@@ -50,6 +52,10 @@ struct FitCommandOptions {
   std::string out;
   bool force = false;
 };
+
+// Magnitudes that no hopper measurement has (x in mm, y e.g. in grains/s): warned, not refused.
+constexpr double kImplausibleX_mm = 1e5;
+constexpr double kImplausibleY = 1e12;
 
 std::string Num(double v, int precision = 6) { return std::isfinite(v) ? fmt::format("{:.{}g}", v, precision) : "-"; }
 
@@ -98,6 +104,8 @@ struct LoadedData {
   fit::FitData data;
   std::string x_column, y_column, sigma_column, d_source;
   std::vector<int> skipped_lines;
+  std::vector<std::string> skipped_columns;  // for each skipped line: the columns without a value
+  bool warned_magnitude = false;
   double pooled_relative_sd = 0.0;  // --sigma-model pooled
   int pooled_dof = 0;
 };
@@ -149,13 +157,20 @@ LoadedData LoadData(const FitCommandOptions& c, const fit::FitOptions& o) {
     loaded.data.grain_mm = {2.0};
   }
   const int flags_col = table.HasColumn("flags") ? table.Column("flags") : -1;
+  // A row with no value (empty, nan, NA) in any column the fit uses is skipped, the same for x, y,
+  // sigma and d (e.g. a configuration whose repeats all clogged), with a warning naming the line
+  // and the columns; a cell that is not a number is an error.
+  const std::vector<std::pair<int, std::string>> used_columns = {
+      {x_col, loaded.x_column}, {y_col, loaded.y_column}, {sigma_col, c.sigma_column.empty() ? std::string(info.default_sigma_column) : c.sigma_column},
+      {sd_col, c.sd_column}, {n_col, c.n_column}, {d_col, c.d_column}};
   for (int r = 0; r < static_cast<int>(table.rows.size()); ++r) {
-    // A configuration without a flow rate (e.g. every repeat clogged) has empty cells: skipped.
-    if (table.IsEmpty(r, y_col) || (sigma_col >= 0 && table.IsEmpty(r, sigma_col)) ||
-        (sd_col >= 0 && table.IsEmpty(r, sd_col))) {
+    std::string missing;
+    for (const auto& [col, name] : used_columns)
+      if (col >= 0 && table.IsEmpty(r, col)) missing += (missing.empty() ? "" : ", ") + name;
+    if (!missing.empty()) {
       loaded.skipped_lines.push_back(table.lines[r]);
-      LogWarning("{}:{}: no value in column \"{}\"{}{}; row skipped", c.data_path, table.lines[r],
-                 table.IsEmpty(r, y_col) ? loaded.y_column : loaded.sigma_column,
+      loaded.skipped_columns.push_back(missing);
+      LogWarning("{}:{}: no value in column(s) {}{}{}; row skipped", c.data_path, table.lines[r], missing,
                  flags_col >= 0 && !table.IsEmpty(r, flags_col) ? " (flags: " : "",
                  flags_col >= 0 && !table.IsEmpty(r, flags_col) ? table.rows[r][flags_col] + ")" : "");
       continue;
@@ -169,7 +184,16 @@ LoadedData LoadData(const FitCommandOptions& c, const fit::FitOptions& o) {
     }
     if (d_col >= 0) loaded.data.grain_mm.push_back(table.Number(r, d_col));
     loaded.data.line.push_back(table.lines[r]);
+    const double x = loaded.data.x.back(), y = loaded.data.y.back();
+    if (!loaded.warned_magnitude && (std::abs(x) > kImplausibleX_mm || std::abs(y) > kImplausibleY)) {
+      LogWarning("{}:{}: {} = {:.6g}, {} = {:.6g}: implausible magnitudes for a hopper (x in mm, y e.g. in "
+                 "grains/s); check the units",
+                 c.data_path, table.lines[r], loaded.x_column, x, loaded.y_column, y);
+      loaded.warned_magnitude = true;
+    }
   }
+  loaded.data.x_name = loaded.x_column;
+  loaded.data.y_name = loaded.y_column;
   if (d_col >= 0 && loaded.data.grain_mm.empty()) loaded.data.grain_mm = {2.0};
   if (pooled)
     loaded.data.sigma = fit::PooledRelativeSigma(loaded.data.y, sd, n_used, c.data_path, &loaded.pooled_relative_sd,
@@ -203,7 +227,12 @@ std::string ReadableTable(const fit::FitReport& r, const FitCommandOptions& c, c
     s += fmt::format("sigma model: pooled relative repeat scatter {:.4g} % ({} degrees of freedom), sigma_i = s Q_i / "
                      "sqrt(n_used_i)\n",
                      100 * d.pooled_relative_sd, d.pooled_dof);
-  if (!d.skipped_lines.empty()) s += fmt::format("skipped rows without a value: {} row(s)\n", d.skipped_lines.size());
+  if (!d.skipped_lines.empty()) {
+    s += fmt::format("skipped rows without a value: {} row(s):", d.skipped_lines.size());
+    for (std::size_t k = 0; k < d.skipped_lines.size(); ++k)
+      s += fmt::format("{} line {} ({})", k ? "," : "", d.skipped_lines[k], d.skipped_columns[k]);
+    s += "\n";
+  }
   s += fmt::format("status: {} ({}) after {} iterations; loss {}\n", r.converged ? "converged" : "NOT CONVERGED",
                    r.termination, r.iterations, r.loss);
   s += fmt::format("{:<8} {:>13} {:>12} {:>12} {:>27}  {:<12} {}\n", "param", "value", "sigma", "sigma_scaled",
@@ -275,6 +304,7 @@ void RunFit(const FitCommandOptions& c, AppContext& context) {
                  {"sigma_column", loaded.sigma_column},
                  {"d_source", loaded.d_source},
                  {"skipped_lines", loaded.skipped_lines},
+                 {"skipped_columns", loaded.skipped_columns},
                  {"sigma_model", c.sigma_model}};
     if (c.sigma_model == "pooled") {
       j["data"]["pooled_relative_sd"] = loaded.pooled_relative_sd;

@@ -34,6 +34,11 @@ constexpr double kNullComponent = 0.1;
 constexpr double kMinReciprocalCondition = 1e-14;
 // A value this close to a bound (relative to max(1, |bound|)) is "at the bound".
 constexpr double kAtBoundTolerance = 1e-7;
+// Input magnitudes (CheckFitData): refused beyond kMaxMagnitude (and below its inverse).
+constexpr double kMaxMagnitude = 1e100;
+// A solve that ends at iteration 0 (no step) is "did not move" when max_j |p_j dcost/dp_j| / cost exceeds
+// this at its end (a true optimum has a gradient at round-off level).
+constexpr double kNoProgressRelativeGradient = 1e-6;
 // Grid sizes of the starting-value scans.
 constexpr int kStartGridSize = 400;
 
@@ -217,16 +222,36 @@ void CheckFitData(const FitData& data, const FitOptions& options, const std::str
     throw InputError(fmt::format("{}: {} usable points; the {} law with these options needs at least {} (free "
                                  "parameters + 1)",
                                  source, n, ToString(options.law), MinimumPoints(options)));
+  const std::string x_name = data.x_name.empty() ? std::string(info.x_name) : data.x_name;
+  const std::string y_name = data.y_name.empty() ? std::string("y") : data.y_name;
+  const char* quantity = options.law == Law::kVelocity ? "velocity" : options.law == Law::kHeight ? "transition height"
+                                                                                                  : "flow rate";
+  // |v| within 1e-100..1e100: chi^2 sums squares of ratios of such numbers.
+  auto representable = [](double v) { return v == 0.0 || (std::abs(v) <= kMaxMagnitude && std::abs(v) >= 1.0 / kMaxMagnitude); };
+  auto check_magnitude = [&](int i, const std::string& name, double v) {
+    if (!representable(v))
+      throw InputError(fmt::format("{}: column \"{}\" = {:.6g}: outside the magnitudes a fit can handle (|value| "
+                                   "within {:g}..{:g}; change the unit)",
+                                   where(i), name, v, 1.0 / kMaxMagnitude, kMaxMagnitude));
+  };
   for (int i = 0; i < n; ++i) {
     const bool x_ok = IsSaturating(options.law) ? data.x[i] >= 0.0 : data.x[i] > 0.0;
     if (!std::isfinite(data.x[i]) || !x_ok)
-      throw InputError(fmt::format("{}: {} = {} violates {} {} 0", where(i), info.x_name, data.x[i], info.x_name,
+      throw InputError(fmt::format("{}: {} = {} violates {} {} 0", where(i), x_name, data.x[i], x_name,
                                    IsSaturating(options.law) ? ">=" : ">"));
-    if (!std::isfinite(data.y[i])) throw InputError(fmt::format("{}: y = {} is not finite", where(i), data.y[i]));
+    if (!std::isfinite(data.y[i]))
+      throw InputError(fmt::format("{}: column \"{}\" = {} is not finite", where(i), y_name, data.y[i]));
+    if (data.y[i] < 0.0)
+      throw InputError(fmt::format("{}: column \"{}\" = {}: a negative {} is not physical (expected >= 0)", where(i),
+                                   y_name, data.y[i], quantity));
     if (data.weighted() && !(data.sigma[i] > 0.0 && std::isfinite(data.sigma[i])))
       throw InputError(fmt::format("{}: standard error = {} violates 0 < sigma < inf", where(i), data.sigma[i]));
     if (!(data.Grain(i) > 0.0 && std::isfinite(data.Grain(i))))
       throw InputError(fmt::format("{}: d_mm = {} violates d_mm > 0", where(i), data.Grain(i)));
+    check_magnitude(i, x_name, data.x[i]);
+    check_magnitude(i, y_name, data.y[i]);
+    if (data.weighted()) check_magnitude(i, "standard error", data.sigma[i]);
+    check_magnitude(i, "d_mm", data.Grain(i));
   }
   if (IsSaturating(options.law) && options.y0_mode == Y0Mode::kWideMean) {
     int wide = 0;
@@ -541,6 +566,31 @@ FitReport FitLaw(const FitData& data, const FitOptions& options) {
   report.converged = (summary.termination_type == ceres::CONVERGENCE) && finite;
   if (summary.termination_type == ceres::CONVERGENCE && !finite)
     report.message += " (but the parameters or the model are not finite)";
+  // No step taken: Ceres' gradient and parameter tolerances are absolute, so with large numbers
+  // (y ~ 1e20) it may stop at the starting values and call that convergence. Only a start where
+  // the scale-free gradient |p_j dcost/dp_j| / cost vanishes is an optimum.
+  if (report.converged && report.iterations == 0) {
+    std::vector<double*> free_blocks;
+    for (int j = 0; j < 3; ++j)
+      if (!fixed[j]) free_blocks.push_back(&p[j]);
+    ceres::Problem::EvaluateOptions eval;
+    eval.parameter_blocks = free_blocks;
+    double cost = 0.0;
+    std::vector<double> gradient;
+    if (!free_blocks.empty() && problem.Evaluate(eval, &cost, nullptr, &gradient, nullptr)) {
+      double relative = 0.0;
+      for (std::size_t a = 0; a < free_blocks.size(); ++a)
+        relative = std::max(relative, std::abs(*free_blocks[a] * gradient[a]) / std::max(cost, 1e-300));
+      if (!(relative <= kNoProgressRelativeGradient)) {
+        report.converged = false;
+        report.termination = "NO_PROGRESS";
+        report.message = fmt::format(
+            "the solver stopped at its starting values without a step although the relative gradient there is {:.3g} "
+            "(not an optimum); its tolerances do not suit numbers of this size: give the data in another unit",
+            relative);
+      }
+    }
+  }
 
   // Parameters at a bound are flagged (rule 1) but stay in the covariance, which is the
   // unconstrained linearisation: a parameter degenerate with one at a bound then shows a large σ.

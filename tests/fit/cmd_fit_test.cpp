@@ -172,5 +172,58 @@ TEST(CmdFitTest, LabSampleCampaignGivesBackTheGeneratingLaw) {
   }
 }
 
+
+// Non-physical, missing and absurd values in the table given to `hopper fit`.
+TEST(CmdFitTest, NegativeMissingAndAbsurdValues) {
+  test::ScratchDir dir("cmd_fit_values");
+  auto table = [&](const std::string& name, const std::vector<std::string>& rows) {
+    std::ofstream out(dir / name);
+    out << "D_mm,Q_grains_per_s,Q_se_grains_per_s\n";
+    for (const std::string& r : rows) out << r << "\n";
+    return dir / name;
+  };
+  // Beverloo values 5.3 sqrt(2.5364) (D - 3.2)^1.5 with 1 % errors.
+  const std::vector<std::string> good = {"10,149.3,1.5", "14,299.1,3", "18,479.6,4.8", "22,686.9,6.9", "26,916.8,9.2",
+                                         "30,1166.4,11.7"};
+  std::vector<std::string> negative = good;
+  negative[2] = "18,-479.6,4.8";
+  auto r = RunHopper("fit beverloo --data " + table("neg.csv", negative));
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("neg.csv:4: column \"Q_grains_per_s\" = -479.6: a negative flow rate is not physical"),
+            std::string::npos) << r.err;
+
+  // NaN in x and in y: both rows skipped alike, named with their line and column.
+  std::vector<std::string> with_nan = good;
+  with_nan[1] = "nan,299.1,3";
+  with_nan[3] = "22,NaN,6.9";
+  r = RunHopper("fit beverloo --data " + table("nan.csv", with_nan) + " --out " + dir / "nan.json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("nan.csv:3: no value in column(s) D_mm; row skipped"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("nan.csv:5: no value in column(s) Q_grains_per_s; row skipped"), std::string::npos) << r.err;
+  EXPECT_NE(r.out.find("skipped rows without a value: 2 row(s): line 3 (D_mm), line 5 (Q_grains_per_s)"),
+            std::string::npos) << r.out;
+  const nlohmann::json j = ReadJson(dir / "nan.json");
+  EXPECT_EQ(j["data"]["skipped_lines"], nlohmann::json::array({3, 5}));
+  EXPECT_EQ(j["n_points"], 4);
+
+  // 1e300: refused (exit 2); 1e20 grains/s: the solver does not move, which is not convergence (exit 3).
+  std::vector<std::string> huge, big;
+  for (const std::string& g : good) {
+    const std::size_t a = g.find(','), b = g.rfind(',');
+    huge.push_back(g.substr(0, a) + "," + g.substr(a + 1, b - a - 1) + "e298," + g.substr(b + 1) + "e298");
+    big.push_back(g.substr(0, a) + "," + g.substr(a + 1, b - a - 1) + "e18," + g.substr(b + 1) + "e18");
+  }
+  r = RunHopper("fit beverloo --data " + table("huge.csv", huge));
+  EXPECT_EQ(r.status, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("huge.csv:2: column \"Q_grains_per_s\""), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("outside the magnitudes a fit can handle"), std::string::npos) << r.err;
+  r = RunHopper("fit beverloo --data " + table("big.csv", big));
+  EXPECT_EQ(r.status, 3) << r.out << r.err;
+  EXPECT_NE(r.out.find("status: NOT CONVERGED (NO_PROGRESS) after 0 iterations"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("implausible magnitudes"), std::string::npos) << r.err;
+  r = RunHopper("fit beverloo --data " + table("good.csv", good));
+  EXPECT_EQ(r.status, 0) << r.out << r.err;
+}
+
 }  // namespace
 }  // namespace hopper::fit

@@ -362,5 +362,51 @@ TEST(FitLawHardTest, BadInputIsRejectedWithLocation) {
   EXPECT_THROW(FitLaw(data, o), InputError);
 }
 
+
+// Non-physical and absurd inputs (issue: negative Q gave C = -5.16 with R^2 = 1; 1e300 data and
+// even 1e20 data "converged after 0 iterations", exit 0).
+TEST(FitLawHardTest, NegativeFlowRateIsAnErrorNamingColumnLineAndValue) {
+  std::mt19937_64 rng(test::Seed() + 31);
+  FitData data = MakeData(Law::kBeverloo, kBeverlooTruth, Outlets(), 0.01, 0.0, rng);
+  data.line = std::vector<int>(data.size());
+  for (int i = 0; i < data.size(); ++i) data.line[i] = i + 2;
+  data.y_name = "Q_grains_per_s";
+  for (double& y : data.y) y = -y;  // every point negative: the fit found C < 0 with R^2 = 1
+  try {
+    CheckFitData(data, Options(Law::kBeverloo), "campaign.csv");
+    FAIL() << "no error for a negative flow rate";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("campaign.csv:2: column \"Q_grains_per_s\" = -"), std::string::npos) << m;
+    EXPECT_NE(m.find("negative flow rate is not physical"), std::string::npos) << m;
+  }
+  for (double& y : data.y) y = -y;
+  data.y[3] = -1.0;  // one point
+  EXPECT_THROW(CheckFitData(data, Options(Law::kBeverloo), "campaign.csv"), InputError);
+}
+
+TEST(FitLawHardTest, AbsurdMagnitudesAreRefusedAndAFitThatDidNotMoveIsNotConverged) {
+  std::mt19937_64 rng(test::Seed() + 37);
+  const FitData base = MakeData(Law::kBeverloo, kBeverlooTruth, Outlets(), 0.01, 0.0, rng);
+  auto scaled = [&](double f) {
+    FitData d = base;
+    for (int i = 0; i < d.size(); ++i) {
+      d.y[i] *= f;
+      d.sigma[i] *= f;
+    }
+    return d;
+  };
+  EXPECT_THROW(CheckFitData(scaled(1e300), Options(Law::kBeverloo), "big.csv"), InputError);
+  // 1e18 grains/s: representable, but Ceres' absolute tolerances stop it at the start.
+  const FitReport big = FitLaw(scaled(1e18), Options(Law::kBeverloo));
+  EXPECT_FALSE(big.converged);
+  EXPECT_EQ(big.termination, "NO_PROGRESS") << big.message;
+  EXPECT_EQ(big.iterations, 0);
+  // The same data in a sane unit converges (the check does not refuse honest fits), to the truth.
+  const FitReport sane = FitLaw(base, Options(Law::kBeverloo));
+  ExpectWithin3Sigma(sane, kBeverlooTruth);
+  EXPECT_GT(sane.iterations, 0);
+}
+
 }  // namespace
 }  // namespace hopper::fit

@@ -43,6 +43,7 @@ struct FitData {
   std::vector<double> sigma;     // standard error of y (same unit), or empty
   std::vector<double> grain_mm;  // grain diameter d per point, or a single value
   std::vector<int> line;         // input file line of each point (optional, for reports)
+  std::string x_name, y_name;    // column names for messages ("" = the law's D_mm / W_B_mm and "y")
 
   int size() const { return static_cast<int>(x.size()); }
   double Grain(int i) const { return grain_mm.size() == 1 ? grain_mm[0] : grain_mm[i]; }
@@ -79,8 +80,11 @@ struct FitOptions {
 // The minimum number of points for `options` (free parameters + 1, so that dof >= 1).
 int MinimumPoints(const FitOptions& options);
 
-// Checks the data against the options: sizes, finite values, σ > 0, d > 0, x > 0, enough points,
-// wide hoppers present for kWideMean. Throws InputError naming `source` (the file) and the line.
+// Checks the data against the options: sizes, finite values, σ > 0, d > 0, x > 0, y >= 0 (every
+// law describes a non-negative quantity: a negative flow rate, speed or height is not physical),
+// magnitudes within 1e-100..1e100 (their squares must not over- or underflow), enough points,
+// wide hoppers present for kWideMean. Throws InputError naming `source` (the file), the line, the
+// column and the value.
 void CheckFitData(const FitData& data, const FitOptions& options, const std::string& source);
 
 // Automatic starting values in the law's parameter order (see the file comment). y0 of a
@@ -103,7 +107,10 @@ std::vector<double> PooledRelativeSigma(const std::vector<double>& y, const std:
                                         double* pooled_relative_sd, int* pooled_dof);
 
 // Fits the law. Input problems throw InputError (call CheckFitData first for file-aware messages);
-// numerical failure is reported in the FitReport (converged = false), never thrown.
+// numerical failure is reported in the FitReport (converged = false), never thrown. A solve that
+// stops at its starting values without a single step while the (scale-free) gradient there is
+// not zero is not converged: termination "NO_PROGRESS" (Ceres' tolerances are absolute, so at
+// large magnitudes it may declare convergence at the start).
 FitReport FitLaw(const FitData& data, const FitOptions& options);
 
 }  // namespace hopper::fit
