@@ -38,7 +38,7 @@ constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate toler
 // was chosen on synthetic logs (tests/exp/loadcell/real_data_test.cpp) as the lowest at which
 // 1/f noise, drift and settling give >= 90 % coverage, at the price of wider intervals on about
 // half of the logs with the standard noise (coverage 95 % -> 98 %).
-constexpr double kVarianceRatioLevel = 0.65;
+constexpr double kVarianceRatioLevel = 0.6;
 constexpr double kMinVarianceRatio = 1.1;
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
@@ -461,6 +461,31 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       cand.swap(next);
       q_ref = Median(cand);
     }
+    // Still too loose (slow flow, long rate window): the scatter may come from the ramps alone.
+    // Take it once more from the longest run of consecutive blocks whose rate is within the
+    // largest tolerance allowed (the steady part, with little of the ramps at its ends).
+    if (q_ref > 0.0 && tol > kMaxRelativeTolerance * q_ref) {
+      std::vector<double> run, longest;
+      for (std::size_t j : existing) {
+        if (std::isfinite(rate[j]) && std::abs(rate[j] - q_ref) <= kMaxRelativeTolerance * q_ref) {
+          run.push_back(rate[j]);
+        } else {
+          if (run.size() > longest.size()) longest.swap(run);
+          run.clear();
+        }
+      }
+      if (run.size() > longest.size()) longest.swap(run);
+      if (longest.size() >= 10) {
+        const double center = Median(longest);
+        const double sigma_run = std::max(RobustSigma(longest, center), sigma_quantum);
+        const double tol_run = std::max(options.rate_tolerance * center, 4.0 * sigma_run);
+        if (tol_run <= kMaxRelativeTolerance * center) {
+          q_ref = center;
+          sigma_rate = sigma_run;
+          tol = tol_run;
+        }
+      }
+    }
     if (q_ref > 0.0 && tol <= kMaxRelativeTolerance * q_ref) break;
   }
   // A looser tolerance would let the start transient or the drain pass for steady flow.
@@ -658,25 +683,35 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // follows about an F(G_L - 1, G_1 - 1) law; a ratio above its kVarianceRatioLevel quantile
   // (and above kMinVarianceRatio) means the
   // residuals are correlated beyond what the error model assumes. The error is then taken from
-  // the batch length with the largest such variance, with its own (fewer) degrees of freedom,
-  // and the result is flagged "error_widened".
+  // the batch length with the largest such variance (CR3, with its own, fewer, degrees of
+  // freedom), and the result is flagged "error_widened". (Scaling the 1 s estimate by the ratio
+  // instead, or asking every longer batch length to show a ratio above 1, gave only 83-88 %
+  // coverage with drift and settling.)
   res.error_variance_ratio = 1.0;
   res.error_batch_used_s = options.error_batch_s;
   if (std::isfinite(var_q) && var_q > 0.0) {
     double best = var_q;
     int g1 = 0;
     const double v1 = batch_variance(options.error_batch_s, &g1, 1);
+    struct Longer {
+      double batch_s, ratio, variance;
+      int batches;
+    };
+    std::vector<Longer> longer;
     for (double batch_s = 2.0 * options.error_batch_s;; batch_s *= 2.0) {
       int gl = 0;
       const double vl2 = batch_variance(batch_s, &gl, 1);
       if (gl < 4 || !std::isfinite(vl2)) break;
-      const double ratio = vl2 / v1;
-      res.error_variance_ratio = std::max(res.error_variance_ratio, ratio);
-      const double vl = batch_variance(batch_s, &gl, 2);
-      if (ratio > std::max(kMinVarianceRatio, gsl_cdf_fdist_Pinv(kVarianceRatioLevel, gl - 1.0, g1 - 1.0)) && vl > best) {
-        best = vl;
-        res.error_batch_used_s = batch_s;
-        batches = gl;
+      int g3 = 0;
+      longer.push_back({batch_s, vl2 / v1, batch_variance(batch_s, &g3, 2), gl});
+      res.error_variance_ratio = std::max(res.error_variance_ratio, vl2 / v1);
+    }
+    for (const Longer& l : longer) {
+      if (l.ratio > std::max(kMinVarianceRatio, gsl_cdf_fdist_Pinv(kVarianceRatioLevel, l.batches - 1.0, g1 - 1.0)) &&
+          l.variance > best) {
+        best = l.variance;
+        res.error_batch_used_s = l.batch_s;
+        batches = l.batches;
       }
     }
     if (best > var_q) {

@@ -11,7 +11,9 @@
 //      if it still does, the log is rejected (give a window by hand) rather than mis-windowed.
 //   3. Plateau rate Q_ref = median of the rates near the upper end of their distribution,
 //      refined twice; a block is "steady" when |rate - Q_ref| <= max(rate_tolerance Q_ref,
-//      4 sigma_rate). Runs of steady blocks are cut by edge_margin_s on both sides (the start
+//      4 sigma_rate); sigma_rate is the smaller of the rates' MAD and the noise from second
+//      differences of the block medians, never below the quantisation floor q / (T sqrt 6) of a
+//      reading with resolution q (on a clean 1 g log the rates are whole g/s and their MAD is 0). Runs of steady blocks are cut by edge_margin_s on both sides (the start
 //      transient: gate opening, impact of the first grains; the drain at the end) and kept when
 //      longer than min_segment_s. What lies between two kept runs is reported as an interruption
 //      ("pause" when the fitted lines on both sides are offset by more than 0.2 s of flow,
@@ -32,6 +34,14 @@
 //      (independent residuals) is reported beside it. Kernel (Newey-West/Andrews) and AR(p)
 //      spectral estimates were tried first and covered the truth in only 62-90 % of synthetic
 //      logs: with ~15 s of data they underestimate the long-run variance.
+//      Slowly varying noise (1/f, drift, a settling container) is correlated beyond 1 s: the
+//      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
+//      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
+//      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
+//      Slowly varying noise (1/f, drift, a settling container) is correlated beyond 1 s: the
+//      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
+//      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
+//      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
 // Tare: median of the samples before the flow starts (with an error from their scatter and
 // lag-1 correlation); the discharged mass is the median after the flow ends minus the tare.
 //
