@@ -38,10 +38,6 @@
 //      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
 //      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
 //      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
-//      Slowly varying noise (1/f, drift, a settling container) is correlated beyond 1 s: the
-//      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
-//      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
-//      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
 // Tare: median of the samples before the flow starts (with an error from their scatter and
 // lag-1 correlation); the discharged mass is the median after the flow ends minus the tare.
 //
