@@ -35,11 +35,13 @@ constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate toler
 // Variance-ratio test of the error (see EstimateFlowRate): the quantile of F(G_L - 1, G_1 - 1)
 // above which the longer batches are taken, and the smallest ratio that counts. With ~16 s of
 // steady flow there are only 4-8 long batches, so the test has little power at 95 %: the level
-// was chosen on synthetic logs (tests/exp/loadcell/real_data_test.cpp) as the lowest at which
-// 1/f noise, drift and settling give >= 90 % coverage, at the price of wider intervals on about
-// half of the logs with the standard noise (coverage 95 % -> 98 %).
-constexpr double kVarianceRatioLevel = 0.6;
+// was chosen on synthetic logs (tests/exp/loadcell/real_data_test.cpp); it widens the interval on
+// about half of the logs with the standard noise too (coverage 95 % -> 97-98 %).
+constexpr double kVarianceRatioLevel = 0.5;
 constexpr double kMinVarianceRatio = 1.1;
+// Leverage cap of the CR3 correction for the long batches: near the end of a run a long batch
+// has h ~ 0.7-0.9, and (1 - h)^-2 = 10-100 blew the SE up 20-fold on honest two-run logs.
+constexpr double kMaxLongBatchLeverage = 0.5;
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
 double MedianInPlace(std::vector<double>& v) {
@@ -649,13 +651,18 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // (MacKinnon & White 1985; Bell & McCaffrey 2002).
   // `power` 2: CR3, the error estimate; 1: CR2 (each batch / sqrt(1 - h_b)), nearly unbiased for
   // independent batches at every batch length, so the variance-ratio test below compares like with like.
-  auto batch_variance = [&](double batch_s, int* batches, int power) {
+  auto batch_variance = [&](double batch_s, int* batches, int power, double max_h) {
     std::vector<double> batch_sum, batch_leverage;
     int current_seg = -1;
     double batch_start = 0.0;
     for (std::size_t r = 0; r < nu; ++r) {
       const double t = log.time_s[used[r]];
-      if (seg_of[r] != current_seg || t >= batch_start + batch_s) {
+      // A run shorter than two batches keeps the batches of error_batch_s: one batch holding
+      // most of a run has its residual sum pinned near 0 by the run's own intercept, and the
+      // leverage correction would blow it up (a 20-fold SE was seen after a knock).
+      const double run_s = runs[seg_of[r]].end_s - runs[seg_of[r]].start_s;
+      const double length = run_s >= 2.0 * batch_s ? batch_s : options.error_batch_s;
+      if (seg_of[r] != current_seg || t >= batch_start + length) {
         batch_sum.push_back(0.0);
         batch_leverage.push_back(0.0);
         current_seg = seg_of[r];
@@ -667,14 +674,14 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
     }
     double v = 0.0;
     for (std::size_t b = 0; b < batch_sum.size(); ++b) {
-      const double h = std::min(batch_leverage[b], 0.9);
+      const double h = std::min(batch_leverage[b], max_h);
       v += batch_sum[b] * batch_sum[b] / std::pow(1.0 - h, power);
     }
     *batches = static_cast<int>(batch_sum.size());
     return *batches > 1 ? v : kNaN;
   };
   int batches = 0;
-  double var_q = batch_variance(options.error_batch_s, &batches, 2);
+  double var_q = batch_variance(options.error_batch_s, &batches, 2, 0.9);
   double g = static_cast<double>(batches);
   // Slowly varying noise (1/f, drift, a settling container) is correlated over more than a batch:
   // the batches are then not independent and Var(q) above is too small. Variance-ratio test: the
@@ -692,7 +699,7 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   if (std::isfinite(var_q) && var_q > 0.0) {
     double best = var_q;
     int g1 = 0;
-    const double v1 = batch_variance(options.error_batch_s, &g1, 1);
+    const double v1 = batch_variance(options.error_batch_s, &g1, 1, 0.9);
     struct Longer {
       double batch_s, ratio, variance;
       int batches;
@@ -700,10 +707,10 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
     std::vector<Longer> longer;
     for (double batch_s = 2.0 * options.error_batch_s;; batch_s *= 2.0) {
       int gl = 0;
-      const double vl2 = batch_variance(batch_s, &gl, 1);
-      if (gl < 4 || !std::isfinite(vl2)) break;
+      const double vl2 = batch_variance(batch_s, &gl, 1, 0.9);
+      if (gl < 4 || !std::isfinite(vl2) || batch_s > 0.5 * res.steady_duration_s) break;
       int g3 = 0;
-      longer.push_back({batch_s, vl2 / v1, batch_variance(batch_s, &g3, 2), gl});
+      longer.push_back({batch_s, vl2 / v1, batch_variance(batch_s, &g3, 2, kMaxLongBatchLeverage), gl});
       res.error_variance_ratio = std::max(res.error_variance_ratio, vl2 / v1);
     }
     for (const Longer& l : longer) {

@@ -93,9 +93,10 @@ TEST(FlowRate, AccuracyAndCoverageOverManySeeds) {
                100 * sorted.back(), coverage);
   EXPECT_LT(median, 0.003);
   EXPECT_GE(coverage, 0.90);
-  // The upper limit was 0.98 before the variance-ratio widening of the error (docs/loadcell.md):
-  // it widens the interval on part of these logs too, and the coverage is now 0.98-1.00 by seed.
-  EXPECT_LE(coverage, 1.0);
+  // The upper limit was 0.98 before the variance-ratio widening of the error (docs/loadcell.md),
+  // which widens the interval on part of these logs too (coverage 0.983 at the default seed, 0.992
+  // with seed 7).
+  EXPECT_LE(coverage, 0.995);
 }
 
 TEST(FlowRate, HuberFitAgreesWithGslRobustRegression) {
