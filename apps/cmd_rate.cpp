@@ -7,7 +7,8 @@
 //   hopper rate FILE.csv [FILE2.csv ...] [--window 2.0:12.5] [--time-col t] [--mass-col 2] ...
 //       -> one summary line per file on stdout; with --out DIR also DIR/files/<name>.json.
 // Before any analysis: two inputs that would write the same files/<name>.json are an error naming
-// both, and the output folder is created and test-written (an unwritable --out is an error).
+// both, the output folder is created and test-written (an unwritable --out is an error), and the
+// header of every log is read and checked (columns, units): all failures listed, exit 2.
 #include <fmt/format.h>
 
 #include <unistd.h>
@@ -195,6 +196,8 @@ void Run(const RateOptions& o, AppContext& context) {
     for (const auto& c : manifest.runs) CheckOutputWritable(out_dir + "/files/" + c.name + ".json", o.force);
     ProbeWritableFolder(out_dir + "/files");
   }
+  // Every log's header (columns, units) is checked before any file is analysed.
+  loadcell::CheckRunHeaders(manifest);
 
   Provenance provenance = MakeProvenance();
   provenance.command = CommandLine();

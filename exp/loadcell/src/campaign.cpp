@@ -330,14 +330,40 @@ Manifest ReadManifest(const std::string& path, const ReadOptions& base) {
   return m;
 }
 
+namespace {
+
+ReadOptions RunReadOptions(const RunConfiguration& config, const ReadOptions& read) {
+  ReadOptions run_read = read;
+  if (!config.time_unit.empty()) run_read.time_unit = config.time_unit;
+  if (!config.mass_unit.empty()) run_read.mass_unit = config.mass_unit;
+  return run_read;
+}
+
+}  // namespace
+
+void CheckRunHeaders(const Manifest& manifest) {
+  std::vector<std::string> errors;
+  for (const RunConfiguration& c : manifest.runs) {
+    ReadOptions header = RunReadOptions(c, manifest.read);
+    header.header_only = true;
+    try {
+      ReadLoadcellLog(c.file, header);
+    } catch (const InputError& e) {
+      errors.push_back(fmt::format("{} (listed at {})", e.what(), c.where));
+    }
+  }
+  if (errors.empty()) return;
+  std::string text;
+  for (const std::string& e : errors) text += "\n  " + e;
+  throw InputError(fmt::format("{} of {} log(s) cannot be read as given (nothing was analysed):{}", errors.size(),
+                               manifest.runs.size(), text));
+}
+
 RunOutcome ProcessRun(const RunConfiguration& config, const ReadOptions& read, const FlowRateOptions& flow) {
   RunOutcome out;
   out.config = config;
   try {
-    ReadOptions run_read = read;
-    if (!config.time_unit.empty()) run_read.time_unit = config.time_unit;
-    if (!config.mass_unit.empty()) run_read.mass_unit = config.mass_unit;
-    const LoadcellLog log = ReadLoadcellLog(config.file, run_read);
+    const LoadcellLog log = ReadLoadcellLog(config.file, RunReadOptions(config, read));
     FlowRateOptions f = flow;
     if (config.window_s) f.window_s = config.window_s;
     out.result = EstimateFlowRate(log, f);

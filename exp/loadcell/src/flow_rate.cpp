@@ -722,7 +722,7 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       }
     }
     if (best > var_q) {
-      LogWarning("{}: the residuals are correlated beyond {:g} s batches (variance ratio {:.3g}); the standard error "
+      LogInfo("{}: the residuals are correlated beyond {:g} s batches (variance ratio {:.3g}); the standard error "
                  "is taken from {:g} s batches ({} of them) and is {:.3g} times larger",
                  log.source, options.error_batch_s, best / var_q, res.error_batch_used_s, batches, std::sqrt(best / var_q));
       var_q = best;

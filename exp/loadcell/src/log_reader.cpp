@@ -255,6 +255,15 @@ bool ReadOptions::Validate(std::string* why) const {
 LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(fmt::format("{}: cannot open the load-cell log for reading", path));
+  if (options.header_only) {
+    // The header and the first rows (for the delimiter and decimal separator) are enough.
+    std::string head(64 * 1024, '\0');
+    in.read(head.data(), static_cast<std::streamsize>(head.size()));
+    head.resize(static_cast<std::size_t>(in.gcount()));
+    const std::size_t last_nl = head.rfind('\n');
+    if (in.gcount() == 64 * 1024 && last_nl != std::string::npos) head.resize(last_nl + 1);
+    return ParseLoadcellLog(head, path, options);
+  }
   std::stringstream ss;
   ss << in.rdbuf();
   if (in.bad()) throw InputError(fmt::format("{}: read error", path));
@@ -447,6 +456,11 @@ LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source,
     }
   }
   setup_columns();
+  if (options.header_only) {
+    log.delimiter = delimiter;
+    log.decimal = decimal;
+    return log;
+  }
   while (cursor.Next(&line)) add_row(line, cursor.number);
 
   if (log.time_s.size() < static_cast<std::size_t>(options.min_samples))

@@ -226,6 +226,25 @@ TEST(Units, GivenPerRunInTomlAndCsvManifests) {
       EXPECT_NEAR(r.result.q_kg_s, so.q_kg_s, 4 * r.result.q_se_kg_s);
     }
   }
+  // Every header is checked before any log is analysed: a run unit that contradicts its header
+  // (b.csv declares none, so give it a header that does) and a missing file, both listed.
+  std::string b_ms = b;
+  b_ms.replace(0, b_ms.find('\n'), "time_ms,mass_kg");
+  WriteFile(dir / "b_ms.csv", b_ms);
+  WriteFile(dir / "pre.toml",
+            "[defaults]\noutlet_mm = 18\nbaffle_mm = 2\n"
+            "[[run]]\nfile = \"a.csv\"\ntime_unit = \"ms\"\nmass_unit = \"g\"\n"
+            "[[run]]\nfile = \"b_ms.csv\"\ntime_unit = \"s\"\n"
+            "[[run]]\nfile = \"gone.csv\"\ntime_unit = \"s\"\nmass_unit = \"g\"\n");
+  const Manifest pre = ReadManifest(dir / "pre.toml", ReadOptions{});
+  try {
+    CheckRunHeaders(pre);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_THAT(std::string(e.what()),
+                AllOf(HasSubstr("2 of 3 log(s)"), HasSubstr("b_ms.csv:1: --time-unit s contradicts the unit \"ms\""),
+                      HasSubstr("gone.csv: cannot open"), HasSubstr("pre.toml:9"), HasSubstr("pre.toml:12")));
+  }
   WriteFile(dir / "bad.toml", "[[run]]\nfile = \"a.csv\"\noutlet_mm = 18\nbaffle_mm = 2\ntime_unit = \"hours\"\n");
   try {
     ReadManifest(dir / "bad.toml", ReadOptions{});

@@ -88,6 +88,9 @@ struct RunOutcome {
   double longest_gap_s = 0.0;
 };
 
+// Opens every run's log and checks its header (columns, units, the run's unit options) before
+// any is analysed; throws one InputError listing every file that fails, with its manifest entry.
+void CheckRunHeaders(const Manifest& manifest);
 // Reads and analyses one run; never throws for bad data (the outcome carries the message).
 RunOutcome ProcessRun(const RunConfiguration& config, const ReadOptions& read, const FlowRateOptions& flow);
 // All runs of a manifest; `progress(done, total)` is called after each (may be null).

@@ -64,6 +64,9 @@ struct ReadOptions {
   std::string mass_unit;  // "g", "kg", "mg", "N", "mN"; empty = from the header
   double gravity_m_s2 = 9.80665;  // converts a force column to mass (standard gravity, as scales do)
   std::int64_t min_samples = 100;
+  // Read only the header (columns and units, checked as above) and return a log without samples:
+  // the check of every file of a campaign before any is analysed.
+  bool header_only = false;
 
   // False with a reason ("delimiter '|' is not one of , ; tab space") for invalid settings.
   bool Validate(std::string* why) const;
