@@ -57,6 +57,7 @@ add_subdirectory(cg)     # coarse-graining shared by sim/ and exp/
 add_subdirectory(sim)    # the 2D DEM solver
 add_subdirectory(exp)    # load cell and video
 add_subdirectory(fit)    # laws, Ceres fits, calibration
+include(cmake/HopperInstall.cmake)  # libraries + headers + find_package(hopperflow)
 if(HOPPER_BUILD_APPS)
   add_subdirectory(apps)
 endif()

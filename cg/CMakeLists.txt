@@ -7,5 +7,5 @@ add_library(hopperflow_cg STATIC
   src/profiles.cpp
   src/profile_io.cpp)
 add_library(hopperflow::cg ALIAS hopperflow_cg)
-target_include_directories(hopperflow_cg PUBLIC include)
+target_include_directories(hopperflow_cg PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_cg PUBLIC hopperflow::core PRIVATE GSL::gsl)

@@ -20,3 +20,15 @@ function(hopper_add_test name)
     set_tests_properties(${name} PROPERTIES TIMEOUT 600)
   endif()
 endfunction()
+
+# hopper_test_needs_hopper(<name>): test <name> runs the built `hopper` command. With the
+# command built (HOPPER_BUILD_APPS=ON) the test depends on it; in a library-only build
+# (-DHOPPER_BUILD_APPS=OFF) the test is registered but disabled, so ctest lists it as not run
+# instead of failing.
+function(hopper_test_needs_hopper name)
+  if(TARGET hopper)
+    add_dependencies(${name} hopper)
+  else()
+    set_tests_properties(${name} PROPERTIES DISABLED TRUE)
+  endif()
+endfunction()

@@ -8,7 +8,8 @@ add_library(hopperflow_core
   src/provenance.cpp)
 add_library(hopperflow::core ALIAS hopperflow_core)
 add_dependencies(hopperflow_core hopper_git_info)
-target_include_directories(hopperflow_core PUBLIC include PRIVATE ${HOPPER_GENERATED_DIR})
+target_include_directories(hopperflow_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
+  PRIVATE ${HOPPER_GENERATED_DIR})
 target_include_directories(hopperflow_core SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(hopperflow_core PUBLIC ${HDF5_C_LIBRARIES} OpenSSL::Crypto PkgConfig::TOMLPLUSPLUS nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_definitions(hopperflow_core PUBLIC ${HDF5_C_DEFINITIONS})

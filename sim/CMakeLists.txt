@@ -7,7 +7,7 @@ add_library(hopperflow_sim STATIC
   src/particles.cpp
   src/solver.cpp)
 add_library(hopperflow::sim ALIAS hopperflow_sim)
-target_include_directories(hopperflow_sim PUBLIC include)
+target_include_directories(hopperflow_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg OpenMP::OpenMP_CXX fmt::fmt GSL::gsl)
 # sqrt without errno handling compiles to one instruction, and without trapping math the branch-free
 # contact kernels (selects around divisions) vectorise. Neither changes any result: no code here
@@ -22,4 +22,4 @@ set(HOPPER_SIM_MARCH "native" CACHE STRING "-march= value for the DEM engine (em
 if(HOPPER_SIM_MARCH)
   target_compile_options(hopperflow_sim PRIVATE -march=${HOPPER_SIM_MARCH})
 endif()
-include(${CMAKE_CURRENT_SOURCE_DIR}/scene.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/scene.cmake)  # the scene layer: required, never silently dropped

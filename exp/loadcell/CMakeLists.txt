@@ -6,5 +6,5 @@ add_library(hopperflow_exp_loadcell STATIC
   src/synthetic.cpp
   src/campaign.cpp)
 add_library(hopperflow::exp_loadcell ALIAS hopperflow_exp_loadcell)
-target_include_directories(hopperflow_exp_loadcell PUBLIC include)
+target_include_directories(hopperflow_exp_loadcell PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_exp_loadcell PUBLIC hopperflow::core nlohmann_json::nlohmann_json PRIVATE GSL::gsl fmt::fmt)

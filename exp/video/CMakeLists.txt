@@ -10,5 +10,6 @@ add_library(hopperflow_exp_video STATIC
   src/tracking.cpp
   src/trajectory_source.cpp)
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
-target_include_directories(hopperflow_exp_video PUBLIC include ${OpenCV_INCLUDE_DIRS})
+target_include_directories(hopperflow_exp_video PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
+  ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS} PRIVATE OpenMP::OpenMP_CXX)

@@ -4,4 +4,4 @@ hopper_add_test(fit_law_test SOURCES fit_law_test.cpp LIBS hopperflow::fit LABEL
 hopper_add_test(fit_gsl_cross_check_test SOURCES gsl_cross_check_test.cpp LIBS hopperflow::fit LABELS unit)
 hopper_add_test(fit_csv_table_test SOURCES csv_table_test.cpp LIBS hopperflow::fit LABELS unit)
 hopper_add_test(fit_cmd_test SOURCES cmd_fit_test.cpp LIBS hopperflow::fit nlohmann_json::nlohmann_json LABELS cli)
-add_dependencies(fit_cmd_test hopper)
+hopper_test_needs_hopper(fit_cmd_test)

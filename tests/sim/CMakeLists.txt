@@ -5,4 +5,4 @@ hopper_add_test(sim_friction_test SOURCES friction_test.cpp LIBS hopperflow::sim
 hopper_add_test(sim_safety_test SOURCES safety_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_neighbour_test SOURCES neighbour_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_rest_test SOURCES rest_test.cpp LIBS hopperflow::sim LABELS slow)
-include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake)  # the scene layer's tests: required

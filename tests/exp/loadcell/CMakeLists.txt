@@ -5,5 +5,5 @@ hopper_add_test(loadcell_campaign_test SOURCES campaign_test.cpp LIBS hopperflow
 # Runs the hopper binary (not in the sanitizer set: it starts processes).
 if(HOPPER_BUILD_APPS)
   hopper_add_test(loadcell_rate_cli_test SOURCES rate_cli_test.cpp LIBS hopperflow::core)
-  add_dependencies(loadcell_rate_cli_test hopper)
+  hopper_test_needs_hopper(loadcell_rate_cli_test)
 endif()
