@@ -1,0 +1,15 @@
+# libFuzzer harnesses of the input parsers (fuzz/README.md). Configured with clang and
+# -DHOPPER_BUILD_FUZZERS=ON, which instruments every library (fuzzer-no-link + ASan + UBSan).
+set(HOPPER_FUZZERS scene loadcell_log manifest csv_table track_config grains_h5)
+set(scene_LIBS hopperflow::sim)
+set(loadcell_log_LIBS hopperflow::exp_loadcell)
+set(manifest_LIBS hopperflow::exp_loadcell)
+set(csv_table_LIBS hopperflow::fit)
+set(track_config_LIBS hopperflow::exp_video)
+set(grains_h5_LIBS hopperflow::sim)
+foreach(name ${HOPPER_FUZZERS})
+  add_executable(fuzz_${name} ${name}_fuzzer.cpp)
+  target_link_libraries(fuzz_${name} PRIVATE ${${name}_LIBS})
+  target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+endforeach()
+# `fuzz/run.sh BUILD_DIR SECONDS` runs each harness over its committed corpus and regressions.
