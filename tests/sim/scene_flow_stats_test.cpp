@@ -274,5 +274,18 @@ TEST(FlowStats, RunEndingBeforeTheMinimumWarmupIsTooShort) {
   EXPECT_EQ(q.net_crossings, 2);
 }
 
+TEST(FlowStats, NoCrossingIsNoFlowNeverSteady) {
+  // An outlet nothing passes: the zero-rate series would pass every steadiness check with
+  // Q = 0 +- 0; it must be reported as no_flow instead.
+  const FlowRateEstimate none = EstimateFlowRate({}, 0.0, 2.0, 0.01, 0.2);
+  EXPECT_EQ(none.status, FlowStatus::kNoFlow);
+  EXPECT_STREQ(ToString(none.status), "no_flow");
+  EXPECT_NE(none.message.find("no grain passed the outlet"), std::string::npos) << none.message;
+  // A few grains during the warm-up only, then nothing: still no flow.
+  const FlowRateEstimate early = EstimateFlowRate({{0.05, +1}, {0.1, +1}}, 0.0, 2.0, 0.01, 0.2);
+  EXPECT_EQ(early.status, FlowStatus::kNoFlow);
+  EXPECT_EQ(early.net_crossings, 2);
+}
+
 }  // namespace
 }  // namespace hopper::sim

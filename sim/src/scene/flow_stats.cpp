@@ -37,6 +37,8 @@ const char* ToString(FlowStatus status) {
       return "too_short";
     case FlowStatus::kClogged:
       return "clogged";
+    case FlowStatus::kNoFlow:
+      return "no_flow";
   }
   return "?";
 }
@@ -306,6 +308,17 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
   for (std::size_t i = 0; i < cumulative.size(); ++i) {
     rate[i] = (cumulative[i] - previous) / bin_s;
     previous = cumulative[i];
+  }
+  long long crossings_after_start = 0;
+  for (const Crossing& c : events)
+    if (c.time_s >= start) crossings_after_start += c.sign;
+  if (crossings_after_start <= 0) {  // nothing flowed: a zero series is no steady flow
+    q.status = FlowStatus::kNoFlow;
+    q.message = fmt::format("no grain passed the outlet from t = {:.4g} s (the end of the minimum warm-up) to t = {:.4g} s "
+                            "({} net crossings in the whole run): the outlet is blocked or nothing drives the flow "
+                            "(outlet barely wider than the grains, g* = 0, the pile not reaching the outlet)",
+                            start, t_end, q.net_crossings);
+    return q;
   }
   if (rate.size() < kMinBins) {
     q.status = FlowStatus::kTooShort;

@@ -113,7 +113,9 @@ struct MserResult {
 };
 MserResult MserTruncation(const std::vector<double>& series, std::size_t batch = 5);
 
-enum class FlowStatus { kSteady, kNotSteady, kTooShort, kClogged };
+// kNoFlow: not one grain crossed the outlet line after the minimum warm-up (an outlet barely
+// wider than the grains, g* = 0, a pile that never reached the outlet): never "steady", Q = 0.
+enum class FlowStatus { kSteady, kNotSteady, kTooShort, kClogged, kNoFlow };
 const char* ToString(FlowStatus status);
 
 struct FlowRateEstimate {
