@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <sstream>
@@ -12,6 +13,9 @@ namespace hopper {
 namespace {
 
 std::string ReadWholeFile(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))  // an ifstream opens a directory and reads nothing
+    throw InputError(fmt::format("{}: is a directory; expected a configuration file (TOML)", path));
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(fmt::format("{}: cannot open configuration file (does it exist and is it readable?)", path));
   std::ostringstream ss;

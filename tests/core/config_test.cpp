@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include <fstream>
 
 #include "core/error.hpp"
@@ -107,6 +109,24 @@ TEST(Config, ArrayOfTablesKeysAreChecked) {
   const std::string msg = ErrorOf([&] { file.RejectUnknownKeys(); });
   EXPECT_NE(msg.find("s.toml:5"), std::string::npos) << msg;
   EXPECT_NE(msg.find("y_mn"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace hopper
+
+namespace hopper {
+namespace {
+
+TEST(Config, DirectoryIsNotAnEmptyConfiguration) {
+  // An ifstream opens a directory and reads nothing: it must not become an empty (all-default) file.
+  const std::string dir = std::filesystem::temp_directory_path().string();
+  try {
+    ConfigFile::Load(dir);
+    FAIL() << "a directory was read as a configuration file";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is a directory"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(dir), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace
