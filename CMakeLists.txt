@@ -34,6 +34,7 @@ pkg_check_modules(TOMLPLUSPLUS REQUIRED IMPORTED_TARGET tomlplusplus>=3.3)
 find_package(nlohmann_json 3.11 REQUIRED)
 find_package(fmt 9 REQUIRED)
 find_package(OpenSSL 3.0 REQUIRED COMPONENTS Crypto)
+find_package(MPI COMPONENTS C)  # optional: hopper sweep under mpirun (docs/sweeps.md)
 if(HOPPER_BUILD_TESTS)
   find_package(GTest 1.12 REQUIRED)
   enable_testing()
@@ -55,6 +56,7 @@ include(cmake/HopperAddTest.cmake)
 add_subdirectory(core)   # errors, logging, TOML configuration, HDF5/JSON output, provenance
 add_subdirectory(cg)     # coarse-graining shared by sim/ and exp/
 add_subdirectory(sim)    # the 2D DEM solver
+add_subdirectory(sweep)  # many DEM runs: cases, run cache, local/MPI execution, tables
 add_subdirectory(exp)    # load cell and video
 add_subdirectory(fit)    # laws, Ceres fits, calibration
 if(HOPPER_BUILD_APPS)
