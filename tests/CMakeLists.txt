@@ -6,6 +6,7 @@ target_link_libraries(hopper_test_main PUBLIC hopperflow::core GTest::gtest GTes
 add_subdirectory(core)
 add_subdirectory(cg)
 add_subdirectory(sim)
+add_subdirectory(sweep)
 add_subdirectory(exp/loadcell)
 add_subdirectory(exp/video)
 add_subdirectory(fit)

@@ -25,7 +25,11 @@ namespace fs = std::filesystem;
 constexpr char kSceneName[] = "effective scene";
 
 // A value as TOML text (strings quoted and escaped by toml++'s own formatter).
+std::string DoubleText(double v);
+
 std::string TomlValueText(const toml::node& node) {
+  if (const auto d = node.value_exact<double>()) return DoubleText(*d);  // shortest text that reads back the same
+  if (const auto i = node.value_exact<std::int64_t>()) return std::to_string(*i);
   toml::table wrap;
   node.visit([&](auto&& n) { wrap.insert_or_assign("v", n); });
   std::ostringstream ss;

@@ -1,0 +1,191 @@
+// Sweep files and case identity: expansion (cross, zip, [[case]] x [vary], seeds, repeats,
+// ranges), the effective scene text, content hashes (the same resolved scene written two ways
+// is one case; a changed key or seed is another; the scene name is not part of the key),
+// validation messages with the sweep file's line before anything runs, and the per-configuration
+// statistics (mean, scatter, the se rule, Student's t) on rows with known values.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "core/error.hpp"
+#include "core/hash.hpp"
+#include "sweep/plan.hpp"
+#include "sweep/tables.hpp"
+#include "test_util.hpp"
+
+namespace hopper::sweep {
+namespace {
+
+std::string QuickScene() { return test::SourceDir() + "/data_samples/scenes/quick.toml"; }
+
+SweepPlan Parse(const std::string& body, const std::string& head = "") {
+  return ParseSweep("[sweep]\nscene = \"" + QuickScene() + "\"\n" + head + body, "sw.toml");
+}
+
+std::string MessageOf(const std::string& body) {
+  try {
+    Parse(body);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(SweepPlan, CrossZipCasesSeedsAndRanges) {
+  const SweepPlan cross = Parse("seeds = [4, 9]\n[vary]\n\"geometry.baffle_length_d\" = [1, 2, 3]\n\"contact.friction\" = [0.3, 0.6]\n");
+  ASSERT_EQ(cross.configurations.size(), 6u);
+  ASSERT_EQ(cross.cases.size(), 12u);
+  EXPECT_EQ(cross.keys, (std::vector<std::string>{"geometry.baffle_length_d", "contact.friction"}));
+  // First key slowest, seeds innermost.
+  EXPECT_EQ(cross.cases[0].assignments[0].value_text, "1");
+  EXPECT_EQ(cross.cases[0].assignments[1].value_text, "0.3");
+  EXPECT_EQ(cross.cases[0].seed, 4u);
+  EXPECT_EQ(cross.cases[1].seed, 9u);
+  EXPECT_EQ(cross.cases[2].assignments[1].value_text, "0.6");
+  EXPECT_EQ(cross.cases[4].assignments[0].value_text, "2");
+  EXPECT_DOUBLE_EQ(cross.cases[4].scene.geometry.baffle_length_m, 0.004);
+  EXPECT_DOUBLE_EQ(cross.cases[2].scene.contact.friction, 0.6);
+  EXPECT_EQ(cross.cases[1].scene.seed, 9u);
+  EXPECT_EQ(cross.cases[0].assignments[0].where, "sw.toml:5");
+
+  const SweepPlan zip = Parse("combine = \"zip\"\nrepeats = 3\nduration_s = 0.4\n[vary]\n\"geometry.baffle_length_d\" = [1, 2]\n"
+                              "\"contact.friction\" = { start = 0.2, stop = 0.4, num = 2 }\n");
+  ASSERT_EQ(zip.configurations.size(), 2u);
+  ASSERT_EQ(zip.cases.size(), 6u);
+  EXPECT_EQ(zip.seeds, (std::vector<std::uint64_t>{1, 2, 3}));
+  EXPECT_DOUBLE_EQ(zip.cases[3].scene.contact.friction, 0.4);
+  EXPECT_DOUBLE_EQ(zip.cases[3].scene.time.duration_s, 0.4);
+
+  const SweepPlan range = Parse("[vary]\n\"contact.plate_friction\" = { start = 0.0, stop = 0.3, num = 4 }\n");
+  ASSERT_EQ(range.cases.size(), 4u);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(range.cases[i].scene.contact.plate_friction, 0.1 * i, 1e-12);
+  EXPECT_EQ(range.cases[0].seed, 7u) << "no seeds: the base scene's run.seed";
+
+  // [[case]] tables crossed with [vary], case-major; keys as columns in order of appearance.
+  const SweepPlan both = Parse("seeds = [1]\n[vary]\n\"geometry.baffle_length_d\" = [1, 2]\n[[case]]\n\"contact.plate_friction\" = 0.12\n"
+                               "\"contact.wall_friction\" = 0.4\n[[case]]\n\"contact.plate_friction\" = 0.2\n");
+  ASSERT_EQ(both.cases.size(), 4u);
+  EXPECT_EQ(both.keys, (std::vector<std::string>{"contact.plate_friction", "contact.wall_friction", "geometry.baffle_length_d"}));
+  EXPECT_DOUBLE_EQ(both.cases[1].scene.contact.plate_friction, 0.12);
+  EXPECT_DOUBLE_EQ(both.cases[1].scene.geometry.baffle_length_m, 0.004);
+  EXPECT_DOUBLE_EQ(both.cases[2].scene.contact.wall_friction, 0.5) << "case 2 keeps the base wall friction";
+
+  // Unquoted TOML dotted keys mean the same.
+  const SweepPlan dotted = Parse("seeds = [1]\n[vary]\ngeometry.baffle_length_d = [1, 2]\n");
+  ASSERT_EQ(dotted.cases.size(), 2u);
+  EXPECT_EQ(dotted.cases[1].hash, Parse("seeds = [1]\n[vary]\n\"geometry.baffle_length_d\" = [1, 2]\n").cases[1].hash);
+  EXPECT_EQ(dotted.keys, (std::vector<std::string>{"geometry.baffle_length_d"}));
+}
+
+TEST(SweepPlan, HashIsTheResolvedSceneSeedAndEngine) {
+  // W_B = 5 d = 10 mm (d = 2 mm): written as _d or _mm, one case.
+  const SweepPlan d = Parse("seeds = [3]\n[[case]]\n\"geometry.baffle_length_d\" = 5\n");
+  const SweepPlan mm = Parse("seeds = [3]\n[[case]]\n\"geometry.baffle_length_mm\" = 10.0\n");
+  EXPECT_EQ(d.cases[0].hash, mm.cases[0].hash);
+  EXPECT_EQ(d.cases[0].hash.size(), 64u);
+  // The base scene is W_B = 5 d already: the empty sweep is the same case too.
+  EXPECT_EQ(Parse("seeds = [3]\n").cases[0].hash, d.cases[0].hash);
+  // Another seed, another value: other cases.
+  EXPECT_NE(Parse("seeds = [4]\n").cases[0].hash, d.cases[0].hash);
+  EXPECT_NE(Parse("seeds = [3]\n[[case]]\n\"geometry.baffle_length_d\" = 5.5\n").cases[0].hash, d.cases[0].hash);
+  EXPECT_NE(Parse("seeds = [3]\n[[case]]\n\"contact.restitution\" = 0.8\n").cases[0].hash, d.cases[0].hash);
+  // The name of the scene and the thread count are not physics.
+  EXPECT_EQ(Parse("seeds = [3]\n[[case]]\n\"scene.kind\" = \"hopper\"\n\"run.threads\" = 2\n").cases[0].hash, d.cases[0].hash);
+  // Same canonical text <=> same hash; the engine version is part of it.
+  sim::Scene s = d.cases[0].scene;
+  s.name = "renamed";
+  s.text = "# other comments";
+  EXPECT_EQ(CaseHash(s), d.cases[0].hash);
+  EXPECT_NE(CanonicalSceneText(s).find("geometry.baffle_length_m = 0.01\n"), std::string::npos) << CanonicalSceneText(s);
+  EXPECT_NE(Sha256Hex(CanonicalSceneText(s)), d.cases[0].hash) << "kEngineVersion must enter the key";
+}
+
+TEST(SweepPlan, EffectiveSceneAssignsDottedKeys) {
+  const std::string base = "[geometry]\nbaffle_length_d = 5.0\n[run]\nseed = 7\n";
+  const std::string text = EffectiveSceneText(base, "b.toml",
+                                              {{"geometry.baffle_length_mm", "12.0", "sw.toml:3"}, {"fields.interval_s", "0.02", "sw.toml:4"}},
+                                              11, 0.7);
+  const toml::table t = toml::parse(text);
+  EXPECT_FALSE(t["geometry"]["baffle_length_d"]) << "the other spelling of W_B is removed: " << text;
+  EXPECT_DOUBLE_EQ(*t["geometry"]["baffle_length_mm"].value<double>(), 12.0);
+  EXPECT_DOUBLE_EQ(*t["fields"]["interval_s"].value<double>(), 0.02) << "a missing table is created";
+  EXPECT_EQ(*t["run"]["seed"].value<std::int64_t>(), 11);
+  EXPECT_DOUBLE_EQ(*t["time"]["duration_s"].value<double>(), 0.7);
+  EXPECT_THROW(EffectiveSceneText(base, "b.toml", {{"geometry.baffle_length_d.x", "1", "sw.toml:3"}}, 1, std::nullopt), InputError);
+}
+
+TEST(SweepPlan, BadValuesNameTheSweepFileLineAndTheSceneRule) {
+  EXPECT_EQ(MessageOf("[vary]\n\"geometry.outlet_mm\" = [10,\n  -1]\n"),
+            "sw.toml:5: vary.\"geometry.outlet_mm\" = -1: geometry.outlet_mm = -1 violates outlet_mm > 0");
+  EXPECT_NE(MessageOf("[vary]\n\"geometry.outlet_mmm\" = [10]\n").find("sw.toml:4: vary.\"geometry.outlet_mmm\" = 10: unknown key "
+                                                                     "'geometry.outlet_mmm'"),
+            std::string::npos);
+  EXPECT_NE(MessageOf("[vary]\n\"grains.diameter_mm\" = [true]\n").find("sw.toml:4: vary.\"grains.diameter_mm\" = true: "
+                                                                      "grains.diameter_mm = true has the wrong type"),
+            std::string::npos);
+  EXPECT_NE(MessageOf("[[case]]\n\"contact.restitution\" = 1.5\n").find("sw.toml:4: case[1].\"contact.restitution\" = 1.5: "),
+            std::string::npos);
+  EXPECT_NE(MessageOf("[vary]\n\"run.seed\" = [1, 2]\n").find("set by the sweep"), std::string::npos);
+  EXPECT_NE(MessageOf("[vary]\n\"time.step_s\" = [1e-3]\n").find("stable bound"), std::string::npos);
+  EXPECT_NE(MessageOf("combine = \"zip\"\n[vary]\n\"contact.friction\" = [0.1, 0.2]\n\"geometry.outlet_mm\" = [10]\n").find("zip"),
+            std::string::npos);
+  EXPECT_NE(MessageOf("[vary]\n\"contact.friction\" = []\n").find("non-empty list"), std::string::npos);
+  EXPECT_NE(MessageOf("seedz = [1]\n").find("sw.toml:3: unknown key 'sweep.seedz'"), std::string::npos);
+  EXPECT_NE(MessageOf("seeds = [1, 1]\n").find("distinct"), std::string::npos);
+  // Valid alone, invalid together: the combination names its keys.
+  EXPECT_NE(MessageOf("[vary]\n\"geometry.fill_height_mm\" = [90]\n\"geometry.height_mm\" = [70]\n").find("case 0 (geometry.fill_height_mm = 90, geometry.height_mm = 70, seed = 7): geometry.height_mm = 70 violates"),
+            std::string::npos);
+}
+
+CaseRow Row(int index, double q, double se, std::uint64_t seed, const std::string& status = "steady") {
+  CaseRow r;
+  r.index = index, r.seed = seed, r.status = status, r.q_grains_s = q, r.q_se_grains_s = se;
+  r.q_g_s = q * 0.01, r.q_se_g_s = se * 0.01, r.q_se_dof = 20;
+  return r;
+}
+
+TEST(SweepTables, MeanScatterSeRuleAndStudentT) {
+  const SweepPlan plan = Parse("seeds = [1, 2, 3]\n[vary]\n\"geometry.baffle_length_d\" = [1, 2, 3]\n");
+  ASSERT_EQ(plan.cases.size(), 9u);
+  std::vector<CaseRow> rows = {
+      Row(0, 100, 1, 1), Row(1, 110, 1, 2), Row(2, 120, 1, 3),                   // scatter dominates
+      Row(3, 100, 30, 1), Row(4, 101, 30, 2), Row(5, 0, 0, 3, "clogged"),         // runs' σ dominate, one clogged
+      Row(6, 200, 5, 1), Row(7, NAN, NAN, 2, "missing"), Row(8, NAN, NAN, 3, "failed")};  // single repeat
+  for (CaseRow& r : rows) r.outlet_mm = 10;
+  const std::vector<ConfigurationRow> t = SummariseConfigurations(plan, rows);
+  ASSERT_EQ(t.size(), 3u);
+  EXPECT_EQ(t[0].n_repeats, 3);
+  EXPECT_EQ(t[0].n_used, 3);
+  EXPECT_DOUBLE_EQ(t[0].q_grains_s, 110);
+  EXPECT_DOUBLE_EQ(t[0].q_sd_grains_s, 10);
+  EXPECT_NEAR(t[0].q_se_grains_s, 10 / std::sqrt(3.0), 1e-12);
+  EXPECT_NEAR(t[0].q_ci95_high_grains_s - 110, 4.302652729911275 * 10 / std::sqrt(3.0), 1e-9);  // t(0.975, 2)
+  EXPECT_NEAR(t[0].q_g_s, 1.10, 1e-12);
+  EXPECT_TRUE(t[0].flags.empty());
+
+  EXPECT_EQ(t[1].n_used, 2);
+  EXPECT_DOUBLE_EQ(t[1].q_grains_s, 100.5);
+  EXPECT_NEAR(t[1].q_se_grains_s, std::sqrt(2 * 30.0 * 30.0) / 2, 1e-12) << "the runs' sigma exceed the scatter";
+  EXPECT_NEAR(t[1].q_ci95_high_grains_s - 100.5, 12.706204736174698 * t[1].q_se_grains_s, 1e-9);  // t(0.975, 1)
+  EXPECT_EQ(t[1].flags, (std::vector<std::string>{"clogged_seed_3", "se_from_runs"}));
+
+  EXPECT_EQ(t[2].n_used, 1);
+  EXPECT_DOUBLE_EQ(t[2].q_grains_s, 200);
+  EXPECT_DOUBLE_EQ(t[2].q_se_grains_s, 5);
+  EXPECT_TRUE(std::isnan(t[2].q_sd_grains_s));
+  EXPECT_NEAR(t[2].q_ci95_high_grains_s - 200, 2.085963447265837 * 5, 1e-9);  // t(0.975, 20): the run's own dof
+  EXPECT_EQ(t[2].flags, (std::vector<std::string>{"missing_seed_2", "failed_seed_3", "single_repeat"}));
+
+  const CsvTable csv = SweepCampaignCsv(plan, t, Provenance{});
+  EXPECT_EQ(csv.columns.front(), "geometry.baffle_length_d");
+  EXPECT_EQ(csv.columns.back(), "flags");
+  const auto sd = std::find(csv.columns.begin(), csv.columns.end(), "Q_sd_grains_per_s") - csv.columns.begin();
+  EXPECT_EQ(csv.rows[2][sd], "") << "no scatter from one repeat: an empty cell";
+  EXPECT_EQ(csv.rows[2].back(), "missing_seed_2;failed_seed_3;single_repeat");
+}
+
+}  // namespace
+}  // namespace hopper::sweep
