@@ -229,14 +229,17 @@ void RunSweep(const SweepOptions& o, AppContext& context) {
     return;
   }
 
-  LogInfo("sweep {}: {} cases, {} in the cache, {} to run ({} job(s) x {} thread(s)); cache {}", plan.name, plan.cases.size(),
-          n_cached, to_run.size(), run.jobs, run.threads, cache);
   SweepStatusLine line(plan.name, context.quiet);
   const auto show = [&](const sweep::PoolStatus& s) { line.Update(s); };
   std::vector<sweep::CaseRun> runs;
   std::unique_ptr<sweep::MpiSession> mpi;
-  if (sweep::StartedByMpirun()) {
-    mpi = std::make_unique<sweep::MpiSession>();
+  if (sweep::StartedByMpirun()) mpi = std::make_unique<sweep::MpiSession>();
+  if (!mpi || mpi->rank() == 0)
+    LogInfo("sweep {}: {} cases, {} in the cache, {} to run ({}); cache {}", plan.name, plan.cases.size(), n_cached, to_run.size(),
+            mpi && mpi->size() > 1 ? fmt::format("{} MPI worker ranks x {} thread(s)", mpi->size() - 1, run.threads)
+                                   : fmt::format("{} job(s) x {} thread(s)", run.jobs, run.threads),
+            cache);
+  if (mpi) {
     runs = mpi->Run(plan, to_run, run, show);
   } else {
     runs = sweep::RunLocal(plan, to_run, run, show);

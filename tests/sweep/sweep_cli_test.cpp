@@ -259,9 +259,22 @@ TEST_F(SweepCli, BadKeyExitsTwoWithFileAndLineBeforeAnyCase) {
 }
 
 TEST_F(SweepCli, FitWidthOnTheSweepTable) {
-  const test::CommandResult r = test::RunHopper("fit width --data " + Ref() + "/campaign.csv");
+  // The sweep's campaign.csv is read as a lab campaign: every row, y and sigma from the Q columns,
+  // d from d_mm; the three parameters come back with their errors.
+  const test::CommandResult r =
+      test::RunHopper("fit width --data " + Ref() + "/campaign.csv --out " + Dir("fit.json") + " --force");
   ASSERT_EQ(r.status, 0) << r.out << r.err;
-  for (const char* p : {"Q0", "b1", "b2"}) EXPECT_NE(r.out.find(p), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("(4 points; x = W_B_mm, y = Q_grains_per_s [grains/s], sigma = Q_se_grains_per_s, d from column d_mm"),
+            std::string::npos)
+      << r.out;
+  const nlohmann::json fit = nlohmann::json::parse(std::ifstream(Dir("fit.json")));
+  std::vector<std::string> names;
+  for (const auto& p : fit["parameters"]) {
+    names.push_back(p["name"].get<std::string>());
+    EXPECT_TRUE(p["value"].is_number()) << p;
+    EXPECT_TRUE(p.contains("sigma")) << p;
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"Q0", "beta1", "beta2"}));
 }
 
 }  // namespace
