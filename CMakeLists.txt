@@ -59,6 +59,7 @@ add_subdirectory(sim)    # the 2D DEM solver
 add_subdirectory(sweep)  # many DEM runs: cases, run cache, local/MPI execution, tables
 add_subdirectory(exp)    # load cell and video
 add_subdirectory(fit)    # laws, Ceres fits, calibration
+include(cmake/HopperInstall.cmake)  # libraries + headers + find_package(hopperflow)
 if(HOPPER_BUILD_APPS)
   add_subdirectory(apps)
 endif()
