@@ -6,7 +6,7 @@ add_library(hopperflow_sweep STATIC
   src/tables.cpp
   src/mpi.cpp)
 add_library(hopperflow::sweep ALIAS hopperflow_sweep)
-target_include_directories(hopperflow_sweep PUBLIC include)
+target_include_directories(hopperflow_sweep PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_sweep PUBLIC hopperflow::core hopperflow::sim PRIVATE GSL::gsl fmt::fmt)
 # MPI only when found (the cases are dispatched over ranks; plain use never initialises it).
 if(MPI_C_FOUND)

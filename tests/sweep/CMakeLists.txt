@@ -2,6 +2,5 @@
 # hopper sweep end to end on a 4-case sweep of the quick scene: cache reuse, a changed key,
 # SIGTERM and restart, mpirun -np 3, the Slurm array and --collect, hopper fit width.
 hopper_add_test(sweep_plan_test SOURCES sweep_plan_test.cpp LIBS hopperflow::sweep LABELS unit)
-if(HOPPER_BUILD_APPS)
-  hopper_add_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS hopperflow::sweep hopperflow::fit TIMEOUT 1500)
-endif()
+hopper_add_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS hopperflow::sweep hopperflow::fit TIMEOUT 1500)
+hopper_test_needs_hopper(sweep_cli_test)
