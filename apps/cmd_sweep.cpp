@@ -198,6 +198,7 @@ void RunSweep(const SweepOptions& o, AppContext& context) {
   }
   const int cores = std::max(1u, std::thread::hardware_concurrency());
   sweep::RunnerOptions run;
+  run.exe = fs::read_symlink("/proc/self/exe").string();  // the children run this very binary
   run.cache_dir = cache;
   run.threads = o.threads > 0 ? o.threads : 1;
   run.jobs = o.jobs > 0 ? o.jobs : std::max(1, cores / run.threads);
