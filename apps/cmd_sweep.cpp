@@ -246,7 +246,10 @@ void RunSweep(const SweepOptions& o, AppContext& context) {
     runs = sweep::RunLocal(plan, to_run, run, show);
   }
   line.Finish();
-  if (mpi && mpi->rank() != 0) return;  // workers: rank 0 writes the tables
+  if (mpi && mpi->rank() != 0) {  // workers: rank 0 writes the tables
+    if (sweep::InterruptSignal()) context.exit_status = 128 + sweep::InterruptSignal();
+    return;
+  }
   int ran = 0;
   for (const sweep::CaseRun& r : runs) ran += r.ran;
   const int status = Tables(plan, out, cache, n_cached, ran);

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Demo step of sweep/: the W_B sweep of the quick hopper (data_samples/sweeps/quick_width.toml,
-# nine widths W_B/d = 0.5 ... 22.5) with one seed instead of two, so it takes well under a
-# minute on two cores, then the width law Q = Q0 (1 + beta1 exp(-W_B/(beta2 d))) fitted to its
+# nine widths W_B/d = 0.5 ... 22.5) with one seed instead of two and the scene's full 1 s of flow
+# (fewer not-steady runs than with 0.5 s): about 60 CPU-s, half a minute on two idle cores; then the width law Q = Q0 (1 + beta1 exp(-W_B/(beta2 d))) fitted to its
 # campaign.csv. A second run of the same sweep comes from the cache (0 cases run).
 set -euo pipefail
 mkdir -p "$OUT/sweep"
-sed -e 's/^seeds = .*/seeds = [1]/' -e 's/^name = .*/name = "demo_width"/' \
+sed -e "s/^seeds = .*/seeds = [1]/" -e "s/^duration_s = .*/duration_s = 1.0/" -e 's/^name = .*/name = "demo_width"/' \
   -e 's#^scene = .*#scene = "'"$DATA"'/scenes/quick.toml"#' \
   "$DATA/sweeps/quick_width.toml" > "$OUT/sweep/demo_width.toml"
 "$HOPPER" --quiet sweep "$OUT/sweep/demo_width.toml" --out "$OUT/sweep/demo_width"

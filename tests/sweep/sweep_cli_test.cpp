@@ -172,9 +172,9 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
             "1", static_cast<char*>(nullptr));
     ::_exit(127);
   }
-  // Wait until the first case is complete, then stop the sweep.
+  // Wait until the first case is complete and the second has started, then stop the sweep.
   const auto t0 = std::chrono::steady_clock::now();
-  while (Complete(cache) < 1 && std::chrono::steady_clock::now() - t0 < std::chrono::minutes(10))
+  while ((Complete(cache) < 1 || Total(Starts(cache)) < 2) && std::chrono::steady_clock::now() - t0 < std::chrono::minutes(10))
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   ::kill(pid, SIGTERM);
   int st = 0;
@@ -185,12 +185,17 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   const auto starts = Starts(cache);
   EXPECT_GE(done, 1);
   EXPECT_LT(done, 4) << "the sweep was not stopped midway";
-  // The case that was running got the signal (its exit.json says so) and has no results.
+  // The case that was running got the forwarded signal (its exit.json says so) and has no results.
   int interrupted = 0;
-  for (const auto& e : fs::directory_iterator(cache))
-    if (!fs::exists(e.path() / "results.json") && fs::exists(e.path() / "exit.json"))
-      interrupted += nlohmann::json::parse(std::ifstream(e.path() / "exit.json")).value("interrupted", false);
-  EXPECT_EQ(interrupted, Total(starts) - done);
+  for (const auto& e : fs::directory_iterator(cache)) {
+    if (fs::exists(e.path() / "results.json") || !fs::exists(e.path() / "exit.json")) continue;
+    const nlohmann::json j = nlohmann::json::parse(std::ifstream(e.path() / "exit.json"));
+    EXPECT_TRUE(j.value("interrupted", false)) << j;
+    EXPECT_TRUE(j["signal"] == 15 || j["exit_status"] == 143) << j;
+    ++interrupted;
+  }
+  EXPECT_EQ(interrupted, 1) << "exactly one case was running (--jobs 1) and it was stopped";
+  EXPECT_EQ(Total(starts), done + 1);
   EXPECT_FALSE(fs::exists(out + "/campaign.csv") && Rows(out + "/campaign.csv") == Rows(Ref() + "/campaign.csv"));
 
   const test::CommandResult r = test::RunHopper("sweep " + Dir("cli.toml") + " --out " + out + " --jobs 1 --threads 1");
