@@ -183,6 +183,9 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   EXPECT_EQ(WEXITSTATUS(st), 143);
   const int done = Complete(cache);
   const auto starts = Starts(cache);
+  std::vector<std::string> complete_at_stop;
+  for (const auto& [hash, n] : starts)
+    if (fs::exists(cache + "/" + hash + "/results.json")) complete_at_stop.push_back(hash);
   EXPECT_GE(done, 1);
   EXPECT_LT(done, 4) << "the sweep was not stopped midway";
   // The case that was running got the forwarded signal (its exit.json says so) and has no results.
@@ -202,8 +205,7 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   ASSERT_EQ(r.status, 0) << r.err;
   const auto after = Starts(cache);
   EXPECT_EQ(Total(after), Total(starts) + (4 - done)) << "only the unfinished cases run again";
-  for (const auto& [hash, n] : starts)
-    if (fs::exists(cache + "/" + hash + "/results.json") && n == 1) EXPECT_EQ(after.at(hash), 1);
+  for (const std::string& hash : complete_at_stop) EXPECT_EQ(after.at(hash), 1) << "a complete case ran again: " << hash;
   EXPECT_EQ(Rows(out + "/campaign.csv"), Rows(Ref() + "/campaign.csv"));
   EXPECT_EQ(Rows(out + "/cases.csv"), Rows(Ref() + "/cases.csv"));
 }
