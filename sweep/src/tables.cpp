@@ -155,7 +155,7 @@ CsvTable CasesCsv(const SweepPlan& plan, const std::vector<CaseRow>& rows, const
   t.comments = ToCsvComments(provenance);
   t.comments.push_back(fmt::format("hopperflow sweep {}: one row per case (configuration x seed); cache key = case_hash", plan.name));
   for (const std::string& c : UnitComments()) t.comments.push_back(c);
-  t.comments.push_back("status: the run's flow status (steady, clogged, not_steady, too_short, failed) or error / crashed / "
+  t.comments.push_back("status: the run's flow status (steady, clogged, not_steady, too_short, no_flow, failed) or error / crashed / "
                        "interrupted / missing when it has no results");
   t.columns = {"case_hash"};
   for (const std::string& k : plan.keys) t.columns.push_back(k);
