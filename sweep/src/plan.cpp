@@ -148,6 +148,47 @@ std::string AssignmentList(const std::vector<Assignment>& a, std::uint64_t seed)
   return s + fmt::format("{}seed = {}", s.empty() ? "" : ", ", seed);
 }
 
+// Configurations: the [vary] lists combined (cross or zip), then crossed with the [[case]] tables.
+std::vector<std::vector<Assignment>> Configurations(const std::string& combine, const std::vector<std::vector<Assignment>>& lists,
+                                                    const std::vector<std::vector<Assignment>>& explicit_cases) {
+  std::vector<std::vector<Assignment>> combos = {{}};
+  if (combine == "zip" && !lists.empty()) {
+    for (const auto& list : lists)
+      if (list.size() != lists.front().size())
+        throw InputError(fmt::format("{}: vary.{} has {} values but vary.{} has {}: combine = \"zip\" takes lists of one length",
+                                     list.front().where, Quoted(list.front().key), list.size(), Quoted(lists.front().front().key),
+                                     lists.front().size()));
+    combos.assign(lists.front().size(), {});
+    for (const auto& list : lists)
+      for (std::size_t i = 0; i < list.size(); ++i) combos[i].push_back(list[i]);
+  } else {
+    for (const auto& list : lists) {
+      std::vector<std::vector<Assignment>> next;
+      for (const auto& c : combos)
+        for (const Assignment& a : list) {
+          next.push_back(c);
+          next.back().push_back(a);
+        }
+      combos = std::move(next);
+    }
+  }
+  if (explicit_cases.empty()) return combos;
+  std::vector<std::vector<Assignment>> configurations;
+  for (const auto& ec : explicit_cases)
+    for (const auto& c : combos) {
+      std::vector<Assignment> both = ec;
+      for (const Assignment& a : c) {
+        for (const Assignment& e : ec)
+          if (e.key == a.key)
+            throw InputError(fmt::format("{}: case key {} is also in [vary] ({}): give each key in one place", e.where,
+                                         Quoted(e.key), a.where));
+        both.push_back(a);
+      }
+      configurations.push_back(both);
+    }
+  return configurations;
+}
+
 }  // namespace
 
 std::string EffectiveSceneText(const std::string& base_text, const std::string& base_path,
@@ -363,44 +404,7 @@ SweepPlan ParseSweep(const std::string& text, const std::string& path) {
   for (std::size_t i = 0; i < explicit_cases.size(); ++i)
     for (const Assignment& a : explicit_cases[i]) check_one(a, fmt::format("case[{}].{}", i + 1, Quoted(a.key)));
 
-  // Configurations: [vary] combined (cross or zip), then crossed with the [[case]] tables.
-  std::vector<std::vector<Assignment>> combos = {{}};
-  if (plan.combine == "zip" && !lists.empty()) {
-    for (const auto& list : lists)
-      if (list.size() != lists.front().size())
-        throw InputError(fmt::format("{}: vary.{} has {} values but vary.{} has {}: combine = \"zip\" takes lists of one length",
-                                     list.front().where, Quoted(list.front().key), list.size(), Quoted(lists.front().front().key),
-                                     lists.front().size()));
-    combos.assign(lists.front().size(), {});
-    for (const auto& list : lists)
-      for (std::size_t i = 0; i < list.size(); ++i) combos[i].push_back(list[i]);
-  } else {
-    for (const auto& list : lists) {
-      std::vector<std::vector<Assignment>> next;
-      for (const auto& c : combos)
-        for (const Assignment& a : list) {
-          next.push_back(c);
-          next.back().push_back(a);
-        }
-      combos = std::move(next);
-    }
-  }
-  if (explicit_cases.empty()) {
-    plan.configurations = combos;
-  } else {
-    for (const auto& ec : explicit_cases)
-      for (const auto& c : combos) {
-        std::vector<Assignment> both = ec;
-        for (const Assignment& a : c) {
-          for (const Assignment& e : ec)
-            if (e.key == a.key)
-              throw InputError(fmt::format("{}: case key {} is also in [vary] ({}): give each key in one place", e.where,
-                                           Quoted(e.key), a.where));
-          both.push_back(a);
-        }
-        plan.configurations.push_back(both);
-      }
-  }
+  plan.configurations = Configurations(plan.combine, lists, explicit_cases);
   for (const auto& c : plan.configurations)
     for (const Assignment& a : c)
       if (std::find(plan.keys.begin(), plan.keys.end(), a.key) == plan.keys.end()) plan.keys.push_back(a.key);
