@@ -1,0 +1,342 @@
+// Step 2 of hopper report, continued: outlet profiles, field maps, transition height,
+// calibration diagnostics and load-cell traces (file layout: report_figures.cpp).
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "report/figure_builder.hpp"
+#include "report/report.hpp"
+
+namespace hopper::report {
+
+using nlohmann::json;
+
+namespace {
+
+std::string RunLabel(const json& run) {
+  return fmt::format("{} (D = {} mm, W_B = {} mm)", run.value("name", std::string("run")),
+                     FormatNumber(Get(run, "D_mm"), 3), FormatNumber(Get(run, "W_B_mm"), 3));
+}
+
+const std::vector<double>* Col(const ProfileArrays& p, const char* name) {
+  const auto it = p.columns.find(name);
+  return it == p.columns.end() ? nullptr : &it->second;
+}
+
+double At(const std::vector<double>* v, std::size_t i) { return v && i < v->size() ? (*v)[i] : NAN; }
+
+}  // namespace
+
+// Outlet profiles v_y, φ, flux (raw, top row) and normalised by their centre values against x/R
+// with Janda's forms (bottom row), for every simulation with an /outlet_profile.
+Figure OutletProfiles(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const json& r = data.json;
+  Builder b("outlet_profiles", "Outlet profiles of v_y, φ and flux", 1100, 700);
+  struct Panel { std::string raw, norm; };
+  Panel vy, phi, flux;
+  std::string caption = "Simulation: /outlet_profile of results.h5 (cg/profile_io.hpp layout), error bars ± one standard error. ";
+  const char* colours[] = {"#c0392b", "#8e44ad", "#d35400", "#2c3e50"};
+  double nu_plot = NAN;
+  if (r.contains("sim"))
+    for (std::size_t k = 0; k < data.sim_profiles.size(); ++k) {
+      const ProfileArrays& p = data.sim_profiles[k];
+      const auto* x = Col(p, "x_m");
+      if (!x || x->empty()) continue;
+      const json& run = r["sim"]["runs"][k];
+      Block blk{"simulation " + RunLabel(run) + ": outlet profile",
+                {"x_mm", "vy_m_s", "vy_se_m_s", "phi", "phi_se", "flux_kg_m_s", "flux_se_kg_m_s", "x_over_R", "v_over_v_c",
+                 "phi_over_phi_c", "flux_over_flux_c", "v_over_v_c_se", "phi_over_phi_c_se", "flux_over_flux_c_se"}};
+      // Centre value of the flux: linear interpolation at x/R = 0.
+      const auto* xr = Col(p, "x_over_R");
+      const auto* fl = Col(p, "flux_kg_m_s");
+      double flux_c = NAN;
+      for (std::size_t i = 0; xr && fl && i + 1 < xr->size(); ++i)
+        if ((*xr)[i] <= 0 && (*xr)[i + 1] >= 0) {
+          const double t = (*xr)[i + 1] > (*xr)[i] ? -(*xr)[i] / ((*xr)[i + 1] - (*xr)[i]) : 0;
+          flux_c = (*fl)[i] + t * ((*fl)[i + 1] - (*fl)[i]);
+        }
+      // Standard errors of the normalised forms: the point's own error over the centre value.
+      const double v_c = Get(run["fields"]["outlet_profile"], "vy_c_m_s"), phi_c = Get(run["fields"]["outlet_profile"], "phi_c");
+      for (std::size_t i = 0; i < x->size(); ++i)
+        blk.rows.push_back({(*x)[i] * 1e3, At(Col(p, "vy_m_s"), i), At(Col(p, "vy_m_s_se"), i), At(Col(p, "packing_fraction"), i),
+                            At(Col(p, "packing_fraction_se"), i), At(fl, i), At(Col(p, "flux_kg_m_s_se"), i), At(xr, i),
+                            At(Col(p, "v_over_v_c"), i), At(Col(p, "phi_over_phi_c"), i), At(fl, i) / flux_c,
+                            At(Col(p, "vy_m_s_se"), i) / std::abs(v_c), At(Col(p, "packing_fraction_se"), i) / phi_c,
+                            At(Col(p, "flux_kg_m_s_se"), i) / std::abs(flux_c)});
+      const int i = b.Add(blk);
+      const char* c = colours[k % 4];
+      const std::string t = "sim " + run.value("name", std::string());
+      vy.raw += fmt::format("dat index {} using 1:2:3 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      phi.raw += fmt::format("dat index {} using 1:4:5 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      flux.raw += fmt::format("dat index {} using 1:6:7 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      vy.norm += fmt::format("dat index {} using 8:9:12 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      phi.norm += fmt::format("dat index {} using 8:10:13 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      flux.norm += fmt::format("dat index {} using 8:11:14 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      const json janda = run["fields"].value("janda", json::object());
+      if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = Get(janda, "nu");
+      caption += fmt::format("{}: {}/results.h5", t, Shown(r, run.value("dir", std::string())));
+      caption += janda.value("ok", false) ? fmt::format(", Janda ν = {}. ", FormatPm(Get(janda, "nu"), Get(janda, "nu_se")))
+                                          : fmt::format(" (no Janda ν: {}). ", janda.value("message", std::string("not fitted")));
+    }
+  if (b.empty()) return b.Missing("no simulation with an outlet profile (a [fields] table in the scene, docs/scene.md)");
+  // Janda's self-similar forms: v/v_c = sqrt(1 - (x/R)^2), φ/φ_c = (1 - (x/R)^2)^(1/ν).
+  Block janda{"Janda et al. (2012) forms; nu of the first simulation", {"x_over_R", "sqrt_1_minus_x2", "phi_form", "flux_form"}};
+  for (int k = 0; k <= 100; ++k) {
+    const double x = -1 + 2.0 * k / 100, s = std::max(0.0, 1 - x * x);
+    const double pf = std::isfinite(nu_plot) && nu_plot > 0 ? std::pow(s, 1 / nu_plot) : NAN;
+    janda.rows.push_back({x, std::sqrt(s), pf, std::sqrt(s) * pf});
+  }
+  const int ij = b.Add(janda);
+  vy.norm += fmt::format("dat index {} using 1:2 with lines lc rgb '#555555' title '√(1−(x/R)^2)', ", ij);
+  if (std::isfinite(nu_plot)) {
+    phi.norm += fmt::format("dat index {} using 1:3 with lines lc rgb '#555555' title '(1−(x/R)^2)^{{1/ν}}, ν = {}', ", ij,
+                            FormatNumber(nu_plot, 3));
+    flux.norm += fmt::format("dat index {} using 1:4 with lines lc rgb '#555555' title 'product of both', ", ij);
+  }
+  auto trim = [](std::string s) { return s.substr(0, s.size() - 2); };
+  b.Script("set multiplot layout 2,3 margins 0.07,0.98,0.09,0.95 spacing 0.07,0.12\nset key top center font ',9'");
+  b.Script("set xlabel 'x (mm)'\nset ylabel 'v_y (m/s)'\nplot " + trim(vy.raw));
+  b.Script("set ylabel 'φ'\nplot " + trim(phi.raw));
+  b.Script("set ylabel 'flux j = ρ v_y (kg/(m s))'\nplot " + trim(flux.raw));
+  b.Script("set key bottom center\nset xlabel 'x / R'\nset xrange [-1.05:1.05]\nset yrange [0:1.4]\nset ylabel 'v_y / v_c'\nplot " + trim(vy.norm));
+  b.Script("set ylabel 'φ / φ_c'\nplot " + trim(phi.norm));
+  b.Script("set ylabel 'j / j_c'\nplot " + trim(flux.norm));
+  b.Script("unset multiplot");
+  b.fig().caption = caption +
+                    "Top: raw profiles across the outlet; bottom: normalised by the centre values against x/R, with "
+                    "Janda's self-similar forms. Video: tracks.h5 holds no outlet profile, so none is drawn from the video.";
+  return b.Render(dir, gp);
+}
+
+namespace {
+
+// A field map as image pixels: x, y, value (blank line after each row of cells).
+Block MapBlock(const FieldMap& m, bool velocity, const std::string& what) {
+  Block blk{what, {"x_mm", "y_mm", velocity ? "vy_m_s" : "packing_fraction"}};
+  blk.scanlines = true;
+  blk.row_length = static_cast<int>(m.x_mm.size());
+  const std::vector<double>& v = velocity ? m.vy_m_s : m.packing_fraction;
+  for (std::size_t j = 0; j < m.y_mm.size(); ++j)
+    for (std::size_t i = 0; i < m.x_mm.size(); ++i) blk.rows.push_back({m.x_mm[i], m.y_mm[j], v[j * m.x_mm.size() + i]});
+  return blk;
+}
+
+}  // namespace
+
+// Velocity and packing maps: the first simulation with /fields beside a tracked video with
+// /fields (the one rendered from a simulation trajectory when there is one).
+Figure FieldMaps(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const json& r = data.json;
+  Builder b("fields", "Velocity and packing maps, simulation and video", 1100, 560);
+  int sim = -1, vid = -1;
+  for (std::size_t k = 0; k < data.sim_fields.size(); ++k)
+    if (!data.sim_fields[k].vy_m_s.empty() && sim < 0) sim = static_cast<int>(k);
+  for (std::size_t k = 0; k < data.video_fields.size(); ++k) {
+    if (data.video_fields[k].vy_m_s.empty()) continue;
+    const std::string name = r["video"]["clips"][k].value("name", std::string());
+    if (vid < 0 || name.find("trajectory") != std::string::npos) vid = static_cast<int>(k);
+  }
+  if (sim < 0 && vid < 0) return b.Missing("no /fields in any results.h5 or tracks.h5");
+  std::string caption;
+  std::vector<std::pair<int, std::string>> columns;  // (index of vy block, title)
+  if (sim >= 0) {
+    const json& run = r["sim"]["runs"][sim];
+    const int iv = b.Add(MapBlock(data.sim_fields[sim], true, "simulation v_y map, " + RunLabel(run)));
+    b.Add(MapBlock(data.sim_fields[sim], false, "simulation packing map, " + RunLabel(run)));
+    columns.push_back({iv, "simulation"});
+    caption += fmt::format("Simulation: /fields of {}/results.h5. ", Shown(r, run.value("dir", std::string())));
+  } else {
+    caption += "Simulation maps missing (no /fields in any results.h5). ";
+  }
+  if (vid >= 0) {
+    const json& clip = r["video"]["clips"][vid];
+    const int iv = b.Add(MapBlock(data.video_fields[vid], true, "video v_y map, " + clip.value("name", std::string())));
+    b.Add(MapBlock(data.video_fields[vid], false, "video packing map, " + clip.value("name", std::string())));
+    columns.push_back({iv, "video"});
+    caption += fmt::format("Video: /fields of {}. ", Shown(r, clip.value("file", std::string())));
+  } else {
+    caption += "Video maps missing (no tracks.h5 with /fields). ";
+  }
+  // One extent and one colour scale for the maps of a quantity, so that they compare at a glance.
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300, v0 = 1e300, v1 = -1e300;
+  for (const FieldMap* m : {sim >= 0 ? &data.sim_fields[sim] : nullptr, vid >= 0 ? &data.video_fields[vid] : nullptr}) {
+    if (!m) continue;
+    const double hx = m->x_mm.size() > 1 ? (m->x_mm[1] - m->x_mm[0]) / 2 : 0.5, hy = m->y_mm.size() > 1 ? (m->y_mm[1] - m->y_mm[0]) / 2 : 0.5;
+    x0 = std::min(x0, m->x_mm.front() - hx), x1 = std::max(x1, m->x_mm.back() + hx);
+    y0 = std::min(y0, m->y_mm.front() - hy), y1 = std::max(y1, m->y_mm.back() + hy);
+    for (double v : m->vy_m_s)
+      if (std::isfinite(v)) v0 = std::min(v0, v), v1 = std::max(v1, v);
+  }
+  const int n = static_cast<int>(columns.size());
+  b.Script(fmt::format("set multiplot layout 1,{} margins 0.05,0.95,0.1,0.92 spacing 0.06,0.1", 2 * n));
+  b.Script(fmt::format("set size ratio -1\nset xrange [{}:{}]\nset yrange [{}:{}]\nset xtics 10\nset xlabel 'x (mm)'\n"
+                       "set ylabel 'y (mm)'\nunset key\nunset grid\nset title font ',10'",
+                       x0, x1, y0, y1));
+  b.Script(fmt::format("set cbrange [{}:{}]", v0 < v1 ? v0 : -1, v0 < v1 ? std::max(v1, 0.0) : 0));
+  b.Script("set palette defined (0 '#08306b', 0.5 '#6baed6', 1 '#ffffff')");
+  for (const auto& [iv, title] : columns)
+    b.Script(fmt::format("set title '{}: v_y (m/s)'\nplot dat index {} using 1:2:3 with image pixels", Gp(title), iv));
+  b.Script("set palette defined (0 '#ffffff', 0.4 '#fee391', 0.7 '#fe9929', 1 '#662506')\nset cbrange [0:0.95]");
+  for (const auto& [iv, title] : columns)
+    b.Script(fmt::format("set title '{}: φ'\nplot dat index {} using 1:2:3 with image pixels", Gp(title), iv + 1));
+  b.Script("unset multiplot");
+  b.fig().caption = caption + "Both coarse-grained by cg/ (the same code); left the vertical velocity v_y, right the packing fraction φ, on one extent and one colour scale per quantity.";
+  return b.Render(dir, gp);
+}
+
+// ΔV(h) of each simulation and H_Tr ± σ against W_B.
+Figure TransitionHeight(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const json& r = data.json;
+  Builder b("h_tr_vs_wb", "Transition height H_Tr against W_B", 1000, 450);
+  std::string left, right, caption;
+  Block pts{"simulation: W_B, H_Tr and its standard error", {"W_B_mm", "H_Tr_mm", "H_Tr_se_mm"}};
+  if (r.contains("sim"))
+    for (std::size_t k = 0; k < r["sim"]["runs"].size(); ++k) {
+      const json& run = r["sim"]["runs"][k];
+      const json th = run.contains("fields") ? run["fields"].value("transition_height", json()) : json();
+      if (th.is_object() && th.value("ok", false) && std::isfinite(Get(th, "H_Tr_mm")))
+        pts.rows.push_back({Get(run, "W_B_mm"), Get(th, "H_Tr_mm"), Get(th, "H_Tr_se_mm")});
+      const ProfileArrays& t = data.sim_transition[k];
+      const auto* y = Col(t, "y_m");
+      if (!y || y->empty()) continue;
+      Block dv{"simulation " + RunLabel(run) + ": dV(h) = V_C - V_W", {"h_mm", "dV_m_s", "dV_se_m_s"}};
+      for (std::size_t i = 0; i < y->size(); ++i) dv.rows.push_back({(*y)[i] * 1e3, At(Col(t, "dv_m_s"), i), At(Col(t, "dv_m_s_se"), i)});
+      const int i = b.Add(dv);
+      left += fmt::format("dat index {} using 1:2:3 with yerrorlines pt 7 ps 0.5 title 'sim {}', ", i, run.value("name", std::string()));
+      caption += fmt::format("{}: /transition_height of {}/results.h5. ", run.value("name", std::string()), Shown(r, run.value("dir", std::string())));
+    }
+  const int ip = b.Add(pts);
+  if (ip >= 0) right = fmt::format("dat index {} using 1:2:3 with yerrorbars pt 7 lc rgb '#c0392b' title 'simulation'", ip);
+  if (b.empty()) return b.Missing("no simulation with a transition height (a [fields] table in the scene)");
+  if (r.contains("sim"))
+    for (const json& run : r["sim"]["runs"]) {
+      const json th = run.contains("fields") ? run["fields"].value("transition_height", json()) : json();
+      if (th.is_object() && !th.value("ok", false))
+        caption += fmt::format("H_Tr of {} not measured: {}. ", run.value("name", std::string()), th.value("message", std::string()));
+    }
+  b.Script(fmt::format("set multiplot layout 1,{} margins 0.08,0.98,0.13,0.93 spacing 0.1,0.1", right.empty() || left.empty() ? 1 : 2));
+  if (!left.empty())
+    b.Script("set xlabel 'height above the outlet h (mm)'\nset ylabel 'ΔV = V_C − V_W (m/s)'\nset key top right\nplot " +
+             left.substr(0, left.size() - 2));
+  b.Script("set xlabel 'W_B (mm)'\nset ylabel 'H_{Tr} (mm)'\nset key top left\nset autoscale\nset offsets graph 0.2, graph 0.2, graph 0.2, graph 0.2");
+  if (!right.empty()) b.Script("plot " + right);
+  b.Script("unset multiplot");
+  b.fig().caption = caption + "Left: centre minus wall downward speed against height; right: H_Tr (ΔV below 5 % of its maximum) ± σ.";
+  return b.Render(dir, gp);
+}
+
+namespace {
+
+// The parameter values of a calibration run: "theta" as an object {name: value} or an array in
+// the order of `names`, or the names as keys of the run itself.
+bool Theta(const json& run, const std::vector<std::string>& names, double* a, double* c) {
+  const json t = run.contains("theta") ? run["theta"] : run;
+  auto value = [&](std::size_t i) {
+    if (t.is_array() && i < t.size() && t[i].is_number()) return t[i].get<double>();
+    return t.is_object() ? Get(t, names[i].c_str()) : NAN;
+  };
+  *a = value(0);
+  *c = value(1);
+  return std::isfinite(*a) && std::isfinite(*c);
+}
+
+}  // namespace
+
+// Design points (coloured by misfit), posterior samples with the 95 % ellipse of the fitted
+// parameters, and the convergence history, from calibration.json.
+Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const json& r = data.json;
+  Builder b("calibration", "Calibration diagnostics", 1100, 450);
+  if (!r.contains("calibration")) return b.Missing("calibration part missing (no calibration.json of hopper calibrate)");
+  const json& c = r["calibration"];
+  std::vector<std::string> names;
+  for (const json& p : c.value("parameters", json::array())) names.push_back(p.value("name", std::string()));
+  if (names.size() < 2) return b.Missing("calibration.json has fewer than two parameters");
+  Block design{"design points: " + names[0] + ", " + names[1] + ", misfit chi2", {names[0], names[1], "chi2"}};
+  for (const char* key : {"dem_runs", "runs", "design"})
+    for (const json& run : c.value(key, json::array())) {
+      double a, t;
+      if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, std::isfinite(Get(run, "chi2")) ? Get(run, "chi2") : Get(run, "misfit")});
+    }
+  Block samples{"posterior samples", {names[0], names[1]}};
+  const json post = c.value("posterior", json::object());
+  for (const json& s : post.value("samples", json::array()))
+    if (s.is_array() && s.size() >= 2 && s[0].is_number() && s[1].is_number()) samples.rows.push_back({s[0].get<double>(), s[1].get<double>()});
+  // 95 % ellipse from σ and the correlation of the two parameters: chi2(2 dof, 0.95) = 5.991.
+  Block ellipse{"95 % ellipse of the fitted parameters (sigma, correlation)", {names[0], names[1]}};
+  const double m0 = Get(c["parameters"][0], "value"), m1 = Get(c["parameters"][1], "value");
+  const double s0 = Get(c["parameters"][0], "sigma"), s1 = Get(c["parameters"][1], "sigma");
+  double rho = 0;
+  if (c.contains("correlation")) {
+    const json& cm = c["correlation"].is_object() ? c["correlation"].value("matrix", json()) : c["correlation"];
+    if (cm.is_array() && cm.size() >= 2 && cm[0].is_array() && cm[0].size() >= 2 && cm[0][1].is_number()) rho = cm[0][1].get<double>();
+  }
+  if (std::isfinite(m0 * m1 * s0 * s1)) {
+    const double k = std::sqrt(5.991);
+    for (int i = 0; i <= 100; ++i) {
+      const double t = 2 * M_PI * i / 100;
+      const double u = std::cos(t), v = rho * std::cos(t) + std::sqrt(std::max(0.0, 1 - rho * rho)) * std::sin(t);
+      ellipse.rows.push_back({m0 + k * s0 * u, m1 + k * s1 * v});
+    }
+  }
+  Block history{"convergence history: iteration, chi2", {"iteration", "chi2"}};
+  int it = 0;
+  for (const json& h : c.value("history", json::array())) {
+    const double x = std::isfinite(Get(h, "iteration")) ? Get(h, "iteration") : it;
+    const double y = std::isfinite(Get(h, "chi2")) ? Get(h, "chi2") : (std::isfinite(Get(h, "misfit")) ? Get(h, "misfit") : Get(h, "cost"));
+    if (std::isfinite(y)) history.rows.push_back({x, y});
+    ++it;
+  }
+  const int id = b.Add(design), is = b.Add(samples), ie = b.Add(ellipse), ih = b.Add(history);
+  if (b.empty()) return b.Missing("calibration.json has no design runs, posterior samples, σ or history to plot");
+  std::string left;
+  if (is >= 0) left += fmt::format("dat index {} using 1:2 with dots lc rgb '#999999' title 'posterior samples', ", is);
+  if (id >= 0) left += fmt::format("dat index {} using 1:2:3 with points pt 7 ps 1.2 lc palette title 'DEM design points (colour: χ^2)', ", id);
+  if (ie >= 0) left += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#c0392b' title '95 % ellipse', ", ie);
+  b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.97,0.13,0.93 spacing 0.12,0.1\nset xlabel '{}' noenhanced\nset ylabel '{}' noenhanced",
+                       names[0], names[1]));
+  b.Script("set key top right font ',9'\nset palette defined (0 '#2166ac', 1 '#f7f7f7', 2 '#b2182b')");
+  if (!left.empty()) b.Script("plot " + left.substr(0, left.size() - 2));
+  if (ih >= 0)
+    b.Script(fmt::format("set xlabel 'iteration'\nset ylabel 'χ^2'\nset logscale y\nunset colorbox\nplot dat index {} using 1:2 with linespoints pt 7 lc rgb '#1f4e9a' title 'misfit'", ih));
+  b.Script("unset multiplot");
+  b.fig().caption = fmt::format("From {}: the simulated design points, the posterior samples and the 95 % ellipse of the "
+                                "calibrated parameters (σ and correlation), right the misfit per iteration.",
+                                c.value("file", std::string()));
+  return b.Render(dir, gp);
+}
+
+// One load-cell log per configuration with its detected steady window shaded.
+Figure LoadcellTraces(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const int n = static_cast<int>(data.traces.size());
+  const int cols = std::min(3, std::max(1, n)), rows = (n + cols - 1) / std::max(1, cols);
+  Builder b("loadcell_traces", "Load-cell traces and steady windows", 1100, std::max(300, 260 * rows));
+  if (n == 0) return b.Missing("no load-cell logs: lab part missing or its files/*.json do not point to readable logs");
+  std::vector<int> idx;
+  for (const Trace& t : data.traces) {
+    Block blk{fmt::format("{} (D = {} mm, W_B = {} mm, repeat {}): time, mass (every k-th sample)", t.file,
+                          FormatNumber(t.D_mm, 3), FormatNumber(t.W_B_mm, 4), t.repeat),
+              {"time_s", "mass_g"}};
+    for (std::size_t i = 0; i < t.time_s.size(); ++i) blk.rows.push_back({t.time_s[i], t.mass_g[i]});
+    idx.push_back(b.Add(blk));
+  }
+  b.Script(fmt::format("set multiplot layout {},{} margins 0.07,0.98,{},0.97 spacing 0.07,0.09", rows, cols, 0.25 / rows));
+  b.Script("set xlabel 'time (s)' offset 0,0.5\nset ylabel 'mass (g)' offset 1.5,0\nset key bottom right font ',9'");
+  for (int k = 0; k < n; ++k) {
+    const Trace& t = data.traces[k];
+    if (idx[k] < 0) continue;
+    b.Script(fmt::format("set object 1 rect from {},graph 0 to {},graph 1 behind fc rgb '#d6eaf8' fs solid 1.0 noborder",
+                         t.window_start_s, t.window_end_s));
+    b.Script(fmt::format("plot dat index {} using 1:2 with lines lc rgb '#1f4e9a' title 'W_B = {} mm: Q = {} g/s', "
+                         "NaN with boxes fc rgb '#d6eaf8' fs solid title 'steady window'",
+                         idx[k], FormatNumber(t.W_B_mm, 4), FormatPm(t.Q_g_per_s, t.Q_se_g_per_s)));
+  }
+  b.Script("unset multiplot");
+  b.fig().caption = "Each panel: the first repeat of one lab configuration (the log named in files/<name>.json of hopper rate), "
+                    "thinned to at most 1500 samples, and its detected steady window (window_s) shaded.";
+  return b.Render(dir, gp);
+}
+
+}  // namespace hopper::report
