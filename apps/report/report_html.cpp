@@ -81,7 +81,8 @@ figure svg { width: 100%; height: auto; display: block; border: 1px solid var(--
 figcaption { margin-top: 0.35rem; }
 .scroll { overflow-x: auto; }
 table { border-collapse: collapse; font-size: 0.86rem; margin: 0.4rem 0 1rem; }
-th, td { border: 1px solid var(--line); padding: 0.2rem 0.45rem; text-align: right; vertical-align: top; }
+th, td { border: 1px solid var(--line); padding: 0.2rem 0.45rem; text-align: right; vertical-align: top; white-space: nowrap; }
+td.t { white-space: normal; }
 th { background: var(--band); text-align: center; }
 td.t, th.t { text-align: left; }
 td.hash { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.72rem; word-break: break-all; text-align: left; }

@@ -1,0 +1,411 @@
+// hopper report end to end on synthetic study outputs with known numbers: the values in
+// report.json equal those of the input files, the figures' data files hold the plotted points
+// (lab points, residuals against the law computed here, the raw load-cell log, the calibration
+// design points), a width law fitted by the report to exact sweep data returns the generating
+// parameters, missing parts are named, and the page renders in real headless Chromium with
+// every figure present, no broken or external reference and no console error.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <set>
+#include <sstream>
+
+#include "cg/coarse_graining.hpp"
+#include "cg/profile_io.hpp"
+#include "core/h5.hpp"
+#include "core/hash.hpp"
+#include "test_util.hpp"
+
+namespace hopper {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+void Write(const fs::path& p, const std::string& text) {
+  fs::create_directories(p.parent_path());
+  std::ofstream f(p);
+  f << text;
+}
+std::string Read(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+// Blocks of a figure's data file: "# [index k] what", a column line, rows of numbers.
+struct DatBlock {
+  std::string what;
+  std::vector<std::vector<double>> rows;
+};
+std::vector<DatBlock> ReadDat(const fs::path& p) {
+  std::vector<DatBlock> blocks;
+  std::ifstream f(p);
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.rfind("# [index", 0) == 0) {
+      blocks.push_back({line.substr(line.find(']') + 2), {}});
+      continue;
+    }
+    if (line.empty() || line[0] == '#' || blocks.empty()) continue;
+    std::stringstream ss(line);
+    std::vector<double> row;
+    std::string cell;
+    while (ss >> cell) row.push_back(cell == "NaN" ? NAN : std::stod(cell));
+    blocks.back().rows.push_back(row);
+  }
+  return blocks;
+}
+const DatBlock* Find(const std::vector<DatBlock>& blocks, const std::string& start) {
+  for (const DatBlock& b : blocks)
+    if (b.what.rfind(start, 0) == 0) return &b;
+  return nullptr;
+}
+
+// The known inputs.
+const double kWb[] = {2, 6, 20, 40};
+const double kQ[] = {540.5, 490.25, 476.0, 475.5};
+const double kSe[] = {2.5, 1.5, 1.0, 1.25};
+const double kQ0 = 476.0, kBeta1 = 0.3, kBeta2 = 1.3, kD = 2.0;  // lab width.json
+const double kSweepQ0 = 300, kSweepB1 = 0.25, kSweepB2 = 1.2;       // exact sweep data
+
+// Writes a synthetic study under `root` (lab, fit, sim with HDF5, sweep, calibration, speed;
+// no video).
+void WriteStudy(const fs::path& root) {
+  std::string csv =
+      "# synthetic campaign for report_test\nD_mm,W_B_mm,W_mm,d_mm,n_repeats,n_used,Q_grains_per_s,Q_se_grains_per_s,"
+      "Q_sd_grains_per_s,Q_ci95_low_grains_per_s,Q_ci95_high_grains_per_s,Q_g_per_s,Q_se_g_per_s,flags\n";
+  for (int i = 0; i < 4; ++i)
+    csv += fmt::format("18,{},{},2,5,5,{},{},{},{},{},{},{},{}\n", kWb[i], 2 * kWb[i] + 18, kQ[i], kSe[i], kSe[i] * 2.236,
+                       kQ[i] - 7, kQ[i] + 7, kQ[i] * 0.0327, kSe[i] * 0.0327, i == 1 ? "outlier_repeat_3" : "");
+  Write(root / "lab/campaign.csv", csv);
+  // One log (1001 samples, fewer than the 1500 the report keeps, so every sample is plotted).
+  std::string log = "time_s,mass_g\n";
+  for (int i = 0; i <= 1000; ++i) {
+    const double t = 0.02 * i;
+    log += fmt::format("{:.2f},{:.3f}\n", t, 200 + (t > 2 ? 15.5 * (t - 2) : 0) + 0.1 * std::sin(7.0 * i));
+  }
+  Write(root / "logs/run1.csv", log);
+  json run = {{"file", (root / "logs/run1.csv").string()},
+              {"configuration", {{"D_mm", 18}, {"W_B_mm", 2}, {"repeat", 1}}},
+              {"Q_g_per_s", 15.5},
+              {"Q_se_g_per_s", 0.02},
+              {"Q_grains_per_s", 474.0},
+              {"Q_se_grains_per_s", 0.6},
+              {"window_s", {3.0, 18.5}},
+              {"flags", json::array()}};
+  Write(root / "lab/files/run1.json", run.dump());
+  json p = json::array();
+  for (auto [n, v, s] : {std::tuple{"Q0", kQ0, 0.8}, std::tuple{"beta1", kBeta1, 0.01}, std::tuple{"beta2", kBeta2, 0.06}})
+    p.push_back({{"name", n}, {"unit", "1"}, {"value", v}, {"sigma", s}, {"ci95_low", v - 2 * s}, {"ci95_high", v + 2 * s}});
+  Write(root / "fit/width.json",
+        json{{"law", "width"}, {"parameters", p}, {"chi2_per_dof", 1.1}, {"n_points", 4}, {"converged", true}}.dump());
+  // A simulation with results.h5: outlet profile, transition height, fields.
+  json res = {{"scene", "synthetic"}, {"status", "steady"}, {"Q_grains_per_s", 250.5}, {"Q_se_grains_per_s", 5.25},
+              {"Q_ci95_grains_per_s", 10.5}, {"grains", 900}, {"simulated_s", 2.0},
+              {"geometry", {{"outlet_mm", 10}, {"baffle_length_mm", 10}, {"width_mm", 30}, {"diameter_mm", 2}}},
+              {"fields",
+               {{"outlet_profile", {{"phi_c", 0.8}, {"phi_c_se", 0.01}, {"vy_c_m_s", -0.2}, {"vy_c_m_s_se", 0.004}}},
+                {"janda", {{"ok", true}, {"nu", 2.5}, {"nu_se", 0.1}}},
+                {"transition_height", {{"ok", true}, {"H_Tr_mm", 12.5}, {"H_Tr_se_mm", 1.5}}}}}};
+  Write(root / "sim/run1/results.json", res.dump());
+  {
+    H5File h5 = H5File::Create((root / "sim/run1/results.h5").string());
+    cg::OutletProfile op;
+    op.centre_x_m = 0.015;
+    op.radius_m = 0.005;
+    op.phi_c = 0.8;
+    op.vy_c_m_s = -0.2;
+    for (int i = 0; i <= 20; ++i) {
+      const double xr = -1 + 0.1 * i, s = std::sqrt(std::max(0.0, 1 - xr * xr));
+      op.x_m.push_back(0.015 + 0.005 * xr);
+      op.x_over_R.push_back(xr);
+      op.phi.push_back(0.8 * std::pow(s * s, 0.4));
+      op.phi_se.push_back(0.01);
+      op.vy_m_s.push_back(-0.2 * s);
+      op.vy_m_s_se.push_back(0.004);
+      op.flux_kg_m_s.push_back(-0.2 * s * 0.8 * std::pow(s * s, 0.4) * 10);
+      op.flux_kg_m_s_se.push_back(0.02);
+      op.phi_over_phi_c.push_back(op.phi.back() / 0.8);
+      op.v_over_v_c.push_back(s);
+    }
+    cg::WriteOutletProfile(h5.id(), "/outlet_profile", op, nullptr);
+    cg::TransitionHeight th;
+    th.ok = true;
+    th.height_m = 0.0125;
+    for (int i = 0; i < 6; ++i) {
+      th.y_m.push_back(0.0025 + 0.005 * i);
+      th.dv_m_s.push_back(0.1 * std::exp(-i / 1.5));
+      th.dv_m_s_se.push_back(0.005);
+    }
+    cg::WriteTransitionHeight(h5.id(), "/transition_height", th);
+    cg::Fields f;
+    f.grid.nx = 6;
+    f.grid.ny = 10;
+    f.grid.dx_m = f.grid.dy_m = 0.005;
+    const std::size_t n = f.grid.cells();
+    for (auto* v : {&f.density_kg_m2, &f.density_kg_m2_se, &f.packing_fraction, &f.packing_fraction_se, &f.vx_m_s, &f.vx_m_s_se,
+                    &f.vy_m_s, &f.vy_m_s_se, &f.kinetic_stress_xx_N_m, &f.kinetic_stress_xx_N_m_se, &f.kinetic_stress_xy_N_m,
+                    &f.kinetic_stress_xy_N_m_se, &f.kinetic_stress_yy_N_m, &f.kinetic_stress_yy_N_m_se,
+                    &f.contact_stress_xx_N_m, &f.contact_stress_xx_N_m_se, &f.contact_stress_xy_N_m,
+                    &f.contact_stress_xy_N_m_se, &f.contact_stress_yx_N_m, &f.contact_stress_yx_N_m_se,
+                    &f.contact_stress_yy_N_m, &f.contact_stress_yy_N_m_se, &f.contact_force_N, &f.contact_force_N_se})
+      v->assign(n, 0.0);
+    for (std::size_t k = 0; k < n; ++k) {
+      f.vy_m_s[k] = -0.01 * static_cast<double>(k % 6) - 0.02 * static_cast<double>(9 - k / 6);
+      f.packing_fraction[k] = 0.5 + 0.03 * static_cast<double>(k / 6);
+    }
+    cg::WriteFields(h5.id(), "/fields", f);
+  }
+  // Sweep: exact width-law data at D = 10 mm, one varied key held at one value.
+  std::string sw =
+      "D_mm,W_B_mm,W_mm,d_mm,n_repeats,n_used,Q_grains_per_s,Q_se_grains_per_s,Q_sd_grains_per_s,Q_ci95_low_grains_per_s,"
+      "Q_ci95_high_grains_per_s,Q_g_per_s,Q_se_g_per_s,flags,contact.plate_friction\n";
+  for (double wb : {1.0, 2.0, 4.0, 8.0, 16.0, 32.0}) {
+    const double q = kSweepQ0 * (1 + kSweepB1 * std::exp(-wb / (kSweepB2 * kD)));
+    sw += fmt::format("10,{},{},2,2,2,{:.12g},2,2.8,{:.12g},{:.12g},{:.12g},0.07,,0.3\n", wb, 2 * wb + 10, q, q - 25, q + 25, q * 0.0327);
+  }
+  Write(root / "sweep/campaign.csv", sw);
+  Write(root / "sweep/cases.csv", "case_hash,W_B_mm,seed,status,Q_grains_per_s,Q_se_grains_per_s\nabc,1,1,steady,373,2\n");
+  Write(root / "sweep/sweep.json", json{{"n_cases", 12}}.dump());
+  // Calibration.
+  json cal = {
+      {"parameters",
+       {{{"name", "contact.friction"}, {"value", 0.45}, {"sigma", 0.02}, {"ci95_low", 0.41}, {"ci95_high", 0.49}},
+        {{"name", "contact.wall_friction"}, {"value", 0.3}, {"sigma", 0.03}, {"ci95_low", 0.24}, {"ci95_high", 0.36}}}},
+      {"correlation", {{"matrix", {{1.0, -0.4}, {-0.4, 1.0}}}}},
+      {"dem_runs", 3},
+      {"runs",
+       {{{"theta", {{"contact.friction", 0.4}, {"contact.wall_friction", 0.2}}}, {"chi2", 9.5}, {"status", "steady"}},
+        {{"theta", {{"contact.friction", 0.5}, {"contact.wall_friction", 0.35}}}, {"chi2", 4.25}, {"status", "steady"}},
+        {{"theta", {{"contact.friction", 0.45}, {"contact.wall_friction", 0.3}}}, {"chi2", 1.5}, {"status", "steady"}}}},
+      {"history", {{{"iteration", 0}, {"chi2", 40.0}}, {{"iteration", 1}, {"chi2", 6.0}}, {{"iteration", 2}, {"chi2", 1.5}}}},
+      {"posterior", {{"samples", {{0.44, 0.31}, {0.46, 0.29}, {0.45, 0.32}}}}},
+      {"posterior_end", 0}};
+  json row = {{"W_B_mm", 2}, {"Q_grains_per_s", 372.5}, {"Q_se_grains_per_s", 3}};
+  cal.erase("posterior_end");
+  cal["confirmation"] = {{"chi2", 3.2}, {"dof", 4}, {"rows", json::array({row})}};
+  Write(root / "calibration/calibration.json", cal.dump());
+  Write(root / "speed/table.md", "# speed\n\n| run | dt (s) | Q ± σ_Q (grains/s) |\n|---|---|---|\n| dt1e-6 | 1e-6 | 941.6 ± 3.7 |\n| dt2e-6 | 2e-6 | 936.0 ± 3.5 |\n");
+}
+
+class Report : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new test::ScratchDir("report_test");
+    WriteStudy(root_->path());
+    const fs::path r = root_->path();
+    const test::CommandResult c = test::RunHopper(
+        fmt::format("-q report --lab {0}/lab --fit {0}/fit --sim {0}/sim --sweep {0}/sweep --calibration {0}/calibration "
+                    "--speed {0}/speed --out {0}/out/report.html",
+                    r.string()));
+    status_ = c.status;
+    err_ = c.err;
+    if (c.status == 0) report_ = json::parse(Read(r / "out/report.json"));
+  }
+  static void TearDownTestSuite() {
+    delete root_;
+    root_ = nullptr;
+  }
+  static fs::path Out() { return root_->path() / "out"; }
+  static test::ScratchDir* root_;
+  static int status_;
+  static std::string err_;
+  static json report_;
+};
+test::ScratchDir* Report::root_ = nullptr;
+int Report::status_ = -1;
+std::string Report::err_;
+json Report::report_;
+
+TEST_F(Report, NumbersInReportJsonEqualTheInputs) {
+  ASSERT_EQ(status_, 0) << err_;
+  const json& lab = report_["lab"]["configurations"];
+  ASSERT_EQ(lab.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(lab[i]["W_B_mm"].get<double>(), kWb[i]);
+    EXPECT_EQ(lab[i]["Q_grains_per_s"].get<double>(), kQ[i]);
+    EXPECT_EQ(lab[i]["Q_se_grains_per_s"].get<double>(), kSe[i]);
+  }
+  EXPECT_EQ(lab[1]["flags"], "outlier_repeat_3");
+  ASSERT_EQ(report_["fits"].size(), 1u);
+  EXPECT_EQ(report_["fits"][0]["parameters"][1]["value"].get<double>(), kBeta1);
+  EXPECT_EQ(report_["fits"][0]["parameters"][2]["sigma"].get<double>(), 0.06);
+  const json& sim = report_["sim"]["runs"][0];
+  EXPECT_EQ(sim["Q_grains_per_s"].get<double>(), 250.5);
+  EXPECT_EQ(sim["W_B_mm"].get<double>(), 10);
+  EXPECT_EQ(sim["fields"]["transition_height"]["H_Tr_mm"].get<double>(), 12.5);
+  EXPECT_EQ(report_["sweep"]["varied_columns"], json({"contact.plate_friction"}));
+  EXPECT_EQ(report_["sweep"]["configurations"].size(), 6u);
+  EXPECT_EQ(report_["calibration"]["parameters"][0]["value"].get<double>(), 0.45);
+  EXPECT_EQ(report_["speed_vs_error"]["rows"][1][2], "936.0 ± 3.5");
+  // The campaign's fingerprint is the file's SHA-256.
+  bool found = false;
+  for (const json& in : report_["inputs"])
+    if (in["path"].get<std::string>().find("lab/campaign.csv") != std::string::npos) {
+      found = true;
+      EXPECT_EQ(in["sha256"], Sha256FileHex((root_->path() / "lab/campaign.csv").string()));
+    }
+  EXPECT_TRUE(found);
+  for (const char* k : {"hostname", "cpu_model", "cores"}) EXPECT_TRUE(report_["machine"].contains(k)) << k;
+  // The page shows the values with their errors.
+  const std::string html = Read(Out() / "report.html");
+  EXPECT_NE(html.find("540.5 ± 2.5"), std::string::npos);
+  EXPECT_NE(html.find("0.450 ± 0.020"), std::string::npos);
+}
+
+TEST_F(Report, WidthLawFittedToExactSweepDataReturnsItsParameters) {
+  ASSERT_EQ(status_, 0) << err_;
+  ASSERT_TRUE(report_["derived_fits"].contains("sweep_width")) << report_["derived_fits"].dump();
+  const json& p = report_["derived_fits"]["sweep_width"]["parameters"];
+  EXPECT_NEAR(p[0]["value"].get<double>(), kSweepQ0, 1e-6 * kSweepQ0);
+  EXPECT_NEAR(p[1]["value"].get<double>(), kSweepB1, 1e-6);
+  EXPECT_NEAR(p[2]["value"].get<double>(), kSweepB2, 1e-5);
+}
+
+TEST_F(Report, MissingPartsAreNamed) {
+  ASSERT_EQ(status_, 0) << err_;
+  EXPECT_EQ(report_["parts"]["video"]["status"], "missing");
+  EXPECT_EQ(report_["parts"]["lab"]["status"], "found");
+  const std::string html = Read(Out() / "report.html");
+  EXPECT_NE(html.find("Missing: tracked videos"), std::string::npos);
+  // No D sweep: the Q(D) figure is listed as missing with its reason, in the page too.
+  for (const json& f : report_["figures"])
+    if (f["id"] == "q_vs_d") {
+      EXPECT_EQ(f["status"], "missing");
+      EXPECT_NE(html.find("Missing: figure 3"), std::string::npos);
+    }
+}
+
+TEST_F(Report, FigureDataFilesHoldThePlottedPoints) {
+  ASSERT_EQ(status_, 0) << err_;
+  const auto q = ReadDat(Out() / "report_files/q_vs_wb.dat");
+  const DatBlock* lab = Find(q, "lab campaign");
+  ASSERT_NE(lab, nullptr);
+  ASSERT_EQ(lab->rows.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(lab->rows[i][0], kWb[i]);
+    EXPECT_EQ(lab->rows[i][1], kQ[i]);
+    EXPECT_EQ(lab->rows[i][2], kQ[i] - 7);
+    EXPECT_EQ(lab->rows[i][3], kQ[i] + 7);
+  }
+  const DatBlock* res = Find(q, "lab residuals");
+  ASSERT_NE(res, nullptr);
+  for (int i = 0; i < 4; ++i) {
+    const double model = kQ0 * (1 + kBeta1 * std::exp(-kWb[i] / (kBeta2 * kD)));
+    EXPECT_NEAR(res->rows[i][1], kQ[i] - model, 1e-6) << i;
+  }
+  const DatBlock* cal = Find(q, "simulation at the calibrated");
+  ASSERT_NE(cal, nullptr);
+  EXPECT_EQ(cal->rows[0][1], 372.5);
+  // The load-cell trace is the log itself (1001 samples, none thinned).
+  const auto t = ReadDat(Out() / "report_files/loadcell_traces.dat");
+  ASSERT_EQ(t.size(), 1u);
+  ASSERT_EQ(t[0].rows.size(), 1001u);
+  EXPECT_NEAR(t[0].rows[500][0], 10.0, 1e-12);
+  EXPECT_NEAR(t[0].rows[500][1], 200 + 15.5 * 8 + 0.1 * std::sin(3500.0), 1e-3);
+  const auto c = ReadDat(Out() / "report_files/calibration.dat");
+  const DatBlock* design = Find(c, "design points");
+  ASSERT_NE(design, nullptr);
+  ASSERT_EQ(design->rows.size(), 3u);
+  EXPECT_EQ(design->rows[1], (std::vector<double>{0.5, 0.35, 4.25}));
+  // Every made figure has its SVG beside the page.
+  for (const json& f : report_["figures"])
+    if (f["status"] == "made") {
+      EXPECT_GT(fs::file_size(Out() / f["svg"].get<std::string>()), 1000u) << f["id"];
+    }
+}
+
+TEST_F(Report, ExistingOutputNeedsForceAndMissingFolderIsAnError) {
+  ASSERT_EQ(status_, 0) << err_;
+  const fs::path r = root_->path();
+  test::CommandResult c = test::RunHopper(fmt::format("-q report --lab {0}/lab --out {0}/out/report.html", r.string()));
+  EXPECT_EQ(c.status, 2);
+  EXPECT_NE(c.err.find("--force"), std::string::npos) << c.err;
+  c = test::RunHopper(fmt::format("-q report --lab {0}/no_such --out {0}/other/report.html", r.string()));
+  EXPECT_EQ(c.status, 2);
+  EXPECT_NE(c.err.find("no_such"), std::string::npos) << c.err;
+  EXPECT_FALSE(fs::exists(r / "other/report.html"));
+}
+
+// ---- the page in a real browser --------------------------------------------------------------
+
+struct Browser {
+  int status = -1;
+  std::string out, err;
+};
+Browser RunChromium(const std::string& args, const fs::path& profile) {
+  const test::CommandResult c = test::RunCommand(
+      "timeout 120 /usr/bin/chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
+      "--disable-background-networking --disable-component-update --disable-sync --hide-scrollbars --enable-logging=stderr --v=0 "
+      "--user-data-dir=" + fs::absolute(profile).string() + " " + args);
+  return {c.status, c.out, c.err};
+}
+
+TEST_F(Report, RendersInHeadlessChromium) {
+  ASSERT_EQ(status_, 0) << err_;
+  if (!fs::exists("/usr/bin/chromium")) GTEST_SKIP() << "no /usr/bin/chromium (Debian package chromium): browser check skipped";
+  const fs::path page = fs::absolute(Out() / "report.html");
+  const fs::path artefacts = fs::path(test::BinaryDir()) / "test_artefacts/report";
+  fs::create_directories(artefacts);
+  const Browser dom = RunChromium("--dump-dom file://" + page.string(), root_->path() / "profile1");
+  if (dom.status != 0 || dom.out.find("<html") == std::string::npos)
+    GTEST_SKIP() << "Chromium cannot run here (status " << dom.status << "): " << dom.err.substr(0, 600);
+  for (const auto& [name, width] : {std::pair{"desktop", 1280}, std::pair{"narrow", 420}}) {
+    const fs::path png = artefacts / fmt::format("report_{}.png", name);
+    fs::remove(png);
+    const Browser shot = RunChromium(fmt::format("--screenshot={} --window-size={},4000 file://{}", png.string(), width, page.string()),
+                                     root_->path() / fmt::format("profile_{}", name));
+    EXPECT_TRUE(fs::exists(png) && fs::file_size(png) > 10000) << name << ": " << shot.err.substr(0, 600);
+    for (const char* bad : {"Uncaught", "ERROR:CONSOLE", "Failed to load resource", "Not allowed to load"})
+      EXPECT_EQ(shot.err.find(bad), std::string::npos) << name << ": " << bad << "\n" << shot.err;
+  }
+  for (const char* bad : {"Uncaught", "ERROR:CONSOLE", "Failed to load resource", "Not allowed to load"})
+    EXPECT_EQ(dom.err.find(bad), std::string::npos) << bad << "\n" << dom.err;
+  const std::string& d = dom.out;
+  // Every figure made is in the DOM as an inline <svg> with plotted paths.
+  int made = 0;
+  for (const json& f : report_["figures"]) {
+    if (f["status"] != "made") continue;
+    ++made;
+    const std::string open = fmt::format("<figure id=\"fig-{}\">", f["id"].get<std::string>());
+    const std::size_t a = d.find(open);
+    ASSERT_NE(a, std::string::npos) << f["id"];
+    const std::size_t b = d.find("</figure>", a);
+    const std::string fig = d.substr(a, b - a);
+    EXPECT_NE(fig.find("<svg"), std::string::npos) << f["id"];
+    int paths = 0;
+    for (std::size_t p = fig.find("<path"); p != std::string::npos; p = fig.find("<path", p + 1)) ++paths;
+    EXPECT_GT(paths, 20) << f["id"];
+  }
+  EXPECT_GE(made, 6);
+  // No src at all; every href an anchor of the page; no external URL anywhere in the file.
+  EXPECT_EQ(d.find(" src="), std::string::npos);
+  std::set<std::string> ids;
+  const std::regex id_re(R"(\bid="([^"]+)\")");
+  for (auto it = std::sregex_iterator(d.begin(), d.end(), id_re); it != std::sregex_iterator(); ++it) ids.insert((*it)[1]);
+  const std::regex href_re(R"(\bhref="([^"]*)\")");
+  int hrefs = 0;
+  for (auto it = std::sregex_iterator(d.begin(), d.end(), href_re); it != std::sregex_iterator(); ++it) {
+    const std::string h = (*it)[1];
+    ++hrefs;
+    ASSERT_FALSE(h.empty());
+    EXPECT_EQ(h[0], '#') << h;
+    EXPECT_TRUE(ids.count(h.substr(1))) << "broken reference " << h;
+  }
+  EXPECT_GT(hrefs, 10);
+  const std::string html = Read(page);
+  EXPECT_EQ(html.find("http://"), std::string::npos);
+  EXPECT_EQ(html.find("https://"), std::string::npos);
+  EXPECT_EQ(html.find("<script"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace hopper
