@@ -65,6 +65,7 @@ struct ReportData {
   std::vector<FieldMap> sim_fields;          // parallel to runs (empty: none)
   std::vector<FieldMap> video_fields;        // parallel to json["video"]["clips"]
   std::vector<Trace> traces;                 // one per lab configuration
+  std::vector<std::vector<double>> posterior_samples;  // calibration.h5 /posterior/samples (thinned)
 };
 
 // Step 1. Throws InputError for a given folder that does not exist or an unreadable input.

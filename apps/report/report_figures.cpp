@@ -99,6 +99,7 @@ std::string DList(const json& rows) {
 const json* CalibrationRows(const json& r) {
   if (!r.contains("calibration")) return nullptr;
   const json& c = r["calibration"];
+  if (c.contains("confirmation_rows")) return &c["confirmation_rows"];
   for (const char* k : {"confirmation", "confirmation_sweep"})
     if (c.contains(k)) {
       const json& x = c[k];

@@ -223,7 +223,9 @@ Figure TransitionHeight(const ReportData& data, const std::string& dir, const st
   b.Script("set xlabel 'W_B (mm)'\nset ylabel 'H_{Tr} (mm)'\nset key top left\nset autoscale\nset offsets graph 0.2, graph 0.2, graph 0.2, graph 0.2");
   if (!right.empty()) b.Script("plot " + right);
   b.Script("unset multiplot");
-  b.fig().caption = caption + "Left: centre minus wall downward speed against height; right: H_Tr (ΔV below 5 % of its maximum) ± σ.";
+  if (!left.empty()) caption += std::string(right.empty() ? "" : "Left: ") + "ΔV, the centre minus the wall downward speed, against the height above the outlet. ";
+  if (!right.empty()) caption += std::string(left.empty() ? "" : "Right: ") + "H_Tr (where ΔV falls below 5 % of its maximum) ± σ against W_B.";
+  b.fig().caption = caption;
   return b.Render(dir, gp);
 }
 
@@ -244,8 +246,8 @@ bool Theta(const json& run, const std::vector<std::string>& names, double* a, do
 
 }  // namespace
 
-// Design points (coloured by misfit), posterior samples with the 95 % ellipse of the fitted
-// parameters, and the convergence history, from calibration.json.
+// DEM design points (coloured by iteration), posterior samples with the 95 % ellipse of the
+// calibrated parameters, and the convergence history, from calibration.json (+ calibration.h5).
 Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, const std::string& gp) {
   const json& r = data.json;
   Builder b("calibration", "Calibration diagnostics", 1100, 450);
@@ -254,18 +256,17 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   std::vector<std::string> names;
   for (const json& p : c.value("parameters", json::array())) names.push_back(p.value("name", std::string()));
   if (names.size() < 2) return b.Missing("calibration.json has fewer than two parameters");
-  Block design{"design points: " + names[0] + ", " + names[1] + ", misfit chi2", {names[0], names[1], "chi2"}};
-  for (const char* key : {"dem_runs", "runs", "design"})
-    for (const json& run : c.value(key, json::array())) {
-      double a, t;
-      if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, std::isfinite(Get(run, "chi2")) ? Get(run, "chi2") : Get(run, "misfit")});
-    }
-  Block samples{"posterior samples", {names[0], names[1]}};
-  const json post = c.value("posterior", json::object());
-  for (const json& s : post.value("samples", json::array()))
-    if (s.is_array() && s.size() >= 2 && s[0].is_number() && s[1].is_number()) samples.rows.push_back({s[0].get<double>(), s[1].get<double>()});
+  Block design{"DEM design points: " + names[0] + ", " + names[1] + ", iteration, W_B_mm", {names[0], names[1], "iteration", "W_B_mm"}};
+  for (const json& run : c.value("runs", json::array())) {
+    double a, t;
+    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, Get(run, "iteration"), Get(run, "W_B_mm")});
+  }
+  Block samples{"posterior samples (calibration.h5 /posterior/samples, thinned)", {names[0], names[1]}};
+  for (const auto& x : data.posterior_samples) samples.rows.push_back(x);
+  for (const json& x : c.value("posterior", json::object()).value("samples", json::array()))
+    if (x.is_array() && x.size() >= 2 && x[0].is_number() && x[1].is_number()) samples.rows.push_back({x[0].get<double>(), x[1].get<double>()});
   // 95 % ellipse from σ and the correlation of the two parameters: chi2(2 dof, 0.95) = 5.991.
-  Block ellipse{"95 % ellipse of the fitted parameters (sigma, correlation)", {names[0], names[1]}};
+  Block ellipse{"95 % ellipse of the calibrated parameters (sigma, correlation)", {names[0], names[1]}};
   const double m0 = Get(c["parameters"][0], "value"), m1 = Get(c["parameters"][1], "value");
   const double s0 = Get(c["parameters"][0], "sigma"), s1 = Get(c["parameters"][1], "sigma");
   double rho = 0;
@@ -281,30 +282,36 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
       ellipse.rows.push_back({m0 + k * s0 * u, m1 + k * s1 * v});
     }
   }
-  Block history{"convergence history: iteration, chi2", {"iteration", "chi2"}};
-  int it = 0;
+  // Convergence: the best point θ* of each iteration with its Laplace σ, and the log posterior.
+  Block history{"convergence history: iteration, theta* with sigma, log posterior",
+                {"iteration", names[0], names[0] + "_sigma", names[1], names[1] + "_sigma", "log_posterior"}};
   for (const json& h : c.value("history", json::array())) {
-    const double x = std::isfinite(Get(h, "iteration")) ? Get(h, "iteration") : it;
-    const double y = std::isfinite(Get(h, "chi2")) ? Get(h, "chi2") : (std::isfinite(Get(h, "misfit")) ? Get(h, "misfit") : Get(h, "cost"));
-    if (std::isfinite(y)) history.rows.push_back({x, y});
-    ++it;
+    const json ts = h.value("theta_star", json::array()), sl = h.value("sigma_laplace", json::array());
+    auto at = [](const json& a, std::size_t i) { return a.is_array() && i < a.size() && a[i].is_number() ? a[i].get<double>() : NAN; };
+    history.rows.push_back({Get(h, "iteration"), at(ts, 0), at(sl, 0), at(ts, 1), at(sl, 1), Get(h, "log_posterior")});
   }
   const int id = b.Add(design), is = b.Add(samples), ie = b.Add(ellipse), ih = b.Add(history);
   if (b.empty()) return b.Missing("calibration.json has no design runs, posterior samples, σ or history to plot");
   std::string left;
-  if (is >= 0) left += fmt::format("dat index {} using 1:2 with dots lc rgb '#999999' title 'posterior samples', ", is);
-  if (id >= 0) left += fmt::format("dat index {} using 1:2:3 with points pt 7 ps 1.2 lc palette title 'DEM design points (colour: χ^2)', ", id);
+  if (is >= 0) left += fmt::format("dat index {} using 1:2 with points pt 7 ps 0.2 lc rgb '#aaaaaa' title 'posterior samples', ", is);
+  if (id >= 0) left += fmt::format("dat index {} using 1:2:3 with points pt 7 ps 1.2 lc palette title 'DEM runs (colour: iteration)', ", id);
   if (ie >= 0) left += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#c0392b' title '95 % ellipse', ", ie);
-  b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.97,0.13,0.93 spacing 0.12,0.1\nset xlabel '{}' noenhanced\nset ylabel '{}' noenhanced",
-                       names[0], names[1]));
-  b.Script("set key top right font ',9'\nset palette defined (0 '#2166ac', 1 '#f7f7f7', 2 '#b2182b')");
+  b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.92,0.13,0.93 spacing 0.14,0.1\nset xlabel '{}'\nset ylabel '{}'",
+                       Gp(names[0]), Gp(names[1])));
+  b.Script("set key top right font ',9'\nset palette defined (0 '#2166ac', 1 '#92c5de', 2 '#f4a582', 3 '#b2182b')\nset cblabel 'iteration'");
   if (!left.empty()) b.Script("plot " + left.substr(0, left.size() - 2));
   if (ih >= 0)
-    b.Script(fmt::format("set xlabel 'iteration'\nset ylabel 'χ^2'\nset logscale y\nunset colorbox\nplot dat index {} using 1:2 with linespoints pt 7 lc rgb '#1f4e9a' title 'misfit'", ih));
+    b.Script(fmt::format("set xlabel 'iteration'\nset ylabel 'θ* ± σ (Laplace)'\nset y2label 'log posterior'\nset y2tics\nset ytics nomirror\n"
+                         "unset colorbox\nset key bottom right\nset offsets 0.3, 0.3, 0, 0\n"
+                         "plot dat index {0} using 1:2:3 with yerrorlines pt 7 lc rgb '#1f4e9a' title '{1}', "
+                         "dat index {0} using 1:4:5 with yerrorlines pt 5 lc rgb '#e67e22' title '{2}', "
+                         "dat index {0} using 1:6 axes x1y2 with linespoints pt 2 dt 2 lc rgb '#555555' title 'log posterior'",
+                         ih, Gp(names[0]), Gp(names[1])));
   b.Script("unset multiplot");
-  b.fig().caption = fmt::format("From {}: the simulated design points, the posterior samples and the 95 % ellipse of the "
-                                "calibrated parameters (σ and correlation), right the misfit per iteration.",
-                                c.value("file", std::string()));
+  b.fig().caption = fmt::format("From {}{}: left the DEM runs in parameter space (colour: iteration), the posterior "
+                                "samples of the surrogate and the 95 % ellipse of the calibrated parameters (σ and correlation); "
+                                "right the best point θ* of each iteration with its Laplace σ and the log posterior.",
+                                Shown(r, c.value("file", std::string())), data.posterior_samples.empty() ? "" : " and calibration.h5");
   return b.Render(dir, gp);
 }
 

@@ -91,7 +91,8 @@ td.hash { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0
 .absent { color: #a35a00; font-weight: 600; }
 details pre { background: var(--band); padding: 0.5rem; overflow-x: auto; font-size: 0.78rem; }
 code { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.85em; word-break: break-all; }
-@media (max-width: 640px) { body { padding: 0.6rem; font-size: 14px; } nav ol { columns: 1; } h1 { font-size: 1.35rem; } }
+@media (max-width: 640px) { body { padding: 0.6rem; font-size: 14px; } nav ol { columns: 1; } h1 { font-size: 1.35rem; }
+  figure .plot { overflow-x: auto; } figure svg { min-width: 760px; } }
 @media print {
   body { max-width: none; padding: 0; font-size: 10pt; }
   nav { display: none; }
@@ -99,7 +100,7 @@ code { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.85
   figure, table { page-break-inside: avoid; }
   h2 { page-break-after: avoid; }
   .scroll { overflow: visible; }
-  figure svg { border: none; }
+  figure svg { border: none; min-width: 0; }
 }
 )";
 
@@ -147,7 +148,7 @@ void FigureBlock(Page& page, const Figure& f, int number, const std::string& bas
     return;
   }
   page.Add(fmt::format("<figure id=\"fig-{}\">", f.id));
-  page.Add(InlineSvg(f.svg, "f" + std::to_string(number), f.title));
+  page.Add("<div class=\"plot\">" + InlineSvg(f.svg, "f" + std::to_string(number), f.title) + "</div>");
   page.Add(fmt::format("<figcaption><strong>Figure {}. {}.</strong> {} Files: <code>{}/{}.svg</code>, data "
                        "<code>{}/{}.dat</code>, script <code>{}/{}.gp</code>.</figcaption>",
                        number, HtmlEscape(f.title), HtmlEscape(f.caption), base, f.id, base, f.id, base, f.id));
@@ -225,7 +226,7 @@ void CalibrationTables(Page& page, const json& c) {
              Td(FormatNumber(G(p, "ci95_low"), 5) + " … " + FormatNumber(G(p, "ci95_high"), 5)) + "</tr>");
   page.TableEnd();
   std::string facts;
-  for (const char* k : {"dem_runs", "iterations", "status", "converged"}) {
+  for (const char* k : {"converged", "stop_reason", "dem_runs", "runs_executed", "runs_cached", "runs_steady"}) {
     if (!c.contains(k)) continue;
     const json& v = c[k];
     facts += fmt::format("{} = {}; ", k, v.is_array() ? std::to_string(v.size()) : (v.is_string() ? v.get<std::string>() : v.dump()));
@@ -234,23 +235,19 @@ void CalibrationTables(Page& page, const json& c) {
     if (c.contains(k) && c[k].is_object())
       for (const char* q : {"chi2", "dof", "chi2_per_dof", "p_value"})
         if (c[k].contains(q)) facts += fmt::format("confirmation {} = {}; ", q, c[k][q].dump());
-  if (c.contains("identifiability")) facts += "identifiability: " + c["identifiability"].dump() + "; ";
+  if (c.contains("identifiability")) {
+    const json& id = c["identifiability"];
+    facts += id.is_object() ? fmt::format("identifiable: {}{}; ", id.value("identifiable", false) ? "yes" : "no",
+                                          id.value("note", std::string()).empty() ? "" : " (" + id.value("note", std::string()) + ")")
+                            : "identifiability: " + id.dump() + "; ";
+  }
   if (!facts.empty()) page.Add("<p class=\"note\">" + HtmlEscape(facts) + "</p>");
-  if (const json* rows = [&]() -> const json* {
-        for (const char* k : {"confirmation", "confirmation_sweep"})
-          if (c.contains(k)) {
-            const json& x = c[k];
-            if (x.is_array()) return &x;
-            for (const char* rk : {"configurations", "rows", "cases", "runs"})
-              if (x.is_object() && x.contains(rk)) return &x[rk];
-          }
-        return nullptr;
-      }()) {
+  if (const json* rows = c.contains("confirmation_rows") ? &c["confirmation_rows"] : nullptr) {
     page.Add("<h3>Confirmation sweep at the calibrated parameters</h3>");
-    page.TableStart({"W_B (mm)", "Q ± se (grains/s)", "status"});
+    page.TableStart({"W_B (mm)", "simulated Q ± se (grains/s)", "lab Q ± se (grains/s)", "status"});
     for (const json& row : *rows)
       page.Add("<tr>" + Td(FormatNumber(G(row, "W_B_mm"))) + Td(FormatPm(G(row, "Q_grains_per_s"), G(row, "Q_se_grains_per_s"))) +
-               TdT(Str(row, "status")) + "</tr>");
+               Td(FormatPm(G(row, "Q_lab_grains_per_s"), G(row, "Q_lab_se_grains_per_s"))) + TdT(Str(row, "status")) + "</tr>");
     page.TableEnd();
   }
 }

@@ -433,7 +433,7 @@ void LoadSweep(Reader* r, const fs::path& dir) {
   }
   if (fs::exists(dir / "sweep.json")) {
     const json j = r->ReadJson("sweep", dir / "sweep.json");
-    for (const char* k : {"scene", "base_scene", "varied", "axes", "seeds", "status", "n_cases", "cases_done"})
+    for (const char* k : {"name", "file", "scene", "combine", "seeds", "keys", "engine_version", "n_cases"})
       if (j.is_object() && j.contains(k)) sweep["sweep_json"][k] = j[k];
   }
   r->data->json["sweep"] = sweep;
@@ -444,6 +444,32 @@ void LoadCalibration(Reader* r, const fs::path& dir) {
   if (!j.is_object()) throw InputError(fmt::format("{}: expected a JSON object", (dir / "calibration.json").string()));
   j.erase("provenance");
   j["file"] = fs::absolute(dir / "calibration.json").lexically_normal().string();
+  // The confirmation sweep as rows (calibration.json holds it as columns W_B_mm, Q_..., status).
+  if (j.contains("confirmation") && j["confirmation"].is_object() && j["confirmation"].contains("W_B_mm") &&
+      j["confirmation"]["W_B_mm"].is_array()) {
+    const json& c = j["confirmation"];
+    json rows = json::array();
+    for (std::size_t i = 0; i < c["W_B_mm"].size(); ++i) {
+      json row;
+      for (const char* k : {"W_B_mm", "Q_grains_per_s", "Q_se_grains_per_s", "status", "Q_lab_grains_per_s", "Q_lab_se_grains_per_s"})
+        if (c.contains(k) && c[k].is_array() && i < c[k].size()) row[k] = c[k][i];
+      rows.push_back(row);
+    }
+    j["confirmation_rows"] = rows;
+  }
+  // Posterior samples (calibration.h5), at most 2000 of them for the figure.
+  if (fs::exists(dir / "calibration.h5")) {
+    H5File h5 = H5File::OpenRead((dir / "calibration.h5").string());
+    r->Record("calibration", dir / "calibration.h5");
+    if (H5Exists(h5.id(), "/posterior/samples")) {
+      std::vector<hsize_t> dims;
+      const std::vector<double> v = H5ReadDoubles(h5.id(), "/posterior/samples", &dims);
+      if (dims.size() == 2 && dims[1] >= 2) {
+        const std::size_t n = dims[0], step = std::max<std::size_t>(1, (n + 1999) / 2000);
+        for (std::size_t i = 0; i < n; i += step) r->data->posterior_samples.push_back({v[i * dims[1]], v[i * dims[1] + 1]});
+      }
+    }
+  }
   r->data->json["calibration"] = j;
 }
 

@@ -183,15 +183,21 @@ void WriteStudy(const fs::path& root) {
       {"correlation", {{"matrix", {{1.0, -0.4}, {-0.4, 1.0}}}}},
       {"dem_runs", 3},
       {"runs",
-       {{{"theta", {{"contact.friction", 0.4}, {"contact.wall_friction", 0.2}}}, {"chi2", 9.5}, {"status", "steady"}},
-        {{"theta", {{"contact.friction", 0.5}, {"contact.wall_friction", 0.35}}}, {"chi2", 4.25}, {"status", "steady"}},
-        {{"theta", {{"contact.friction", 0.45}, {"contact.wall_friction", 0.3}}}, {"chi2", 1.5}, {"status", "steady"}}}},
-      {"history", {{{"iteration", 0}, {"chi2", 40.0}}, {{"iteration", 1}, {"chi2", 6.0}}, {{"iteration", 2}, {"chi2", 1.5}}}},
-      {"posterior", {{"samples", {{0.44, 0.31}, {0.46, 0.29}, {0.45, 0.32}}}}},
-      {"posterior_end", 0}};
-  json row = {{"W_B_mm", 2}, {"Q_grains_per_s", 372.5}, {"Q_se_grains_per_s", 3}};
-  cal.erase("posterior_end");
-  cal["confirmation"] = {{"chi2", 3.2}, {"dof", 4}, {"rows", json::array({row})}};
+       {{{"iteration", 0}, {"theta", {0.4, 0.2}}, {"W_B_mm", 2}, {"Q_grains_per_s", 380}, {"status", "steady"}},
+        {{"iteration", 0}, {"theta", {0.5, 0.35}}, {"W_B_mm", 4}, {"Q_grains_per_s", 350}, {"status", "steady"}},
+        {{"iteration", 1}, {"theta", {0.45, 0.3}}, {"W_B_mm", 2}, {"Q_grains_per_s", 372}, {"status", "steady"}}}},
+      {"history",
+       {{{"iteration", 0}, {"theta_star", {0.42, 0.25}}, {"sigma_laplace", {0.05, 0.06}}, {"log_posterior", -20.0}},
+        {{"iteration", 1}, {"theta_star", {0.45, 0.3}}, {"sigma_laplace", {0.02, 0.03}}, {"log_posterior", -3.5}}}},
+      {"posterior", {{"samples", 3}}},
+      {"confirmation",
+       {{"done", true}, {"W_B_mm", {2, 8}}, {"Q_grains_per_s", {372.5, 312.0}}, {"Q_se_grains_per_s", {3, 2.5}},
+        {"status", {"steady", "steady"}}, {"chi2", 3.2}, {"dof", 2}, {"p_value", 0.2}}}};
+  {
+    fs::create_directories(root / "calibration");
+    H5File h5 = H5File::Create((root / "calibration/calibration.h5").string());
+    H5WriteDoubles(h5.id(), "/posterior/samples", {0.44, 0.31, 0.46, 0.29, 0.45, 0.32}, {3, 2}, "1");
+  }
   Write(root / "calibration/calibration.json", cal.dump());
   Write(root / "speed/table.md", "# speed\n\n| run | dt (s) | Q ± σ_Q (grains/s) |\n|---|---|---|\n| dt1e-6 | 1e-6 | 941.6 ± 3.7 |\n| dt2e-6 | 2e-6 | 936.0 ± 3.5 |\n");
 }
@@ -211,6 +217,7 @@ class Report : public ::testing::Test {
     if (c.status == 0) report_ = json::parse(Read(r / "out/report.json"));
   }
   static void TearDownTestSuite() {
+    if (std::getenv("HOPPER_KEEP_REPORT_TEST")) return;  // keep test_scratch/report_test to look at the page
     delete root_;
     root_ = nullptr;
   }
@@ -304,7 +311,9 @@ TEST_F(Report, FigureDataFilesHoldThePlottedPoints) {
   }
   const DatBlock* cal = Find(q, "simulation at the calibrated");
   ASSERT_NE(cal, nullptr);
+  ASSERT_EQ(cal->rows.size(), 2u);
   EXPECT_EQ(cal->rows[0][1], 372.5);
+  EXPECT_EQ(cal->rows[1][0], 8);
   // The load-cell trace is the log itself (1001 samples, none thinned).
   const auto t = ReadDat(Out() / "report_files/loadcell_traces.dat");
   ASSERT_EQ(t.size(), 1u);
@@ -312,10 +321,20 @@ TEST_F(Report, FigureDataFilesHoldThePlottedPoints) {
   EXPECT_NEAR(t[0].rows[500][0], 10.0, 1e-12);
   EXPECT_NEAR(t[0].rows[500][1], 200 + 15.5 * 8 + 0.1 * std::sin(3500.0), 1e-3);
   const auto c = ReadDat(Out() / "report_files/calibration.dat");
-  const DatBlock* design = Find(c, "design points");
+  const DatBlock* design = Find(c, "DEM design points");
   ASSERT_NE(design, nullptr);
   ASSERT_EQ(design->rows.size(), 3u);
-  EXPECT_EQ(design->rows[1], (std::vector<double>{0.5, 0.35, 4.25}));
+  EXPECT_EQ(design->rows[1], (std::vector<double>{0.5, 0.35, 0, 4}));
+  const DatBlock* samples = Find(c, "posterior samples");
+  ASSERT_NE(samples, nullptr);
+  EXPECT_EQ(samples->rows, (std::vector<std::vector<double>>{{0.44, 0.31}, {0.46, 0.29}, {0.45, 0.32}}));
+  const DatBlock* history = Find(c, "convergence history");
+  ASSERT_NE(history, nullptr);
+  EXPECT_EQ(history->rows[1], (std::vector<double>{1, 0.45, 0.02, 0.3, 0.03, -3.5}));
+  const DatBlock* ellipse = Find(c, "95 % ellipse");
+  ASSERT_NE(ellipse, nullptr);
+  EXPECT_NEAR(ellipse->rows[0][0], 0.45 + std::sqrt(5.991) * 0.02, 1e-9);  // t = 0: (m0 + k s0, m1 + k s1 rho)
+  EXPECT_NEAR(ellipse->rows[0][1], 0.3 + std::sqrt(5.991) * 0.03 * -0.4, 1e-9);
   // Every made figure has its SVG beside the page.
   for (const json& f : report_["figures"])
     if (f["status"] == "made") {
