@@ -298,11 +298,11 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   if (ie >= 0) left += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#c0392b' title '95 % ellipse', ", ie);
   b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.92,0.13,0.93 spacing 0.14,0.1\nset xlabel '{}'\nset ylabel '{}'",
                        Gp(names[0]), Gp(names[1])));
-  b.Script("set key top right font ',9'\nset palette defined (0 '#2166ac', 1 '#92c5de', 2 '#f4a582', 3 '#b2182b')\nset cblabel 'iteration'");
+  b.Script("set key below font ',9'\nset palette defined (0 '#2166ac', 1 '#92c5de', 2 '#f4a582', 3 '#b2182b')\nset cblabel 'iteration'");
   if (!left.empty()) b.Script("plot " + left.substr(0, left.size() - 2));
   if (ih >= 0)
     b.Script(fmt::format("set xlabel 'iteration'\nset ylabel 'θ* ± σ (Laplace)'\nset y2label 'log posterior'\nset y2tics\nset ytics nomirror\n"
-                         "unset colorbox\nset key bottom right\nset offsets 0.3, 0.3, 0, 0\n"
+                         "unset colorbox\nset key below\nset xtics 1\nset offsets 0.3, 0.3, 0, 0\n"
                          "plot dat index {0} using 1:2:3 with yerrorlines pt 7 lc rgb '#1f4e9a' title '{1}', "
                          "dat index {0} using 1:4:5 with yerrorlines pt 5 lc rgb '#e67e22' title '{2}', "
                          "dat index {0} using 1:6 axes x1y2 with linespoints pt 2 dt 2 lc rgb '#555555' title 'log posterior'",
