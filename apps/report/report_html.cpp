@@ -27,6 +27,14 @@ std::string FormatPm(double value, double se) {
   return fmt::format("{:.{}f} ± {:.{}f}", value, decimals, se, decimals);
 }
 
+// "471.4 … 483.0": both ends at the decimals FormatPm gives a value with this standard error.
+std::string FormatRange(double low, double high, double se) {
+  if (!std::isfinite(low) || !std::isfinite(high)) return "–";
+  if (!std::isfinite(se) || !(se > 0)) return FormatNumber(low, 5) + " … " + FormatNumber(high, 5);
+  const int decimals = std::clamp(1 - static_cast<int>(std::floor(std::log10(se))), 0, 12);
+  return fmt::format("{:.{}f} … {:.{}f}", low, decimals, high, decimals);
+}
+
 std::string HtmlEscape(const std::string& text) {
   std::string s;
   for (char c : text) {
@@ -166,7 +174,7 @@ void CampaignTable(Page& page, const json& rows, const std::vector<std::string>&
     for (const std::string& c : extra_columns) s += Td(row.contains(c) && row[c].is_number() ? FormatNumber(row[c].get<double>()) : HtmlEscape(Str(row, c.c_str())));
     s += Td(fmt::format("{}/{}", FormatNumber(G(row, "n_used")), FormatNumber(G(row, "n_repeats"))));
     s += Td(FormatPm(G(row, "Q_grains_per_s"), G(row, "Q_se_grains_per_s")));
-    s += Td(FormatNumber(G(row, "Q_ci95_low_grains_per_s"), 5) + " … " + FormatNumber(G(row, "Q_ci95_high_grains_per_s"), 5));
+    s += Td(FormatRange(G(row, "Q_ci95_low_grains_per_s"), G(row, "Q_ci95_high_grains_per_s"), G(row, "Q_se_grains_per_s")));
     s += Td(FormatPm(G(row, "Q_g_per_s"), G(row, "Q_se_g_per_s"))) + TdT(Str(row, "flags"));
     page.Add(s + "</tr>");
   }
@@ -183,7 +191,7 @@ void FitTables(Page& page, const json& fits, const std::string& heading) {
       std::string s = "<tr>";
       s += first ? TdT(f.value("name", std::string())) + TdT(f.value("law", std::string())) : Td("") + Td("");
       s += TdT(p.value("name", std::string())) + Td(FormatPm(G(p, "value"), G(p, "sigma")) + (p.value("fixed", false) ? " (fixed)" : ""));
-      s += Td(FormatNumber(G(p, "ci95_low"), 5) + " … " + FormatNumber(G(p, "ci95_high"), 5)) + TdT(p.value("unit", std::string()));
+      s += Td(FormatRange(G(p, "ci95_low"), G(p, "ci95_high"), G(p, "sigma"))) + TdT(p.value("unit", std::string()));
       s += Td(p.value("identifiable", true) ? "yes" : "no");
       s += first ? Td(FormatNumber(G(f, "chi2_per_dof"), 3)) + Td(FormatNumber(G(f, "n_points"))) : Td("") + Td("");
       page.Add(s + "</tr>");
@@ -223,7 +231,7 @@ void CalibrationTables(Page& page, const json& c) {
   page.TableStart({"parameter", "value ± σ", "95 % interval"});
   for (const json& p : c.value("parameters", json::array()))
     page.Add("<tr>" + TdT(p.value("name", std::string())) + Td(FormatPm(G(p, "value"), G(p, "sigma"))) +
-             Td(FormatNumber(G(p, "ci95_low"), 5) + " … " + FormatNumber(G(p, "ci95_high"), 5)) + "</tr>");
+             Td(FormatRange(G(p, "ci95_low"), G(p, "ci95_high"), G(p, "sigma"))) + "</tr>");
   page.TableEnd();
   std::string facts;
   for (const char* k : {"converged", "stop_reason", "dem_runs", "runs_executed", "runs_cached", "runs_steady"}) {
