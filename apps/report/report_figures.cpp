@@ -160,7 +160,8 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     track_x(s);
     const int i = b.Add(s);
     if (i >= 0) {
-      plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt 5 ps 0.8 lc rgb '#e67e22' title 'simulation, uncalibrated (sweep)', ", i);
+      plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt 5 ps 0.8 lc rgb '#e67e22' title 'simulation, uncalibrated (sweep), D = {} mm', ",
+                          i, DList(r["sweep"]["configurations"]));
       caption += fmt::format("Uncalibrated simulation: {}/campaign.csv. ", Shown(r, r["sweep"]["dir"].get<std::string>()));
     }
   }

@@ -294,11 +294,13 @@ void Provenance(Page& page, const json& r) {
   }
   page.TableEnd();
   page.Add("<h3>Configurations</h3>");
-  for (const json& in : r["inputs"]) {
-    const json pv = in.value("provenance", json::object());
-    if (!pv.contains("config") || !pv["config"].is_string() || pv["config"].get<std::string>().empty()) continue;
-    page.Add(fmt::format("<details><summary><code>{}</code> (of <code>{}</code>)</summary><pre>{}</pre></details>",
-                         HtmlEscape(Str(pv, "config_path")), HtmlEscape(Str(in, "path")), HtmlEscape(pv["config"].get<std::string>())));
+  if (!r.contains("configs")) page.Add("<p class=\"note\">No input recorded its configuration text.</p>");
+  const json configs = r.value("configs", json::object());
+  for (const auto& [key, c] : configs.items()) {
+    const std::size_t n = c.value("used_by", json::array()).size();
+    page.Add(fmt::format("<details><summary><code>{}</code> (recorded by {} input file{}; SHA-256 of the text {})</summary><pre>{}</pre></details>",
+                         HtmlEscape(Str(c, "config_path")), n, n == 1 ? "" : "s", key.substr(0, 12),
+                         HtmlEscape(c.value("text", std::string()))));
   }
 }
 

@@ -87,8 +87,18 @@ struct Reader {
     in["modified_utc"] = FileTimeUtc(path);
     if (provenance.is_object()) {
       json pv;
-      for (const char* k : {"version", "git_commit", "command", "config_path", "config", "created_utc", "seed"})
+      for (const char* k : {"version", "git_commit", "command", "config_path", "created_utc", "seed"})
         if (provenance.contains(k)) pv[k] = provenance[k];
+      // The configuration text once per distinct text (a campaign's files share the manifest).
+      if (provenance.contains("config") && provenance["config"].is_string() && !provenance["config"].get<std::string>().empty()) {
+        const std::string text = provenance["config"].get<std::string>();
+        const std::string key = Sha256Hex(text);
+        pv["config_sha256"] = key;
+        json& c = data->json["configs"][key];
+        c["text"] = text;
+        c["config_path"] = provenance.value("config_path", std::string());
+        c["used_by"].push_back(p);
+      }
       in["provenance"] = pv;
     }
     data->json["inputs"].push_back(in);
@@ -555,7 +565,9 @@ void LoadSpeed(Reader* r, const fs::path& dir) {
 // campaign with several D) when the table has enough distinct x values. Null when not.
 // Only rows at one value of the other geometry variable are used: for the width law the D of
 // the first row, for the outlet laws the largest W_B (the wide hoppers, Q close to Q0).
-json FitTable(const json& rows, fit::Law law, const std::string& source) {
+// Of a sweep, only rows where every varied key other than the geometry (friction, ...) has the
+// value of the first row.
+json FitTable(const json& rows, fit::Law law, const std::string& source, const json& varied = json::array()) {
   const bool width = law == fit::Law::kWidth;
   fit::FitData d;
   std::set<double> xs;
@@ -567,6 +579,12 @@ json FitTable(const json& rows, fit::Law law, const std::string& source) {
   }
   for (const json& row : rows) {
     if (Get(row, width ? "D_mm" : "W_B_mm") != other) continue;
+    bool same = true;
+    for (const json& v : varied) {
+      const std::string k = v.get<std::string>();
+      if (k.rfind("geometry.", 0) != 0 && row.value(k, json()) != rows[0].value(k, json())) same = false;
+    }
+    if (!same) continue;
     const double x = Get(row, width ? "W_B_mm" : "D_mm"), y = Get(row, "Q_grains_per_s"),
                  s = Get(row, "Q_se_grains_per_s"), g = Get(row, "d_mm");
     if (!std::isfinite(x) || !std::isfinite(y) || !(s > 0) || !(g > 0)) continue;
@@ -663,10 +681,11 @@ ReportData CollectInputs(const ReportOptions& o) {
   // Fits the report makes itself: the sweep's width law, and Beverloo/Janda where D varies.
   json derived = json::object();
   if (data.json.contains("sweep")) {
-    const json w = FitTable(data.json["sweep"]["configurations"], fit::Law::kWidth, "the sweep's campaign.csv");
+    const json& varied = data.json["sweep"]["varied_columns"];
+    const json w = FitTable(data.json["sweep"]["configurations"], fit::Law::kWidth, "the sweep's campaign.csv", varied);
     if (!w.is_null()) derived["sweep_width"] = w;
     for (auto [law, key] : {std::pair{fit::Law::kBeverloo, "sweep_beverloo"}, std::pair{fit::Law::kJanda, "sweep_janda"}}) {
-      const json f = FitTable(data.json["sweep"]["configurations"], law, "the sweep's campaign.csv");
+      const json f = FitTable(data.json["sweep"]["configurations"], law, "the sweep's campaign.csv", varied);
       if (!f.is_null()) derived[key] = f;
     }
   }
