@@ -7,5 +7,6 @@ target_sources(hopperflow_sim PRIVATE
   src/scene/filling.cpp
   src/scene/observers.cpp
   src/scene/fields.cpp
-  src/scene/run.cpp)
+  src/scene/run.cpp
+  src/scene/checkpoint.cpp)
 target_link_libraries(hopperflow_sim PRIVATE GSL::gsl)

@@ -11,8 +11,15 @@
 namespace hopper {
 namespace {
 
+// Before the library's first use: no HDF5 exit handler. A file whose close failed (a full disk)
+// stays open inside HDF5, and its exit handler would close it again and crash (segfault in
+// H5F__close_cb, HDF5 1.10); every file of ours is closed explicitly, so there is nothing left for
+// the handler to do. Then HDF5's own error printing is switched off.
 struct SilenceHdf5 {
-  SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+  SilenceHdf5() {
+    H5dont_atexit();
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
 };
 void Silence() { static SilenceHdf5 once; }
 
@@ -130,17 +137,27 @@ H5File H5File::OpenRead(const std::string& path) {
 H5File::H5File(H5File&& other) noexcept : id_(other.id_), path_(std::move(other.path_)) { other.id_ = -1; }
 H5File& H5File::operator=(H5File&& other) noexcept {
   if (this != &other) {
-    Close();
+    if (id_ >= 0) H5Fclose(id_);
     id_ = other.id_;
     path_ = std::move(other.path_);
     other.id_ = -1;
   }
   return *this;
 }
-H5File::~H5File() { Close(); }
-void H5File::Close() {
-  if (id_ >= 0) H5Fclose(id_);
+H5File::~H5File() {
+  if (id_ >= 0) H5Fclose(id_);  // failures here have no one to report to (Close() reports them)
   id_ = -1;
+}
+void H5File::Close() {
+  if (id_ < 0) return;
+  // Flush first: a full disk shows here. If flushing fails the file is closed all the same
+  // (H5F_CLOSE_STRONG semantics are not needed: our objects are closed by then), and HDF5 has
+  // nothing left to write at exit.
+  const herr_t flushed = H5Fflush(id_, H5F_SCOPE_LOCAL);
+  const herr_t closed = H5Fclose(id_);
+  id_ = -1;
+  if (flushed < 0 || closed < 0)
+    throw InputError(fmt::format("{}: HDF5: cannot write the file (disk full or the file system failed)", path_));
 }
 
 bool H5Exists(hid_t file, const std::string& path) {
@@ -186,6 +203,40 @@ void H5WriteStrings(hid_t file, const std::string& path, const std::vector<std::
   if (ds.id < 0) Fail(file, fmt::format("cannot create dataset {}", path));
   if (n > 0 && H5Dwrite(ds.id, type.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) < 0)
     Fail(file, fmt::format("cannot write dataset {}", path));
+}
+
+void H5WriteString(hid_t file, const std::string& path, const std::string& value) {
+  Silence();
+  Type type(H5Tcopy(H5T_C_S1));
+  H5Tset_size(type.id, std::max<std::size_t>(value.size(), 1));
+  H5Tset_strpad(type.id, H5T_STR_NULLPAD);
+  H5Tset_cset(type.id, H5T_CSET_UTF8);
+  Space space(H5Screate(H5S_SCALAR));
+  Plist lcpl(CreateLinkPlist());
+  Obj ds(H5Dcreate2(file, path.c_str(), type.id, space.id, lcpl.id, H5P_DEFAULT, H5P_DEFAULT));
+  if (ds.id < 0) Fail(file, fmt::format("cannot create dataset {}", path));
+  const std::string padded = value.empty() ? std::string(1, '\0') : value;
+  if (H5Dwrite(ds.id, type.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, padded.data()) < 0)
+    Fail(file, fmt::format("cannot write dataset {}", path));
+}
+
+std::string H5ReadString(hid_t file, const std::string& path) {
+  Silence();
+  Obj ds(H5Dopen2(file, path.c_str(), H5P_DEFAULT));
+  if (ds.id < 0) Fail(file, fmt::format("no dataset {}", path));
+  Type type(H5Dget_type(ds.id));
+  if (H5Tget_class(type.id) != H5T_STRING || H5Tis_variable_str(type.id) > 0)
+    Fail(file, fmt::format("dataset {} is not a fixed-length string", path));
+  std::string out(H5Tget_size(type.id), '\0');
+  if (H5Dread(ds.id, type.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
+    Fail(file, fmt::format("cannot read dataset {}", path));
+  out.resize(std::strlen(out.c_str()));
+  return out;
+}
+
+std::string ReadProvenanceConfig(hid_t file) {
+  if (H5Exists(file, kProvenanceConfigDataset)) return H5ReadString(file, kProvenanceConfigDataset);
+  return H5HasAttribute(file, "/", "config") ? H5GetStringAttribute(file, "/", "config") : std::string();
 }
 
 std::vector<double> H5ReadDoubles(hid_t file, const std::string& path, std::vector<hsize_t>* dims) {
@@ -276,7 +327,10 @@ void WriteProvenance(hid_t file, const Provenance& p) {
   H5SetAttribute(file, "/", "version", p.version);
   H5SetAttribute(file, "/", "git_commit", p.git_commit);
   H5SetAttribute(file, "/", "command", p.command);
-  H5SetAttribute(file, "/", "config", p.config_text);
+  // The scene text can exceed the 64 kB limit of an attribute: it goes to a dataset, and the
+  // attribute says where it is.
+  H5WriteString(file, kProvenanceConfigDataset, p.config_text);
+  H5SetAttribute(file, "/", "config", fmt::format("{} bytes in the dataset {}", p.config_text.size(), kProvenanceConfigDataset));
   H5SetAttribute(file, "/", "config_path", p.config_path);
   H5SetAttribute(file, "/", "seed", static_cast<std::int64_t>(p.seed));
   H5SetAttribute(file, "/", "created_utc", p.created_utc);

@@ -538,8 +538,13 @@ void Solver::Rebuild() {
 
   m.x_ref = p.x_m;
   m.y_ref = p.y_m;
+  PartitionThreads();
+}
 
+void Solver::PartitionThreads() {
   // 6. Thread chunks balanced by work (pairs + walls + one per grain), and their spill ranges.
+  Impl& m = *impl_;
+  const std::size_t n = particles_.size();
   const int t_count = m.threads;
   m.chunk.assign(t_count + 1, n);
   m.chunk[0] = 0;
@@ -1077,6 +1082,80 @@ StepStatus Solver::EndStep(bool forces_done, bool record) {
     status.message = fmt::format("step {}: stopped: {}", step_, stop_reason_);
   }
   return status;
+}
+
+SolverState Solver::SaveState() const {
+  const Impl& m = *impl_;
+  SolverState s;
+  s.step = step_;
+  s.rebuild_count = rebuild_count_;
+  s.contacts_step = contacts_step_;
+  s.max_overlap_m = max_overlap_m_;
+  s.max_overlap_fraction = max_overlap_fraction_;
+  s.need_rebuild = m.need_rebuild;
+  s.record_next = m.record_next;
+  s.particles = particles_;
+  s.pair_start = m.pair_start;
+  s.pair_j = m.pair_j;
+  s.pair_spring = m.pair_spring;
+  s.wall_start = m.wall_start;
+  s.wall_index = m.wall_index;
+  s.wall_spring = m.wall_spring;
+  s.x_ref = m.x_ref;
+  s.y_ref = m.y_ref;
+  s.anchor_x = m.anchor_x;
+  s.anchor_y = m.anchor_y;
+  s.moved = m.moved;
+  return s;
+}
+
+void Solver::LoadState(SolverState s) {
+  Impl& m = *impl_;
+  const std::size_t n = particles_.size();
+  const auto fail = [&](const std::string& what) {
+    throw InputError(fmt::format("solver state: {} (solver of {} grains and {} walls)", what, n, walls_.size()));
+  };
+  if (s.particles.size() != n) fail(fmt::format("{} grains", s.particles.size()));
+  if (s.pair_start.size() != n + 1 || s.wall_start.size() != n + 1) fail("no neighbour list of the right length (a state saved before Start()?)");
+  if ((s.pair_start[n] != s.pair_j.size() || s.wall_start[n] != s.wall_index.size()))
+    fail("neighbour list ends do not match its pairs");
+  if (s.pair_spring.size() != s.pair_j.size() || s.wall_spring.size() != s.wall_index.size())
+    fail("springs do not match the pairs");
+  for (std::uint32_t j : s.pair_j)
+    if (j >= n) fail(fmt::format("pair partner {} out of range", j));
+  for (std::uint32_t w : s.wall_index)
+    if (w >= walls_.size()) fail(fmt::format("wall {} out of range", w));
+  for (const auto* v : {&s.x_ref, &s.y_ref})
+    if (v->size() != n) fail("reference positions of the wrong length");
+  if (s.anchor_x.size() != n || s.anchor_y.size() != n || s.moved.size() != n) fail("per-grain state of the wrong length");
+  step_ = s.step;
+  rebuild_count_ = s.rebuild_count;
+  contacts_step_ = s.contacts_step;
+  max_overlap_m_ = s.max_overlap_m;
+  max_overlap_fraction_ = s.max_overlap_fraction;
+  m.need_rebuild = s.need_rebuild;
+  m.record_next = s.record_next;
+  particles_ = std::move(s.particles);
+  m.pair_start = std::move(s.pair_start);
+  m.pair_j = std::move(s.pair_j);
+  m.pair_spring = std::move(s.pair_spring);
+  m.wall_start = std::move(s.wall_start);
+  m.wall_index = std::move(s.wall_index);
+  m.wall_spring = std::move(s.wall_spring);
+  m.x_ref = std::move(s.x_ref);
+  m.y_ref = std::move(s.y_ref);
+  m.anchor_x = std::move(s.anchor_x);
+  m.anchor_y = std::move(s.anchor_y);
+  m.moved = std::move(s.moved);
+  // Derived arrays of the list, as Rebuild() leaves them.
+  m.pair_i.resize(m.pair_j.size());
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) m.pair_i[k] = static_cast<std::uint32_t>(i);
+  m.inv_radius.resize(n);
+  for (std::size_t i = 0; i < n; ++i) m.inv_radius[i] = 1.0 / particles_.radius_m[i];
+  PartitionThreads();
+  started_ = true;
+  finished_ = false;
 }
 
 StepStatus Solver::Step() { return Steps(1); }

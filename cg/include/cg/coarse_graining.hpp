@@ -136,6 +136,22 @@ class TimeAveragedFields {
   Fields Result() const;
   int snapshots() const { return snapshots_; }
   const Options& options() const { return options_; }
+  // The accumulated sums, for checkpoints of long runs: SetState(state()) on an object of the
+  // same options continues the average exactly.
+  struct State {
+    int snapshots = 0, in_block = 0, blocks = 0;
+    std::vector<double> total, block, sum_b, sum_bb, sum_cross;
+  };
+  State state() const { return {snapshots_, in_block_, blocks_, total_, block_, sum_b_, sum_bb_, sum_cross_}; }
+  // False (nothing changed) when the array sizes do not match this object's grid.
+  bool SetState(const State& s) {
+    if (s.total.size() != total_.size() || s.block.size() != block_.size() || s.sum_b.size() != sum_b_.size() ||
+        s.sum_bb.size() != sum_bb_.size() || s.sum_cross.size() != sum_cross_.size())
+      return false;
+    snapshots_ = s.snapshots, in_block_ = s.in_block, blocks_ = s.blocks;
+    total_ = s.total, block_ = s.block, sum_b_ = s.sum_b, sum_bb_ = s.sum_bb, sum_cross_ = s.sum_cross;
+    return true;
+  }
 
  private:
   void CloseBlock();

@@ -29,6 +29,8 @@ class H5File {
   ~H5File();
   hid_t id() const { return id_; }
   const std::string& path() const { return path_; }
+  // Flushes and closes; InputError naming the file when that fails (a full disk). The destructor
+  // closes without reporting.
   void Close();
 
  private:
@@ -47,6 +49,9 @@ void H5WriteDoubles(hid_t file, const std::string& path, const std::vector<doubl
 void H5WriteInts(hid_t file, const std::string& path, const std::vector<std::int64_t>& data,
                  const std::vector<hsize_t>& dims, const std::string& unit = "");
 void H5WriteStrings(hid_t file, const std::string& path, const std::vector<std::string>& data);
+// One text of any length as a scalar fixed-length string dataset, and its reading.
+void H5WriteString(hid_t file, const std::string& path, const std::string& value);
+std::string H5ReadString(hid_t file, const std::string& path);
 std::vector<double> H5ReadDoubles(hid_t file, const std::string& path, std::vector<hsize_t>* dims = nullptr);
 std::vector<std::int64_t> H5ReadInts(hid_t file, const std::string& path, std::vector<hsize_t>* dims = nullptr);
 
@@ -59,9 +64,14 @@ std::string H5GetStringAttribute(hid_t file, const std::string& object, const st
 double H5GetDoubleAttribute(hid_t file, const std::string& object, const std::string& name);
 bool H5HasAttribute(hid_t file, const std::string& object, const std::string& name);
 
-// Root attributes: tool, version, git_commit, command, config (full text), config_path, seed,
-// created_utc, and one "library_<name>" attribute per library.
+// Root attributes: tool, version, git_commit, command, config_path, seed, created_utc, and one
+// "library_<name>" attribute per library; the full config text in the dataset /provenance/config
+// (attributes are limited to 64 kB) and the attribute config saying so ("N bytes in the dataset
+// /provenance/config").
+inline constexpr const char* kProvenanceConfigDataset = "/provenance/config";
 void WriteProvenance(hid_t file, const Provenance& p);
+// The config text of a file written by WriteProvenance (older files: the config attribute).
+std::string ReadProvenanceConfig(hid_t file);
 
 // A dataset of shape (n_rows, inner...) grown one row at a time (chunked along the first axis).
 // Type is double or int64 (`integer`).

@@ -139,6 +139,24 @@ struct ContactRecord {
   int wall_index() const { return -1 - j; }
 };
 
+// The dynamic state of a solver between steps, for checkpoints of long runs
+// (sim/scene/checkpoint.hpp). A solver built with the same options and walls from
+// `particles`, given this state by LoadState, continues bit-identically for the same thread
+// count: the neighbour list of the last rebuild is carried as it is (not rebuilt), so the pairs,
+// their order and the summation order are those of the uninterrupted run.
+struct SolverState {
+  std::int64_t step = 0, rebuild_count = 0, contacts_step = -1;
+  double max_overlap_m = 0.0, max_overlap_fraction = 0.0;
+  bool need_rebuild = true, record_next = false;
+  Particles particles;  // in the solver's current order, with the forces of the last evaluation
+  // Half Verlet list of the last rebuild (CSR by grain index) with the tangential springs, and
+  // the wall candidates with theirs; positions at that rebuild; plate anchors; re-injected flags.
+  std::vector<std::uint32_t> pair_start, pair_j, wall_start, wall_index;
+  std::vector<double> pair_spring, wall_spring;
+  std::vector<double> x_ref, y_ref, anchor_x, anchor_y;
+  std::vector<std::uint8_t> moved;
+};
+
 class Solver {
  public:
   // Validates options (InputError naming the key on failure, and for dt above the stable bound).
@@ -166,6 +184,13 @@ class Solver {
   // An observer asks to stop: the current step completes and returns kStopped with this reason;
   // the request is then cleared (stepping again continues the run).
   void RequestStop(const std::string& reason);
+
+  // Checkpoints: the state after the last completed step (call between Steps() calls, after
+  // Start()), and its restoration into a solver built from state.particles with the same options
+  // and walls. LoadState marks the solver started: Start() then neither evaluates forces nor fires
+  // OnStart again (the observers restore their own state). InputError if the arrays do not fit.
+  SolverState SaveState() const;
+  void LoadState(SolverState state);
 
   // Re-injection: places grain `index` at (x, y) with velocity (vx, vy) and zero spin, drops its
   // contact and plate history and forces a neighbour-list rebuild before the next force evaluation.
@@ -205,6 +230,7 @@ class Solver {
   struct Impl;
   void EnsureNeighbours();
   void Rebuild();
+  void PartitionThreads();  // thread chunks, spill ranges and buffers for the current pair list
   // Forces at the current positions; with half_kick, also the second half kick of the step.
   void ComputeForces(bool half_kick);
   // Per-thread parts of a step (thread t of the solver's team, on its chunk of grains).

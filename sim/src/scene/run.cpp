@@ -14,6 +14,7 @@
 #include "core/log.hpp"
 #include "core/output.hpp"
 #include "core/units.hpp"
+#include "sim/scene/checkpoint.hpp"
 
 namespace hopper::sim {
 namespace {
@@ -22,20 +23,39 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-// Runs `steps` steps in chunks, reporting progress; returns the first non-ok status.
-StepStatus RunChunked(Solver& solver, std::int64_t steps, const RunOptions& options, const std::string& phase) {
-  const double total_s = static_cast<double>(steps) * solver.options().time_step_s;
+// Runs the flow phase up to `steps` solver steps in chunks (boundaries at multiples of the chunk
+// from step 0, so a resumed run has the same ones), reporting progress. At chunk boundaries:
+// a checkpoint every checkpoint_interval_s wall seconds, and a stop (an interrupt, or
+// stop_after_s reached) with a checkpoint, the reason in *stopped_by. Returns the first non-ok status.
+StepStatus RunFlow(Solver& solver, std::int64_t steps, const RunOptions& options,
+                   const std::function<void(bool at_stop)>& checkpoint, std::string* stopped_by) {
+  const double dt = solver.options().time_step_s;
+  const double total_s = static_cast<double>(steps) * dt;
   const std::int64_t chunk = std::max<std::int64_t>(1000, steps / 200);
-  const std::int64_t first = solver.step();
   StepStatus status;
   solver.Start();
-  while (solver.step() - first < steps) {
-    const std::int64_t n = std::min(chunk, steps - (solver.step() - first));
+  auto last_checkpoint = std::chrono::steady_clock::now();
+  while (solver.step() < steps) {
+    // Checked before each chunk, so a signal during the filling stops before the first one.
+    if (options.interrupt) {
+      if (const char* why = options.interrupt()) *stopped_by = why;
+    }
+    if (stopped_by->empty() && options.stop_after_s && solver.time_s() >= *options.stop_after_s)
+      *stopped_by = fmt::format("stop_after_s = {} s reached", *options.stop_after_s);
+    if (!stopped_by->empty()) {
+      checkpoint(/*at_stop=*/true);
+      return status;
+    }
+    const std::int64_t n = std::min(chunk - solver.step() % chunk, steps - solver.step());
     status = solver.Steps(n);
-    const double done_s = static_cast<double>(solver.step() - first) * solver.options().time_step_s;
-    if (options.progress) options.progress(phase, done_s, total_s);
-    LogDebug("{}: t = {:.4f} of {:.4f} s, step {}", phase, done_s, total_s, solver.step());
+    if (options.progress) options.progress("flow", solver.time_s(), total_s);
+    LogDebug("flow: t = {:.4f} of {:.4f} s, step {}", solver.time_s(), total_s, solver.step());
     if (!status.ok()) break;
+    if (options.checkpoint_interval_s > 0 && Seconds(last_checkpoint) >= options.checkpoint_interval_s &&
+        solver.step() < steps) {
+      checkpoint(/*at_stop=*/false);
+      last_checkpoint = std::chrono::steady_clock::now();
+    }
   }
   solver.Finish();
   return status;
@@ -61,6 +81,79 @@ void CheckTimeStep(const Scene& scene, bool allow_large_time_step) {
         scene.time.stable_bound_s * kStepsPerContact / scene.time.auto_steps_per_contact));
 }
 
+namespace {
+
+// The world of the flow phase: filled and settled (hopper), the explicit grains (grains scene),
+// or the grains and walls of a checkpoint (*resume_state then holds the solver's state).
+World StartWorld(const Scene& scene, const SolverOptions& solver_options, const RunOptions& options, std::int64_t steps,
+                 RunResult* r, CheckpointInfo* resume_info, SolverState* resume_state) {
+  World world;
+  if (!options.resume_from.empty()) {
+    if (scene.kind != SceneKind::kHopper) throw InputError(fmt::format("{}: only hopper scenes are resumable", scene.path));
+    *resume_info = ReadCheckpointInfo(options.resume_from);
+    if (resume_info->dt_s != r->dt_s)
+      throw InputError(fmt::format("{}: the checkpoint was run with dt = {:.6g} s, the scene now gives {:.6g} s",
+                                   options.resume_from, resume_info->dt_s, r->dt_s));
+    if (resume_info->threads != r->threads)
+      LogWarning("{}: the checkpoint was run with {} threads, this run has {}: the continuation is not bit-identical "
+                 "to an uninterrupted run (the summation order of the forces depends on the thread count)",
+                 options.resume_from, resume_info->threads, r->threads);
+    if (resume_info->total_steps != steps)
+      LogInfo("{}: the run was started for {} steps and now runs {} (duration changed)", options.resume_from,
+              resume_info->total_steps, steps);
+    *resume_state = ReadSolverState(options.resume_from);
+    world.particles = resume_state->particles;
+    world.walls = resume_info->walls;
+    r->fill = resume_info->fill;
+    LogInfo("{}: resuming at t = {:.4f} s (step {} of {})", options.resume_from, resume_info->time_s, resume_info->step,
+            steps);
+  } else if (scene.kind == SceneKind::kHopper) {
+    if (options.progress) options.progress("filling", 0.0, scene.fill.settle_max_s);
+    world = FillHopper(scene, solver_options, &r->fill, options.skip_settling);
+  } else {
+    for (const ExplicitGrain& g : scene.explicit_grains)
+      world.particles.Add(g.x_m, g.y_m, 0.5 * g.diameter_m, scene.grains.density_kg_m3, g.vx_m_s, g.vy_m_s, g.omega_rad_s);
+    for (const WallSegment& w : scene.walls) world.walls.push_back({w.x0_m, w.y0_m, w.x1_m, w.y1_m});
+  }
+  return world;
+}
+
+// Status, message and flow-rate estimate of a finished (or stopped) run (precedence in run.hpp).
+void Classify(const Scene& scene, RunResult& r) {
+  const bool failed = !r.step_status.ok() && r.step_status.code != StepCode::kStopped;
+  if (failed) {
+    r.status = "failed";
+    r.message = r.step_status.message;
+  } else if (r.interrupted) {
+    r.status = "interrupted";
+    r.message = fmt::format("interrupted ({}) at t = {:.4f} s, step {}; the state is in the checkpoint", r.stopped_by,
+                            r.simulated_s, r.steps);
+  } else if (scene.kind == SceneKind::kGrains) {
+    r.status = "completed";
+  } else if (r.clogged) {
+    r.status = "clogged";
+    r.flow.status = FlowStatus::kClogged;
+    r.message = fmt::format("no grain passed the outlet from t = {:.4f} s to t = {:.4f} s (clogging.no_flow_s = {} s); {}",
+                            r.clog_time_s, r.clog_detected_s, scene.clog.no_flow_s,
+                            r.arch.found ? fmt::format("arch of {} grains spanning {:.2f} mm", r.arch.ids.size(), MToMm(r.arch.span_m))
+                                         : std::string("arch not identified"));
+  } else {
+    r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
+    r.status = ToString(r.flow.status);
+    r.message = r.flow.message;
+    if (r.flow.status == FlowStatus::kSteady) {
+      double sum = 0;
+      int count = 0;
+      for (const TimeSample& s : r.samples)
+        if (s.time_s >= r.flow.warmup_s) sum += s.kinetic_energy_J, ++count;
+      r.mean_kinetic_energy_J = count ? sum / count : 0.0;
+      r.fields.started_before_steady = r.fields.enabled && r.fields.snapshots > 0 && r.flow.warmup_s > r.fields.first_s + 1e-12;
+    }
+  }
+}
+
+}  // namespace
+
 RunResult RunScene(const Scene& scene, const RunOptions& options) {
   RunResult r;
   CheckTimeStep(scene, options.allow_large_time_step);
@@ -70,15 +163,10 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
   const double duration_s = options.duration_s.value_or(scene.time.duration_s);
   const std::int64_t steps = std::max<std::int64_t>(1, std::llround(duration_s / r.dt_s));
 
-  World world;
-  if (scene.kind == SceneKind::kHopper) {
-    if (options.progress) options.progress("filling", 0.0, scene.fill.settle_max_s);
-    world = FillHopper(scene, solver_options, &r.fill, options.skip_settling);
-  } else {
-    for (const ExplicitGrain& g : scene.explicit_grains)
-      world.particles.Add(g.x_m, g.y_m, 0.5 * g.diameter_m, scene.grains.density_kg_m3, g.vx_m_s, g.vy_m_s, g.omega_rad_s);
-    for (const WallSegment& w : scene.walls) world.walls.push_back({w.x0_m, w.y0_m, w.x1_m, w.y1_m});
-  }
+  CheckpointInfo resume;
+  SolverState resume_state;
+  World world = StartWorld(scene, solver_options, options, steps, &r, &resume, &resume_state);
+  const std::vector<Wall> walls = world.walls;
   r.grains = static_cast<std::int64_t>(world.particles.size());
   double mass = 0;
   for (double m : world.particles.mass_kg) mass += m;
@@ -115,10 +203,53 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     recorder = std::make_unique<TrajectoryRecorder>(writer.get(), interval, r.dt_s);
     solver.AddObserver(recorder.get());
   }
+  if (!options.resume_from.empty()) {
+    solver.LoadState(std::move(resume_state));
+    RestoreObservers(options.resume_from, counter.get(), reinjector.get(), sampler.get());
+    if (writer) {
+      const std::int64_t copied =
+          options.resume_trajectory.empty() ? 0 : CopyTrajectoryFrames(options.resume_trajectory, resume.step, writer.get());
+      if (copied != resume.trajectory_frames)
+        LogWarning("{}: {} of the {} trajectory frames before t = {:.4f} s were recovered{}; the trajectory has a gap",
+                   options.resume_from, copied, resume.trajectory_frames, resume.time_s,
+                   options.resume_trajectory.empty() ? " (no earlier trajectory file)" : " from " + options.resume_trajectory);
+    }
+  }
 
   const auto start = std::chrono::steady_clock::now();
-  r.step_status = RunChunked(solver, steps, options, "flow");
-  r.wall_s = Seconds(start);
+  // A periodic checkpoint that cannot be written (disk full) is a warning: the run goes on and
+  // the next one may succeed; the checkpoint of a stop must be written (InputError otherwise).
+  const auto checkpoint = [&](bool at_stop) {
+    if (options.checkpoint_path.empty() || !counter) return;
+    CheckpointInfo info;
+    info.scene_sha256 = options.scene_sha256;
+    info.scene_path = scene.path;
+    info.step = solver.step();
+    info.total_steps = steps;
+    info.threads = r.threads;
+    info.time_s = solver.time_s();
+    info.dt_s = r.dt_s;
+    info.wall_s = resume.wall_s + Seconds(start);
+    info.trajectory_frames = writer ? writer->frames() : 0;
+    info.fill = r.fill;
+    info.walls = walls;
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      WriteCheckpoint(options.checkpoint_path, options.provenance, info, solver, counter.get(), reinjector.get(), sampler.get());
+    } catch (const InputError& e) {
+      if (at_stop) throw;
+      LogWarning("checkpoint at t = {:.4f} s not written (the run goes on): {}", info.time_s, e.what());
+      return;
+    }
+    r.checkpoint_write_s = Seconds(t0);
+    ++r.checkpoints;
+    LogInfo("{}: checkpoint at t = {:.4f} s (step {}) written in {:.3f} s", options.checkpoint_path, info.time_s, info.step,
+            r.checkpoint_write_s);
+  };
+  LogInfo("{}: flow phase: {} grains, steps {} to {} of {:.3g} s", scene.name, r.grains, solver.step(), steps, r.dt_s);
+  r.step_status = RunFlow(solver, steps, options, checkpoint, &r.stopped_by);
+  r.interrupted = !r.stopped_by.empty();
+  r.wall_s = resume.wall_s + Seconds(start);
   r.steps = solver.step();
   r.simulated_s = solver.time_s();
   r.particle_steps_per_s = r.wall_s > 0 ? static_cast<double>(r.grains) * static_cast<double>(r.steps) / r.wall_s : 0.0;
@@ -132,8 +263,6 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.xdmf_text = writer->XdmfText();
     r.trajectory_frames = writer->frames();
   }
-
-  const bool failed = !r.step_status.ok() && r.step_status.code != StepCode::kStopped;
   if (counter) {
     r.samples = counter->samples();
     r.crossings = counter->crossings();
@@ -144,32 +273,8 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.clog_detected_s = counter->clog_detected_s();
     r.arch = counter->arch();
   }
-  if (sampler) r.fields = sampler->Result();
-  if (failed) {
-    r.status = "failed";
-    r.message = r.step_status.message;
-  } else if (scene.kind == SceneKind::kGrains) {
-    r.status = "completed";
-  } else if (r.clogged) {
-    r.status = "clogged";
-    r.flow.status = FlowStatus::kClogged;
-    r.message = fmt::format("no grain passed the outlet from t = {:.4f} s to t = {:.4f} s (clogging.no_flow_s = {} s); {}",
-                            r.clog_time_s, r.clog_detected_s, scene.clog.no_flow_s,
-                            r.arch.found ? fmt::format("arch of {} grains spanning {:.2f} mm", r.arch.ids.size(), MToMm(r.arch.span_m))
-                                         : std::string("arch not identified"));
-  } else {
-    r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
-    r.status = ToString(r.flow.status);
-    r.message = r.flow.message;
-    if (r.flow.status == FlowStatus::kSteady) {
-      double sum = 0;
-      int count = 0;
-      for (const TimeSample& s : r.samples)
-        if (s.time_s >= r.flow.warmup_s) sum += s.kinetic_energy_J, ++count;
-      r.mean_kinetic_energy_J = count ? sum / count : 0.0;
-      r.fields.started_before_steady = r.fields.enabled && r.fields.snapshots > 0 && r.flow.warmup_s > r.fields.first_s + 1e-12;
-    }
-  }
+  if (sampler && !r.interrupted) r.fields = sampler->Result();
+  Classify(scene, r);
   return r;
 }
 

@@ -286,6 +286,8 @@ Scene Parse(const ConfigFile& file) {
   const std::int64_t threads = run.Int("threads", 0);
   run.Check("threads", threads >= 0 && threads <= 1024, "0 <= threads <= 1024 (0 = all cores)");
   s.threads = static_cast<int>(threads);
+  s.checkpoint_interval_s = run.Double("checkpoint_interval_s", 600.0);
+  run.Check("checkpoint_interval_s", s.checkpoint_interval_s >= 0, "checkpoint_interval_s >= 0 (wall seconds; 0 = none)");
 
   const ConfigTable neighbour = root.Table("neighbour");
   s.neighbour.skin_d = neighbour.Double("skin_d", 0.2);

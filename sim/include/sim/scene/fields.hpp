@@ -46,6 +46,8 @@
 
 namespace hopper::sim {
 
+class CheckpointAccess;
+
 struct FieldsResult {
   bool enabled = false;
   int snapshots = 0;
@@ -65,6 +67,7 @@ struct FieldsResult {
 
 class FieldSampler : public Observer {
  public:
+  friend class CheckpointAccess;  // saves and restores the state (checkpoint.cpp)
   // InputError if the grids do not fit (cg::Options::Validate).
   FieldSampler(const Scene& scene, double dt_s);
   void AfterStep(Solver& solver) override;

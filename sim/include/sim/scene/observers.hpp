@@ -43,6 +43,8 @@
 
 namespace hopper::sim {
 
+class CheckpointAccess;
+
 // The arch that blocks a clogged outlet: the shortest chain of touching grains (gap below
 // 1 % of d) from a grain touching the left baffle to one touching the right baffle, among the
 // grains within 3 outlet widths above the outlet.
@@ -64,6 +66,7 @@ struct TimeSample {
 
 class FlowCounter : public Observer {
  public:
+  friend class CheckpointAccess;  // saves and restores the state (checkpoint.cpp)
   FlowCounter(const Scene& scene, double dt_s);
   void OnStart(Solver& solver) override;
   void AfterStep(Solver& solver) override;
@@ -98,6 +101,7 @@ class FlowCounter : public Observer {
 
 class Reinjector : public Observer {
  public:
+  friend class CheckpointAccess;  // saves and restores the state (checkpoint.cpp)
   static constexpr double kGap_d = 0.05;  // height of a placed grain above the pile surface, in d
   static constexpr int kAttempts = 20;    // random x tried per grain and pass
 

@@ -4,6 +4,9 @@
 // `duration_s` with FlowCounter + Reinjector (+ TrajectoryRecorder), then estimate Q ± σ_Q over
 // the detected steady window (flow_stats.hpp). Status, in order of precedence:
 //   "failed"      numerical failure (NaN, overlap blow-up, escape): step_status names step and grain;
+//   "interrupted" stopped by a signal (RunOptions::interrupt) or stop_after_s; the state is in the
+//                 checkpoint (RunOptions::checkpoint_path) and the run continues with resume_from;
+//                 no Q and no fields are reported;
 //   "clogged"     the flow stopped (clog_time_s, arch); no Q is reported;
 //   "steady"      Q ± σ_Q valid;
 //   "not_steady" / "too_short"  the run ended before a steady window could be measured.
@@ -52,6 +55,17 @@ struct RunOptions {
   // Called every few thousand steps with (simulated time done, total) of the current phase.
   std::function<void(const std::string& phase, double done_s, double total_s)> progress;
   bool skip_settling = false;             // benchmarks only
+  // Checkpoints and interruption of a hopper run (checkpoint.hpp). At chunk boundaries of the
+  // flow phase a checkpoint is written every checkpoint_interval_s wall seconds, and the run
+  // stops (status "interrupted", after writing a checkpoint) when `interrupt` returns a reason
+  // or the simulated time reaches stop_after_s.
+  std::string checkpoint_path;            // "" = no checkpoints
+  double checkpoint_interval_s = 0;       // wall seconds; 0 = only at a stop
+  std::string scene_sha256;               // recorded in the checkpoint (Sha256Hex of the scene text)
+  std::function<const char*()> interrupt;  // nullptr result = go on; else the reason (e.g. "SIGTERM")
+  std::optional<double> stop_after_s;     // testing: stop as if interrupted at the first chunk boundary at or after it
+  std::string resume_from;                // checkpoint to continue from instead of filling ("" = fresh run)
+  std::string resume_trajectory;          // H5MD frames of the earlier segments, copied first ("" = none)
 };
 
 struct RunResult {
@@ -80,6 +94,10 @@ struct RunResult {
   FieldsResult fields;                   // when the scene has [fields] (fields.enabled)
   std::string xdmf_text;                 // when a trajectory was written
   std::int64_t trajectory_frames = 0;
+  bool interrupted = false;              // stopped by `interrupt` or stop_after_s (status "interrupted")
+  std::string stopped_by;                // the reason
+  std::int64_t checkpoints = 0;          // checkpoints written by this process
+  double checkpoint_write_s = 0;         // wall time of writing the last one
 };
 
 // InputError naming time.step_s when dt exceeds the engine's stable bound and it is not allowed.

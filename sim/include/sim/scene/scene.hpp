@@ -146,6 +146,7 @@ struct Scene {
   FieldsParams fields;
   std::uint64_t seed = 1;
   int threads = 0;  // 0 = OpenMP default
+  double checkpoint_interval_s = 600;  // wall seconds between checkpoints of hopper sim (0 = none)
   // kind = "grains" only:
   std::vector<ExplicitGrain> explicit_grains;
   std::vector<WallSegment> walls;
