@@ -49,7 +49,18 @@ TEST(H5, OutputHasProvenanceAndDataReadablePlainly) {
 
   hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(file, 0);
-  EXPECT_EQ(ReadStringAttrPlain(file, "config"), p.config_text);
+  // The config text in the dataset /provenance/config (no 64 kB attribute limit), read plainly.
+  EXPECT_EQ(ReadStringAttrPlain(file, "config"), "26 bytes in the dataset /provenance/config");
+  {
+    const hid_t ds = H5Dopen2(file, "/provenance/config", H5P_DEFAULT);
+    ASSERT_GE(ds, 0);
+    const hid_t type = H5Dget_type(ds);
+    std::string text(H5Tget_size(type), '\0');
+    H5Dread(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, text.data());
+    H5Tclose(type);
+    H5Dclose(ds);
+    EXPECT_EQ(text, p.config_text);
+  }
   EXPECT_EQ(ReadStringAttrPlain(file, "version"), HopperVersion());
   EXPECT_EQ(ReadStringAttrPlain(file, "git_commit"), HopperGitCommit());
   EXPECT_FALSE(ReadStringAttrPlain(file, "library_hdf5").empty());
