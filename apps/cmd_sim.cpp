@@ -300,7 +300,7 @@ void FinishInterrupted(const SimOptions& o, const OutputPaths& paths, const sim:
     if (ec) LogWarning("{}: the trajectory so far could not be kept: {}", paths.checkpoint_trajectory, ec.message());
   }
   nlohmann::json j = sim::ResultsToJson(scene, r, provenance);
-  j["checkpoint"] = paths.checkpoint;
+  if (fs::exists(paths.checkpoint)) j["checkpoint"] = paths.checkpoint;
   j["resume_command"] = fmt::format("hopper sim {} --out {} --resume", o.scene_path, paths.out);
   WriteJsonAtomic(paths.json, j, /*force=*/true);
   PrintSummary(scene, r, paths.json);

@@ -23,6 +23,10 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
+// Steps between the checks of the flow phase: short enough that an interruption waits at most
+// about a second (the paper pile, 1 ms per step), long enough that the checks cost nothing.
+constexpr std::int64_t kChunkSteps = 1000;
+
 // Runs the flow phase up to `steps` solver steps in chunks (boundaries at multiples of the chunk
 // from step 0, so a resumed run has the same ones), reporting progress. At chunk boundaries:
 // a checkpoint every checkpoint_interval_s wall seconds, and a stop (an interrupt, or
@@ -31,7 +35,7 @@ StepStatus RunFlow(Solver& solver, std::int64_t steps, const RunOptions& options
                    const std::function<void(bool at_stop)>& checkpoint, std::string* stopped_by) {
   const double dt = solver.options().time_step_s;
   const double total_s = static_cast<double>(steps) * dt;
-  const std::int64_t chunk = std::max<std::int64_t>(1000, steps / 200);
+  const std::int64_t chunk = kChunkSteps;
   StepStatus status;
   solver.Start();
   auto last_checkpoint = std::chrono::steady_clock::now();
@@ -126,8 +130,9 @@ void Classify(const Scene& scene, RunResult& r) {
     r.message = r.step_status.message;
   } else if (r.interrupted) {
     r.status = "interrupted";
-    r.message = fmt::format("interrupted ({}) at t = {:.4f} s, step {}; the state is in the checkpoint", r.stopped_by,
-                            r.simulated_s, r.steps);
+    r.message = fmt::format("interrupted ({}) at t = {:.4f} s, step {}; {}", r.stopped_by, r.simulated_s, r.steps,
+                            scene.kind == SceneKind::kHopper ? "the state is in the checkpoint"
+                                                             : "no checkpoint (a grains scene starts afresh)");
   } else if (scene.kind == SceneKind::kGrains) {
     r.status = "completed";
   } else if (r.clogged) {
