@@ -419,7 +419,7 @@ void RegisterSim(CLI::App& app, AppContext& context) {
   cmd->add_flag("--allow-unsafe-dt", options->allow_unsafe_dt,
                 "accept a time step above the engine's stable bound t_c/40 (speed-versus-error studies)");
   cmd->footer(
-      "Status in results.json: steady, not_steady, too_short, clogged (hopper); completed (grains); failed; "
+      "Status in results.json: steady, not_steady, too_short, clogged, no_flow (hopper); completed (grains); failed; "
       "interrupted (SIGINT/SIGTERM or --stop-after-s: checkpoint written, continue with --resume).\n"
       "Exit status: 0 finished run (any flow status), 2 bad scene, command line or output location (unwritable, a "
       "file, too little free space, disk full), 3 numerical failure, 130 interrupted by SIGINT, 143 by SIGTERM or "
