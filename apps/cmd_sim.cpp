@@ -37,6 +37,7 @@
 #include <atomic>
 #include <cerrno>
 #include <csignal>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -119,7 +120,7 @@ std::string Megabytes(std::uintmax_t bytes) { return fmt::format("{:.2f} MB", st
 // a second one ends the process at once with the default action.
 volatile std::sig_atomic_t g_signal = 0;
 
-extern "C" void OnSignal(int sig) {
+void OnSignal(int sig) {  // internal linkage (the sweep has its own handler)
   if (g_signal != 0) {
     std::signal(sig, SIG_DFL);
     std::raise(sig);
@@ -219,24 +220,40 @@ std::string ExistingStatus(const std::string& json_path) {
   }
 }
 
+std::vector<std::string> OutputNames(const OutputPaths& p) {
+  return {p.json, p.h5, p.csv, p.trajectory, p.xdmf, p.checkpoint, p.checkpoint_trajectory};
+}
+
+// Temporary files .NAME.tmp-PID of our outputs left by a killed run: all of them (--force), or
+// those of processes that no longer exist (--resume).
+void RemoveLeftOverTemporaries(const OutputPaths& p, bool only_of_dead_processes) {
+  std::error_code ec;
+  for (const std::string& name : OutputNames(p)) {
+    const fs::path path(name);
+    const std::string prefix = "." + path.filename().string() + ".tmp-";
+    const fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+    for (const fs::directory_entry& e : fs::directory_iterator(parent, ec)) {
+      const std::string file = e.path().filename().string();
+      if (file.rfind(prefix, 0) != 0) continue;
+      const long pid = std::strtol(file.c_str() + prefix.size(), nullptr, 10);
+      const bool dead = pid <= 0 || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH);
+      if (!only_of_dead_processes || dead) fs::remove(e.path(), ec);
+    }
+  }
+}
+
 // --force: every output of an earlier run goes first, so that nothing stale (a trajectory, a
 // checkpoint, left-over temporary files of a killed run) sits beside the new results.
 void RemovePreviousOutputs(const OutputPaths& p) {
-  std::vector<std::string> names = {p.json, p.h5, p.csv, p.trajectory, p.xdmf, p.checkpoint, p.checkpoint_trajectory};
   std::error_code ec;
-  for (const std::string& name : names) {
-    const fs::path path(name);
-    if (fs::is_regular_file(path, ec)) {
-      fs::remove(path, ec);
+  for (const std::string& name : OutputNames(p)) {
+    if (fs::is_regular_file(name, ec)) {
+      fs::remove(name, ec);
       if (ec) throw InputError(fmt::format("{}: cannot remove the earlier output: {}", name, ec.message()));
       LogInfo("--force: removed {}", name);
     }
-    // .NAME.tmp-PID of a killed run
-    const std::string prefix = "." + path.filename().string() + ".tmp-";
-    const fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-    for (const fs::directory_entry& e : fs::directory_iterator(parent, ec))
-      if (e.path().filename().string().rfind(prefix, 0) == 0) fs::remove(e.path(), ec);
   }
+  RemoveLeftOverTemporaries(p, /*only_of_dead_processes=*/false);
 }
 
 // Before any work: the checkpoint to continue from ("" = a fresh run), after checking that the
@@ -248,6 +265,7 @@ std::string PrepareOutputs(const SimOptions& o, const OutputPaths& paths, const 
   if (o.force) {
     RemovePreviousOutputs(paths);
   } else {
+    if (o.resume) RemoveLeftOverTemporaries(paths, /*only_of_dead_processes=*/true);
     if (o.resume && fs::exists(paths.checkpoint)) {
       const sim::CheckpointInfo info = sim::ReadCheckpointInfo(paths.checkpoint);
       if (info.scene_sha256 != sha)

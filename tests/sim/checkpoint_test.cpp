@@ -5,7 +5,8 @@
 //   - SIGTERM once the flow phase has started: exit 143, status "interrupted", a checkpoint, no
 //     temporary files, no final results; --resume then gives the uninterrupted result;
 //   - a checkpoint of another scene is refused (exit 2, both SHA-256 named), and an interrupted
-//     run is not overwritten without --resume or --force;
+//     run is not overwritten without --resume or --force; --resume removes the temporary files
+//     of dead processes only;
 //   - the output location is checked before the filling: a file, an unwritable directory (a
 //     read-only tmpfs), too little free space (a 64 kB tmpfs), each exit 2 naming the path;
 //   - a scene file of more than 100 kB is kept whole in the provenance of every HDF5 output;
@@ -169,9 +170,16 @@ TEST_F(Checkpoint, StoppedAndResumedRunIsBitIdentical) {
   EXPECT_NE(wrong.err.find(Sha256Hex(FieldsScene())), std::string::npos) << wrong.err;
   EXPECT_NE(wrong.err.find(Sha256Hex(other)), std::string::npos) << wrong.err;
 
+  // A temporary file of a killed process (no such pid) goes; one of a live process stays.
+  const std::string dead = out + "/.trajectory.h5.tmp-999999999", alive = out + fmt::format("/.series.csv.tmp-{}", getpid());
+  Write(dead, "x");
+  Write(alive, "x");
   const test::CommandResult resumed = test::RunHopper(run + " --resume");
   ASSERT_EQ(resumed.status, 0) << resumed.err;
   ExpectSameResults(Reference(), out);
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(alive));
+  fs::remove(alive);
   EXPECT_FALSE(fs::exists(out + "/checkpoint.h5")) << "the checkpoint of a finished run is removed";
   EXPECT_FALSE(fs::exists(out + "/checkpoint_trajectory.h5"));
 }
