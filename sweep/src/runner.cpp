@@ -88,13 +88,18 @@ StartResult StartCase(const SweepCase& c, const RunnerOptions& o, Child* child) 
     return StartResult::kComplete;
   }
   WriteTextAtomic(dir + "/scene.toml", c.scene_text, true);
+  // A case interrupted earlier (SIGINT/SIGTERM to the sweep or to its hopper sim) left its
+  // checkpoint: continue it (hopper sim --resume, bit-identical to an uninterrupted run);
+  // otherwise start afresh, removing whatever a killed run left (--force).
+  const bool resume = std::filesystem::exists(dir + "/checkpoint.h5");
   {
     std::ofstream runs(dir + "/runs.log", std::ios::app);
-    runs << fmt::format("started {} case {} seed {} host {} pid {} by {}\n", UtcNow(), c.index, c.seed, HostName(), ::getpid(), o.who);
+    runs << fmt::format("started {} case {} seed {} host {} pid {} by {}{}\n", UtcNow(), c.index, c.seed, HostName(), ::getpid(), o.who,
+                        resume ? " (resumed from checkpoint.h5)" : "");
   }
   const std::string log = dir + "/sim.log";
   std::vector<std::string> args = {o.exe, "sim", dir + "/scene.toml", "--out", dir, "--threads", std::to_string(o.threads),
-                                   "--quiet", "--force"};
+                                   "--quiet", resume ? "--resume" : "--force"};
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -190,7 +195,10 @@ bool CaseComplete(const std::string& case_dir) {
   std::ifstream in(case_dir + "/results.json");
   if (!in) return false;
   const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
-  return !j.is_discarded() && j.is_object() && j.contains("status") && j["status"].is_string();
+  // An interrupted hopper sim writes results.json with status "interrupted" beside its
+  // checkpoint: that case is not done, it is continued with --resume.
+  return !j.is_discarded() && j.is_object() && j.contains("status") && j["status"].is_string() &&
+         j["status"].get<std::string>() != "interrupted";
 }
 
 void InstallInterruptHandlers() {

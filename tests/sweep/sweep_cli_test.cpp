@@ -78,10 +78,19 @@ int Total(const std::map<std::string, int>& m) {
   for (const auto& [k, v] : m) t += v;
   return t;
 }
+// A case with final results: results.json whose status is not "interrupted" (an interrupted
+// hopper sim writes one beside its checkpoint).
+bool CaseIsDone(const std::string& case_dir) {
+  std::ifstream in(case_dir + "/results.json");
+  if (!in) return false;
+  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  return j.is_object() && j.value("status", std::string()) != "interrupted";
+}
+
 int Complete(const std::string& cache) {
   int n = 0;
   if (fs::exists(cache))
-    for (const auto& e : fs::directory_iterator(cache)) n += fs::exists(e.path() / "results.json");
+    for (const auto& e : fs::directory_iterator(cache)) n += CaseIsDone(e.path().string());
   return n;
 }
 
@@ -185,13 +194,13 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   const auto starts = Starts(cache);
   std::vector<std::string> complete_at_stop;
   for (const auto& [hash, n] : starts)
-    if (fs::exists(cache + "/" + hash + "/results.json")) complete_at_stop.push_back(hash);
+    if (CaseIsDone(cache + "/" + hash)) complete_at_stop.push_back(hash);
   EXPECT_GE(done, 1);
   EXPECT_LT(done, 4) << "the sweep was not stopped midway";
   // The case that was running got the forwarded signal (its exit.json says so) and has no results.
   int interrupted = 0;
   for (const auto& e : fs::directory_iterator(cache)) {
-    if (fs::exists(e.path() / "results.json") || !fs::exists(e.path() / "exit.json")) continue;
+    if (CaseIsDone(e.path().string()) || !fs::exists(e.path() / "exit.json")) continue;
     const nlohmann::json j = nlohmann::json::parse(std::ifstream(e.path() / "exit.json"));
     EXPECT_TRUE(j.value("interrupted", false)) << j;
     EXPECT_TRUE(j["signal"] == 15 || j["exit_status"] == 143) << j;
@@ -205,6 +214,13 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   ASSERT_EQ(r.status, 0) << r.err;
   const auto after = Starts(cache);
   EXPECT_EQ(Total(after), Total(starts) + (4 - done)) << "only the unfinished cases run again";
+  // The case stopped midway continued from its checkpoint (hopper sim --resume), not from scratch.
+  int resumed = 0;
+  for (const auto& e : fs::directory_iterator(cache)) {
+    std::ifstream runs(e.path() / "runs.log");
+    for (std::string line; std::getline(runs, line);) resumed += line.find("(resumed from checkpoint.h5)") != std::string::npos;
+  }
+  EXPECT_EQ(resumed, 1) << "the interrupted case was not resumed from its checkpoint";
   for (const std::string& hash : complete_at_stop) EXPECT_EQ(after.at(hash), 1) << "a complete case ran again: " << hash;
   EXPECT_EQ(Rows(out + "/campaign.csv"), Rows(Ref() + "/campaign.csv"));
   EXPECT_EQ(Rows(out + "/cases.csv"), Rows(Ref() + "/cases.csv"));
