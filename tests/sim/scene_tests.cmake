@@ -1,4 +1,5 @@
-# Tests of the hopper scene layer (scene files, statistics, filling, re-injection, clogging,
+# Tests of the hopper scene layer (scene files, statistics, filling (lattice, pour, deposit), re-injection
+# (pile surface, periodic), hexagonal order, clogging,
 # H5MD output, hopper sim on the command line).
 hopper_add_test(scene_parse_test SOURCES scene_parse_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(scene_flow_stats_test SOURCES scene_flow_stats_test.cpp LIBS hopperflow::sim LABELS unit)
@@ -11,3 +12,4 @@ add_dependencies(scene_fields_test hopper)
 hopper_add_test(scene_grains_file_test SOURCES scene_grains_file_test.cpp LIBS hopperflow::sim LABELS unit)
 add_dependencies(scene_grains_file_test hopper)
 hopper_add_test(scene_reinject_test SOURCES scene_reinject_test.cpp LIBS hopperflow::sim LABELS slow)
+hopper_add_test(scene_pour_test SOURCES scene_pour_test.cpp LIBS hopperflow::sim LABELS unit)

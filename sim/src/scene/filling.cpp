@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <thread>
 #include <unordered_map>
@@ -17,7 +18,7 @@
 
 namespace hopper::sim {
 
-std::vector<Wall> HopperWalls(const Scene& scene, bool outlet_closed) {
+std::vector<Wall> HopperWalls(const Scene& scene, bool outlet_closed, bool lid) {
   const HopperGeometry& g = scene.geometry;
   const double d = scene.grains.diameter_m;
   const double bottom = scene.reinject.below_m - 10 * d;
@@ -32,6 +33,7 @@ std::vector<Wall> HopperWalls(const Scene& scene, bool outlet_closed) {
       walls.push_back({g.OutletRight_m(), g.baffle_height_m, g.width_m, g.baffle_height_m});
     }
   }
+  if (lid) walls.push_back({0.0, g.height_m, g.width_m, g.height_m});
   return walls;
 }
 
@@ -119,6 +121,168 @@ std::vector<LatticeSite> LatticeFill(const Scene& scene) {
   return sites;
 }
 
+std::vector<double> FillDiameters(const Scene& scene) {
+  const std::int64_t n = HopperGrainCount(scene);
+  std::mt19937_64 rng(scene.seed ^ 0x5bd1e995a1b2c3d4ull);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::vector<double> d(static_cast<std::size_t>(n));
+  for (double& v : d) v = scene.grains.diameter_m * (1 + scene.grains.size_spread * (2 * unit(rng) - 1));
+  return d;
+}
+
+namespace {
+
+// The pile of the geometric deposition, with its grains filed in columns of width 2 r_max for
+// the searches (a dropped grain only meets grains of its own and the neighbouring columns).
+class DepositPile {
+ public:
+  static constexpr double kContactGap = 1e-4;  // contact distance (r_i + r_j)(1 + kContactGap)
+
+  DepositPile(double width_m, double floor_m, double r_max_m) : width_(width_m), floor_(floor_m), r_max_(r_max_m) {
+    cell_ = 2 * r_max_;
+    columns_.resize(static_cast<std::size_t>(std::ceil(width_ / cell_)) + 1);
+  }
+
+  // Drops a grain of radius r at x; adds it at its resting place, which it returns.
+  LatticeSite Drop(double x, double r, std::mt19937_64& rng) {
+    double y = std::numeric_limits<double>::infinity();
+    std::int64_t exclude = -1;
+    for (int fall = 0; fall < 1000; ++fall) {
+      std::int64_t hit = -1;
+      y = FallTo(x, y, r, exclude, &hit);
+      if (hit < 0) break;  // on the floor
+      bool fell_off = false;
+      if (Roll(hit, r, rng, &x, &y, &fell_off, &exclude) || !fell_off) break;
+    }
+    Add(x, y, r);
+    return {x, y, r};
+  }
+
+ private:
+  double Reach(double r, std::size_t j) const { return (r + r_[j]) * (1 + kContactGap); }
+
+  template <typename F>
+  void ForNear(double x, double half_width, F&& f) const {
+    const auto lo = static_cast<std::int64_t>(std::floor((x - half_width) / cell_));
+    const auto hi = static_cast<std::int64_t>(std::floor((x + half_width) / cell_));
+    for (std::int64_t c = std::max<std::int64_t>(0, lo); c <= std::min<std::int64_t>(hi, columns_.size() - 1); ++c)
+      for (std::size_t j : columns_[c]) f(j);
+  }
+
+  void Add(double x, double y, double r) {
+    const auto c = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor(x / cell_)), 0, columns_.size() - 1);
+    columns_[c].push_back(x_.size());
+    x_.push_back(x), y_.push_back(y), r_.push_back(r);
+  }
+
+  // Height where a disc of radius r falling vertically at x from y first touches the floor or a
+  // grain (other than `exclude`); *hit = that grain, or −1 for the floor.
+  double FallTo(double x, double y_from, double r, std::int64_t exclude, std::int64_t* hit) const {
+    double best = floor_ + r;
+    *hit = -1;
+    ForNear(x, r + r_max_, [&](std::size_t j) {
+      if (static_cast<std::int64_t>(j) == exclude) return;
+      const double s = Reach(r, j), dx = x_[j] - x;
+      if (std::abs(dx) >= s) return;
+      const double yc = y_[j] + std::sqrt(s * s - dx * dx);
+      if (yc <= y_from + 1e-12 * s && yc > best) best = yc, *hit = static_cast<std::int64_t>(j);
+    });
+    return best;
+  }
+
+  // Rolls a disc of radius r at (*x, *y), touching grain `j`, down around its supports. Returns
+  // true when it came to rest (two grains, grain and wall, or floor); false with *fell_off when
+  // it passed a support's equator (it falls again from there, *exclude = that support).
+  bool Roll(std::int64_t j_in, double r, std::mt19937_64& rng, double* x, double* y, bool* fell_off, std::int64_t* exclude) {
+    std::size_t j = static_cast<std::size_t>(j_in);
+    for (int step = 0; step < 1000; ++step) {
+      const double s = Reach(r, j);
+      const double dx0 = *x - x_[j];
+      const double dir = dx0 > 1e-12 * s ? 1.0 : dx0 < -1e-12 * s ? -1.0 : (rng() & 1 ? 1.0 : -1.0);
+      // φ: angle from the top of grain j towards `dir`, from φ0 up to π/2 (the equator).
+      const double phi0 = std::atan2(dir * dx0, *y - y_[j]);
+      double best = kPi / 2;
+      int kind = 0;  // 0 equator, 1 wall, 2 floor, 3 grain
+      std::int64_t other = -1;
+      const double wall_x = dir > 0 ? width_ - r : r;
+      const double sw = dir * (wall_x - x_[j]) / s;
+      if (sw >= std::sin(phi0) && sw <= 1) {
+        const double phi = std::asin(std::max(sw, 0.0));
+        if (phi >= phi0 && phi < best) best = phi, kind = 1;
+      }
+      const double cf = (floor_ + r - y_[j]) / s;
+      if (cf >= 0 && cf <= std::cos(phi0)) {
+        const double phi = std::acos(cf);
+        if (phi >= phi0 && phi < best) best = phi, kind = 2;
+      }
+      ForNear(x_[j], 2 * s + 2 * r_max_, [&](std::size_t k) {
+        if (k == j) return;
+        const double sk = Reach(r, k);
+        const double ex = x_[k] - x_[j], ey = y_[k] - y_[j];
+        if (std::abs(ey) >= s + sk) return;
+        const double dist = std::hypot(ex, ey);
+        if (dist >= s + sk || dist <= std::abs(s - sk) || dist == 0) return;
+        // Points at distance s from j and sk from k: along e by a, ± h across.
+        const double a = (s * s - sk * sk + dist * dist) / (2 * dist);
+        const double h = std::sqrt(std::max(0.0, s * s - a * a));
+        for (double side : {-1.0, 1.0}) {
+          const double px = x_[j] + (a * ex - side * h * ey) / dist, py = y_[j] + (a * ey + side * h * ex) / dist;
+          const double phi = std::atan2(dir * (px - x_[j]), py - y_[j]);
+          if (phi < phi0 - 1e-9 || phi >= best) continue;
+          // At φ0 itself the grain already touches k: an event only if rolling on moves into k.
+          if (phi < phi0 + 1e-9) {
+            const double tx = dir * std::cos(phi0), ty = -std::sin(phi0);
+            if ((*x - x_[k]) * tx + (*y - y_[k]) * ty >= 0) continue;
+          }
+          best = phi, kind = 3, other = static_cast<std::int64_t>(k);
+        }
+      });
+      *x = x_[j] + dir * s * std::sin(best);
+      *y = y_[j] + s * std::cos(best);
+      if (kind == 1 || kind == 2) return true;
+      if (kind == 0) {
+        *fell_off = true;
+        *exclude = static_cast<std::int64_t>(j);
+        return false;
+      }
+      const std::size_t k = static_cast<std::size_t>(other);
+      // At rest between its two supports, or wedged under k (touching k below its centre);
+      // beyond k it rolls on around k.
+      if ((*x - x_[j]) * (*x - x_[k]) < 0 || *y <= y_[k]) return true;
+      j = k;
+    }
+    *fell_off = false;
+    return true;  // (never reached in practice) stop where it is: it overlaps nothing
+  }
+
+  double width_, floor_, r_max_, cell_;
+  std::vector<std::vector<std::size_t>> columns_;
+  std::vector<double> x_, y_, r_;
+};
+
+}  // namespace
+
+std::vector<LatticeSite> DepositFill(const Scene& scene) {
+  HOPPER_CHECK(scene.kind == SceneKind::kHopper);
+  const HopperGeometry& g = scene.geometry;
+  const std::vector<double> diameters = FillDiameters(scene);
+  std::mt19937_64 rng(scene.seed ^ 0x2545f4914f6cdd1dull);
+  DepositPile pile(g.width_m, g.baffle_height_m, 0.5 * scene.grains.MaxDiameter_m());
+  std::vector<LatticeSite> sites;
+  sites.reserve(diameters.size());
+  for (double dia : diameters) {
+    const double r = 0.5 * dia;
+    std::uniform_real_distribution<double> pick_x(r, g.width_m - r);
+    const double x = pick_x(rng);
+    sites.push_back(pile.Drop(x, r, rng));
+    if (sites.back().y_m + r > g.height_m)
+      throw InputError(fmt::format("{}: the deposited pile of {} grains rises above geometry.height_mm = {:.1f}; lower "
+                                   "geometry.fill_height_mm (or fill.grains) or raise geometry.height_mm",
+                                   scene.path, diameters.size(), MToMm(g.height_m)));
+  }
+  return sites;
+}
+
 double MaxOverlap_m(const Particles& p, const std::vector<Wall>& walls) {
   const std::size_t n = p.size();
   if (n == 0) return 0.0;
@@ -151,53 +315,157 @@ double MaxOverlap_m(const Particles& p, const std::vector<Wall>& walls) {
   return worst;
 }
 
+namespace {
+
+// Settles the pile in the solver (outlet closed): chunks of 2 ms until the rms speed is below
+// settle_speed_m_s after at least t_min_s of settling, or settle_max_s of settling passed.
+void Settle(const Scene& scene, Solver& solver, double t_min_s, FillReport* report) {
+  const std::int64_t chunk = std::max<std::int64_t>(100, std::llround(2e-3 / solver.options().time_step_s));
+  const double start_s = solver.time_s();
+  const std::size_t n = solver.particles().size();
+  for (;;) {
+    const StepStatus status = solver.Run(chunk);
+    if (!status.ok()) throw NumericalError(fmt::format("while filling with the outlet closed: {}", status.message));
+    const Particles& p = solver.particles();
+    double v2 = 0;
+    for (std::size_t i = 0; i < n; ++i) v2 += p.vx_m_s[i] * p.vx_m_s[i] + p.vy_m_s[i] * p.vy_m_s[i];
+    report->rms_speed_m_s = std::sqrt(v2 / static_cast<double>(n));
+    const double settled_for = solver.time_s() - start_s;
+    LogDebug("filling: settling for {:.4f} s, rms speed {:.3g} m/s (settled below {} m/s after >= {:.4f} s)", settled_for,
+             report->rms_speed_m_s, scene.fill.settle_speed_m_s, t_min_s);
+    if (settled_for >= t_min_s && report->rms_speed_m_s < scene.fill.settle_speed_m_s) {
+      report->settled = true;
+      break;
+    }
+    if (settled_for >= scene.fill.settle_max_s) break;
+  }
+}
+
+// Creates one batch of the pour: up to `want` of the next diameters at random positions in the
+// band [band_lo, band_hi] overlapping no grain of `p` (random sequential addition, at most 100
+// tries per grain), moving down at pour_speed_m_s. Returns how many were created.
+std::size_t AddPourBatch(const Scene& scene, const std::vector<double>& diameters, std::size_t next, std::size_t want,
+                         double band_lo, double band_hi, std::mt19937_64& rng, Particles* p) {
+  const double W = scene.geometry.width_m;
+  std::vector<std::size_t> near;  // grains reaching into the band (before the batch) and the batch
+  for (std::size_t i = 0; i < p->size(); ++i)
+    if (p->y_m[i] + p->radius_m[i] > band_lo) near.push_back(i);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::size_t made = 0;
+  for (std::int64_t tries = 0; made < want && next + made < diameters.size() && tries < 100 * static_cast<std::int64_t>(want); ++tries) {
+    const double r = 0.5 * diameters[next + made];
+    const double x = r + (W - 2 * r) * unit(rng), y = band_lo + r + (band_hi - band_lo - 2 * r) * unit(rng);
+    bool free = true;
+    for (std::size_t j : near) {
+      const double dx = p->x_m[j] - x, dy = p->y_m[j] - y, reach = p->radius_m[j] + r;
+      if (dx * dx + dy * dy < reach * reach) {
+        free = false;
+        break;
+      }
+    }
+    if (!free) continue;
+    p->Add(x, y, r, scene.grains.density_kg_m3, 0.0, -scene.fill.pour_speed_m_s);
+    near.push_back(p->size() - 1);
+    ++made;
+  }
+  return made;
+}
+
+// "pour": batches into the insertion band until all N are created, each batch given the time
+// to fall through the band, then settling. Returns the settled grains.
+Particles Pour(const Scene& scene, const SolverOptions& options, FillReport* report) {
+  const HopperGeometry& g = scene.geometry;
+  const double d = scene.grains.diameter_m;
+  const std::vector<double> diameters = FillDiameters(scene);
+  const double band_hi = g.height_m - 0.01 * d;
+  const double band_lo = std::max(g.fill_height_m, g.height_m - scene.fill.pour_band_d * d);
+  const double mean_area = kPi / 4 * d * d * (1 + scene.grains.size_spread * scene.grains.size_spread / 3);
+  const auto per_batch = static_cast<std::size_t>(
+      std::max<double>(1.0, std::floor(scene.fill.pour_fraction * g.width_m * (band_hi - band_lo) / mean_area)));
+  // Free-fall time through the band for a grain created at its top: the batch has left it then
+  // (grains slowed by collisions and pile grains reaching into the band are avoided by the next batch).
+  const double v0 = scene.fill.pour_speed_m_s, gs = std::max(scene.gravity_m_s2, 1e-9);
+  const auto fall_time = [&](double h) { return (-v0 + std::sqrt(v0 * v0 + 2 * gs * h)) / gs; };
+  const std::int64_t batch_steps = std::max<std::int64_t>(1, std::llround(fall_time(band_hi - band_lo) / options.time_step_s));
+  std::mt19937_64 rng(scene.seed ^ 0x2545f4914f6cdd1dull);
+  World world;
+  std::size_t next = 0;
+  int empty_batches = 0;
+  while (next < diameters.size()) {
+    const std::size_t made = AddPourBatch(scene, diameters, next, per_batch, band_lo, band_hi, rng, &world.particles);
+    next += made;
+    ++report->pour_batches;
+    empty_batches = made == 0 ? empty_batches + 1 : 0;
+    if (empty_batches >= 5)
+      throw InputError(fmt::format(
+          "{}: the poured pile fills the insertion band (y > {:.1f} mm) with {} of {} grains created; raise "
+          "geometry.height_mm or fill.pour_band_d, lower geometry.fill_height_mm (or fill.grains), or use fill.method = \"deposit\"",
+          scene.path, MToMm(band_lo), next, diameters.size()));
+    world.walls = HopperWalls(scene, /*outlet_closed=*/true, /*lid=*/true);
+    Solver solver(std::move(world), options);
+    const StepStatus status = solver.Run(batch_steps);
+    if (!status.ok()) throw NumericalError(fmt::format("while pouring with the outlet closed: {}", status.message));
+    report->pour_time_s += solver.time_s();
+    report->settle_steps += solver.step();
+    world = World{};
+    world.particles = solver.particles();
+    LogDebug("filling: batch {} of {} grains poured ({} of {}), t = {:.4f} s", report->pour_batches, made, next,
+             diameters.size(), report->pour_time_s);
+  }
+  // The last batch still falls from the band to the pile: settle at least that free-fall time.
+  world.walls = HopperWalls(scene, /*outlet_closed=*/true, /*lid=*/true);
+  Solver solver(std::move(world), options);
+  Settle(scene, solver, fall_time(band_lo - g.baffle_height_m), report);
+  report->settle_time_s = report->pour_time_s + solver.time_s();
+  report->settle_steps += solver.step();
+  return solver.particles();
+}
+
+}  // namespace
+
 World FillHopper(const Scene& scene, const SolverOptions& options, FillReport* report, bool skip_settling) {
   HOPPER_CHECK(report != nullptr);
   const auto wall_start = std::chrono::steady_clock::now();
-  const std::vector<LatticeSite> sites = LatticeFill(scene);
-  World world;
-  for (const LatticeSite& s : sites) world.particles.Add(s.x_m, s.y_m, s.radius_m, scene.grains.density_kg_m3);
   *report = FillReport{};
-  report->grains = static_cast<std::int64_t>(sites.size());
-  const double d = scene.grains.diameter_m;
-  if (!skip_settling) {
-    world.walls = HopperWalls(scene, /*outlet_closed=*/true);
-    Solver solver(std::move(world), options);
-    // The top row falls through every lattice gap: allow at least twice that free-fall time
-    // before accepting a small rms speed as "settled" (at t = 0 every grain is at rest).
-    double lattice_top = scene.geometry.baffle_height_m;
-    for (const LatticeSite& s : sites) lattice_top = std::max(lattice_top, s.y_m);
-    const double total_gap = (lattice_top - scene.geometry.baffle_height_m) * scene.fill.lattice_gap;
-    const double t_min = 2 * std::sqrt(2 * total_gap / std::max(scene.gravity_m_s2, 1e-9));
-    const std::int64_t chunk = std::max<std::int64_t>(100, std::llround(2e-3 / options.time_step_s));
-    const std::size_t n = sites.size();
-    for (;;) {
-      const StepStatus status = solver.Run(chunk);
-      if (!status.ok()) throw NumericalError(fmt::format("while filling with the outlet closed: {}", status.message));
-      const Particles& p = solver.particles();
-      double v2 = 0;
-      for (std::size_t i = 0; i < n; ++i) v2 += p.vx_m_s[i] * p.vx_m_s[i] + p.vy_m_s[i] * p.vy_m_s[i];
-      report->rms_speed_m_s = std::sqrt(v2 / static_cast<double>(n));
+  report->method = skip_settling ? FillMethod::kLattice : scene.fill.method;
+  World world;
+  if (report->method == FillMethod::kPour) {
+    world.particles = Pour(scene, options, report);
+  } else {
+    const std::vector<LatticeSite> sites = report->method == FillMethod::kDeposit ? DepositFill(scene) : LatticeFill(scene);
+    for (const LatticeSite& s : sites) world.particles.Add(s.x_m, s.y_m, s.radius_m, scene.grains.density_kg_m3);
+    if (!skip_settling) {
+      world.walls = HopperWalls(scene, /*outlet_closed=*/true);
+      Solver solver(std::move(world), options);
+      double t_min;
+      if (report->method == FillMethod::kLattice) {
+        // The top row falls through every lattice gap: allow at least twice that free-fall time
+        // before accepting a small rms speed as "settled" (at t = 0 every grain is at rest).
+        double lattice_top = scene.geometry.baffle_height_m;
+        for (const LatticeSite& s : sites) lattice_top = std::max(lattice_top, s.y_m);
+        const double total_gap = (lattice_top - scene.geometry.baffle_height_m) * scene.fill.lattice_gap;
+        t_min = 2 * std::sqrt(2 * total_gap / std::max(scene.gravity_m_s2, 1e-9));
+      } else {
+        // The deposit touches everywhere: two free-fall times over one diameter to load the contacts.
+        t_min = 2 * std::sqrt(2 * scene.grains.diameter_m / std::max(scene.gravity_m_s2, 1e-9));
+      }
+      Settle(scene, solver, t_min, report);
       report->settle_time_s = solver.time_s();
       report->settle_steps = solver.step();
-      LogDebug("filling: t = {:.4f} s, rms speed {:.3g} m/s (settled below {} m/s after t >= {:.4f} s)", solver.time_s(),
-               report->rms_speed_m_s, scene.fill.settle_speed_m_s, t_min);
-      if (solver.time_s() >= t_min && report->rms_speed_m_s < scene.fill.settle_speed_m_s) {
-        report->settled = true;
-        break;
-      }
-      if (solver.time_s() >= scene.fill.settle_max_s) break;
+      world = World{};
+      world.particles = solver.particles();
     }
-    if (!report->settled)
-      LogWarning("{}: the pile did not settle within fill.settle_max_s = {} s (rms speed {:.3g} m/s > {} m/s); opening anyway",
-                 scene.path, scene.fill.settle_max_s, report->rms_speed_m_s, scene.fill.settle_speed_m_s);
-    world = World{};
-    world.particles = solver.particles();
   }
-  world.walls = HopperWalls(scene, /*outlet_closed=*/false);
+  report->grains = static_cast<std::int64_t>(world.particles.size());
+  const double d = scene.grains.diameter_m;
+  if (!skip_settling && !report->settled)
+    LogWarning("{}: the pile did not settle within fill.settle_max_s = {} s (rms speed {:.3g} m/s > {} m/s); opening anyway",
+               scene.path, scene.fill.settle_max_s, report->rms_speed_m_s, scene.fill.settle_speed_m_s);
+  const bool lid = scene.reinject.mode == ReinjectMode::kPeriodic;
+  world.walls = HopperWalls(scene, /*outlet_closed=*/false, lid);
   // Overlaps against the closed floor too (the state the settling ended in).
   std::vector<Wall> check_walls = world.walls;
-  if (!skip_settling) check_walls = HopperWalls(scene, true);
+  if (!skip_settling) check_walls = HopperWalls(scene, true, lid || report->method == FillMethod::kPour);
   report->max_overlap_m = MaxOverlap_m(world.particles, check_walls);
   report->max_overlap_d = report->max_overlap_m / d;
   double top = 0;

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <deque>
 #include <limits>
@@ -174,8 +175,53 @@ bool Reinjector::OverlapsAny(const Particles& p, std::size_t skip, double x, dou
   return false;
 }
 
+void Reinjector::ReenterPeriodic(Solver& solver) {
+  const HopperGeometry& g = scene_.geometry;
+  const double line = scene_.reinject.below_m, d = scene_.grains.diameter_m;
+  const std::size_t n = solver.particles().size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Particles& p = solver.particles();
+    if (p.y_m[i] >= line) continue;
+    const double r = p.radius_m[i];
+    const double x = p.x_m[i], y_spot = p.y_m[i] + (g.height_m - r - line);
+    // The spot, or just below the grains it would overlap (same x), at most kMaxShift_d lower.
+    double y = y_spot;
+    bool free = false;
+    for (int k = 0; k < 10 && y >= y_spot - kMaxShift_d * d; ++k) {
+      double below = std::numeric_limits<double>::infinity();
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j == i) continue;
+        const double reach = r + p.radius_m[j], dx = p.x_m[j] - x, dy = p.y_m[j] - y;
+        if (dx * dx + dy * dy < reach * reach)
+          below = std::min(below, p.y_m[j] - std::sqrt(reach * reach - dx * dx) * (1 + 1e-9));
+      }
+      if (!std::isfinite(below)) {
+        free = true;
+        break;
+      }
+      y = below;
+    }
+    if (!free || y < y_spot - kMaxShift_d * d) {
+      ++failed_attempts_;
+      if (failures_++ == 0)
+        LogWarning("{}: no free re-entry spot at the top of the box for grain {} at x = {:.2f} mm (within {} d below y = "
+                   "{:.2f} mm); the grain keeps falling below the outlet and is tried again at the next pass "
+                   "(reinjection_failures in results.json counts these deferrals)",
+                   scene_.path, p.id[i], x * 1e3, kMaxShift_d, y_spot * 1e3);
+      continue;
+    }
+    if (y < y_spot) ++shifted_;
+    solver.MoveGrain(i, x, y, p.vx_m_s[i], p.vy_m_s[i]);
+    ++reinjected_;
+  }
+}
+
 void Reinjector::AfterStep(Solver& solver) {
   if (solver.step() % every_ != 0) return;
+  if (scene_.reinject.mode == ReinjectMode::kPeriodic) {
+    ReenterPeriodic(solver);
+    return;
+  }
   const HopperGeometry& g = scene_.geometry;
   const double gap = kGap_d * scene_.grains.diameter_m;
   const std::size_t n = solver.particles().size();
@@ -238,6 +284,152 @@ void Reinjector::AfterStep(Solver& solver) {
                  scene_.path, g.height_m * 1e3, p.id[i], kAttempts);
     }
   }
+}
+
+std::vector<double> Psi6Magnitudes(const Particles& p, double neighbour_factor) {
+  const std::size_t n = p.size();
+  std::vector<double> out(n, std::numeric_limits<double>::quiet_NaN());
+  if (n == 0) return out;
+  double r_max = 0, x_lo = p.x_m[0], x_hi = p.x_m[0], y_lo = p.y_m[0], y_hi = p.y_m[0];
+  for (std::size_t i = 0; i < n; ++i) {
+    r_max = std::max(r_max, p.radius_m[i]);
+    x_lo = std::min(x_lo, p.x_m[i]), x_hi = std::max(x_hi, p.x_m[i]);
+    y_lo = std::min(y_lo, p.y_m[i]), y_hi = std::max(y_hi, p.y_m[i]);
+  }
+  // Cells of side ≥ the largest neighbour distance: neighbours are in the 3 × 3 cells around.
+  const double cell = neighbour_factor * 2 * r_max;
+  const auto nx = static_cast<std::int64_t>((x_hi - x_lo) / cell) + 1, ny = static_cast<std::int64_t>((y_hi - y_lo) / cell) + 1;
+  std::vector<std::int64_t> head(static_cast<std::size_t>(nx * ny), -1), next(n, -1);
+  const auto cx = [&](std::size_t i) { return std::min<std::int64_t>(nx - 1, static_cast<std::int64_t>((p.x_m[i] - x_lo) / cell)); };
+  const auto cy = [&](std::size_t i) { return std::min<std::int64_t>(ny - 1, static_cast<std::int64_t>((p.y_m[i] - y_lo) / cell)); };
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::int64_t c = cy(i) * nx + cx(i);
+    next[i] = head[c];
+    head[c] = static_cast<std::int64_t>(i);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    double re = 0, im = 0;
+    int count = 0;
+    const std::int64_t ix = cx(i), iy = cy(i);
+    for (std::int64_t y = std::max<std::int64_t>(0, iy - 1); y <= std::min(ny - 1, iy + 1); ++y)
+      for (std::int64_t x = std::max<std::int64_t>(0, ix - 1); x <= std::min(nx - 1, ix + 1); ++x)
+        for (std::int64_t j = head[y * nx + x]; j >= 0; j = next[j]) {
+          if (static_cast<std::size_t>(j) == i) continue;
+          const double dx = p.x_m[j] - p.x_m[i], dy = p.y_m[j] - p.y_m[i];
+          const double reach = neighbour_factor * (p.radius_m[i] + p.radius_m[j]);
+          if (dx * dx + dy * dy >= reach * reach) continue;
+          const double theta = std::atan2(dy, dx);
+          re += std::cos(6 * theta), im += std::sin(6 * theta);
+          ++count;
+        }
+    if (count >= 2) out[i] = std::hypot(re, im) / count;
+  }
+  return out;
+}
+
+HexOrder MeasureHexOrder(const Particles& p, const OrderParams& rule, double y_min_m) {
+  const std::vector<double> psi = Psi6Magnitudes(p, rule.neighbour_factor);
+  HexOrder h;
+  std::int64_t ordered = 0;
+  double sum = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.y_m[i] < y_min_m || std::isnan(psi[i])) continue;
+    ++h.grains;
+    sum += psi[i];
+    ordered += psi[i] > rule.ordered_above;
+  }
+  if (h.grains > 0) {
+    h.ordered_fraction = static_cast<double>(ordered) / static_cast<double>(h.grains);
+    h.mean_psi6 = sum / static_cast<double>(h.grains);
+  }
+  return h;
+}
+
+OrderSummary SummariseOrder(const std::vector<OrderSample>& samples, double from_s) {
+  OrderSummary s;
+  s.steady_se = std::numeric_limits<double>::quiet_NaN();
+  if (samples.empty()) return s;
+  s.at_opening = samples.front().order.ordered_fraction;
+  std::vector<double> v;
+  for (const OrderSample& o : samples)
+    if (o.time_s >= from_s) v.push_back(o.order.ordered_fraction);
+  s.steady_samples = static_cast<std::int64_t>(v.size());
+  if (v.empty()) return s;
+  double sum = 0;
+  for (double x : v) sum += x;
+  s.steady_mean = sum / static_cast<double>(v.size());
+  constexpr std::size_t kBlocks = 10;
+  if (v.size() < kBlocks) return s;
+  std::vector<double> means(kBlocks, 0.0);
+  for (std::size_t b = 0; b < kBlocks; ++b) {
+    const std::size_t lo = b * v.size() / kBlocks, hi = (b + 1) * v.size() / kBlocks;
+    for (std::size_t k = lo; k < hi; ++k) means[b] += v[k];
+    means[b] /= static_cast<double>(hi - lo);
+  }
+  double m = 0, var = 0;
+  for (double x : means) m += x;
+  m /= kBlocks;
+  for (double x : means) var += (x - m) * (x - m);
+  s.steady_se = std::sqrt(var / (kBlocks - 1) / kBlocks);
+  return s;
+}
+
+void AddOrderJson(const Scene& scene, const std::vector<OrderSample>& samples, double steady_from_s, double wall_s,
+                  nlohmann::json* j) {
+  using nlohmann::json;
+  if (samples.empty()) {
+    (*j)["ordered_fraction_at_opening"] = nullptr;
+    return;
+  }
+  const OrderSummary s = SummariseOrder(samples, steady_from_s);
+  (*j)["ordered_fraction_at_opening"] = s.at_opening;
+  json o;
+  o["neighbour_factor"] = scene.order.neighbour_factor;
+  o["ordered_above"] = scene.order.ordered_above;
+  o["interval_s"] = scene.order.interval_s;
+  o["ordered_fraction_at_opening"] = s.at_opening;
+  o["mean_psi6_at_opening"] = samples.front().order.mean_psi6;
+  o["grains_at_opening"] = samples.front().order.grains;
+  o["steady_from_s"] = steady_from_s;
+  o["ordered_fraction_steady_mean"] = s.steady_samples > 0 ? json(s.steady_mean) : json(nullptr);
+  o["ordered_fraction_steady_se"] = std::isfinite(s.steady_se) ? json(s.steady_se) : json(nullptr);
+  o["steady_samples"] = s.steady_samples;
+  o["ordered_fraction_final"] = samples.back().order.ordered_fraction;
+  o["wall_s"] = wall_s;
+  (*j)["order"] = o;
+}
+
+void WriteOrderH5(hid_t file, const std::vector<OrderSample>& samples, double steady_from_s) {
+  if (samples.empty()) return;
+  const std::size_t n = samples.size();
+  std::vector<double> t(n), f(n), m(n);
+  std::vector<std::int64_t> c(n);
+  for (std::size_t i = 0; i < n; ++i)
+    t[i] = samples[i].time_s, f[i] = samples[i].order.ordered_fraction, m[i] = samples[i].order.mean_psi6,
+    c[i] = samples[i].order.grains;
+  H5WriteDoubles(file, "/order/time_s", t, {n}, "s");
+  H5WriteDoubles(file, "/order/ordered_fraction", f, {n}, "1");
+  H5WriteDoubles(file, "/order/mean_psi6", m, {n}, "1");
+  H5WriteInts(file, "/order/grains", c, {n});
+  const OrderSummary s = SummariseOrder(samples, steady_from_s);
+  H5WriteDoubles(file, "/results/ordered_fraction_at_opening", {s.at_opening}, {1}, "1");
+  H5WriteDoubles(file, "/results/ordered_fraction_steady_mean", {s.steady_samples > 0 ? s.steady_mean : std::nan("")}, {1}, "1");
+  H5WriteDoubles(file, "/results/ordered_fraction_steady_se", {s.steady_se}, {1}, "1");
+}
+
+OrderSampler::OrderSampler(const Scene& scene, double dt_s)
+    : rule_(scene.order), y_min_m_(scene.geometry.baffle_height_m), every_(EverySteps(scene.order.interval_s, dt_s)) {}
+
+void OrderSampler::OnStart(Solver& solver) { Sample(solver); }
+
+void OrderSampler::AfterStep(Solver& solver) {
+  if (solver.step() % every_ == 0) Sample(solver);
+}
+
+void OrderSampler::Sample(Solver& solver) {
+  const auto start = std::chrono::steady_clock::now();
+  samples_.push_back({solver.time_s(), MeasureHexOrder(solver.particles(), rule_, y_min_m_)});
+  wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 TrajectoryRecorder::TrajectoryRecorder(H5mdWriter* writer, double interval_s, double dt_s)

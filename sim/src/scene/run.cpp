@@ -105,6 +105,13 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     }
     solver.AddObserver(reinjector.get());
   }
+  // --- Hexagonal order ψ6 (observers.hpp OrderSampler): at opening and every order.interval_s.
+  std::unique_ptr<OrderSampler> order;
+  if (scene.kind == SceneKind::kHopper && scene.order.interval_s > 0) {
+    order = std::make_unique<OrderSampler>(scene, r.dt_s);
+    solver.AddObserver(order.get());
+  }
+  // --- end ψ6
   if (!options.trajectory_write_path.empty()) {
     std::vector<double> box = scene.kind == SceneKind::kHopper
                                   ? std::vector<double>{scene.geometry.width_m, scene.geometry.height_m}
@@ -145,6 +152,8 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.arch = counter->arch();
   }
   if (sampler) r.fields = sampler->Result();
+  if (order) r.order_samples = order->samples(), r.order_wall_s = order->wall_s();  // ψ6
+  if (reinjector) r.reinjection_shifted = reinjector->shifted();
   if (failed) {
     r.status = "failed";
     r.message = r.step_status.message;
@@ -245,6 +254,14 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
     f["max_overlap_d"] = r.fill.max_overlap_d;
     f["pile_height_mm"] = MToMm(r.fill.pile_height_m);
     f["wall_s"] = r.fill.wall_s;
+    // --- poured filling and ψ6 (filling.hpp, observers.hpp)
+    f["method"] = ToString(r.fill.method);
+    f["pour_batches"] = r.fill.pour_batches;
+    f["pour_time_s"] = r.fill.pour_time_s;
+    j["reinject_mode"] = ToString(scene.reinject.mode);
+    j["reinjection_shifted"] = r.reinjection_shifted;
+    AddOrderJson(scene, r.order_samples, steady ? r.flow.warmup_s : scene.time.warmup_min_s, r.order_wall_s, &j);
+    // --- end
     j["fill"] = f;
     json g;
     g["outlet_mm"] = MToMm(scene.geometry.outlet_m);
@@ -335,6 +352,7 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     H5WriteDoubles(id, "/final/radius_m", rad, {m}, "m");
     H5WriteInts(id, "/final/id", ids, {m});
     WriteFieldsH5(id, r.fields);
+    WriteOrderH5(id, r.order_samples, steady ? r.flow.warmup_s : scene.time.warmup_min_s);  // ψ6 (observers.hpp)
     f.Close();
   }
   out.Commit();

@@ -21,6 +21,10 @@
 namespace hopper::sim {
 
 const char* ToString(SceneKind kind) { return kind == SceneKind::kHopper ? "hopper" : "grains"; }
+const char* ToString(FillMethod method) {
+  return method == FillMethod::kPour ? "pour" : method == FillMethod::kDeposit ? "deposit" : "lattice";
+}
+const char* ToString(ReinjectMode mode) { return mode == ReinjectMode::kPeriodic ? "periodic" : "pile_surface"; }
 
 void ResolveTimeStep(Scene* scene) {
   const GrainMaterial& g = scene->grains;
@@ -326,6 +330,22 @@ Scene Parse(const ConfigFile& file) {
     g.Check("height_mm", s.geometry.height_m > s.geometry.fill_height_m + 2 * d, "height_mm > fill_height_mm + 2 d");
 
     const ConfigTable fill = root.Table("fill");
+    const std::string method = fill.Choice("method", "deposit", {"pour", "deposit", "lattice"});
+    s.fill.method = method == "pour" ? FillMethod::kPour : method == "deposit" ? FillMethod::kDeposit : FillMethod::kLattice;
+    s.fill.pour_speed_m_s = fill.Double("pour_speed_m_s", 1.0);
+    fill.Check("pour_speed_m_s", s.fill.pour_speed_m_s >= 0 && s.fill.pour_speed_m_s <= 2, "0 <= pour_speed_m_s <= 2");
+    s.fill.pour_band_d = fill.Double("pour_band_d", 25.0);
+    fill.Check("pour_band_d", s.fill.pour_band_d >= 2 && s.fill.pour_band_d <= 1000, "2 <= pour_band_d <= 1000");
+    s.fill.pour_fraction = fill.Double("pour_fraction", 0.35);
+    fill.Check("pour_fraction", s.fill.pour_fraction > 0 && s.fill.pour_fraction <= 0.5,
+               "0 < pour_fraction <= 0.5 (random placement without overlap fills at most about half the band)");
+    if (s.fill.method == FillMethod::kPour) {
+      // The insertion band [max(H_p, H - pour_band_d d), H] must hold a grain above the target pile.
+      const double band_lo = std::max(s.geometry.fill_height_m, s.geometry.height_m - s.fill.pour_band_d * d);
+      fill.Check("method", s.geometry.height_m - band_lo >= 3 * s.grains.MaxDiameter_m(),
+                 "method = \"pour\" needs an insertion band of at least 3 d between max(fill_height_mm, height_mm - "
+                 "pour_band_d d) and height_mm; raise geometry.height_mm or pour_band_d, or use \"deposit\"");
+    }
     s.fill.lattice_gap = fill.Double("lattice_gap", 0.05);
     fill.Check("lattice_gap", s.fill.lattice_gap >= 0.01 && s.fill.lattice_gap <= 1.0, "0.01 <= lattice_gap <= 1");
     s.fill.jitter = fill.Double("jitter", 0.02);
@@ -341,6 +361,8 @@ Scene Parse(const ConfigFile& file) {
     fill.Check("grains", s.fill.grains >= 0 && s.fill.grains <= 100000000, "0 <= grains <= 1e8 (0 = from fill_height_mm)");
 
     const ConfigTable re = root.Table("reinject");
+    s.reinject.mode = re.Choice("mode", "periodic", {"periodic", "pile_surface"}) == "periodic" ? ReinjectMode::kPeriodic
+                                                                                               : ReinjectMode::kPileSurface;
     s.reinject.below_m = MmToM(re.Double("below_mm", 0.0));
     re.Check("below_mm", s.reinject.below_m < s.geometry.baffle_height_m - d, "below_mm < baffle_height_mm - d");
     s.reinject.speed_m_s = re.Double("speed_m_s", 0.05);
@@ -382,6 +404,15 @@ Scene Parse(const ConfigFile& file) {
       fp.transition_fraction = f.Double("transition_fraction", 0.05);
       f.Check("transition_fraction", fp.transition_fraction > 0 && fp.transition_fraction < 1, "0 < transition_fraction < 1");
     }
+
+    const ConfigTable order = root.Table("order");
+    s.order.interval_s = order.Double("interval_s", s.time.sample_interval_s);
+    order.Check("interval_s", s.order.interval_s >= 0 && s.order.interval_s <= s.time.duration_s,
+                "0 <= interval_s <= time.duration_s (0 = no ψ6 samples)");
+    s.order.neighbour_factor = order.Double("neighbour_factor", 1.2);
+    order.Check("neighbour_factor", s.order.neighbour_factor > 1 && s.order.neighbour_factor <= 2, "1 < neighbour_factor <= 2");
+    s.order.ordered_above = order.Double("ordered_above", 0.8);
+    order.Check("ordered_above", s.order.ordered_above > 0 && s.order.ordered_above < 1, "0 < ordered_above < 1");
 
     const ConfigTable clog = root.Table("clogging");
     s.clog.no_flow_s = clog.Double("no_flow_s", 1.0);

@@ -7,8 +7,16 @@
 //                  and the largest overlap every sample interval. Detects clogging: no downward
 //                  crossing for `no_flow_s` while grains remain above the outlet -> clogged, with
 //                  the time the flow stopped and the arch (FindArch), and stops the run if asked.
-//   Reinjector   — every `interval_s`, grains below the re-injection line are moved to the top
-//                  of the PILE at a random x (seeded): y = the lowest height at which a disc of
+//   Reinjector   — every `interval_s`, grains below the re-injection line y_r re-enter.
+//                  mode "periodic" (the source study's procedure): at the top of the box with
+//                  their x and velocity, y -> y + (H − r − y_r) (a grain just below the line
+//                  re-enters just below the top H; spin set to 0). If that spot overlaps grains
+//                  (a grain that left in contact with one re-entered before it: the engine has no
+//                  contact across the periodic boundary), it goes just below them in its column
+//                  (same x and velocity; counted in shifted()), at most 5 d lower; if there is no
+//                  such spot it stays where it is (falling below the outlet) and is tried again at
+//                  the next pass: a deferral, counted in failures().
+//                  mode "pile_surface": moved to the top of the PILE at a random x (seeded): y = the lowest height at which a disc of
 //                  radius r at x overlaps no pile grain (the pile = all grains but re-injected
 //                  ones still in free fall: vx = 0, vy = −v0 − g* t) plus a gap of 0.05 d, with velocity
 //                  (0, −speed_m_s) and zero spin. If a falling grain is in the way, the grain goes
@@ -23,6 +31,8 @@
 //                  falling grains included) stacked each grain on the previous ones still in the
 //                  air: at high Q a rain up to the top of the box, grains arriving at ~0.4 m/s and
 //                  hundreds of deferrals per second.
+//   OrderSampler — the hexagonal order of the pile (MeasureHexOrder below) at opening and then
+//                  every order.interval_s; off (not registered) when order.interval_s = 0.
 //   TrajectoryRecorder — writes a H5MD frame (H5mdWriter) every trajectory interval, rows by id,
 //                  with positions, velocities and spins (a frame can restart a run: grains_file).
 //
@@ -36,6 +46,9 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
+#include "core/h5.hpp"
 #include "sim/scene/flow_stats.hpp"
 #include "sim/scene/h5md_writer.hpp"
 #include "sim/scene/scene.hpp"
@@ -96,10 +109,65 @@ class FlowCounter : public Observer {
   Arch arch_;
 };
 
+// Hexagonal bond order of 2D discs. For grain j with neighbours k (centre distance below
+// neighbour_factor (r_j + r_k)), ψ6(j) = (1/n) Σ_k exp(6 i θ_jk), θ_jk the angle of the bond
+// j→k to the x axis: |ψ6| = 1 when all bonds are at multiples of 60° (hexagonal), 0 on a square
+// lattice (bonds at 90°: 1 − 1 + 1 − 1), ~1/√n for random bond angles. Grains with fewer than 2
+// neighbours have no |ψ6| (NaN).
+std::vector<double> Psi6Magnitudes(const Particles& p, double neighbour_factor);
+
+struct HexOrder {
+  double ordered_fraction = 0;  // share of the counted grains with |ψ6| > ordered_above
+  double mean_psi6 = 0;         // mean |ψ6| of the counted grains
+  std::int64_t grains = 0;      // counted grains: y >= y_min and at least 2 neighbours
+};
+// The counted grains are those with y >= y_min_m (in the hopper: the pile above the outlet line,
+// not the jet below it) that have at least 2 neighbours (not the free fliers).
+HexOrder MeasureHexOrder(const Particles& p, const OrderParams& rule, double y_min_m);
+
+struct OrderSample {
+  double time_s = 0;
+  HexOrder order;
+};
+
+// Ordered fraction at opening and its mean over the steady window t >= from_s with a standard
+// error from 10 block means (samples are correlated; needs at least 10 samples, else se = NaN).
+struct OrderSummary {
+  double at_opening = 0;
+  double steady_mean = 0, steady_se = 0;
+  std::int64_t steady_samples = 0;
+};
+OrderSummary SummariseOrder(const std::vector<OrderSample>& samples, double from_s);
+
+// The ψ6 outputs of a run. JSON: {"ordered_fraction_at_opening", "order": {rule, at opening,
+// steady mean ± se from steady_from_s, samples, wall_s}}; HDF5: /order/time_s, /order/ordered_fraction,
+// /order/mean_psi6, /order/grains (time series) and scalars under /results.
+void AddOrderJson(const Scene& scene, const std::vector<OrderSample>& samples, double steady_from_s, double wall_s,
+                  nlohmann::json* j);
+void WriteOrderH5(hid_t file, const std::vector<OrderSample>& samples, double steady_from_s);
+
+class OrderSampler : public Observer {
+ public:
+  OrderSampler(const Scene& scene, double dt_s);
+  void OnStart(Solver& solver) override;
+  void AfterStep(Solver& solver) override;
+  const std::vector<OrderSample>& samples() const { return samples_; }
+  double wall_s() const { return wall_s_; }  // wall-clock time spent measuring
+
+ private:
+  void Sample(Solver& solver);
+  OrderParams rule_;
+  double y_min_m_;
+  std::int64_t every_;
+  std::vector<OrderSample> samples_;
+  double wall_s_ = 0;
+};
+
 class Reinjector : public Observer {
  public:
   static constexpr double kGap_d = 0.05;  // height of a placed grain above the pile surface, in d
   static constexpr int kAttempts = 20;    // random x tried per grain and pass
+  static constexpr double kMaxShift_d = 5.0;  // periodic: lowest re-entry below the spot, in d
 
   Reinjector(const Scene& scene, double dt_s);
   void AfterStep(Solver& solver) override;
@@ -108,8 +176,11 @@ class Reinjector : public Observer {
   std::int64_t failures() const { return failures_; }
   // Rejected tries (spot overlapping a grain, or above H − r), placed or deferred.
   std::int64_t failed_attempts() const { return failed_attempts_; }
+  // Periodic: re-entries placed below their spot because it was occupied.
+  std::int64_t shifted() const { return shifted_; }
 
  private:
+  void ReenterPeriodic(Solver& solver);
   // Lowest y at which a disc of radius r centred at x overlaps no pile grain (in_pile_), or no
   // grain at all (pile_only false); grain `skip` is ignored.
   double ColumnTop(const Particles& p, double x, double r, bool pile_only, std::size_t skip) const;
@@ -120,7 +191,7 @@ class Reinjector : public Observer {
   std::mt19937_64 rng_;
   std::vector<char> in_pile_;   // by index, for the current pass
   std::vector<double> placed_at_s_;  // by id: time of placement while in free fall, else −1
-  std::int64_t reinjected_ = 0, failures_ = 0, failed_attempts_ = 0;
+  std::int64_t reinjected_ = 0, failures_ = 0, failed_attempts_ = 0, shifted_ = 0;
 };
 
 class TrajectoryRecorder : public Observer {

@@ -78,6 +78,10 @@ struct RunResult {
   std::vector<Crossing> crossings;
   Particles final_particles;
   FieldsResult fields;                   // when the scene has [fields] (fields.enabled)
+  // Hexagonal order (OrderSampler; empty when order.interval_s = 0) and its measuring time.
+  std::vector<OrderSample> order_samples;
+  double order_wall_s = 0;
+  std::int64_t reinjection_shifted = 0;  // periodic re-entries placed below an occupied spot
   std::string xdmf_text;                 // when a trajectory was written
   std::int64_t trajectory_frames = 0;
 };

@@ -78,7 +78,20 @@ struct TimeParams {
   std::string step_where;            // "file:line" of time.step_s, for messages
 };
 
+// How the pile is built with the outlet closed (docs/scene.md "[fill]", filling.hpp):
+//   kPour     grains created at random non-overlapping positions in a band at the top of the
+//             box, poured in batches under gravity, then settled (the source study's procedure);
+//   kDeposit  fast geometric random sequential deposition (each grain dropped at a random x to
+//             its lowest stable resting place on the pile), then settled under the contact law;
+//   kLattice  a jittered hexagonal lattice, then settled (tests, reproducible old numbers).
+enum class FillMethod { kPour, kDeposit, kLattice };
+const char* ToString(FillMethod method);
+
 struct FillParams {
+  FillMethod method = FillMethod::kDeposit;
+  double pour_speed_m_s = 1.0;  // downward speed of a poured grain when it is created
+  double pour_band_d = 25.0;    // height of the insertion band below the top of the box, in d
+  double pour_fraction = 0.35;  // area fraction of a batch in the insertion band
   double lattice_gap = 0.05;   // gap between lattice sites, as a fraction of the largest d
   double jitter = 0.02;        // random shift of each site, as a fraction of the largest d
   double packing_fraction = 0.82;  // area fraction assumed for the settled pile (sets N)
@@ -87,7 +100,14 @@ struct FillParams {
   std::int64_t grains = 0;     // explicit N (0 = from fill height and packing fraction)
 };
 
+// Where a grain that left re-enters (docs/scene.md "[reinject]", observers.hpp Reinjector):
+//   kPeriodic     at the top of the box with its x and velocity (the source study's procedure);
+//   kPileSurface  at a random x on the pile surface, with a small downward speed.
+enum class ReinjectMode { kPeriodic, kPileSurface };
+const char* ToString(ReinjectMode mode);
+
 struct ReinjectParams {
+  ReinjectMode mode = ReinjectMode::kPeriodic;
   double below_m = 0.0;             // grains with y < below_m are re-injected
   double speed_m_s = 0.05;          // downward speed given to a re-injected grain
   double interval_s = 1e-3;         // how often the observer looks for grains to re-inject
@@ -121,6 +141,14 @@ struct FieldsParams {
   double transition_fraction = 0.05;  // H_Tr threshold: dV < fraction * max dV
 };
 
+// Hexagonal order ψ6 ([order] in the scene, observers.hpp OrderSampler): sampled every
+// interval_s while the outlet is open (and once at opening); interval_s = 0 turns it off.
+struct OrderParams {
+  double interval_s = 0.01;       // default: time.sample_interval_s
+  double neighbour_factor = 1.2;  // neighbours: centre distance < factor (r_i + r_j)
+  double ordered_above = 0.8;     // a grain is ordered when |ψ6| > this
+};
+
 struct ExplicitGrain {
   double x_m = 0, y_m = 0, vx_m_s = 0, vy_m_s = 0, omega_rad_s = 0, diameter_m = 0;
 };
@@ -144,6 +172,7 @@ struct Scene {
   ClogParams clog;
   NeighbourParams neighbour;
   FieldsParams fields;
+  OrderParams order;
   std::uint64_t seed = 1;
   int threads = 0;  // 0 = OpenMP default
   // kind = "grains" only:
