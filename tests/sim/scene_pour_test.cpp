@@ -217,11 +217,12 @@ class After : public Observer {
       EXPECT_LE(p.y_m[i], spot + 1e-12);
       EXPECT_GE(p.y_m[i], spot - 5 * d - 1e-12);
       if (p.y_m[i] < spot) ++below_spot;
+      if (p.y_m[i] == spot) ++at_spot;
       for (std::size_t j = 0; j < p.size(); ++j)
         if (j != i) EXPECT_GE(std::hypot(p.x_m[i] - p.x_m[j], p.y_m[i] - p.y_m[j]), p.radius_m[i] + p.radius_m[j]);
     }
   }
-  std::int64_t moves = 0, below_spot = 0;
+  std::int64_t moves = 0, below_spot = 0, at_spot = 0;
 
  private:
   const Before* before_;
@@ -236,12 +237,13 @@ TEST(ScenePour, PeriodicReentryKeepsXAndVelocityAndConservesN) {
   const SolverOptions options = MakeSolverOptions(scene, 1, false);
   World world;
   world.walls = HopperWalls(scene, /*outlet_closed=*/false);
-  // No gravity: a column of 12 grains over the outlet centre moving down at different speeds with
-  // some sideways motion (grain 0 leads), and grain 12 at rest on the re-entry spot of the column.
+  // No gravity: a zig-zag column of 12 grains over the outlet moving down at different speeds with
+  // some sideways motion (grain 0 leads), and grain 12 at rest on the re-entry spots of the odd ones.
   const double xc = scene.geometry.OutletLeft_m() + 0.5 * scene.geometry.outlet_m, r = 0.5 * scene.grains.diameter_m;
   for (int k = 0; k < 12; ++k)
-    world.particles.Add(xc + 0.3e-3 * std::sin(k), 0.030 + 4e-3 * k, r, scene.grains.density_kg_m3, 0.02 * std::cos(k), -0.6 - 0.01 * k);
-  world.particles.Add(xc, scene.geometry.height_m - 1.5 * r, r, scene.grains.density_kg_m3);
+    world.particles.Add(xc + (k % 2 ? 2e-3 : -2e-3) + 0.3e-3 * std::sin(k), 0.030 + 4e-3 * k, r, scene.grains.density_kg_m3,
+                        0.02 * std::cos(k), -0.6 - 0.01 * k);
+  world.particles.Add(xc + 2e-3, scene.geometry.height_m - 1.5 * r, r, scene.grains.density_kg_m3);
   Solver solver(std::move(world), options);
   Reinjector reinjector(scene, options.time_step_s);
   Before before;
@@ -256,7 +258,8 @@ TEST(ScenePour, PeriodicReentryKeepsXAndVelocityAndConservesN) {
   EXPECT_EQ(std::set<std::uint32_t>(p.id.begin(), p.id.end()).size(), 13u);
   EXPECT_EQ(after.moves, reinjector.reinjected());
   EXPECT_GE(reinjector.reinjected(), 10);
-  EXPECT_GE(after.below_spot, 1);  // the parked grain's spot
+  EXPECT_GE(after.below_spot, 3);  // the parked grain's spots
+  EXPECT_GE(after.at_spot, 3);     // the free ones: exactly y + (H − r − y_r)
   EXPECT_EQ(after.below_spot, reinjector.shifted());
   EXPECT_EQ(reinjector.failures(), 0);
 }
