@@ -8,14 +8,14 @@
 //
 // Filling: N grains (fill.grains, or N = φ_fill W (H_p − H_b) / (π d² (1 + s²/3)/4)), diameters
 // uniform in d (1 ± s) drawn first (seeded), by one of three methods (fill.method):
-//   "pour" (default): batches created at random non-overlapping positions (random sequential
+//   "pour": batches created at random non-overlapping positions (random sequential
 //     addition, at most 100 tries per grain) in the insertion band y ∈ [max(H_p, H − pour_band_d
 //     d), H] at area fraction pour_fraction, each grain moving down at pour_speed_m_s, falling
 //     under gravity with the real contact law; the next batch is created when every grain top is
 //     below the band. A new solver is built for every batch (tangential springs of the falling
 //     grains restart at zero: they touch little). Then the pile settles as below, for at least the
 //     free-fall time from the band to H_b after the last batch.
-//   "deposit": random sequential deposition (geometric): each grain in turn is dropped at a
+//   "deposit" (default): random sequential deposition (geometric): each grain in turn is dropped at a
 //     uniform random x in [r, W − r], falls vertically to its first contact (floor H_b or a grain),
 //     then rolls down around its support grain (steepest descent) until it rests on two grains
 //     (its x between theirs), on a grain and a side wall, or on the floor; rolling past the

@@ -79,10 +79,11 @@ struct TimeParams {
 };
 
 // How the pile is built with the outlet closed (docs/scene.md "[fill]", filling.hpp):
+//   kDeposit  (default) fast geometric random sequential deposition (each grain dropped at a
+//             random x to its lowest stable resting place on the pile), then settled under the
+//             contact law: the disordered poured pile of the source study, cheaply;
 //   kPour     grains created at random non-overlapping positions in a band at the top of the
-//             box, poured in batches under gravity, then settled (the source study's procedure);
-//   kDeposit  fast geometric random sequential deposition (each grain dropped at a random x to
-//             its lowest stable resting place on the pile), then settled under the contact law;
+//             box, poured in batches under gravity, then settled (the study's pouring, dynamically);
 //   kLattice  a jittered hexagonal lattice, then settled (tests, reproducible old numbers).
 enum class FillMethod { kPour, kDeposit, kLattice };
 const char* ToString(FillMethod method);
