@@ -9,8 +9,8 @@
 //     the same hopper); the geometric deposition itself: no overlap at all, every grain at rest;
 //   - periodic re-entry on a controlled state (grains falling through the open outlet, one grain
 //     parked on the re-entry spot): two probe observers around the Reinjector see every move; the
-//     moved grain keeps its x and velocity exactly, lands at y + (H − r − y_r) or just below an
-//     occupied spot, overlaps nothing, and N and the ids are conserved.
+//     moved grain keeps its x and velocity exactly, lands at y + (H − r − y_r) or below an
+//     occupied spot (above the outlet line), overlaps nothing, and N and the ids are conserved.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -204,7 +204,7 @@ class After : public Observer {
   void AfterStep(Solver& solver) override {
     const Particles& p = solver.particles();
     EXPECT_EQ(p.size(), before_->state.size());
-    const double line = scene_.reinject.below_m, H = scene_.geometry.height_m, d = scene_.grains.diameter_m;
+    const double line = scene_.reinject.below_m, H = scene_.geometry.height_m;
     for (std::size_t i = 0; i < p.size(); ++i) {
       const auto& b = before_->state.at(p.id[i]);
       if (p.y_m[i] == b[1]) continue;
@@ -215,7 +215,7 @@ class After : public Observer {
       EXPECT_EQ(p.vy_m_s[i], b[3]);
       const double spot = b[1] + (H - b[4] - line);
       EXPECT_LE(p.y_m[i], spot + 1e-12);
-      EXPECT_GE(p.y_m[i], spot - 5 * d - 1e-12);
+      EXPECT_GT(p.y_m[i], scene_.geometry.baffle_height_m);
       if (p.y_m[i] < spot) ++below_spot;
       if (p.y_m[i] == spot) ++at_spot;
       for (std::size_t j = 0; j < p.size(); ++j)

@@ -177,17 +177,17 @@ bool Reinjector::OverlapsAny(const Particles& p, std::size_t skip, double x, dou
 
 void Reinjector::ReenterPeriodic(Solver& solver) {
   const HopperGeometry& g = scene_.geometry;
-  const double line = scene_.reinject.below_m, d = scene_.grains.diameter_m;
+  const double line = scene_.reinject.below_m;
   const std::size_t n = solver.particles().size();
   for (std::size_t i = 0; i < n; ++i) {
     const Particles& p = solver.particles();
     if (p.y_m[i] >= line) continue;
     const double r = p.radius_m[i];
     const double x = p.x_m[i], y_spot = p.y_m[i] + (g.height_m - r - line);
-    // The spot, or just below the grains it would overlap (same x), at most kMaxShift_d lower.
+    // The spot, or just below the grains it would overlap (same x), down to the outlet line.
     double y = y_spot;
     bool free = false;
-    for (int k = 0; k < 10 && y >= y_spot - kMaxShift_d * d; ++k) {
+    for (int k = 0; k < kMaxShifts && y > g.baffle_height_m + r; ++k) {
       double below = std::numeric_limits<double>::infinity();
       for (std::size_t j = 0; j < n; ++j) {
         if (j == i) continue;
@@ -201,13 +201,13 @@ void Reinjector::ReenterPeriodic(Solver& solver) {
       }
       y = below;
     }
-    if (!free || y < y_spot - kMaxShift_d * d) {
+    if (!free || y <= g.baffle_height_m + r) {
       ++failed_attempts_;
       if (failures_++ == 0)
-        LogWarning("{}: no free re-entry spot at the top of the box for grain {} at x = {:.2f} mm (within {} d below y = "
-                   "{:.2f} mm); the grain keeps falling below the outlet and is tried again at the next pass "
-                   "(reinjection_failures in results.json counts these deferrals)",
-                   scene_.path, p.id[i], x * 1e3, kMaxShift_d, y_spot * 1e3);
+        LogWarning("{}: no free re-entry spot in the column x = {:.2f} mm below y = {:.2f} mm for grain {}; the grain keeps "
+                   "falling below the outlet and is tried again at the next pass (reinjection_failures in results.json "
+                   "counts these deferrals)",
+                   scene_.path, x * 1e3, y_spot * 1e3, p.id[i]);
       continue;
     }
     if (y < y_spot) ++shifted_;

@@ -13,9 +13,11 @@
 //                  re-enters just below the top H; spin set to 0). If that spot overlaps grains
 //                  (a grain that left in contact with one re-entered before it: the engine has no
 //                  contact across the periodic boundary), it goes just below them in its column
-//                  (same x and velocity; counted in shifted()), at most 5 d lower; if there is no
-//                  such spot it stays where it is (falling below the outlet) and is tried again at
-//                  the next pass: a deferral, counted in failures().
+//                  (same x and velocity; counted in shifted()), down the column as far as needed
+//                  (not below the outlet line); only if the column is full it stays where it is
+//                  (falling below the outlet) and is tried again at the next pass: a deferral,
+//                  counted in failures(). (A limit of 5 d left grains of the dense re-entering jet
+//                  of dt_study.toml deferred until they fell out of the domain.)
 //                  mode "pile_surface": moved to the top of the PILE at a random x (seeded): y = the lowest height at which a disc of
 //                  radius r at x overlaps no pile grain (the pile = all grains but re-injected
 //                  ones still in free fall: vx = 0, vy = −v0 − g* t) plus a gap of 0.05 d, with velocity
@@ -167,7 +169,7 @@ class Reinjector : public Observer {
  public:
   static constexpr double kGap_d = 0.05;  // height of a placed grain above the pile surface, in d
   static constexpr int kAttempts = 20;    // random x tried per grain and pass
-  static constexpr double kMaxShift_d = 5.0;  // periodic: lowest re-entry below the spot, in d
+  static constexpr int kMaxShifts = 200;  // periodic: grains passed below an occupied spot at most
 
   Reinjector(const Scene& scene, double dt_s);
   void AfterStep(Solver& solver) override;
