@@ -32,6 +32,16 @@ constexpr double kHuberK = 1.345;                   // Huber threshold in robust
 constexpr int kHuberMaxIterations = 200;
 constexpr int kHuberScaleIterations = 5;            // iterations that re-estimate the scale
 constexpr double kMaxRelativeTolerance = 0.25;      // largest steady-rate tolerance, relative to Q_ref
+// Variance-ratio test of the error (see EstimateFlowRate): the quantile of F(G_L - 1, G_1 - 1)
+// above which the longer batches are taken, and the smallest ratio that counts. With ~16 s of
+// steady flow there are only 4-8 long batches, so the test has little power at 95 %: the level
+// was chosen on synthetic logs (tests/exp/loadcell/real_data_test.cpp); it widens the interval on
+// about half of the logs with the standard noise too (coverage 95 % -> 97-98 %).
+constexpr double kVarianceRatioLevel = 0.5;
+constexpr double kMinVarianceRatio = 1.1;
+// Leverage cap of the CR3 correction for the long batches: near the end of a run a long batch
+// has h ~ 0.7-0.9, and (1 - h)^-2 = 10-100 blew the SE up 20-fold on honest two-run logs.
+constexpr double kMaxLongBatchLeverage = 0.5;
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
 double MedianInPlace(std::vector<double>& v) {
@@ -158,6 +168,37 @@ bool Plateau(const LoadcellLog& log, const std::vector<char>& spike, double t_fr
   *se = 1.2533 * sigma / std::sqrt(static_cast<double>(v.size())) * std::sqrt((1 + rho) / (1 - rho));
   *se = std::max(*se, quantum_kg / std::sqrt(12.0));
   return true;
+}
+
+// Robust noise sd of a local rate over `rate_window_s` from the second differences at lag `lag`
+// (in blocks) of the block medians (see EstimateFlowRate); +inf when there are too few blocks.
+double LocalRateNoise(const Blocks& b, const std::vector<std::size_t>& existing, std::size_t lag, double rate_window_s) {
+  std::vector<double> d;
+  const std::size_t nb = b.count.size();
+  for (std::size_t j : existing) {
+    if (j < lag || j + lag >= nb || b.count[j - lag] == 0 || b.count[j + lag] == 0) continue;
+    d.push_back(b.mass_kg[j] - 0.5 * (b.mass_kg[j - lag] + b.mass_kg[j + lag]));
+  }
+  if (d.size() < 10) return std::numeric_limits<double>::infinity();
+  return RobustSigma(d, 0.0) * std::sqrt(2.0 / 1.5) / rate_window_s;
+}
+
+// The resolution q of the reading: the smallest non-zero step between consecutive samples, when
+// (nearly) every step is a whole multiple of it; 0 for a reading that is not quantised.
+double ReadingQuantum(const LoadcellLog& log) {
+  double q = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 1; i < log.size(); ++i) {
+    const double dm = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]);
+    if (dm > 0.0) q = std::min(q, dm);
+  }
+  if (!std::isfinite(q)) return 0.0;
+  std::size_t steps = 0, whole = 0;
+  for (std::size_t i = 1; i < log.size(); ++i) {
+    const double r = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]) / q;
+    ++steps;
+    whole += std::abs(r - std::round(r)) < 1e-3;
+  }
+  return whole >= 0.99 * static_cast<double>(steps) ? q : 0.0;
 }
 
 }  // namespace
@@ -359,6 +400,14 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // 2.-3. Local rates (centred, rate_window_s apart) and the plateau rate. When the local rate is
   //       too noisy for the tolerance (slow flow, strong vibration) the rate window is doubled,
   //       up to 8 times the nominal one.
+  // Quantisation floor of the local-rate scatter. A block median of readings quantised to q
+  // (1 g) is off the true mass by a rounding error e, about uniform in +-q/2 (variance q^2/12)
+  // when the noise is below q; a local rate over T is the difference of two such medians over
+  // T, so its quantisation error has variance 2 q^2/12 / T^2: sd q / (T sqrt 6), at most q/T.
+  // On a clean log most local rates are then the same whole number of g/s, their MAD is 0, and
+  // the scatter must not be taken below this floor (4 sd = 1.63 q/T > q/T, the largest error).
+  const double quantum_kg = ReadingQuantum(log);
+  res.reading_quantum_kg = quantum_kg;
   const std::size_t nb = blocks.count.size();
   std::vector<double> rate(nb, kNaN);
   double q_ref = 0.0, tol = 0.0, sigma_rate = 0.0, rate_window_s = nominal_rate_window_s;
@@ -392,8 +441,20 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
     for (double r : finite_rates)
       if (r >= 0.5 * r_hi && r <= 1.5 * r_hi) cand.push_back(r);
     q_ref = Median(cand);
+    const double sigma_quantum = quantum_kg / (rate_window_s * std::sqrt(6.0));
+    // Noise of a local rate from the block medians themselves: d_j = m_j - (m_{j-h} + m_{j+h})/2
+    // cancels the line wherever the mass rises linearly, so its scatter (Var d = 1.5 s_b^2 for
+    // block errors s_b independent over h blocks) is the noise of the blocks, whatever part of
+    // the log the rate-window-long ramps of the gate and the drain take; a local rate has
+    // Var r = 2 s_b^2 / T^2, i.e. sd_r = sd_d sqrt(2 / 1.5) / T. The scatter of the rates
+    // themselves includes those ramps (a large part of the log when T is several seconds), so the
+    // smaller of the two is used, never below the quantisation floor. The lag h is at most 0.5 s
+    // (5 blocks): long enough for the vibration (0.2 s) to decorrelate, short enough that the
+    // curvature at the gate and the drain touches few blocks.
+    const std::size_t lag = std::min<std::size_t>(half, std::max<std::size_t>(1, std::lround(0.5 / block_s)));
+    const double sigma_from_medians = LocalRateNoise(blocks, existing, lag, rate_window_s);
     for (int iter = 0; iter < 3; ++iter) {
-      sigma_rate = RobustSigma(cand, q_ref);
+      sigma_rate = std::max(std::min(RobustSigma(cand, q_ref), sigma_from_medians), sigma_quantum);
       tol = std::max(options.rate_tolerance * q_ref, 4.0 * sigma_rate);
       std::vector<double> next;
       for (double r : finite_rates)
@@ -401,6 +462,31 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       if (next.empty()) break;
       cand.swap(next);
       q_ref = Median(cand);
+    }
+    // Still too loose (slow flow, long rate window): the scatter may come from the ramps alone.
+    // Take it once more from the longest run of consecutive blocks whose rate is within the
+    // largest tolerance allowed (the steady part, with little of the ramps at its ends).
+    if (q_ref > 0.0 && tol > kMaxRelativeTolerance * q_ref) {
+      std::vector<double> run, longest;
+      for (std::size_t j : existing) {
+        if (std::isfinite(rate[j]) && std::abs(rate[j] - q_ref) <= kMaxRelativeTolerance * q_ref) {
+          run.push_back(rate[j]);
+        } else {
+          if (run.size() > longest.size()) longest.swap(run);
+          run.clear();
+        }
+      }
+      if (run.size() > longest.size()) longest.swap(run);
+      if (longest.size() >= 10) {
+        const double center = Median(longest);
+        const double sigma_run = std::max(RobustSigma(longest, center), sigma_quantum);
+        const double tol_run = std::max(options.rate_tolerance * center, 4.0 * sigma_run);
+        if (tol_run <= kMaxRelativeTolerance * center) {
+          q_ref = center;
+          sigma_rate = sigma_run;
+          tol = tol_run;
+        }
+      }
     }
     if (q_ref > 0.0 && tol <= kMaxRelativeTolerance * q_ref) break;
   }
@@ -559,13 +645,24 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // of error_batch_s inside each run; batches much longer than the noise correlation time are
   // nearly independent, so Var(q) = sum_b (sum_{i in b} a_i psi_i)^2 over the G batches (with
   // the leverage correction below), and the interval uses Student's t with G - 1 degrees of freedom.
-  std::vector<double> batch_sum, batch_leverage;
-  {
+  // Residual scores sum to zero over the fit, which biases the batch variance low, most for the
+  // batches at the ends of a run (high leverage). Each batch is scaled by 1 / (1 - h_b), h_b its
+  // leverage (intercept + slope) — the jackknife-like "CR3" correction of cluster-robust errors
+  // (MacKinnon & White 1985; Bell & McCaffrey 2002).
+  // `power` 2: CR3, the error estimate; 1: CR2 (each batch / sqrt(1 - h_b)), nearly unbiased for
+  // independent batches at every batch length, so the variance-ratio test below compares like with like.
+  auto batch_variance = [&](double batch_s, int* batches, int power, double max_h) {
+    std::vector<double> batch_sum, batch_leverage;
     int current_seg = -1;
     double batch_start = 0.0;
     for (std::size_t r = 0; r < nu; ++r) {
       const double t = log.time_s[used[r]];
-      if (seg_of[r] != current_seg || t >= batch_start + options.error_batch_s) {
+      // A run shorter than two batches keeps the batches of error_batch_s: one batch holding
+      // most of a run has its residual sum pinned near 0 by the run's own intercept, and the
+      // leverage correction would blow it up (a 20-fold SE was seen after a knock).
+      const double run_s = runs[seg_of[r]].end_s - runs[seg_of[r]].start_s;
+      const double length = run_s >= 2.0 * batch_s ? batch_s : options.error_batch_s;
+      if (seg_of[r] != current_seg || t >= batch_start + length) {
         batch_sum.push_back(0.0);
         batch_leverage.push_back(0.0);
         current_seg = seg_of[r];
@@ -575,23 +672,69 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       batch_sum.back() += d / a00 * psi[r];
       batch_leverage.back() += 1.0 / std::max(wsum[seg_of[r]], 1.0) + d * d / a00;
     }
+    double v = 0.0;
+    for (std::size_t b = 0; b < batch_sum.size(); ++b) {
+      const double h = std::min(batch_leverage[b], max_h);
+      v += batch_sum[b] * batch_sum[b] / std::pow(1.0 - h, power);
+    }
+    *batches = static_cast<int>(batch_sum.size());
+    return *batches > 1 ? v : kNaN;
+  };
+  int batches = 0;
+  double var_q = batch_variance(options.error_batch_s, &batches, 2, 0.9);
+  double g = static_cast<double>(batches);
+  // Slowly varying noise (1/f, drift, a settling container) is correlated over more than a batch:
+  // the batches are then not independent and Var(q) above is too small. Variance-ratio test: the
+  // same estimate with batches of 2, 4, 8, ... times error_batch_s (while there are >= 4 of
+  // them). Without correlation beyond a batch both estimate the same variance, and V(L)/V(1)
+  // follows about an F(G_L - 1, G_1 - 1) law; a ratio above its kVarianceRatioLevel quantile
+  // (and above kMinVarianceRatio) means the
+  // residuals are correlated beyond what the error model assumes. The error is then taken from
+  // the batch length with the largest such variance (CR3, with its own, fewer, degrees of
+  // freedom), and the result is flagged "error_widened". (Scaling the 1 s estimate by the ratio
+  // instead, or asking every longer batch length to show a ratio above 1, gave only 83-88 %
+  // coverage with drift and settling.)
+  res.error_variance_ratio = 1.0;
+  res.error_batch_used_s = options.error_batch_s;
+  if (std::isfinite(var_q) && var_q > 0.0) {
+    double best = var_q;
+    int g1 = 0;
+    const double v1 = batch_variance(options.error_batch_s, &g1, 1, 0.9);
+    struct Longer {
+      double batch_s, ratio, variance;
+      int batches;
+    };
+    std::vector<Longer> longer;
+    for (double batch_s = 2.0 * options.error_batch_s;; batch_s *= 2.0) {
+      int gl = 0;
+      const double vl2 = batch_variance(batch_s, &gl, 1, 0.9);
+      if (gl < 4 || !std::isfinite(vl2) || batch_s > 0.5 * res.steady_duration_s) break;
+      int g3 = 0;
+      longer.push_back({batch_s, vl2 / v1, batch_variance(batch_s, &g3, 2, kMaxLongBatchLeverage), gl});
+      res.error_variance_ratio = std::max(res.error_variance_ratio, vl2 / v1);
+    }
+    for (const Longer& l : longer) {
+      if (l.ratio > std::max(kMinVarianceRatio, gsl_cdf_fdist_Pinv(kVarianceRatioLevel, l.batches - 1.0, g1 - 1.0)) &&
+          l.variance > best) {
+        best = l.variance;
+        res.error_batch_used_s = l.batch_s;
+        batches = l.batches;
+      }
+    }
+    if (best > var_q) {
+      LogInfo("{}: the residuals are correlated beyond {:g} s batches (variance ratio {:.3g}); the standard error "
+                 "is taken from {:g} s batches ({} of them) and is {:.3g} times larger",
+                 log.source, options.error_batch_s, best / var_q, res.error_batch_used_s, batches, std::sqrt(best / var_q));
+      var_q = best;
+      g = static_cast<double>(batches);
+      res.flags.push_back("error_widened");
+    }
   }
-  // Residual scores sum to zero over the fit, which biases the batch variance low, most for the
-  // batches at the ends of a run (high leverage). Each batch is scaled by 1 / (1 - h_b), h_b its
-  // leverage (intercept + slope) — the jackknife-like "CR3" correction of cluster-robust errors
-  // (MacKinnon & White 1985; Bell & McCaffrey 2002).
-  const double g = static_cast<double>(batch_sum.size());
-  double var_q = 0.0;
-  for (std::size_t b = 0; b < batch_sum.size(); ++b) {
-    const double h = std::min(batch_leverage[b], 0.9);
-    var_q += std::pow(batch_sum[b] / (1.0 - h), 2);
-  }
-  if (!(g > 1)) var_q = kNaN;
   int ar_order = 0;
   double lag1 = 0.0;
   LongRunVariance(psi, breaks, &ar_order, &lag1);
   res.noise_ar_order = ar_order;
-  res.error_batches = static_cast<int>(batch_sum.size());
+  res.error_batches = batches;
   const double t_quantile = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
   res.q_kg_s = q;
   res.q_se_kg_s = std::sqrt(var_q);
@@ -686,12 +829,6 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   }
   res.tare_kg = res.tare_se_kg = res.discharged_mass_kg = res.discharged_mass_se_kg = kNaN;
   double final_kg = kNaN, final_se = kNaN;
-  double quantum_kg = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 1; i < n; ++i) {
-    const double dm = std::abs(log.mass_kg[i] - log.mass_kg[i - 1]);
-    if (dm > 0.0) quantum_kg = std::min(quantum_kg, dm);
-  }
-  if (!std::isfinite(quantum_kg)) quantum_kg = 0.0;
   const bool have_tare =
       std::isfinite(t_on) && Plateau(log, spike, t_first, t_on - 0.5 * rate_window_s - block_s, quantum_kg, &res.tare_kg,
                                      &res.tare_se_kg);

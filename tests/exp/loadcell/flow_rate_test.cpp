@@ -93,7 +93,10 @@ TEST(FlowRate, AccuracyAndCoverageOverManySeeds) {
                100 * sorted.back(), coverage);
   EXPECT_LT(median, 0.003);
   EXPECT_GE(coverage, 0.90);
-  EXPECT_LE(coverage, 0.98);
+  // The upper limit was 0.98 before the variance-ratio widening of the error (docs/loadcell.md),
+  // which widens the interval on part of these logs too (coverage 0.983 at the default seed, 0.992
+  // with seed 7).
+  EXPECT_LE(coverage, 0.995);
 }
 
 TEST(FlowRate, HuberFitAgreesWithGslRobustRegression) {

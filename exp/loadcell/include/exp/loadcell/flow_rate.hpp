@@ -11,7 +11,9 @@
 //      if it still does, the log is rejected (give a window by hand) rather than mis-windowed.
 //   3. Plateau rate Q_ref = median of the rates near the upper end of their distribution,
 //      refined twice; a block is "steady" when |rate - Q_ref| <= max(rate_tolerance Q_ref,
-//      4 sigma_rate). Runs of steady blocks are cut by edge_margin_s on both sides (the start
+//      4 sigma_rate); sigma_rate is the smaller of the rates' MAD and the noise from second
+//      differences of the block medians, never below the quantisation floor q / (T sqrt 6) of a
+//      reading with resolution q (on a clean 1 g log the rates are whole g/s and their MAD is 0). Runs of steady blocks are cut by edge_margin_s on both sides (the start
 //      transient: gate opening, impact of the first grains; the drain at the end) and kept when
 //      longer than min_segment_s. What lies between two kept runs is reported as an interruption
 //      ("pause" when the fitted lines on both sides are offset by more than 0.2 s of flow,
@@ -32,6 +34,10 @@
 //      (independent residuals) is reported beside it. Kernel (Newey-West/Andrews) and AR(p)
 //      spectral estimates were tried first and covered the truth in only 62-90 % of synthetic
 //      logs: with ~15 s of data they underestimate the long-run variance.
+//      Slowly varying noise (1/f, drift, a settling container) is correlated beyond 1 s: the
+//      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
+//      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
+//      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
 // Tare: median of the samples before the flow starts (with an error from their scatter and
 // lag-1 correlation); the discharged mass is the median after the flow ends minus the tare.
 //
@@ -91,6 +97,7 @@ struct FlowRateResult {
   double q_ci95_high_kg_s = 0.0;
   double q_reference_kg_s = 0.0;   // plateau rate used to find the window
   double rate_window_used_s = 0.0; // span of the local rate after any doubling
+  double reading_quantum_kg = 0.0; // resolution of the reading (0: not quantised); floors the rate scatter
   double window_start_s = 0.0;     // first fitted time
   double window_end_s = 0.0;       // last fitted time
   double steady_duration_s = 0.0;  // sum of the fitted runs
@@ -104,6 +111,8 @@ struct FlowRateResult {
   double residual_rms_kg = 0.0;
   double residual_lag1_correlation = 0.0;
   int error_batches = 0;           // G: batches of the standard error
+  double error_batch_used_s = 0.0; // their length (> error_batch_s when the error was widened)
+  double error_variance_ratio = 1.0;  // largest V(L)/V(error_batch_s) over the longer batch lengths tried
   double ci_t_quantile = 0.0;      // Student t quantile (G - 1 degrees of freedom) of the interval
   int noise_ar_order = 0;          // order of an AIC autoregression of the residuals (diagnostic)
   double tare_kg = 0.0, tare_se_kg = 0.0;                    // NaN if there is no record before the flow
