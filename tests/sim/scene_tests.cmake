@@ -1,4 +1,5 @@
-# Tests of the hopper scene layer (scene files, statistics, filling, re-injection, clogging,
+# Tests of the hopper scene layer (scene files, statistics, filling (lattice, pour, deposit), re-injection
+# (pile surface, periodic), hexagonal order, clogging,
 # H5MD output, hopper sim on the command line).
 hopper_add_test(scene_parse_test SOURCES scene_parse_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(scene_flow_stats_test SOURCES scene_flow_stats_test.cpp LIBS hopperflow::sim LABELS unit)
@@ -14,3 +15,4 @@ hopper_add_test(scene_reinject_test SOURCES scene_reinject_test.cpp LIBS hopperf
 hopper_add_test(checkpoint_state_test SOURCES checkpoint_state_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(checkpoint_test SOURCES checkpoint_test.cpp LIBS hopperflow::sim LABELS slow)
 hopper_test_needs_hopper(checkpoint_test)
+hopper_add_test(scene_pour_test SOURCES scene_pour_test.cpp LIBS hopperflow::sim LABELS unit)

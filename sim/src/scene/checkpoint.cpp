@@ -207,7 +207,7 @@ class CheckpointAccess {
     H5EnsureGroup(f, "/reinjector");
     H5SetAttribute(f, "/reinjector", "rng_mt19937_64", rng.str());
     PutDoubles(f, g + "placed_at_s", r.placed_at_s_);
-    PutInts(f, g + "counts", {r.every_, r.reinjected_, r.failures_, r.failed_attempts_});
+    PutInts(f, g + "counts", {r.every_, r.reinjected_, r.failures_, r.failed_attempts_, r.shifted_});
   }
 
   static void Read(hid_t f, Reinjector* r) {
@@ -217,9 +217,41 @@ class CheckpointAccess {
     if (rng.fail()) throw InputError("checkpoint /reinjector: unreadable random generator state");
     r->placed_at_s_ = H5ReadDoubles(f, g + "placed_at_s");
     const std::vector<std::int64_t> c = H5ReadInts(f, g + "counts");
-    if (c.size() != 4 || c[0] != r->every_)
+    if (c.size() != 5 || c[0] != r->every_)
       throw InputError("checkpoint /reinjector: the re-injection interval differs from the scene's");
-    r->reinjected_ = c[1], r->failures_ = c[2], r->failed_attempts_ = c[3];
+    r->reinjected_ = c[1], r->failures_ = c[2], r->failed_attempts_ = c[3], r->shifted_ = c[4];
+  }
+
+  static void Write(hid_t f, const OrderSampler& o) {
+    const std::string g = "/order/";
+    std::vector<double> t, fraction, psi6;
+    std::vector<std::int64_t> grains;
+    for (const OrderSample& s : o.samples_)
+      t.push_back(s.time_s), fraction.push_back(s.order.ordered_fraction), psi6.push_back(s.order.mean_psi6),
+          grains.push_back(s.order.grains);
+    PutDoubles(f, g + "time_s", t);
+    PutDoubles(f, g + "ordered_fraction", fraction);
+    PutDoubles(f, g + "mean_psi6", psi6);
+    PutInts(f, g + "grains", grains);
+    PutDoubles(f, g + "wall_s", {o.wall_s_});
+    PutInts(f, g + "every", {o.every_});
+  }
+
+  static void Read(hid_t f, OrderSampler* o) {
+    const std::string g = "/order/";
+    const std::vector<std::int64_t> every = H5ReadInts(f, g + "every");
+    if (every.size() != 1 || every[0] != o->every_)
+      throw InputError("checkpoint /order: the sampling interval differs from the scene's [order] interval_s");
+    const std::vector<double> t = H5ReadDoubles(f, g + "time_s"), fraction = H5ReadDoubles(f, g + "ordered_fraction"),
+                              psi6 = H5ReadDoubles(f, g + "mean_psi6");
+    const std::vector<std::int64_t> grains = H5ReadInts(f, g + "grains");
+    if (fraction.size() != t.size() || psi6.size() != t.size() || grains.size() != t.size())
+      throw InputError("checkpoint /order: the order series differ in length");
+    o->samples_.clear();
+    for (std::size_t k = 0; k < t.size(); ++k) o->samples_.push_back({t[k], {fraction[k], psi6[k], grains[k]}});
+    const std::vector<double> wall = H5ReadDoubles(f, g + "wall_s");
+    if (wall.size() != 1) throw InputError("checkpoint /order/wall_s: expected 1 value");
+    o->wall_s_ = wall[0];
   }
 
   static void Write(hid_t f, const FieldSampler& s) {
@@ -251,7 +283,7 @@ class CheckpointAccess {
 };
 
 void WriteCheckpoint(const std::string& path, const Provenance& provenance, const CheckpointInfo& info, const Solver& solver,
-                     const FlowCounter* counter, const Reinjector* reinjector, const FieldSampler* sampler) {
+                     const CheckpointObservers& observers) {
   AtomicOutput out(path, /*force=*/true);
   {
     H5File file = H5File::Create(out.temp_path());
@@ -273,9 +305,10 @@ void WriteCheckpoint(const std::string& path, const Provenance& provenance, cons
     for (const Wall& w : info.walls) walls.insert(walls.end(), {w.x0_m, w.y0_m, w.x1_m, w.y1_m});
     H5WriteDoubles(f, "/walls", walls, {info.walls.size(), 4}, "m");
     WriteSolver(f, solver.SaveState());
-    if (counter) CheckpointAccess::Write(f, *counter);
-    if (reinjector) CheckpointAccess::Write(f, *reinjector);
-    if (sampler) CheckpointAccess::Write(f, *sampler);
+    if (observers.counter) CheckpointAccess::Write(f, *observers.counter);
+    if (observers.reinjector) CheckpointAccess::Write(f, *observers.reinjector);
+    if (observers.sampler) CheckpointAccess::Write(f, *observers.sampler);
+    if (observers.order) CheckpointAccess::Write(f, *observers.order);
     file.Close();
   }
   out.Commit();
@@ -340,7 +373,11 @@ SolverState ReadSolverState(const std::string& path) {
   return s;
 }
 
-void RestoreObservers(const std::string& path, FlowCounter* counter, Reinjector* reinjector, FieldSampler* sampler) {
+void RestoreObservers(const std::string& path, const CheckpointObservers& observers) {
+  FlowCounter* counter = observers.counter;
+  Reinjector* reinjector = observers.reinjector;
+  FieldSampler* sampler = observers.sampler;
+  OrderSampler* order = observers.order;
   H5File file = H5File::OpenRead(path);
   const hid_t f = file.id();
   const auto check = [&](bool have, const char* group, const char* what) {
@@ -351,9 +388,11 @@ void RestoreObservers(const std::string& path, FlowCounter* counter, Reinjector*
   check(counter != nullptr, "/flow_counter", "flow-counter");
   check(reinjector != nullptr, "/reinjector", "re-injection");
   check(sampler != nullptr, "/fields", "[fields]");
+  check(order != nullptr, "/order", "[order]");
   if (counter) CheckpointAccess::Read(f, counter);
   if (reinjector) CheckpointAccess::Read(f, reinjector);
   if (sampler) CheckpointAccess::Read(f, sampler);
+  if (order) CheckpointAccess::Read(f, order);
 }
 
 std::int64_t CopyTrajectoryFrames(const std::string& from, std::int64_t up_to_step, H5mdWriter* writer) {

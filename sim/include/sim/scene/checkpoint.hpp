@@ -54,17 +54,23 @@ struct CheckpointInfo {
   std::vector<Wall> walls;
 };
 
-// Writes the checkpoint atomically (replacing an older one). `sampler` may be null ([fields] off);
-// `counter` and `reinjector` are null for a grains scene (not checkpointed by RunScene).
+// The observers whose state a checkpoint holds; a null one is not used by the run.
+struct CheckpointObservers {
+  FlowCounter* counter = nullptr;    // null for a grains scene (not checkpointed by RunScene)
+  Reinjector* reinjector = nullptr;  // likewise
+  FieldSampler* sampler = nullptr;   // [fields] off
+  OrderSampler* order = nullptr;     // [order] interval_s = 0
+};
+
+// Writes the checkpoint atomically (replacing an older one).
 void WriteCheckpoint(const std::string& path, const Provenance& provenance, const CheckpointInfo& info,
-                     const Solver& solver, const FlowCounter* counter, const Reinjector* reinjector,
-                     const FieldSampler* sampler);
+                     const Solver& solver, const CheckpointObservers& observers);
 // InputError naming the file when it is not a hopperflow checkpoint of this format.
 CheckpointInfo ReadCheckpointInfo(const std::string& path);
 SolverState ReadSolverState(const std::string& path);
-// Restores the observers' state; InputError when the file has [fields] state and `sampler` is
-// null or the other way round, or the grids differ.
-void RestoreObservers(const std::string& path, FlowCounter* counter, Reinjector* reinjector, FieldSampler* sampler);
+// Restores the observers' state; InputError when the file holds the state of an observer the
+// run does not use or the other way round ([fields], [order]), or the grids differ.
+void RestoreObservers(const std::string& path, const CheckpointObservers& observers);
 
 // Copies the frames of an H5MD trajectory (H5mdWriter layout, with spins) whose step is at most
 // `up_to_step` into `writer`; returns the number copied. InputError if the file cannot be read.
