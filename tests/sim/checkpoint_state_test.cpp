@@ -111,7 +111,7 @@ TEST_P(SolverStateTest, ContinuationFromACheckpointFileIsBitIdentical) {
   info.scene_sha256 = "test";
   info.step = saved.step;
   info.walls = Pile(3).walls;
-  WriteCheckpoint(dir / "checkpoint.h5", MakeProvenance(), info, first, nullptr, nullptr, nullptr);
+  WriteCheckpoint(dir / "checkpoint.h5", MakeProvenance(), info, first, CheckpointObservers{});
   SolverState loaded = ReadSolverState(dir / "checkpoint.h5");
   ExpectSameState(saved, loaded);
   EXPECT_EQ(ReadCheckpointInfo(dir / "checkpoint.h5").step, 900);
