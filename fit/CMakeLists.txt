@@ -1,10 +1,14 @@
-# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, CSV tables.
+# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, CSV tables, calibration loop.
 add_library(hopperflow_fit STATIC
   src/laws.cpp
   src/fit_law.cpp
   src/fit_report.cpp
   src/gsl_fit.cpp
-  src/csv_table.cpp)
+  src/csv_table.cpp
+  src/calibration.cpp
+  src/calibration_surrogate.cpp
+  src/calibration_posterior.cpp
+  src/calibration_io.cpp)
 add_library(hopperflow::fit ALIAS hopperflow_fit)
 target_include_directories(hopperflow_fit PUBLIC include)
 target_link_libraries(hopperflow_fit PUBLIC hopperflow::core Ceres::ceres GSL::gsl Eigen3::Eigen nlohmann_json::nlohmann_json fmt::fmt)

@@ -1,0 +1,340 @@
+// Tests of the calibration loop (fit/calibration.hpp) with analytic simulators in place of the
+// DEM: Q(θ, W_B) a known function plus Gaussian noise of known σ, seeded per design (so a design
+// run twice gives the same value, as with a run cache). Checks convergence to the known optimum,
+// the coverage of the 95 % intervals over repetitions, the ridge flag when only a combination
+// matters, a failing region of parameter space, resume after an interruption, the identity check
+// (lab data from the simulator itself, almost noise-free) and the surrogate's own error.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <random>
+#include <set>
+#include <stdexcept>
+
+#include "core/log.hpp"
+#include "fit/calibration.hpp"
+#include "fit/calibration_surrogate.hpp"
+#include "test_util.hpp"
+
+namespace hopper::fit {
+namespace {
+
+constexpr double kGrainMm = 2.0;
+const std::vector<double> kWidths{1.0, 3.0, 6.0, 10.0, 20.0};
+
+// Q = Q0 (1 + β1 exp(−W_B/(β2 d))): plate friction sets Q0, wall friction sets β1.
+double Separable(const std::vector<double>& t, double wb) {
+  const double q0 = 400.0 * (1.0 - 1.8 * t[0]);
+  const double beta1 = 0.55 - 0.9 * t[1];
+  return q0 * (1.0 + beta1 * std::exp(-wb / (1.3 * kGrainMm)));
+}
+// Depends only on μ_p + μ_w/2: a ridge.
+double Ridge(const std::vector<double>& t, double wb) {
+  const double q0 = 400.0 * (1.0 - 1.6 * (t[0] + 0.5 * t[1]));
+  return q0 * (1.0 + 0.3 * std::exp(-wb / (1.3 * kGrainMm)));
+}
+
+class AnalyticSimulator : public Simulator {
+ public:
+  AnalyticSimulator(std::function<double(const std::vector<double>&, double)> f, double rel_sigma,
+                    std::uint64_t salt)
+      : f_(std::move(f)), rel_sigma_(rel_sigma), salt_(salt) {}
+  // θ where the runs fail: returns a status other than steady there.
+  std::function<std::string(const std::vector<double>&)> failing;
+  int runs = 0, batches = 0;
+
+  std::vector<SimPoint> Run(const std::vector<Design>& batch) override {
+    ++batches;
+    std::vector<SimPoint> out;
+    for (const Design& d : batch) {
+      ++runs;
+      SimPoint p;
+      const std::string fail = failing ? failing(d.theta) : "";
+      if (!fail.empty()) {
+        p.status = fail;
+        p.message = "analytic simulator: failing region";
+        out.push_back(p);
+        continue;
+      }
+      // Noise seeded by the design: the same design gives the same value.
+      std::size_t h = std::hash<double>{}(d.wb_mm) ^ (d.seed * 0x9e3779b97f4a7c15ull) ^ salt_;
+      for (double t : d.theta) h = h * 1000003u ^ std::hash<double>{}(t);
+      std::mt19937_64 rng(h);
+      std::normal_distribution<double> normal(0.0, 1.0);
+      const double q = f_(d.theta, d.wb_mm);
+      p.q_grains_per_s = q * (1.0 + rel_sigma_ * normal(rng));
+      p.q_se_grains_per_s = rel_sigma_ * q;
+      p.status = "steady";
+      out.push_back(p);
+    }
+    return out;
+  }
+
+ private:
+  std::function<double(const std::vector<double>&, double)> f_;
+  double rel_sigma_;
+  std::uint64_t salt_;
+};
+
+LabTarget MakeLab(const std::function<double(const std::vector<double>&, double)>& f,
+                  const std::vector<double>& truth, double rel_sigma, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  LabTarget lab;
+  lab.q_cov = Eigen::MatrixXd::Zero(kWidths.size(), kWidths.size());
+  for (size_t k = 0; k < kWidths.size(); ++k) {
+    const double q = f(truth, kWidths[k]);
+    lab.wb_mm.push_back(kWidths[k]);
+    lab.q_grains_per_s.push_back(q * (1.0 + rel_sigma * normal(rng)));
+    lab.q_cov(k, k) = std::pow(rel_sigma * q, 2);
+  }
+  lab.source = "analytic";
+  return lab;
+}
+
+CalibrationOptions MakeOptions(LabTarget lab) {
+  CalibrationOptions o;
+  o.parameters = {{"contact.plate_friction", "mu_p", 0.0, 0.25}, {"contact.wall_friction", "mu_w", 0.1, 0.6}};
+  o.lab = std::move(lab);
+  o.budget_runs = 50;
+  o.mcmc_samples = 2000;
+  return o;
+}
+
+const std::vector<double> kTruth{0.10, 0.35};
+
+class QuietLog : public ::testing::Test {
+ protected:
+  void SetUp() override { SetLogThreshold(LogLevel::kWarning); }
+  void TearDown() override { SetLogThreshold(LogLevel::kInfo); }
+};
+using Calibration = QuietLog;
+
+TEST_F(Calibration, ConvergesToTheKnownOptimumWithinBudget) {
+  AnalyticSimulator sim(Separable, 0.02, test::Seed());
+  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.01, test::Seed() + 1));
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  ASSERT_EQ(r.parameters.size(), 2u);
+  EXPECT_LE(static_cast<int>(r.runs.size()), 50);
+  EXPECT_EQ(sim.runs, static_cast<int>(r.runs.size()));
+  EXPECT_TRUE(r.identifiable) << r.identifiability_note;
+  for (int j = 0; j < 2; ++j) {
+    const FitParameter& p = r.parameters[j];
+    EXPECT_LT(std::abs(p.value - kTruth[j]), 3 * p.sigma) << p.name << " = " << p.value << " ± " << p.sigma;
+    EXPECT_LE(p.ci95_low, kTruth[j]) << p.name;
+    EXPECT_GE(p.ci95_high, kTruth[j]) << p.name;
+    // Determined: far better than the prior range, and Laplace agrees with the samples.
+    EXPECT_LT(p.sigma, 0.1 * (o.parameters[j].max - o.parameters[j].min)) << p.name;
+    EXPECT_NEAR(r.sigma_laplace[j] / p.sigma, 1.0, 0.35) << p.name;
+  }
+  EXPECT_TRUE(r.confirmation.done);
+  EXPECT_EQ(r.confirmation.dof, 5);
+  EXPECT_GT(r.confirmation.p_value, 1e-3);
+  EXPECT_FALSE(r.history.empty());
+}
+
+TEST_F(Calibration, NinetyFivePercentIntervalsCoverTheTruthOverRepetitions) {
+  int covered[2] = {0, 0};
+  double z2[2] = {0, 0};
+  const int reps = 40;
+  for (int rep = 0; rep < reps; ++rep) {
+    AnalyticSimulator sim(Separable, 0.02, test::Seed() + 100 * rep);
+    CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.01, test::Seed() + 100 * rep + 1));
+    o.seed = rep + 1;
+    o.mcmc_samples = 1500;
+    CalibrationState state;
+    const CalibrationResult r = Calibrate(o, sim, &state);
+    for (int j = 0; j < 2; ++j) {
+      const FitParameter& p = r.parameters[j];
+      if (p.ci95_low <= kTruth[j] && kTruth[j] <= p.ci95_high) ++covered[j];
+      z2[j] += std::pow((p.value - kTruth[j]) / p.sigma, 2);
+    }
+  }
+  for (int j = 0; j < 2; ++j) {
+    // Binomial(40, 0.95): P(X < 34) ≈ 1 %; RMS of z near 1 (not over- or under-confident).
+    EXPECT_GE(covered[j], 34) << "parameter " << j;
+    const double rms_z = std::sqrt(z2[j] / reps);
+    std::printf("parameter %d: 95 %% interval covers the truth in %d of %d repetitions, RMS z = %.3f\n", j, covered[j],
+                reps, rms_z);
+    EXPECT_GT(rms_z, 0.6) << "parameter " << j;
+    EXPECT_LT(rms_z, 1.4) << "parameter " << j;
+  }
+}
+
+TEST_F(Calibration, RidgeIsFlaggedAndTheCombinationReported) {
+  AnalyticSimulator sim(Ridge, 0.02, test::Seed() + 7);
+  const CalibrationOptions o = MakeOptions(MakeLab(Ridge, kTruth, 0.01, test::Seed() + 8));
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  EXPECT_FALSE(r.identifiable);
+  EXPECT_FALSE(r.parameters[0].identifiable);
+  EXPECT_FALSE(r.parameters[1].identifiable);
+  EXPECT_NE(r.identifiability_note.find("ridge"), std::string::npos) << r.identifiability_note;
+  // The determined direction is ∝ (1, 1/2) up to sign; its value covers the true combination.
+  ASSERT_EQ(r.determined_direction.size(), 2u);
+  const double n = std::sqrt(1.25);
+  const double cosine = std::abs(r.determined_direction[0] / n + 0.5 * r.determined_direction[1] / n);
+  EXPECT_GT(cosine, 0.98);
+  const double truth = r.determined_direction[0] * kTruth[0] + r.determined_direction[1] * kTruth[1];
+  EXPECT_LT(std::abs(r.determined_value - truth), 3 * r.determined_sigma)
+      << r.determined_value << " ± " << r.determined_sigma << " vs " << truth;
+  EXPECT_LT(r.determined_sigma, 0.02);
+}
+
+TEST_F(Calibration, FailingRegionIsRecordedAndAvoided) {
+  AnalyticSimulator sim(Separable, 0.02, test::Seed() + 11);
+  sim.failing = [](const std::vector<double>& t) -> std::string {
+    if (t[0] > 0.18) return "clogged";
+    if (t[1] > 0.55) return "failed";
+    return "";
+  };
+  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.01, test::Seed() + 12));
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  int failed = 0;
+  for (const CalibrationRun& run : r.runs) {
+    if (!run.Used()) {
+      ++failed;
+      EXPECT_TRUE(run.result.status == "clogged" || run.result.status == "failed") << run.result.status;
+      EXPECT_FALSE(run.result.message.empty());
+    }
+  }
+  EXPECT_GT(failed, 0);  // the Sobol design does reach the failing region
+  // Refinement stays out of the region the runs have shown to fail: at most one refined θ point
+  // (the boundary is learnt from the runs, so one may fall just beyond it).
+  std::set<std::vector<double>> failed_refined;
+  for (const CalibrationRun& run : r.runs)
+    if (run.role == "refine" && !run.Used()) failed_refined.insert(run.design.theta);
+  EXPECT_LE(failed_refined.size(), 1u);
+  for (int j = 0; j < 2; ++j) {
+    EXPECT_LE(r.parameters[j].ci95_low, kTruth[j]);
+    EXPECT_GE(r.parameters[j].ci95_high, kTruth[j]);
+  }
+}
+
+// Interrupts the calibration (throws) after a number of batches.
+class InterruptingSimulator : public Simulator {
+ public:
+  InterruptingSimulator(Simulator& inner, int batches) : inner_(inner), left_(batches) {}
+  std::vector<SimPoint> Run(const std::vector<Design>& batch) override {
+    if (left_-- <= 0) throw std::runtime_error("interrupted");
+    return inner_.Run(batch);
+  }
+
+ private:
+  Simulator& inner_;
+  int left_;
+};
+
+TEST_F(Calibration, ResumeGivesTheSameResult) {
+  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.01, test::Seed() + 21));
+  AnalyticSimulator full_sim(Separable, 0.02, test::Seed() + 20);
+  CalibrationState full_state;
+  const CalibrationResult full = Calibrate(o, full_sim, &full_state);
+
+  AnalyticSimulator sim(Separable, 0.02, test::Seed() + 20);
+  InterruptingSimulator interrupted(sim, 2);
+  CalibrationState saved;
+  auto save = [&](const CalibrationState& s) { saved = StateFromJson(ToJson(s)); };  // through JSON, as on disk
+  CalibrationState state;
+  EXPECT_THROW(Calibrate(o, interrupted, &state, save), std::runtime_error);
+  const int before = static_cast<int>(saved.runs.size());
+  ASSERT_GT(before, 0);
+  ASSERT_LT(before, static_cast<int>(full.runs.size()));
+
+  AnalyticSimulator resumed_sim(Separable, 0.02, test::Seed() + 20);
+  const CalibrationResult resumed = Calibrate(o, resumed_sim, &saved, save);
+  EXPECT_EQ(resumed_sim.runs, static_cast<int>(full.runs.size()) - before);  // finished runs are not repeated
+  ASSERT_EQ(resumed.runs.size(), full.runs.size());
+  for (int j = 0; j < 2; ++j) {
+    EXPECT_EQ(resumed.parameters[j].value, full.parameters[j].value);
+    EXPECT_EQ(resumed.parameters[j].sigma, full.parameters[j].sigma);
+  }
+  EXPECT_EQ(resumed.confirmation.chi2, full.confirmation.chi2);
+}
+
+TEST_F(Calibration, IdentityCheckRecoversTheTruthAlmostExactly) {
+  // The lab data are the simulator's own function at the truth, with 0.1 % errors everywhere.
+  AnalyticSimulator sim(Separable, 0.001, test::Seed() + 31);
+  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.001, test::Seed() + 32));
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  for (int j = 0; j < 2; ++j) {
+    const double range = o.parameters[j].max - o.parameters[j].min;
+    EXPECT_LT(std::abs(r.parameters[j].value - kTruth[j]), 0.01 * range) << r.parameters[j].name;
+    EXPECT_LE(r.parameters[j].ci95_low, kTruth[j]);
+    EXPECT_GE(r.parameters[j].ci95_high, kTruth[j]);
+  }
+}
+
+TEST_F(Calibration, InvalidOptionsAreRejectedWithTheReason) {
+  CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, 0.01, 1));
+  std::string why;
+  EXPECT_TRUE(o.Validate(&why)) << why;
+  o.budget_runs = 10;
+  EXPECT_FALSE(o.Validate(&why));
+  EXPECT_NE(why.find("budget"), std::string::npos) << why;
+  o = MakeOptions(MakeLab(Separable, kTruth, 0.01, 1));
+  o.parameters[1].max = 0.0;
+  EXPECT_FALSE(o.Validate(&why));
+  EXPECT_NE(why.find("mu_w"), std::string::npos) << why;
+  o = MakeOptions(MakeLab(Separable, kTruth, 0.01, 1));
+  o.widths_mm = {3.0, 10.0};
+  EXPECT_FALSE(o.Validate(&why));
+  EXPECT_NE(why.find("outside"), std::string::npos) << why;
+}
+
+TEST(GpSurrogateTest, PredictiveErrorCoversTheTruth) {
+  // y = sin(3 x0) + 0.5 x1² on 40 noisy points; 200 test points inside [0, 1]².
+  std::mt19937_64 rng(test::Seed());
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  auto f = [](double a, double b) { return std::sin(3 * a) + 0.5 * b * b; };
+  Eigen::MatrixXd x(40, 2);
+  Eigen::VectorXd y(40), s = Eigen::VectorXd::Constant(40, 0.01);
+  for (int i = 0; i < 40; ++i) {
+    x(i, 0) = uniform(rng);
+    x(i, 1) = uniform(rng);
+    y(i) = f(x(i, 0), x(i, 1)) + 0.01 * normal(rng);
+  }
+  GpSurrogate gp;
+  std::string why;
+  ASSERT_TRUE(gp.Fit(x, y, s, &why)) << why;
+  Eigen::MatrixXd xt(200, 2);
+  for (int i = 0; i < 200; ++i) xt.row(i) << uniform(rng), uniform(rng);
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd cov;
+  gp.Predict(xt, &mean, &cov);
+  int within = 0;
+  double max_error = 0;
+  for (int i = 0; i < 200; ++i) {
+    const double e = std::abs(mean(i) - f(xt(i, 0), xt(i, 1)));
+    max_error = std::max(max_error, e);
+    if (e < 2 * std::sqrt(cov(i, i))) ++within;
+  }
+  EXPECT_GT(within, 170);  // ≳ 95 % expected
+  EXPECT_LT(max_error, 0.1);
+}
+
+// DEBUG
+TEST(CalibrationDebug, Dump) {
+  if (!std::getenv("CALIB_DEBUG")) GTEST_SKIP();
+  const int which = std::atoi(std::getenv("CALIB_DEBUG"));
+  AnalyticSimulator sim(Separable, which == 1 ? 0.001 : 0.02, test::Seed() + (which == 1 ? 31 : 0));
+  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, which == 1 ? 0.001 : 0.01, test::Seed() + (which == 1 ? 32 : 1)));
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  nlohmann::json j = ToJson(r, o);
+  j.erase("runs");
+  auto chi2 = [&](const std::vector<double>& t) {
+    double c = 0;
+    for (int k = 0; k < o.lab.size(); ++k) c += std::pow(o.lab.q_grains_per_s[k] - Separable(t, o.lab.wb_mm[k]), 2) / o.lab.q_cov(k, k);
+    return c;
+  };
+  std::printf("exact chi2 at truth %g at theta* %g\n", chi2(kTruth), chi2({r.parameters[0].value, r.parameters[1].value}));
+  std::printf("%s\n", j.dump(1).c_str());
+}
+}  // namespace
+}  // namespace hopper::fit
