@@ -19,6 +19,7 @@ void RegisterBench(CLI::App& app, AppContext& context);   // cmd_bench.cpp: hopp
 void RegisterRate(CLI::App& app, AppContext& context);    // cmd_rate.cpp:  hopper rate (load-cell logs -> Q)
 void RegisterFit(CLI::App& app, AppContext& context);     // cmd_fit.cpp:   hopper fit beverloo|janda|width|...
 void RegisterTrack(CLI::App& app, AppContext& context);   // cmd_track.cpp: hopper track VIDEO
+void RegisterCalibrate(CLI::App& app, AppContext& context);  // cmd_calibrate.cpp: hopper calibrate FILE.toml
 // hopper synth loadcell|video: generators of synthetic data with known truth.
 void RegisterSynthLoadcell(CLI::App& synth, AppContext& context);  // cmd_synth_loadcell.cpp
 void RegisterSynthVideo(CLI::App& synth, AppContext& context);     // cmd_synth_video.cpp

@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   apps::RegisterRate(app, context);
   apps::RegisterFit(app, context);
   apps::RegisterTrack(app, context);
+  apps::RegisterCalibrate(app, context);
   CLI::App* synth = app.add_subcommand("synth", "generate synthetic data with known truth");
   synth->require_subcommand(1);
   apps::RegisterSynthLoadcell(*synth, context);
