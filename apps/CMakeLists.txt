@@ -8,6 +8,7 @@ set(HOPPER_APP_SOURCES_VIDEO cmd_track.cpp cmd_synth_video.cpp)
 
 add_executable(hopper
   ${HOPPER_APP_SOURCES_CORE} ${HOPPER_APP_SOURCES_SIM} ${HOPPER_APP_SOURCES_LOADCELL}
-  ${HOPPER_APP_SOURCES_FIT} ${HOPPER_APP_SOURCES_VIDEO} ${HOPPER_APP_SOURCES_CALIBRATE})
+  ${HOPPER_APP_SOURCES_FIT} ${HOPPER_APP_SOURCES_VIDEO})
+target_sources(hopper PRIVATE ${HOPPER_APP_SOURCES_CALIBRATE})
 target_include_directories(hopper PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hopper PRIVATE hopperflow::core hopperflow::cg hopperflow::sim hopperflow::exp hopperflow::fit CLI11::CLI11)
