@@ -52,6 +52,7 @@ struct RunSettings {
   int jobs = 2, threads = 1;
   double duration_s = 0.0;  // 0: the scene's
   std::vector<std::pair<std::string, double>> truth;  // [truth] name = value
+  std::string campaign;  // absolute path of the lab campaign
 };
 
 std::string Resolve(const std::string& base_file, const std::string& path) {
@@ -59,8 +60,11 @@ std::string Resolve(const std::string& base_file, const std::string& path) {
   return fs::absolute(p.is_absolute() ? p : fs::path(base_file).parent_path() / p).lexically_normal().string();
 }
 
-// The lab campaign table of `hopper rate --manifest` (one D only).
-fit::LabTarget ReadCampaign(const std::string& path) {
+// The lab campaign table of `hopper rate --manifest` (one D only). sigma "measured": the rows'
+// Q_se_grains_per_s; "pooled": se_i = s Q_i / sqrt(n_i) with the pooled relative repeat scatter
+// s² = Σ (n_i − 1)(sd_i/Q_i)² / Σ (n_i − 1) (as `hopper fit --sigma-model pooled`), for campaigns
+// of few repeats, whose own se are poor estimates.
+fit::LabTarget ReadCampaign(const std::string& path, const std::string& sigma) {
   const fit::CsvTable t = fit::ReadCsvTable(path);
   const int d_col = t.Column("D_mm"), wb_col = t.Column("W_B_mm"), q_col = t.Column("Q_grains_per_s"),
             se_col = t.Column("Q_se_grains_per_s");
@@ -68,7 +72,11 @@ fit::LabTarget ReadCampaign(const std::string& path) {
   fit::LabTarget lab;
   lab.source = path;
   double d_mm = std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> var;
+  std::vector<double> var, n_used;
+  double pooled_sum = 0.0, pooled_dof = 0.0;
+  const bool pooled = sigma == "pooled";
+  const int sd_col = pooled ? t.Column("Q_sd_grains_per_s") : -1;
+  if (pooled && n_col < 0) t.Column("n_used");  // InputError naming the missing column
   for (int r = 0; r < static_cast<int>(t.rows.size()); ++r) {
     if (n_col >= 0 && !t.IsEmpty(r, n_col) && t.Number(r, n_col) < 1) {
       LogWarning("{}:{}: W_B = {} mm has no valid repeat (n_used = 0); left out", path, t.lines[r], t.rows[r][wb_col]);
@@ -80,7 +88,16 @@ fit::LabTarget ReadCampaign(const std::string& path) {
       throw InputError(fmt::format("{}:{}: column \"D_mm\": {} differs from {} of the first row; a calibration target "
                                    "holds one outlet width",
                                    path, t.lines[r], d, d_mm));
-    const double q = t.Number(r, q_col), se = t.Number(r, se_col);
+    const double q = t.Number(r, q_col), se = pooled ? 1.0 : t.Number(r, se_col);
+    if (pooled) {
+      const double n = t.Number(r, n_col);
+      n_used.push_back(n);
+      if (n >= 2) {
+        const double rel = t.Number(r, sd_col) / q;
+        pooled_sum += (n - 1) * rel * rel;
+        pooled_dof += n - 1;
+      }
+    }
     if (!(q > 0) || !(se > 0))
       throw InputError(fmt::format("{}:{}: Q_grains_per_s = {} and Q_se_grains_per_s = {} must be > 0 (a single repeat "
                                    "has no standard error)",
@@ -90,6 +107,16 @@ fit::LabTarget ReadCampaign(const std::string& path) {
     var.push_back(se * se);
   }
   if (lab.wb_mm.empty()) throw InputError(fmt::format("{}: no configuration with a flow rate", path));
+  if (pooled) {
+    if (!(pooled_dof > 0) || !(pooled_sum > 0))
+      throw InputError(fmt::format("{}: [target] sigma = \"pooled\" needs configurations with n_used >= 2 and a "
+                                   "repeat scatter",
+                                   path));
+    const double rel = std::sqrt(pooled_sum / pooled_dof);
+    for (size_t i = 0; i < var.size(); ++i) var[i] = std::pow(rel * lab.q_grains_per_s[i], 2) / n_used[i];
+    lab.source += fmt::format(" (sigma pooled: relative repeat scatter {:.4g} over {} degrees of freedom)", rel,
+                              pooled_dof);
+  }
   lab.q_cov = Eigen::VectorXd::Map(var.data(), var.size()).asDiagonal();
   return lab;
 }
@@ -101,7 +128,9 @@ fit::CalibrationOptions ReadCalibrationFile(const ConfigFile& file, RunSettings*
   const ConfigTable target = root.Table("target");
   if (!target.Has("campaign"))
     target.Check("campaign", false, "[target] campaign = \"path/to/campaign.csv\" (of hopper rate --manifest) is required");
-  o.lab = ReadCampaign(Resolve(file.path(), target.String("campaign")));
+  run->campaign = Resolve(file.path(), target.String("campaign"));
+  const std::string sigma = target.Choice("sigma", "measured", {"measured", "pooled"});
+  o.lab = ReadCampaign(Resolve(file.path(), target.String("campaign")), sigma);
   const ConfigTable scene = root.Table("scene");
   if (!scene.Has("base")) scene.Check("base", false, "[scene] base = \"path/to/scene.toml\" is required");
   run->base_scene = Resolve(file.path(), scene.String("base"));
@@ -393,8 +422,8 @@ void RunCalibrate(const CalibrateCommandOptions& c, AppContext& context) {
   const std::string dir = c.out;
   const std::string json_path = dir + "/calibration.json", h5_path = dir + "/calibration.h5",
                     state_path = dir + "/state.json";
-  const std::string fingerprint = Sha256Hex(file.text() + "\n" + Sha256FileHex(run.base_scene) + "\n" +
-                                            Sha256FileHex(o.lab.source));
+  const std::string fingerprint =
+      Sha256Hex(file.text() + "\n" + Sha256FileHex(run.base_scene) + "\n" + Sha256FileHex(run.campaign));
   fit::CalibrationState state;
   if (c.resume && fs::exists(state_path)) {
     std::ifstream in(state_path);

@@ -318,23 +318,5 @@ TEST(GpSurrogateTest, PredictiveErrorCoversTheTruth) {
   EXPECT_LT(max_error, 0.1);
 }
 
-// DEBUG
-TEST(CalibrationDebug, Dump) {
-  if (!std::getenv("CALIB_DEBUG")) GTEST_SKIP();
-  const int which = std::atoi(std::getenv("CALIB_DEBUG"));
-  AnalyticSimulator sim(Separable, which == 1 ? 0.001 : 0.02, test::Seed() + (which == 1 ? 31 : 0));
-  const CalibrationOptions o = MakeOptions(MakeLab(Separable, kTruth, which == 1 ? 0.001 : 0.01, test::Seed() + (which == 1 ? 32 : 1)));
-  CalibrationState state;
-  const CalibrationResult r = Calibrate(o, sim, &state);
-  nlohmann::json j = ToJson(r, o);
-  j.erase("runs");
-  auto chi2 = [&](const std::vector<double>& t) {
-    double c = 0;
-    for (int k = 0; k < o.lab.size(); ++k) c += std::pow(o.lab.q_grains_per_s[k] - Separable(t, o.lab.wb_mm[k]), 2) / o.lab.q_cov(k, k);
-    return c;
-  };
-  std::printf("exact chi2 at truth %g at theta* %g\n", chi2(kTruth), chi2({r.parameters[0].value, r.parameters[1].value}));
-  std::printf("%s\n", j.dump(1).c_str());
-}
 }  // namespace
 }  // namespace hopper::fit
