@@ -240,7 +240,7 @@ class SweepSimulator : public fit::Simulator {
     }
     WriteTextAtomic(sub + "/sweep.toml", text, true);
     const std::set<std::string> before = CacheEntries();
-    std::vector<std::string> args = {"/proc/self/exe", "--quiet", "sweep", sub + "/sweep.toml", "--out", sub + "/out",
+    std::vector<std::string> args = {fs::read_symlink("/proc/self/exe").string(), "--quiet", "sweep", sub + "/sweep.toml", "--out", sub + "/out",
                                      "--cache", dir_ + "/cache", "--jobs", std::to_string(run_.jobs), "--threads",
                                      std::to_string(run_.threads)};
     const int status = RunChild(args, sub + "/sweep.log");

@@ -1,7 +1,7 @@
 # Tests of fit: the law functors, the Ceres fits, the GSL cross-check, the CSV reader, the command.
 hopper_add_test(fit_calibration_test SOURCES calibration_test.cpp LIBS hopperflow::fit LABELS unit)
 hopper_add_test(fit_calibration_twin_test SOURCES calibration_twin_test.cpp LIBS nlohmann_json::nlohmann_json LABELS cli TIMEOUT 900)
-add_dependencies(fit_calibration_twin_test hopper)
+hopper_test_needs_hopper(fit_calibration_twin_test)
 hopper_add_test(fit_laws_test SOURCES laws_test.cpp LIBS hopperflow::fit LABELS unit)
 hopper_add_test(fit_law_test SOURCES fit_law_test.cpp LIBS hopperflow::fit LABELS unit)
 hopper_add_test(fit_gsl_cross_check_test SOURCES gsl_cross_check_test.cpp LIBS hopperflow::fit LABELS unit)

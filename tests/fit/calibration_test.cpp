@@ -54,6 +54,9 @@ class AnalyticSimulator : public Simulator {
       if (!fail.empty()) {
         p.status = fail;
         p.message = "analytic simulator: failing region";
+        // A clogged DEM run still reports the rate before the clog: only the status says it is unusable.
+        p.q_grains_per_s = 0.5 * f_(d.theta, d.wb_mm);
+        p.q_se_grains_per_s = rel_sigma_ * p.q_grains_per_s;
         out.push_back(p);
         continue;
       }
