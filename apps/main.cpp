@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   apps::RegisterFit(app, context);
   apps::RegisterTrack(app, context);
   apps::RegisterReport(app, context);
+  apps::RegisterCalibrate(app, context);
   CLI::App* synth = app.add_subcommand("synth", "generate synthetic data with known truth");
   synth->require_subcommand(1);
   apps::RegisterSynthLoadcell(*synth, context);
