@@ -176,6 +176,24 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
       plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt 13 ps 1.0 lc rgb '#27ae60' title 'simulation, calibrated', ", i);
       caption += "Calibrated simulation: confirmation sweep of calibration.json. ";
     }
+    // The lab values that calibration was fitted to (its own target, which need not be the lab
+    // campaign of this report): drawn beside the calibrated points so the two are compared.
+    Block t{"the calibration's target (lab values of calibration.json, 95 % interval)",
+            {"W_B_mm", "Q_grains_per_s", "Q_low", "Q_high", "Q_se_grains_per_s"}};
+    for (const json& row : *rows) {
+      const double q = Get(row, "Q_lab_grains_per_s"), se = Get(row, "Q_lab_se_grains_per_s"), x = Get(row, "W_B_mm");
+      if (std::isfinite(q) && std::isfinite(se) && std::isfinite(x)) t.rows.push_back({x, q, q - 1.96 * se, q + 1.96 * se, se});
+    }
+    track_x(t);
+    const int k = b.Add(t);
+    if (k >= 0) {
+      plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt 12 ps 1.0 lc rgb '#27ae60' title 'calibration target (its lab data)', ", k);
+      caption += "Calibration target: the lab values calibration.json was fitted to";
+      const json& c = r["calibration"];
+      if (c.contains("lab") && c["lab"].contains("source") && c["lab"]["source"].is_string())
+        caption += fmt::format(" ({})", c["lab"]["source"].get<std::string>());
+      caption += "; it need not be the lab campaign above. ";
+    }
   }
   if (b.empty()) return b.Missing("no flow rates: lab campaign, simulations and sweep are all missing");
   if (!r.contains("sweep")) caption += "Uncalibrated sweep: missing (no hopper sweep output). ";
@@ -220,7 +238,8 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
   if (ires >= 0) {
     b.Script("set multiplot\nset lmargin at screen 0.11\nset rmargin at screen 0.97");
     b.Script("set tmargin at screen 0.97\nset bmargin at screen 0.37\nset format x ''\nset ylabel 'Q (grains/s)'\nset key top right");
-    b.Script("set offsets 0, 0, graph 0.04, graph 0.04");
+    // Headroom above the data for the legend (up to ten entries), so it never hides a point.
+    b.Script("set offsets 0, 0, graph 0.8, graph 0.04");
     b.Script("plot " + plot);
     b.Script("set tmargin at screen 0.32\nset bmargin at screen 0.09\nset format x '%g'\nset xlabel 'W_B (mm)'");
     b.Script("set ylabel 'Q − law (grains/s)'\nunset key\nset ytics autofreq\nset autoscale y\nset offsets 0, 0, graph 0.2, graph 0.2");
@@ -228,6 +247,7 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     b.Script("unset multiplot");
   } else {
     b.Script("set xlabel 'W_B (mm)'\nset ylabel 'Q (grains/s)'\nset key top right");
+    b.Script("set offsets 0, 0, graph 0.8, graph 0.04");  // headroom for the legend above the data
     b.Script("plot " + plot);
   }
   b.fig().caption = caption + (ires >= 0 ? "Lower panel: lab residuals against the first width-law fit, with the 95 % intervals." : "");
