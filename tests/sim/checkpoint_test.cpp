@@ -90,6 +90,7 @@ void ExpectSameResults(const std::string& a, const std::string& b) {
   for (nlohmann::json* j : {&ja, &jb}) {
     j->erase("provenance"), j->erase("wall_s"), j->erase("particle_steps_per_s");
     (*j)["fill"].erase("wall_s");
+    if (j->contains("order")) (*j)["order"].erase("wall_s");  // the ψ6 sampler's own timing
   }
   EXPECT_EQ(ja["Q_grains_per_s"], jb["Q_grains_per_s"]);
   EXPECT_EQ(ja["Q_se_grains_per_s"], jb["Q_se_grains_per_s"]);
