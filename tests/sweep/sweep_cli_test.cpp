@@ -185,6 +185,18 @@ TEST_F(SweepCli, SigtermMidwayThenRestartGivesTheSameTable) {
   const auto t0 = std::chrono::steady_clock::now();
   while ((Complete(cache) < 1 || Total(Starts(cache)) < 2) && std::chrono::steady_clock::now() - t0 < std::chrono::minutes(10))
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  // ... and that running case is in its flow phase (its trajectory is being written under a
+  // temporary name): its hopper sim has its signal handlers and will checkpoint when stopped.
+  const auto in_flow = [&] {
+    for (const auto& e : fs::directory_iterator(cache)) {
+      if (CaseIsDone(e.path().string())) continue;
+      for (const auto& f : fs::directory_iterator(e.path()))
+        if (f.path().filename().string().find(".tmp-") != std::string::npos) return true;
+    }
+    return false;
+  };
+  while (!in_flow() && std::chrono::steady_clock::now() - t0 < std::chrono::minutes(10))
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
   ::kill(pid, SIGTERM);
   int st = 0;
   ::waitpid(pid, &st, 0);
