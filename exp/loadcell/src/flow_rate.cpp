@@ -42,6 +42,14 @@ constexpr double kMinVarianceRatio = 1.1;
 // Leverage cap of the CR3 correction for the long batches: near the end of a run a long batch
 // has h ~ 0.7-0.9, and (1 - h)^-2 = 10-100 blew the SE up 20-fold on honest two-run logs.
 constexpr double kMaxLongBatchLeverage = 0.5;
+// Trend allowance (see EstimateFlowRate and docs/loadcell.md): a change of the local rate across
+// the steady part counts when it exceeds kTrendMinZ of its standard errors, and then
+// kTrendAllowance times the change is added to the interval's half-width in quadrature. Chosen
+// on synthetic logs with random-walk drift, a drifting rate and a settling container
+// (tests/exp/loadcell/real_data_test.cpp): a slow trend and the slope's own error are hard to tell
+// apart on ~16 s of steady flow, so the bar is low.
+constexpr double kTrendMinZ = 1.0;
+constexpr double kTrendAllowance = 1.0;
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
 double MedianInPlace(std::vector<double>& v) {
@@ -199,6 +207,66 @@ double ReadingQuantum(const LoadcellLog& log) {
     whole += std::abs(r - std::round(r)) < 1e-3;
   }
   return whole >= 0.99 * static_cast<double>(steps) ? q : 0.0;
+}
+
+// Change of the local rate across the steady part, from the curvature b of the mass line:
+// m_i = c_k + Q (t_i - t_ref) + b z_i, z_i = (t_i - tbar_k)^2 made orthogonal to the run
+// intercepts and the slope, so b = sum z_i psi_i / sum z_i^2 from the Huber scores psi of the
+// linear fit (a score test: the linear fit is left as it is). The rate dm/dt then changes by
+// 2 b T over the longest run T. Its standard error: the same batch sandwich as the slope's,
+// sum over batches of error_batch_s of (sum_{i in b} z_i psi_i / sum z^2)^2, times G / (G - 1).
+struct RateTrend {
+  double change_kg_s = 0.0;  // 2 b T, rate at the end minus rate at the start of the longest run
+  double z = 0.0;            // b / se(b)
+};
+RateTrend FitRateTrend(const std::vector<double>& x, const std::vector<double>& tbar, const std::vector<int>& seg_of,
+                       const std::vector<double>& psi, const std::vector<std::size_t>& used,
+                       const std::vector<double>& time_s, const std::vector<TimeInterval>& runs, double batch_s) {
+  const std::size_t nu = x.size();
+  std::vector<double> z(nu), z_sum(runs.size(), 0.0), count(runs.size(), 0.0);
+  for (std::size_t r = 0; r < nu; ++r) {
+    const double d = x[r] - tbar[seg_of[r]];
+    z[r] = d * d;
+    z_sum[seg_of[r]] += z[r];
+    count[seg_of[r]] += 1.0;
+  }
+  double szx = 0.0, sxx = 0.0;
+  for (std::size_t r = 0; r < nu; ++r) {
+    z[r] -= z_sum[seg_of[r]] / count[seg_of[r]];
+    const double d = x[r] - tbar[seg_of[r]];
+    szx += z[r] * d;
+    sxx += d * d;
+  }
+  double szz = 0.0;
+  for (std::size_t r = 0; r < nu; ++r) {
+    z[r] -= szx / sxx * (x[r] - tbar[seg_of[r]]);
+    szz += z[r] * z[r];
+  }
+  RateTrend trend;
+  if (!(szz > 0.0)) return trend;
+  double b = 0.0;
+  std::vector<double> batch_sum;
+  int current = -1;
+  double batch_start = 0.0;
+  for (std::size_t r = 0; r < nu; ++r) {
+    const double t = time_s[used[r]];
+    if (seg_of[r] != current || t >= batch_start + batch_s) {
+      batch_sum.push_back(0.0);
+      current = seg_of[r];
+      batch_start = t;
+    }
+    b += z[r] * psi[r] / szz;
+    batch_sum.back() += z[r] * psi[r] / szz;
+  }
+  if (batch_sum.size() < 2) return trend;
+  double v = 0.0;
+  for (double s : batch_sum) v += s * s;
+  v *= static_cast<double>(batch_sum.size()) / static_cast<double>(batch_sum.size() - 1);
+  double longest = 0.0;
+  for (const TimeInterval& run : runs) longest = std::max(longest, run.end_s - run.start_s);
+  trend.change_kg_s = 2.0 * b * longest;
+  trend.z = v > 0.0 ? b / std::sqrt(v) : 0.0;
+  return trend;
 }
 
 }  // namespace
@@ -682,6 +750,8 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   };
   int batches = 0;
   double var_q = batch_variance(options.error_batch_s, &batches, 2, 0.9);
+  const double var_short = var_q;  // the 1 s estimate, before any widening
+  const int batches_short = batches;
   double g = static_cast<double>(batches);
   // Slowly varying noise (1/f, drift, a settling container) is correlated over more than a batch:
   // the batches are then not independent and Var(q) above is too small. Variance-ratio test: the
@@ -728,6 +798,30 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       var_q = best;
       g = static_cast<double>(batches);
       res.flags.push_back("error_widened");
+    }
+  }
+  // A trend of the local rate across the steady part (a drifting rate, a wandering or settling
+  // reading): the curvature of the mass line, from the same residual scores. A change larger than
+  // kTrendMinZ of its standard errors adds kTrendAllowance times the change to the 1 s interval
+  // (in quadrature), when that is wider than the interval above; flagged "rate_trend".
+  {
+    const RateTrend trend = FitRateTrend(x, tbar, seg_of, psi, used, log.time_s, runs, options.error_batch_s);
+    res.rate_change_kg_s = trend.change_kg_s;
+    res.rate_change_z = trend.z;
+    if (std::isfinite(var_short) && batches_short > 1 && std::abs(trend.z) > kTrendMinZ) {
+      const double t1 = gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, batches_short - 1.0);
+      const double half = std::hypot(t1 * std::sqrt(var_short), kTrendAllowance * trend.change_kg_s);
+      const double t_now = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
+      if (!(half <= t_now * std::sqrt(var_q))) {
+        LogInfo("{}: the local rate changes by {:.3g} g/s ({:.2g} standard errors) across the steady part; the "
+                "interval allows for {:.2g} times that change",
+                log.source, trend.change_kg_s * 1e3, trend.z, kTrendAllowance);
+        var_q = (half / t1) * (half / t1);
+        batches = batches_short;
+        g = static_cast<double>(batches);
+        res.error_batch_used_s = options.error_batch_s;
+        res.flags.push_back("rate_trend");
+      }
     }
   }
   int ar_order = 0;

@@ -87,6 +87,10 @@ bool SyntheticLoadcellOptions::Validate(std::string* why) const {
          rule(drift_kg_per_sqrt_s >= 0, "drift_kg_per_sqrt_s", drift_kg_per_sqrt_s, "drift_kg_per_sqrt_s >= 0") &&
          rule(settle_kg >= 0, "settle_kg", settle_kg, "settle_kg >= 0") &&
          rule(settle_tau_s > 0, "settle_tau_s", settle_tau_s, "settle_tau_s > 0") &&
+         rule(rate_trend >= 0 && rate_trend < 1, "rate_trend", rate_trend, "0 <= rate_trend < 1") &&
+         rule(rate_wobble >= 0 && rate_wobble + rate_trend < 1, "rate_wobble", rate_wobble,
+              "0 <= rate_wobble < 1 - rate_trend (the rate stays positive)") &&
+         rule(rate_wobble_period_s > 0, "rate_wobble_period_s", rate_wobble_period_s, "rate_wobble_period_s > 0") &&
          rule(steady_s >= 8.0 + (n_pauses + 1) * 4.0, "steady_s", steady_s,
               "steady_s >= 8 + 4 (n_pauses + 1) (room for the artefacts)");
 }
@@ -101,6 +105,17 @@ LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoa
   SyntheticLoadcellTruth truth;
   truth.q_kg_s = o.q_kg_s;
   truth.gate_open_s = o.gate_open_s;
+  // A drifting flow rate (synthetic.hpp), from its own random stream so that the rest of the
+  // log is the same with and without it.
+  if (o.rate_trend > 0.0 || o.rate_wobble > 0.0) {
+    std::unique_ptr<gsl_rng, RngDeleter> drift_rng(gsl_rng_alloc(gsl_rng_mt19937));
+    gsl_rng_set(drift_rng.get(), static_cast<unsigned long>((o.seed * 40503ull + 7919) % 4294967291ull) + 1);
+    truth.rate_trend_kg_s2 = o.q_kg_s * o.rate_trend * (2.0 * gsl_rng_uniform(drift_rng.get()) - 1.0) / o.steady_s;
+    truth.rate_wobble_kg_s = o.q_kg_s * o.rate_wobble;
+    truth.rate_wobble_period_s = o.rate_wobble_period_s;
+    truth.rate_wobble_phase = 2.0 * kPi * gsl_rng_uniform(drift_rng.get());
+  }
+  truth.rate_center_s = o.gate_open_s + 0.5 * o.steady_s;
   // Pauses: evenly spread over the steady part, with jitter, away from its ends.
   const double t_gate = o.gate_open_s;
   for (int k = 0; k < o.n_pauses; ++k) {
@@ -120,7 +135,7 @@ LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoa
       if (t >= p.start_s && t < p.end_s) return 0.0;
       if (t >= p.end_s) since = std::min(since, t - p.end_s);
     }
-    double q = o.q_kg_s * (1.0 - std::exp(-since / o.start_tau_s));
+    double q = SteadyRate(truth, t) * (1.0 - std::exp(-since / o.start_tau_s));
     if (t >= truth.drain_start_s) q *= std::max(0.0, 1.0 - (t - truth.drain_start_s) / std::max(o.drain_s, 1e-9));
     if (o.drain_s == 0.0 && t >= truth.drain_start_s) q = 0.0;
     return q;
@@ -188,6 +203,31 @@ LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& o, SyntheticLoa
   log.median_interval_s = dt;
   if (truth_out) *truth_out = truth;
   return log;
+}
+
+double SteadyRate(const SyntheticLoadcellTruth& truth, double t) {
+  double q = truth.q_kg_s + truth.rate_trend_kg_s2 * (t - truth.rate_center_s);
+  if (truth.rate_wobble_kg_s != 0.0)
+    q += truth.rate_wobble_kg_s * std::sin(2.0 * kPi * (t - truth.gate_open_s) / truth.rate_wobble_period_s + truth.rate_wobble_phase);
+  return q;
+}
+
+double MeanSteadyRate(const SyntheticLoadcellTruth& truth, const std::vector<TimeInterval>& segments) {
+  // Integral of SteadyRate over each segment, divided by their total length.
+  double mass = 0.0, time = 0.0;
+  for (const TimeInterval& s : segments) {
+    const double a = s.start_s, b = s.end_s;
+    const double ca = a - truth.rate_center_s, cb = b - truth.rate_center_s;
+    mass += truth.q_kg_s * (b - a) + 0.5 * truth.rate_trend_kg_s2 * (cb * cb - ca * ca);
+    if (truth.rate_wobble_kg_s != 0.0) {
+      const double w = 2.0 * kPi / truth.rate_wobble_period_s;
+      mass += truth.rate_wobble_kg_s / w *
+              (std::cos(w * (a - truth.gate_open_s) + truth.rate_wobble_phase) -
+               std::cos(w * (b - truth.gate_open_s) + truth.rate_wobble_phase));
+    }
+    time += b - a;
+  }
+  return time > 0.0 ? mass / time : truth.q_kg_s;
 }
 
 std::string FormatLoadcellCsv(const LoadcellLog& log, const LogFormat& f, const std::vector<std::string>& comments) {

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <cmath>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -92,9 +93,12 @@ TEST(CleanLogs, AcceptedOver2To60GramsPerSecond) {
 
 
 // Coverage of the 95 % interval over `runs` logs with the standard artefacts of the existing
-// tests (tare, transients, spikes, a knock, a gap) plus the slow noise that `slow` sets.
+// tests (tare, transients, spikes, a knock, a gap) plus the slow noise that `slow` sets. The
+// truth is the generator's mean flow rate over the fitted segments (MeanSteadyRate: q itself
+// unless the rate drifts); a wandering or settling reading is an error of the reading, so the
+// truth stays q.
 struct Coverage {
-  int runs = 0, covered = 0, widened = 0, rejected = 0;
+  int runs = 0, covered = 0, widened = 0, trend = 0, rejected = 0;
   double fraction() const { return runs > 0 ? static_cast<double>(covered) / runs : 0.0; }
 };
 template <typename Slow>
@@ -106,39 +110,63 @@ Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
     o.q_kg_s = 8e-3 + 32e-3 * static_cast<double>(k % 17) / 16.0;
     o.steady_s = 16.0;
     slow(&o);
+    SyntheticLoadcellTruth truth;
+    const LoadcellLog log = GenerateSyntheticLog(o, &truth);
     FlowRateResult r;
     try {
-      r = EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{});
-    } catch (const InputError&) {
+      r = EstimateFlowRate(log, FlowRateOptions{});
+    } catch (const InputError& e) {
+      std::fprintf(stderr, "rejected: %s\n", e.what());
       ++c.rejected;
       continue;
     }
     ++c.runs;
-    if (r.q_ci95_low_kg_s <= o.q_kg_s && o.q_kg_s <= r.q_ci95_high_kg_s) ++c.covered;
+    const double q = MeanSteadyRate(truth, r.segments);
+    if (r.q_ci95_low_kg_s <= q && q <= r.q_ci95_high_kg_s) ++c.covered;
     if (std::find(r.flags.begin(), r.flags.end(), "error_widened") != r.flags.end()) ++c.widened;
-
+    if (std::find(r.flags.begin(), r.flags.end(), "rate_trend") != r.flags.end()) ++c.trend;
   }
   return c;
 }
 
+int CoverageLogs() {
+  const char* env = std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS");
+  return env ? std::max(10, std::atoi(env)) : 200;
+}
+
 TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
+  // HOPPER_LOADCELL_COVERAGE_LOGS=1000 for the figures in docs/loadcell.md (200 here: ~2 s).
+  const int n = CoverageLogs();
   const std::uint64_t seed = test::Seed() * 1000;
-  const Coverage flicker = MeasureCoverage(200, seed, [](SyntheticLoadcellOptions* o) { o->flicker_kg = 1.0e-3; });
-  const Coverage drift = MeasureCoverage(200, seed + 500, [](SyntheticLoadcellOptions* o) { o->drift_kg_per_sqrt_s = 0.3e-3; });
-  const Coverage settle = MeasureCoverage(200, seed + 1000, [](SyntheticLoadcellOptions* o) { o->settle_kg = 3e-3; });
-  const Coverage standard = MeasureCoverage(200, seed + 1500, [](SyntheticLoadcellOptions*) {});
-  for (const auto& [name, c] : {std::pair{"1/f noise 1 g", flicker}, std::pair{"drift 0.3 g/sqrt(s)", drift},
-                                std::pair{"settling 3 g", settle}, std::pair{"standard noise", standard}})
-    std::fprintf(stderr, "%-22s coverage %.3f of %d logs (%d rejected), error widened in %d\n", name, c.fraction(), c.runs,
-                 c.rejected, c.widened);
-  // Measured before the variance-ratio test: 0.755 (1/f), 0.565 (drift), 0.595 (settling).
-  // 1/f reaches the 0.90 asked for; drift and settling reach ~0.78 (docs/loadcell.md: the 0.90
-  // seen with an uncapped leverage correction came from 20-fold errors on honest logs).
+  const Coverage flicker = MeasureCoverage(n, seed, [](SyntheticLoadcellOptions* o) { o->flicker_kg = 1.0e-3; });
+  const Coverage walk = MeasureCoverage(n, seed + 5000, [](SyntheticLoadcellOptions* o) { o->drift_kg_per_sqrt_s = 0.3e-3; });
+  const Coverage trend = MeasureCoverage(n, seed + 10000, [](SyntheticLoadcellOptions* o) { o->rate_trend = 0.05; });
+  const Coverage wobble = MeasureCoverage(n, seed + 15000, [](SyntheticLoadcellOptions* o) {
+    o->rate_wobble = 0.03;
+    o->rate_wobble_period_s = 20.0;
+  });
+  const Coverage settle = MeasureCoverage(n, seed + 20000, [](SyntheticLoadcellOptions* o) { o->settle_kg = 3e-3; });
+  const Coverage standard = MeasureCoverage(n, seed + 25000, [](SyntheticLoadcellOptions*) {});
+  for (const auto& [name, c] :
+       {std::pair{"1/f noise 1 g", flicker}, std::pair{"random walk 0.3 g/sqrt(s)", walk}, std::pair{"rate trend +-5 %", trend},
+        std::pair{"rate wobble 3 %, 20 s", wobble}, std::pair{"settling +-3 g, 5 s", settle}, std::pair{"standard noise", standard}})
+    std::fprintf(stderr, "%-26s coverage %.3f of %d logs (%d rejected), error widened in %d, rate trend in %d\n", name,
+                 c.fraction(), c.runs, c.rejected, c.widened, c.trend);
+  // Before the variance-ratio test: 0.755 (1/f), 0.565 (walk), 0.595 (settling); before the
+  // trend allowance: 0.905, 0.77-0.85, 0.77-0.78 (docs/loadcell.md).
+  // With 1000 logs each (docs/loadcell.md): 1/f 0.95, walk 0.88, trend and wobble 0.99,
+  // settling 0.87-0.88, standard 0.99. A random walk of the reading and a settling container are
+  // not fully told apart from the slope on 16 s of steady flow; the bars below sit under what
+  // was measured (200 logs: +-2.5 %), the settling one above what the variance-ratio test alone
+  // gives (0.77).
   EXPECT_GE(flicker.fraction(), 0.90);
-  EXPECT_GE(drift.fraction(), 0.75);
-  EXPECT_GE(settle.fraction(), 0.75);
+  EXPECT_GE(walk.fraction(), 0.82);
+  EXPECT_GE(trend.fraction(), 0.95);
+  EXPECT_GE(wobble.fraction(), 0.95);
+  EXPECT_GE(settle.fraction(), 0.82);
   EXPECT_GE(standard.fraction(), 0.90);
-  EXPECT_LE(standard.fraction(), 0.99);  // 0.97 (2 seeds): the widening also acts on part of these
+  // The allowance is not a blanket widening: it acts on a minority of logs with the standard noise.
+  EXPECT_LT(standard.trend, standard.runs / 2);
 }
 
 

@@ -113,6 +113,8 @@ struct FlowRateResult {
   int error_batches = 0;           // G: batches of the standard error
   double error_batch_used_s = 0.0; // their length (> error_batch_s when the error was widened)
   double error_variance_ratio = 1.0;  // largest V(L)/V(error_batch_s) over the longer batch lengths tried
+  double rate_change_kg_s = 0.0;   // change of the local rate across the longest fitted run (curvature)
+  double rate_change_z = 0.0;      // that change in its standard errors
   double ci_t_quantile = 0.0;      // Student t quantile (G - 1 degrees of freedom) of the interval
   int noise_ar_order = 0;          // order of an AIC autoregression of the residuals (diagnostic)
   double tare_kg = 0.0, tare_se_kg = 0.0;                    // NaN if there is no record before the flow

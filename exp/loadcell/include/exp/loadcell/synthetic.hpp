@@ -76,13 +76,23 @@ struct SyntheticLoadcellOptions {
   double drift_kg_per_sqrt_s = 0.0; // random-walk drift of the reading
   double settle_kg = 0.0;           // largest amplitude of the container settling
   double settle_tau_s = 5.0;
+  // A drifting flow rate (off by default; its own random stream): q(t) = q_kg_s (1 + s (t - t_c) /
+  // steady_s + rate_wobble sin(2 pi (t - t_gate) / rate_wobble_period_s + phi)), t_c the middle of
+  // the steady part, s uniform in +-rate_trend and phi uniform in [0, 2 pi) per log. The impact
+  // force follows q. The truth is then the mean rate over the fitted window (MeanSteadyRate).
+  double rate_trend = 0.0;          // largest relative change of the rate over the steady part
+  double rate_wobble = 0.0;         // relative amplitude of a slow oscillation of the rate
+  double rate_wobble_period_s = 30.0;
   std::uint64_t seed = 1;
 
   bool Validate(std::string* why) const;
 };
 
 struct SyntheticLoadcellTruth {
-  double q_kg_s = 0.0;
+  double q_kg_s = 0.0;               // steady rate (at rate_center_s when the rate drifts)
+  double rate_trend_kg_s2 = 0.0;     // dq/dt of a drifting rate
+  double rate_center_s = 0.0;
+  double rate_wobble_kg_s = 0.0, rate_wobble_period_s = 1.0, rate_wobble_phase = 0.0;
   double gate_open_s = 0.0;
   double drain_start_s = 0.0;
   double flow_end_s = 0.0;
@@ -94,6 +104,11 @@ struct SyntheticLoadcellTruth {
 
 // Throws InputError for invalid options. `truth` may be null.
 LoadcellLog GenerateSyntheticLog(const SyntheticLoadcellOptions& options, SyntheticLoadcellTruth* truth);
+
+// The steady flow rate at time t (before the build-up, pauses and drain), and its mean over
+// `segments` (integral over them / their total length): the truth for a drifting rate.
+double SteadyRate(const SyntheticLoadcellTruth& truth, double t);
+double MeanSteadyRate(const SyntheticLoadcellTruth& truth, const std::vector<TimeInterval>& segments);
 
 // How a log is written as text.
 struct LogFormat {
