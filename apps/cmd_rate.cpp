@@ -6,6 +6,8 @@
 //          file was skipped.
 //   hopper rate FILE.csv [FILE2.csv ...] [--window 2.0:12.5] [--time-col t] [--mass-col 2] ...
 //       -> one summary line per file on stdout; with --out DIR also DIR/files/<name>.json.
+//   hopper rate FILE.csv --follow [--follow-idle-s 5]
+//       -> waits until the log (still being written) has not changed for 5 s, then as above.
 // Before any analysis: two inputs that would write the same files/<name>.json are an error naming
 // both, the output folder is created and test-written (an unwritable --out is an error), and the
 // header of every log is read and checked (columns, units): all failures listed, exit 2.
@@ -13,6 +15,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -48,6 +51,9 @@ struct RateOptions {
   // Analysis.
   double rate_window_s = 1.0, edge_margin_s = 0.75, min_segment_s = 2.0, error_batch_s = 1.0;
   bool keep_outliers = false;
+  // Logs still being written.
+  bool follow = false;
+  double follow_idle_s = 5.0, follow_timeout_s = 0.0;
 
   bool Validate(std::string* why) const {
     if (manifest.empty() && files.empty()) {
@@ -64,6 +70,10 @@ struct RateOptions {
     }
     if (!(grain_diameter_mm > 0)) {
       *why = fmt::format("--grain-diameter-mm = {} violates > 0", grain_diameter_mm);
+      return false;
+    }
+    if ((follow_idle_s != 5.0 || follow_timeout_s != 0.0) && !follow) {
+      *why = "--follow-idle-s and --follow-timeout-s need --follow";
       return false;
     }
     if (!(grain_density_kg_m3 > 0)) {
@@ -196,6 +206,19 @@ void Run(const RateOptions& o, AppContext& context) {
     for (const auto& c : manifest.runs) CheckOutputWritable(out_dir + "/files/" + c.name + ".json", o.force);
     ProbeWritableFolder(out_dir + "/files");
   }
+  // Logs still being written: wait until none has changed for --follow-idle-s, then read each up
+  // to its last complete line.
+  if (o.follow) {
+    loadcell::FollowOptions follow;
+    follow.idle_s = o.follow_idle_s;
+    follow.poll_s = std::min(0.25, 0.5 * o.follow_idle_s);
+    follow.timeout_s = o.follow_timeout_s;
+    std::vector<std::string> paths;
+    for (const auto& c : manifest.runs) paths.push_back(c.file);
+    LogInfo("hopper rate --follow: waiting until {} log(s) have not changed for {:g} s", paths.size(), follow.idle_s);
+    const loadcell::FollowReport report = loadcell::FollowLogsUntilIdle(paths, follow);
+    LogInfo("hopper rate --follow: the logs stopped changing after {:.3g} s ({} changes seen)", report.waited_s, report.changes);
+  }
   // Every log's header (columns, units) is checked before any file is analysed.
   loadcell::CheckRunHeaders(manifest);
 
@@ -279,6 +302,15 @@ void RegisterRate(CLI::App& app, AppContext& context) {
   cmd->add_option("--edge-margin-s", o->edge_margin_s, "removed at both ends of every steady run [s]")->capture_default_str();
   cmd->add_option("--min-segment-s", o->min_segment_s, "shortest steady run that is fitted [s]")->capture_default_str();
   cmd->add_option("--error-batch-s", o->error_batch_s, "batch length of the standard error [s]")->capture_default_str();
+  cmd->add_flag("--follow", o->follow,
+                "logs still being written: wait until every log has not changed for --follow-idle-s, then analyse "
+                "each up to its last complete line");
+  cmd->add_option("--follow-idle-s", o->follow_idle_s, "with --follow: a log unchanged this long has stopped [s]")
+      ->capture_default_str();
+  cmd->add_option("--follow-timeout-s", o->follow_timeout_s,
+                  "with --follow: give up (exit 2) when a log still changes after this long; 0 = wait as long as it "
+                  "takes [s]")
+      ->capture_default_str();
   cmd->add_flag("--keep-outliers", o->keep_outliers, "keep outlier repeats in the configuration means (they stay flagged)");
   cmd->callback([o, &context] { Run(*o, context); });
 }

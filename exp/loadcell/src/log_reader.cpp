@@ -7,10 +7,14 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string_view>
+#include <thread>
 
 #include "core/error.hpp"
 #include "core/log.hpp"
@@ -250,6 +254,74 @@ bool ReadOptions::Validate(std::string* why) const {
     return false;
   }
   return true;
+}
+
+bool FollowOptions::Validate(std::string* why) const {
+  if (!(std::isfinite(idle_s) && idle_s > 0.0)) {
+    *why = fmt::format("follow idle time {} s violates > 0", idle_s);
+    return false;
+  }
+  if (!(std::isfinite(poll_s) && poll_s > 0.0 && poll_s <= idle_s)) {
+    *why = fmt::format("follow poll interval {} s violates 0 < poll <= idle time {} s", poll_s, idle_s);
+    return false;
+  }
+  if (!(timeout_s >= 0.0)) {
+    *why = fmt::format("follow timeout {} s violates >= 0", timeout_s);
+    return false;
+  }
+  return true;
+}
+
+FollowReport FollowLogsUntilIdle(const std::vector<std::string>& paths, const FollowOptions& options) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError("--follow: " + why);
+  using Clock = std::chrono::steady_clock;
+  struct State {
+    std::uintmax_t size = 0;
+    std::filesystem::file_time_type mtime;
+    Clock::time_point changed;
+  };
+  auto look = [](const std::string& path, State* s) {
+    std::error_code ec;
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    if (ec) throw InputError(fmt::format("{}: cannot follow the load-cell log: {}", path, ec.message()));
+    const auto mtime = std::filesystem::last_write_time(path, ec);
+    if (ec) throw InputError(fmt::format("{}: cannot follow the load-cell log: {}", path, ec.message()));
+    const bool changed = size != s->size || mtime != s->mtime;
+    s->size = size;
+    s->mtime = mtime;
+    return changed;
+  };
+  const Clock::time_point start = Clock::now();
+  std::vector<State> states(paths.size());
+  for (std::size_t k = 0; k < paths.size(); ++k) {
+    look(paths[k], &states[k]);
+    states[k].changed = start;
+  }
+  FollowReport report;
+  const auto seconds = [](Clock::duration d) { return std::chrono::duration<double>(d).count(); };
+  for (;;) {
+    const Clock::time_point now = Clock::now();
+    double idle = std::numeric_limits<double>::infinity();
+    std::size_t busiest = 0;
+    for (std::size_t k = 0; k < paths.size(); ++k) {
+      if (look(paths[k], &states[k])) {
+        states[k].changed = now;
+        ++report.changes;
+        LogDebug("{}: {} bytes, still growing", paths[k], states[k].size);
+      }
+      const double quiet = seconds(now - states[k].changed);
+      if (quiet < idle) idle = quiet, busiest = k;
+    }
+    if (idle >= options.idle_s) break;
+    if (options.timeout_s > 0.0 && seconds(now - start) > options.timeout_s)
+      throw InputError(fmt::format("{}: still changing after --follow-timeout-s {} s (last change {:.3g} s ago)",
+                                   paths[busiest], options.timeout_s, idle));
+    std::this_thread::sleep_for(std::chrono::duration<double>(std::min(options.poll_s, options.idle_s - idle)));
+  }
+  report.waited_s = seconds(Clock::now() - start);
+  for (const State& s : states) report.bytes.push_back(s.size);
+  return report;
 }
 
 LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options) {

@@ -6,8 +6,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <string>
+#include <thread>
 
 #include "core/error.hpp"
 #include "exp/loadcell/synthetic.hpp"
@@ -183,4 +187,41 @@ TEST(LogReader, GapsAreCountedAndWarned) {
 }
 
 }  // namespace
+TEST(FollowLogs, WaitsUntilTheFileStopsChangingAndTimesOut) {
+  // A writer appends a line every 20 ms for 0.4 s: the follow returns only after the last one
+  // (with the final size) and after the idle time; with a timeout shorter than the writing it
+  // is an error naming the file; a missing file is an error at once.
+  test::ScratchDir dir("loadcell_follow");
+  const std::string path = dir / "log.csv";
+  std::ofstream(path) << "time_s,mass_g\n";
+  auto write_lines = [&] {
+    for (int k = 0; k < 20; ++k) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::ofstream(path, std::ios::app) << k * 0.02 << "," << k << "\n";
+    }
+  };
+  FollowOptions o;
+  o.idle_s = 0.3;
+  o.poll_s = 0.02;
+  std::thread writer(write_lines);
+  const FollowReport report = FollowLogsUntilIdle({path}, o);
+  writer.join();
+  ASSERT_EQ(report.bytes.size(), 1u);
+  EXPECT_EQ(report.bytes[0], std::filesystem::file_size(path));
+  EXPECT_GE(report.waited_s, o.idle_s);
+  o.timeout_s = 0.1;
+  o.idle_s = 2.0;
+  std::thread again(write_lines);
+  try {
+    FollowLogsUntilIdle({path}, o);
+    ADD_FAILURE() << "no timeout";
+  } catch (const InputError& e) {
+    EXPECT_THAT(std::string(e.what()), ::testing::AllOf(::testing::HasSubstr("log.csv"), ::testing::HasSubstr("still changing")));
+  }
+  again.join();
+  EXPECT_THROW(FollowLogsUntilIdle({dir / "none.csv"}, FollowOptions{}), InputError);
+  o.poll_s = 5.0;
+  EXPECT_THROW(FollowLogsUntilIdle({path}, o), InputError);  // poll > idle
+}
+
 }  // namespace hopper::loadcell

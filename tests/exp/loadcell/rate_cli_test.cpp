@@ -6,11 +6,13 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include "core/h5.hpp"
 #include "test_util.hpp"
@@ -214,6 +216,49 @@ TEST(RateCli, UnitsOutputsAndCutLinesAreCheckedBeforeTheAnalysis) {
   EXPECT_EQ(cut.status, 0) << cut.err;
   EXPECT_THAT(cut.err, AllOf(HasSubstr("cut.csv:"), HasSubstr("no line end")));
   EXPECT_THAT(cut.out, HasSubstr("Q = "));
+}
+
+// The summary line of `hopper rate` without the file name ("Q = ... samples, rms ...").
+std::string SummaryAfterName(const std::string& out) {
+  const std::size_t q = out.find(": Q = ");
+  return q == std::string::npos ? "" : out.substr(q);
+}
+
+TEST(RateCli, FollowReadsALogThatIsStillBeingWrittenUntilItStops) {
+  // A logger appends rows to a file while hopper rate --follow runs: the analysis waits until the
+  // file has not changed for --follow-idle-s and gives the result of the complete log (without
+  // --follow, the rows written so far). The writer starts once hopper has made its output folder
+  // (created before the follow begins), then appends the log in 30 pieces over ~1.2 s.
+  test::ScratchDir dir("loadcell_cli_follow");
+  const std::string clean = CleanLog(dir);
+  const test::CommandResult reference = test::RunHopper("rate " + (dir / "clean.csv"));
+  ASSERT_EQ(reference.status, 0) << reference.err;
+  const std::size_t header_end = clean.find("\ntime_s,") + 1;
+  const std::size_t start = clean.find('\n', header_end + 200) + 1;  // header and a few rows
+  Write(dir / "growing.csv", clean.substr(0, start));
+  const std::string out = dir / "out";
+  std::thread writer([&] {
+    for (int wait = 0; wait < 3000 && !std::filesystem::exists(out + "/files"); ++wait)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    constexpr int kPieces = 30;
+    const std::size_t piece = (clean.size() - start) / kPieces + 1;
+    for (std::size_t at = start; at < clean.size(); at += piece) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(40));
+      std::ofstream(dir / "growing.csv", std::ios::app | std::ios::binary) << clean.substr(at, piece);
+    }
+  });
+  const test::CommandResult followed =
+      test::RunHopper("rate " + (dir / "growing.csv") + " --follow --follow-idle-s 1 --out " + out);
+  writer.join();
+  EXPECT_EQ(followed.status, 0) << followed.err;
+  EXPECT_THAT(followed.err, HasSubstr("stopped changing"));
+  EXPECT_NE(SummaryAfterName(followed.out), "");
+  EXPECT_EQ(SummaryAfterName(followed.out), SummaryAfterName(reference.out)) << followed.err;
+  // A log that does not exist: exit 2; the follow options without --follow: an error.
+  const test::CommandResult missing = test::RunHopper("rate " + (dir / "none.csv") + " --follow --follow-idle-s 1");
+  EXPECT_EQ(missing.status, 2);
+  EXPECT_THAT(missing.err, AllOf(HasSubstr("none.csv"), HasSubstr("cannot follow")));
+  EXPECT_THAT(test::RunHopper("rate " + (dir / "clean.csv") + " --follow-idle-s 1").err, HasSubstr("need --follow"));
 }
 
 }  // namespace

@@ -77,6 +77,26 @@ LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options)
 // Same from text in memory; `source` names it in messages.
 LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source, const ReadOptions& options);
 
+// Following logs that are still being written (hopper rate --follow): the files are watched
+// (size and modification time, every poll_s) until none has changed for idle_s, so that the
+// analysis reads each up to the logger's last complete line. A file that is missing or
+// disappears is an InputError; so is one still changing after timeout_s (0: wait as long as it takes).
+//   hopper::loadcell::FollowOptions f;  f.idle_s = 5.0;
+//   hopper::loadcell::FollowLogsUntilIdle({"run1.csv"}, f);  // then ReadLoadcellLog("run1.csv", ...)
+struct FollowOptions {
+  double idle_s = 5.0;     // unchanged for this long: the logger has stopped [s]
+  double poll_s = 0.25;    // interval between looks [s]
+  double timeout_s = 0.0;  // give up after this long (0: never) [s]
+
+  bool Validate(std::string* why) const;
+};
+struct FollowReport {
+  double waited_s = 0.0;              // from the call to the return
+  std::vector<std::uintmax_t> bytes;  // final size of each file
+  int changes = 0;                    // looks that saw a file change
+};
+FollowReport FollowLogsUntilIdle(const std::vector<std::string>& paths, const FollowOptions& options);
+
 // Parses "s", "ms", "us", "min" (also sec, seconds, msec, minutes, ...) -> seconds per unit;
 // "g", "kg", "mg", "N", "mN" (also grams, newtons, ...) -> mass per unit (N uses g).
 // Return false for an unknown spelling.
