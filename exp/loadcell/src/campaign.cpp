@@ -524,9 +524,8 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   j["Q_se_grains_per_s"] = r.q_se_kg_s / m;
   j["Q_ci95_grains_per_s"] = {r.q_ci95_low_kg_s / m, r.q_ci95_high_kg_s / m};
   j["Q_reference_g_per_s"] = r.q_reference_kg_s * 1e3;
-  const bool trend = std::find(r.flags.begin(), r.flags.end(), "rate_trend") != r.flags.end();
   j["ci95_definition"] = fmt::format("Q +- t(0.975, {}) SE = Q +- {:.4g} SE (SE from the batch sandwich variance over {} batches of {:g} s{})", r.error_batches - 1, r.ci_t_quantile, r.error_batches, r.error_batch_used_s,
-                                     trend ? ", and the change of the local rate across the steady part added to the half-width in quadrature" : "");
+                                     r.trend_allowance ? ", and the change of the local rate across the steady part added to the half-width in quadrature" : "");
   j["window_s"] = {r.window_start_s, r.window_end_s};
   j["user_window"] = r.user_window;
   j["segments_s"] = segments;
@@ -545,6 +544,7 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   j["error_variance_ratio"] = r.error_variance_ratio;
   j["rate_change_g_per_s"] = r.rate_change_kg_s * 1e3;
   j["rate_change_z"] = r.rate_change_z;
+  j["rate_change_in_interval"] = r.trend_allowance;
   j["reading_resolution_g"] = r.reading_quantum_kg * 1e3;
   j["ci_t_quantile"] = r.ci_t_quantile;
   j["tare_g"] = num(r.tare_kg * 1e3);

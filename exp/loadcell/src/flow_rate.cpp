@@ -50,6 +50,7 @@ constexpr double kMaxLongBatchLeverage = 0.5;
 // apart on ~16 s of steady flow, so the bar is low.
 constexpr double kTrendMinZ = 1.0;
 constexpr double kTrendAllowance = 1.0;
+constexpr double kTrendEvidentZ = 2.0;  // a trend this clear is flagged (and logged)
 constexpr double kPauseMin_s = 0.2;                 // lost flow time above which an interruption is a pause
 
 double MedianInPlace(std::vector<double>& v) {
@@ -803,7 +804,8 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
   // A trend of the local rate across the steady part (a drifting rate, a wandering or settling
   // reading): the curvature of the mass line, from the same residual scores. A change larger than
   // kTrendMinZ of its standard errors adds kTrendAllowance times the change to the 1 s interval
-  // (in quadrature), when that is wider than the interval above; flagged "rate_trend".
+  // (in quadrature), when that is wider than the interval above; beyond kTrendEvidentZ the trend
+  // is flagged "rate_trend".
   {
     const RateTrend trend = FitRateTrend(x, tbar, seg_of, psi, used, log.time_s, runs, options.error_batch_s);
     res.rate_change_kg_s = trend.change_kg_s;
@@ -813,15 +815,17 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       const double half = std::hypot(t1 * std::sqrt(var_short), kTrendAllowance * trend.change_kg_s);
       const double t_now = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
       if (!(half <= t_now * std::sqrt(var_q))) {
-        LogInfo("{}: the local rate changes by {:.3g} g/s ({:.2g} standard errors) across the steady part; the "
-                "interval allows for {:.2g} times that change",
-                log.source, trend.change_kg_s * 1e3, trend.z, kTrendAllowance);
         var_q = (half / t1) * (half / t1);
         batches = batches_short;
         g = static_cast<double>(batches);
         res.error_batch_used_s = options.error_batch_s;
-        res.flags.push_back("rate_trend");
+        res.trend_allowance = true;
       }
+    }
+    if (std::abs(trend.z) > kTrendEvidentZ) {
+      LogInfo("{}: the local rate changes by {:.3g} g/s ({:.2g} standard errors) across the steady part{}", log.source,
+              trend.change_kg_s * 1e3, trend.z, res.trend_allowance ? "; the interval allows for that change" : "");
+      res.flags.push_back("rate_trend");
     }
   }
   int ar_order = 0;
@@ -846,9 +850,12 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
     for (std::size_t r = 0; r < nu; ++r) den += resid[r] * resid[r];
     res.residual_lag1_correlation = den > 0.0 ? num / den : 0.0;
   }
-  if (q < 10.0 * res.q_se_kg_s)
+  // Is there a flow at all? Judged with the 1 s error: a trend of the rate widens the interval
+  // but does not make the flow doubtful.
+  const double se_flow = std::isfinite(var_short) ? std::sqrt(var_short) : res.q_se_kg_s;
+  if (q < 10.0 * se_flow)
     NoSteadyPart(log, fmt::format("the fitted rate {:.4g} +- {:.2g} g/s is not significantly positive", q * 1e3,
-                                  res.q_se_kg_s * 1e3));
+                                  se_flow * 1e3));
 
   // Tare (before the flow) and final plateau (after it).
   double t_on = kNaN, t_off = kNaN;

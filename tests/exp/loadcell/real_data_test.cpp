@@ -98,7 +98,8 @@ TEST(CleanLogs, AcceptedOver2To60GramsPerSecond) {
 // unless the rate drifts); a wandering or settling reading is an error of the reading, so the
 // truth stays q.
 struct Coverage {
-  int runs = 0, covered = 0, widened = 0, trend = 0, rejected = 0;
+  int runs = 0, covered = 0, widened = 0, trend = 0, flagged = 0, rejected = 0;
+  std::vector<double> half_width;  // of the interval, relative to Q
   double fraction() const { return runs > 0 ? static_cast<double>(covered) / runs : 0.0; }
 };
 template <typename Slow>
@@ -123,8 +124,10 @@ Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
     ++c.runs;
     const double q = MeanSteadyRate(truth, r.segments);
     if (r.q_ci95_low_kg_s <= q && q <= r.q_ci95_high_kg_s) ++c.covered;
+    c.half_width.push_back(0.5 * (r.q_ci95_high_kg_s - r.q_ci95_low_kg_s) / r.q_kg_s);
     if (std::find(r.flags.begin(), r.flags.end(), "error_widened") != r.flags.end()) ++c.widened;
-    if (std::find(r.flags.begin(), r.flags.end(), "rate_trend") != r.flags.end()) ++c.trend;
+    if (r.trend_allowance) ++c.trend;
+    if (std::find(r.flags.begin(), r.flags.end(), "rate_trend") != r.flags.end()) ++c.flagged;
   }
   return c;
 }
@@ -150,12 +153,18 @@ TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
   for (const auto& [name, c] :
        {std::pair{"1/f noise 1 g", flicker}, std::pair{"random walk 0.3 g/sqrt(s)", walk}, std::pair{"rate trend +-5 %", trend},
         std::pair{"rate wobble 3 %, 20 s", wobble}, std::pair{"settling +-3 g, 5 s", settle}, std::pair{"standard noise", standard}})
-    std::fprintf(stderr, "%-26s coverage %.3f of %d logs (%d rejected), error widened in %d, rate trend in %d\n", name,
-                 c.fraction(), c.runs, c.rejected, c.widened, c.trend);
+  {
+    std::vector<double> w = c.half_width;
+    std::sort(w.begin(), w.end());
+    std::fprintf(stderr, "%-26s coverage %.3f of %d logs (%d rejected), error widened in %d, rate change "
+                 "allowed for in %d (flagged in %d), median half-width %.3f %%\n", name, c.fraction(), c.runs, c.rejected,
+                 c.widened, c.trend, c.flagged,
+                 w.empty() ? 0.0 : 100.0 * w[w.size() / 2]);
+  }
   // Before the variance-ratio test: 0.755 (1/f), 0.565 (walk), 0.595 (settling); before the
   // trend allowance: 0.905, 0.77-0.85, 0.77-0.78 (docs/loadcell.md).
-  // With 1000 logs each (docs/loadcell.md): 1/f 0.95, walk 0.88, trend and wobble 0.99,
-  // settling 0.87-0.88, standard 0.99. A random walk of the reading and a settling container are
+  // With 1000 logs each (docs/loadcell.md): 1/f 0.949, walk 0.896, trend 0.993, wobble 0.983,
+  // settling 0.873, standard 0.992. A random walk of the reading and a settling container are
   // not fully told apart from the slope on 16 s of steady flow; the bars below sit under what
   // was measured (200 logs: +-2.5 %), the settling one above what the variance-ratio test alone
   // gives (0.77).
@@ -165,8 +174,11 @@ TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
   EXPECT_GE(wobble.fraction(), 0.95);
   EXPECT_GE(settle.fraction(), 0.82);
   EXPECT_GE(standard.fraction(), 0.90);
-  // The allowance is not a blanket widening: it acts on a minority of logs with the standard noise.
+  // The allowance is not a blanket widening: it acts on a minority of logs with the standard
+  // noise (44 % of 1000), and the flag "rate_trend" (|z| > 2) on few (6 %; 8-9 % of 200 with
+  // seeds 7 and 99).
   EXPECT_LT(standard.trend, standard.runs / 2);
+  EXPECT_LT(standard.flagged, standard.runs / 8);
 }
 
 

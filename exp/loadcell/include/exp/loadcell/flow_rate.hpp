@@ -38,6 +38,11 @@
 //      same variance with batches of 2, 4, ... s (CR2, while >= 4 batches) is compared with the
 //      1 s one (variance-ratio test against an F quantile); when it is larger the error is taken
 //      from those longer batches (fewer degrees of freedom) and flagged "error_widened".
+//      A trend of the local rate (a drifting rate, a wandering or settling reading) is looked for
+//      as the curvature of the mass line (a score test from the Huber scores, with the same batch
+//      error): the rate changes by dr = 2 b T across the longest run; when |b / se(b)| > 1 the
+//      interval's half-width is at least sqrt((t SE_1s)^2 + dr^2); beyond 2 it is flagged
+//      "rate_trend". For a drifting rate the slope estimates the mean rate over the fitted runs.
 // Tare: median of the samples before the flow starts (with an error from their scatter and
 // lag-1 correlation); the discharged mass is the median after the flow ends minus the tare.
 //
@@ -115,6 +120,7 @@ struct FlowRateResult {
   double error_variance_ratio = 1.0;  // largest V(L)/V(error_batch_s) over the longer batch lengths tried
   double rate_change_kg_s = 0.0;   // change of the local rate across the longest fitted run (curvature)
   double rate_change_z = 0.0;      // that change in its standard errors
+  bool trend_allowance = false;    // the interval was widened by that change (|z| > 1)
   double ci_t_quantile = 0.0;      // Student t quantile (G - 1 degrees of freedom) of the interval
   int noise_ar_order = 0;          // order of an AIC autoregression of the residuals (diagnostic)
   double tare_kg = 0.0, tare_se_kg = 0.0;                    // NaN if there is no record before the flow
