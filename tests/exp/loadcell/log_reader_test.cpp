@@ -201,7 +201,7 @@ TEST(FollowLogs, WaitsUntilTheFileStopsChangingAndTimesOut) {
     }
   };
   FollowOptions o;
-  o.idle_s = 0.3;
+  o.idle_s = 0.8;  // well above the writer's 20 ms steps, so a loaded machine does not end it early
   o.poll_s = 0.02;
   std::thread writer(write_lines);
   const FollowReport report = FollowLogsUntilIdle({path}, o);

@@ -228,7 +228,8 @@ TEST(RateCli, FollowReadsALogThatIsStillBeingWrittenUntilItStops) {
   // A logger appends rows to a file while hopper rate --follow runs: the analysis waits until the
   // file has not changed for --follow-idle-s and gives the result of the complete log (without
   // --follow, the rows written so far). The writer starts once hopper has made its output folder
-  // (created before the follow begins), then appends the log in 30 pieces over ~1.2 s.
+  // (created before the follow begins), then appends the log in 30 pieces over ~1.2 s, each
+  // 40 ms after the last (the idle time, 1.5 s, is far longer).
   test::ScratchDir dir("loadcell_cli_follow");
   const std::string clean = CleanLog(dir);
   const test::CommandResult reference = test::RunHopper("rate " + (dir / "clean.csv"));
@@ -248,7 +249,7 @@ TEST(RateCli, FollowReadsALogThatIsStillBeingWrittenUntilItStops) {
     }
   });
   const test::CommandResult followed =
-      test::RunHopper("rate " + (dir / "growing.csv") + " --follow --follow-idle-s 1 --out " + out);
+      test::RunHopper("rate " + (dir / "growing.csv") + " --follow --follow-idle-s 1.5 --out " + out);
   writer.join();
   EXPECT_EQ(followed.status, 0) << followed.err;
   EXPECT_THAT(followed.err, HasSubstr("stopped changing"));
