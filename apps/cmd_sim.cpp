@@ -50,6 +50,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
+#include "speed_error_note.hpp"
 #include "core/error.hpp"
 #include "core/hash.hpp"
 #include "core/log.hpp"
@@ -306,6 +307,7 @@ void PrintSummary(const sim::Scene& scene, const sim::RunResult& r, const std::s
                scene.name.c_str(), r.status.c_str(), q.c_str(), static_cast<long long>(r.grains), static_cast<long long>(r.steps),
                r.dt_s, r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
                r.particle_steps_per_s, json_path.c_str());
+  std::fprintf(stdout, "predicted error: %s\n", PredictedErrorNote(scene).c_str());  // speed_error_note.hpp
 }
 
 // An interrupted run: the frames so far beside the checkpoint, results.json with status

@@ -17,6 +17,7 @@ struct AppContext {
 void RegisterSim(CLI::App& app, AppContext& context);     // cmd_sim.cpp:   hopper sim SCENE.toml
 void RegisterBench(CLI::App& app, AppContext& context);   // cmd_bench.cpp: hopper bench
 void RegisterSweep(CLI::App& app, AppContext& context);   // cmd_sweep.cpp: hopper sweep SWEEP.toml
+void RegisterStudy(CLI::App& app, AppContext& context);   // cmd_study.cpp: hopper study speed-error SCENE
 void RegisterRate(CLI::App& app, AppContext& context);    // cmd_rate.cpp:  hopper rate (load-cell logs -> Q)
 void RegisterFit(CLI::App& app, AppContext& context);     // cmd_fit.cpp:   hopper fit beverloo|janda|width|...
 void RegisterTrack(CLI::App& app, AppContext& context);   // cmd_track.cpp: hopper track VIDEO

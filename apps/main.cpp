@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   apps::RegisterSim(app, context);
   apps::RegisterBench(app, context);
   apps::RegisterSweep(app, context);
+  apps::RegisterStudy(app, context);
   apps::RegisterRate(app, context);
   apps::RegisterFit(app, context);
   apps::RegisterTrack(app, context);

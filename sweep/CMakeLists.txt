@@ -4,7 +4,8 @@ add_library(hopperflow_sweep STATIC
   src/plan.cpp
   src/runner.cpp
   src/tables.cpp
-  src/mpi.cpp)
+  src/mpi.cpp
+  src/speed_error.cpp)
 add_library(hopperflow::sweep ALIAS hopperflow_sweep)
 target_include_directories(hopperflow_sweep PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_sweep PUBLIC hopperflow::core hopperflow::sim PRIVATE GSL::gsl fmt::fmt)

@@ -135,10 +135,11 @@ std::string SceneMessage(const std::string& what) {
   return std::regex_replace(what, prefix, "", std::regex_constants::format_first_only);
 }
 
-// Parses the effective scene (and checks the time step as hopper sim does); InputError as is.
-sim::Scene ParseEffective(const std::string& text) {
+// Parses the effective scene (and checks the time step as hopper sim does, with
+// --allow-unsafe-dt when the sweep allows it); InputError as is.
+sim::Scene ParseEffective(const std::string& text, bool allow_unsafe_dt) {
   sim::Scene scene = sim::ParseScene(text, kSceneName);
-  sim::CheckTimeStep(scene, false);
+  sim::CheckTimeStep(scene, allow_unsafe_dt);
   return scene;
 }
 
@@ -352,6 +353,7 @@ SweepPlan ParseSweep(const std::string& text, const std::string& path) {
     plan.duration_s = meta.Double("duration_s");
     meta.Check("duration_s", *plan.duration_s > 0 && *plan.duration_s <= 1e4, "0 < duration_s <= 10000");
   }
+  plan.allow_unsafe_dt = meta.Bool("allow_unsafe_dt", false);
   if (meta.Has("repeats")) {
     const std::int64_t n = meta.Int("repeats");
     meta.Check("repeats", n >= 1 && n <= 100000, "1 <= repeats <= 100000 (seeds 1 .. repeats)");
@@ -402,7 +404,7 @@ SweepPlan ParseSweep(const std::string& text, const std::string& path) {
                                    label, a.value_text, a.key));
     const std::string effective = EffectiveSceneText(base.text(), plan.scene_path, {a}, plan.seeds.front(), plan.duration_s);
     try {
-      ParseEffective(effective);
+      ParseEffective(effective, plan.allow_unsafe_dt);
     } catch (const InputError& e) {
       throw InputError(fmt::format("{}: {} = {}: {}", a.where, label, a.value_text, SceneMessage(e.what())));
     }
@@ -426,9 +428,10 @@ SweepPlan ParseSweep(const std::string& text, const std::string& path) {
       c.configuration = static_cast<int>(ci);
       c.assignments = plan.configurations[ci];
       c.seed = seed;
+      c.allow_unsafe_dt = plan.allow_unsafe_dt;
       c.scene_text = EffectiveSceneText(base.text(), plan.scene_path, c.assignments, seed, plan.duration_s);
       try {
-        c.scene = ParseEffective(c.scene_text);
+        c.scene = ParseEffective(c.scene_text, plan.allow_unsafe_dt);
       } catch (const InputError& e) {
         const std::string where = c.assignments.empty() ? path : c.assignments.front().where;
         throw InputError(fmt::format("{}: case {} ({}): {}", where, c.index, AssignmentList(c.assignments, seed), SceneMessage(e.what())));

@@ -6,6 +6,7 @@
 #include <signal.h>
 #include <spawn.h>
 #include <sys/file.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -100,6 +101,7 @@ StartResult StartCase(const SweepCase& c, const RunnerOptions& o, Child* child) 
   const std::string log = dir + "/sim.log";
   std::vector<std::string> args = {o.exe, "sim", dir + "/scene.toml", "--out", dir, "--threads", std::to_string(o.threads),
                                    "--quiet", resume ? "--resume" : "--force"};
+  if (c.allow_unsafe_dt) args.push_back("--allow-unsafe-dt");
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -134,13 +136,18 @@ StartResult StartCase(const SweepCase& c, const RunnerOptions& o, Child* child) 
   return StartResult::kStarted;
 }
 
-// Records how the child ended (exit.json) and releases the lock.
-CaseRun FinishCase(const Child& child, int wait_status, bool interrupted) {
+double CpuSeconds(const struct rusage& u) {
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+// Records how the child ended (exit.json: status, wall and CPU time) and releases the lock.
+CaseRun FinishCase(const Child& child, int wait_status, const struct rusage& usage, bool interrupted) {
   CaseRun r;
   r.index = child.index;
   r.ran = true;
   r.interrupted = interrupted;
   r.wall_s = std::chrono::duration<double>(Clock::now() - child.start).count();
+  r.cpu_s = CpuSeconds(usage);
   const std::string last = LastLine(child.dir + "/sim.log");
   if (WIFEXITED(wait_status)) {
     r.exit_status = WEXITSTATUS(wait_status);
@@ -160,6 +167,7 @@ CaseRun FinishCase(const Child& child, int wait_status, bool interrupted) {
                       {"interrupted", interrupted},
                       {"reason", r.reason},
                       {"wall_s", r.wall_s},
+                      {"cpu_s", r.cpu_s},
                       {"host", HostName()},
                       {"ended_utc", UtcNow()}};
   WriteJsonAtomic(child.dir + "/exit.json", j, true);
@@ -173,9 +181,10 @@ void StopChildren(std::vector<Child>* running, std::vector<CaseRun>* out) {
   for (const Child& c : *running) ::kill(c.pid, InterruptSignal());
   for (const Child& c : *running) {
     int st = 0;
-    while (::waitpid(c.pid, &st, 0) < 0 && errno == EINTR) {
+    struct rusage usage {};
+    while (::wait4(c.pid, &st, 0, &usage) < 0 && errno == EINTR) {
     }
-    out->push_back(FinishCase(c, st, true));
+    out->push_back(FinishCase(c, st, usage, true));
   }
   running->clear();
 }
@@ -223,8 +232,9 @@ CaseRun RunCase(const SweepCase& c, const RunnerOptions& o) {
   }
   for (;;) {
     int st = 0;
-    const pid_t p = ::waitpid(child.pid, &st, WNOHANG);
-    if (p == child.pid) return FinishCase(child, st, false);
+    struct rusage usage {};
+    const pid_t p = ::wait4(child.pid, &st, WNOHANG, &usage);
+    if (p == child.pid) return FinishCase(child, st, usage, false);
     if (InterruptSignal()) {
       std::vector<Child> running = {child};
       std::vector<CaseRun> out;
@@ -280,8 +290,9 @@ std::vector<CaseRun> RunLocal(const SweepPlan& plan, const std::vector<int>& ind
     bool ended = false;
     for (std::size_t i = 0; i < running.size();) {
       int ws = 0;
-      if (::waitpid(running[i].pid, &ws, WNOHANG) == running[i].pid) {
-        CaseRun r = FinishCase(running[i], ws, false);
+      struct rusage usage {};
+      if (::wait4(running[i].pid, &ws, WNOHANG, &usage) == running[i].pid) {
+        CaseRun r = FinishCase(running[i], ws, usage, false);
         if (r.exit_status == 0 && CaseComplete(running[i].dir)) ++st.done;
         else ++st.failed;
         out.push_back(std::move(r));

@@ -4,3 +4,8 @@
 hopper_add_test(sweep_plan_test SOURCES sweep_plan_test.cpp LIBS hopperflow::sweep LABELS unit)
 hopper_add_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS hopperflow::sweep hopperflow::fit TIMEOUT 1500)
 hopper_test_needs_hopper(sweep_cli_test)
+# The speed-against-error study: its analysis on synthetic results (unit) and hopper study
+# speed-error end to end on a tiny scene (cache, outputs, a planted bias found).
+hopper_add_test(speed_error_test SOURCES speed_error_test.cpp LIBS hopperflow::sweep LABELS unit)
+hopper_add_test(study_cli_test SOURCES study_cli_test.cpp LIBS hopperflow::fit fmt::fmt TIMEOUT 600)
+hopper_test_needs_hopper(study_cli_test)

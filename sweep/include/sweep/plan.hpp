@@ -4,7 +4,9 @@
 //
 // Sweep file:
 //   [sweep]  name, scene (path relative to the sweep file), combine = "cross" | "zip",
-//            seeds = [..] or repeats = N (seeds 1..N), duration_s (overrides time.duration_s)
+//            seeds = [..] or repeats = N (seeds 1..N), duration_s (overrides time.duration_s),
+//            allow_unsafe_dt = true (cases may step above the engine's stable bound: each
+//            hopper sim gets --allow-unsafe-dt)
 //   [vary]   "table.key" = [values]  or  = { start, stop, num }  (linear, both ends included)
 //   [[case]] "table.key" = value ...   explicit configurations; crossed with [vary] when both exist
 // Configurations: the [vary] combinations (cross: Cartesian product, the first key varying
@@ -53,6 +55,7 @@ struct SweepCase {
   std::string scene_text;           // effective scene (TOML), written to the case's scene.toml
   sim::Scene scene;                 // parsed and resolved
   std::string hash;                 // 64 hex characters
+  bool allow_unsafe_dt = false;     // [sweep] allow_unsafe_dt: run with --allow-unsafe-dt
 };
 
 struct SweepPlan {
@@ -62,6 +65,7 @@ struct SweepPlan {
   std::string combine;              // "cross" or "zip"
   std::vector<std::uint64_t> seeds;
   std::optional<double> duration_s;
+  bool allow_unsafe_dt = false;     // [sweep] allow_unsafe_dt (not part of the case hash: it changes no result)
   std::vector<std::string> keys;    // every key some configuration assigns, in file order (table columns)
   std::vector<std::vector<Assignment>> configurations;
   std::vector<SweepCase> cases;

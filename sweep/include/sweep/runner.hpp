@@ -4,7 +4,7 @@
 //
 // A case is complete when CASE/results.json exists and holds a status (hopper sim writes it last,
 // atomically); complete cases are never run again. Every start appends a line to CASE/runs.log;
-// every end writes CASE/exit.json (exit status or signal, the reason, wall time), so a failed case
+// every end writes CASE/exit.json (exit status or signal, the reason, wall and CPU time), so a failed case
 // is recorded and the sweep goes on. A lock file CASE/.lock (flock) keeps two sweeps sharing a
 // cache from running the same case at once.
 //
@@ -45,6 +45,7 @@ struct CaseRun {
   bool interrupted = false;  // ended because the sweep was interrupted
   std::string reason;      // "finished", "bad input: ...", "numerical failure: ...", "killed by signal 11 (Segmentation fault)"
   double wall_s = 0;
+  double cpu_s = 0;        // user + system CPU time of the child (wait4), s; in exit.json as cpu_s
 };
 
 // Runs one case and waits for it (MPI workers, --case-index). Never throws for a failing case.
