@@ -302,12 +302,11 @@ void PrintSummary(const sim::Scene& scene, const sim::RunResult& r, const std::s
   }
   std::fprintf(stdout,
                "scene: %s\nstatus: %s\nQ: %s\ngrains: %lld  steps: %lld  dt: %.3g s  simulated: %.4g s\n"
-               "max overlap: %.3g d  contacts/grain: %.2f  reinjected: %lld\nwall: %.1f s  particle-steps/s: %.3g\n"
-               "results: %s\n",
+               "max overlap: %.3g d  contacts/grain: %.2f  reinjected: %lld\nwall: %.1f s  particle-steps/s: %.3g\n",
                scene.name.c_str(), r.status.c_str(), q.c_str(), static_cast<long long>(r.grains), static_cast<long long>(r.steps),
                r.dt_s, r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
-               r.particle_steps_per_s, json_path.c_str());
-  std::fprintf(stdout, "predicted error: %s\n", PredictedErrorNote(scene).c_str());  // speed_error_note.hpp
+               r.particle_steps_per_s);
+  std::fprintf(stdout, "predicted error: %s\nresults: %s\n", PredictedErrorNote(scene).c_str(), json_path.c_str());  // speed_error_note.hpp
 }
 
 // An interrupted run: the frames so far beside the checkpoint, results.json with status

@@ -215,6 +215,11 @@ std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string
     if (r.is_discarded()) continue;
     t.simulated_s = Num(r, "simulated_s");
     t.wall_s = Num(r, "wall_s") + (r.contains("fill") ? Num(r["fill"], "wall_s") : 0.0);
+    std::ifstream runs(dir + "/runs.log");
+    std::string line;
+    int starts = 0;
+    while (std::getline(runs, line)) starts += !line.empty();
+    t.whole = starts <= 1;
     std::ifstream ex(dir + "/exit.json");
     const json e = json::parse(ex, nullptr, false);
     if (!e.is_discarded() && e.is_object()) t.cpu_s = Num(e, "cpu_s");
@@ -237,7 +242,7 @@ StudyResult AnalyseSpeedError(const SweepPlan& plan, const std::vector<StudySett
   const std::vector<ConfigurationRow> conf = SummariseConfigurations(plan, rows);
   bool all_cpu = true;  // one cost basis for the whole study
   for (const SweepCase& c : plan.cases)
-    if (rows[c.index].complete && !std::isfinite(timings[c.index].cpu_s)) all_cpu = false;
+    if (rows[c.index].complete && timings[c.index].whole && !std::isfinite(timings[c.index].cpu_s)) all_cpu = false;
   for (const StudySetting& s : settings) {
     SettingResult r;
     r.setting = s;
@@ -245,7 +250,7 @@ StudyResult AnalyseSpeedError(const SweepPlan& plan, const std::vector<StudySett
     r.cost_basis = all_cpu ? "cpu" : "wall";
     std::vector<double> cost;
     for (const SweepCase& c : plan.cases) {
-      if (c.configuration != s.configuration || !rows[c.index].complete) continue;
+      if (c.configuration != s.configuration || !rows[c.index].complete || !timings[c.index].whole) continue;
       const CaseTiming& t = timings[c.index];
       const double v = (all_cpu ? t.cpu_s : t.wall_s) / t.simulated_s;
       if (std::isfinite(v) && t.simulated_s > 0) cost.push_back(v);
@@ -361,6 +366,7 @@ json SpeedErrorJson(const SweepPlan& plan, const StudyResult& result, const std:
                      {"cpu_s", JsonNum(t.cpu_s)},
                      {"wall_s", JsonNum(t.wall_s)},
                      {"simulated_s", JsonNum(t.simulated_s)},
+                     {"timing_of_one_run", t.whole},
                      {"message", r.message}});
   }
   j["cases"] = cases;

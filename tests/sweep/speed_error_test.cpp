@@ -124,11 +124,14 @@ TEST(SpeedError, FailedRepeatsAreLeftOutAndWallIsTheFallback) {
   Synthetic s = Make({0, 0}, {0.001, 0.001}, {4, 2}, 3, &rng);
   s.rows[4].status = "clogged";            // setting 1, seed 2
   s.timings[1].cpu_s = NAN;                // a case without exit.json CPU time: the study uses wall
+  s.timings[5].cpu_s = 1e3;                // setting 1, seed 3: resumed (started twice): left out of the cost
+  s.timings[5].whole = false;
   const StudyResult r = AnalyseSpeedError(s.plan, s.settings, s.rows, s.timings, 0.01);
   EXPECT_EQ(r.settings[1].q.n_used, 2);
   EXPECT_NE(std::find(r.settings[1].q.flags.begin(), r.settings[1].q.flags.end(), "clogged_seed_2"), r.settings[1].q.flags.end());
   EXPECT_EQ(r.settings[1].cost_basis, "wall");
   EXPECT_NEAR(r.settings[1].cost_rel, 0.5, 0.02);
+  EXPECT_EQ(r.settings[1].cost_n, 2);
 }
 
 TEST(SpeedError, StudyPlanOfTheQuickScene) {

@@ -7,7 +7,8 @@
 //   Q ± se                 se = max(sd/√n, √(Σσ_i²)/n), grains/s
 //   r = ΔQ/Q_ref = Q/Q_ref − 1,   σ_r = (Q/Q_ref) √((se/Q)² + (se_ref/Q_ref)²)
 //   c = mean over repeats of CPU-s per simulated second (CPU of the whole hopper sim process,
-//       filling included, over the simulated flow time), σ_c = sd/√n (NaN for n = 1)
+//       filling included, over the simulated flow time), σ_c = sd/√n (NaN for n = 1); cases
+//       started more than once (resumed after an interruption) are left out of c
 //   c / c_ref ± (c/c_ref) √((σ_c/c)² + (σ_ref/c_ref)²)
 //   verdict, tolerance τ = 1 %:  |r| + 2σ_r < τ  -> "keeps |dQ/Q| < 1 %"
 //                                |r| − 2σ_r > τ  -> "dQ/Q beyond 1 %"
@@ -74,6 +75,7 @@ struct CaseTiming {
   double cpu_s = NAN;        // CPU of the hopper sim process (exit.json), s
   double wall_s = NAN;       // wall of filling + flow (results.json), s
   double simulated_s = NAN;  // simulated flow time (results.json), s
+  bool whole = true;         // one start only (runs.log): a resumed case's times are not one run's; left out of the cost
 };
 std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string& cache_dir);
 
