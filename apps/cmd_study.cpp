@@ -9,8 +9,8 @@
 //
 // Outputs: DIR/study.toml (the generated sweep file), DIR/speed_error.csv, DIR/speed_error.json,
 // DIR/table.md (what hopper report shows), the cases in CACHE/<hash>/ (CACHE = --cache, default
-// DIR/cases). Exit status: 0; 2 bad options or scene (nothing run), or DIR holds another study
-// (use --force); 3 some case failed (the tables are written); 130/143 interrupted.
+// DIR/cases). Exit status: 0; 2 bad options or scene (nothing run), or DIR holds the study of
+// another scene (use --force); 3 some case failed (the tables are written); 130/143 interrupted.
 #include <fmt/format.h>
 
 #include <filesystem>
@@ -63,6 +63,15 @@ std::optional<std::vector<double>> ParseList(const std::string& text, const char
   return values;
 }
 
+// The `scene = "..."` line of a study's sweep file.
+std::string SceneLine(const std::string& text) {
+  std::stringstream ss(text);
+  std::string line;
+  while (std::getline(ss, line))
+    if (line.rfind("scene = ", 0) == 0) return line;
+  return "";
+}
+
 void RunSpeedError(const StudyCliOptions& o, AppContext& context) {
   sweep::StudyOptions so;
   so.scene_path = o.scene;
@@ -76,11 +85,14 @@ void RunSpeedError(const StudyCliOptions& o, AppContext& context) {
 
   if (fs::exists(o.out) && !fs::is_directory(o.out)) throw InputError(fmt::format("--out {}: exists and is not a directory", o.out));
   const std::string sweep_path = (fs::path(o.out) / "study.toml").string();
+  // DIR belongs to the study of one scene: other options (more repeats, other values) share its
+  // cache and are fine; another scene's study is not replaced without --force.
   if (std::ifstream in(sweep_path); in && !o.force) {
     std::stringstream old;
     old << in.rdbuf();
-    if (old.str() != sp.sweep_text)
-      throw InputError(fmt::format("{}: holds another study (other scene or options); use another --out or --force", sweep_path));
+    if (SceneLine(old.str()) != SceneLine(sp.sweep_text))
+      throw InputError(fmt::format("{}: holds the study of another scene ({}); use another --out or --force", sweep_path,
+                                   SceneLine(old.str())));
   }
   fs::create_directories(o.out);
   WriteTextAtomic(sweep_path, sp.sweep_text, /*force=*/true);
@@ -163,7 +175,7 @@ void RegisterStudy(CLI::App& app, AppContext& context) {
   cmd->add_option("--duration-s", o->duration_s, "simulated flow time of every case, s (default: the scene's time.duration_s)");
   cmd->add_option("--jobs", o->jobs, "cases at once, one thread each (default: the number of cores)")->check(CLI::Range(1, 1024));
   cmd->add_option("--cache", o->cache, "run cache, may be shared with sweeps (default OUT/cases)");
-  cmd->add_flag("--force", o->force, "replace the study in OUT by another one (other scene or options)");
+  cmd->add_flag("--force", o->force, "replace the study of another scene in OUT");
   cmd->callback([o, &context] { RunSpeedError(*o, context); });
 }
 

@@ -6,7 +6,7 @@
 //   - a bias is planted in the cache (the dt cases' Q set 10 % above the reference's, the skin
 //     cases' 0.2 % above, all with a small σ_Q): the second run starts no case (all from the cache)
 //     and finds ΔQ/Q = +10 % (beyond 1 %) and +0.2 % (keeps |ΔQ/Q| < 1 %);
-//   - another study in the same --out is refused (exit 2) without --force;
+//   - the study of another scene in the same --out is refused (exit 2) without --force;
 //   - hopper sim at dt = 2 x the reference step prints that setting's ΔQ/Q from the study.
 // Nothing here depends on timing.
 #include <gtest/gtest.h>
@@ -121,10 +121,12 @@ TEST(StudyCli, SpeedErrorRunsCachesAndFindsAPlantedBias) {
   EXPECT_NEAR(j["settings"][3]["dQ_rel"].get<double>(), 0.002, 1e-9);
   EXPECT_EQ(j["settings"][3]["verdict"], "keeps |dQ/Q| < 1 %");
 
-  // Another study into the same folder: refused, nothing run.
-  r = test::RunHopper("--quiet study speed-error " + scene_path + " --out " + out + " --repeats 3 --duration-s 0.15");
+  // The study of another scene into the same folder: refused, nothing run.
+  std::ofstream(dir / "other.toml") << scene;
+  r = test::RunHopper("--quiet study speed-error " + (dir / "other.toml") + " --out " + out + " --repeats 2 --duration-s 0.15");
   EXPECT_EQ(r.status, 2) << r.out << r.err;
-  EXPECT_NE(r.err.find("holds another study"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("holds the study of another scene"), std::string::npos) << r.err;
+  EXPECT_EQ(Starts(out + "/cases"), 8);
 
   // hopper sim at the study's dt setting prints that setting's predicted error.
   const double dt = j["settings"][1]["dt_s"].get<double>();
