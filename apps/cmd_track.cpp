@@ -5,7 +5,9 @@
 // Outputs (--out FILE.h5, default <video name>_tracks.h5 in the current directory):
 //   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
 //   FILE.json   summary: frames, beads per frame, tracks, mean track length, frames/s processed,
-//               Q ± se (grains/s), provenance
+//               Q ± se (grains/s), the outlet profile's centre values and Janda nu, provenance
+//   FILE_outlet_profile.csv  (with an [outlet]) v_y, phi and number flux per bin across the outlet,
+//               raw and normalised (exp/video/outlet_profile.hpp); also /outlet_profile in FILE.h5
 // A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
 // Exit status: 0 ok; 2 bad input (unreadable video, bad key, a scale that makes no sense, no bead
 // found) with nothing written; existing outputs are kept unless --force.
@@ -18,6 +20,7 @@
 #include "core/config.hpp"
 #include "core/error.hpp"
 #include "core/output.hpp"
+#include "cg/profile_io.hpp"
 #include "core/provenance.hpp"
 #include "exp/video/tracking.hpp"
 #include "progress.hpp"
@@ -38,6 +41,8 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   const std::string json_path = fs::path(h5_path).replace_extension(".json").string();
   CheckOutputWritable(h5_path, cli.force);
   CheckOutputWritable(json_path, cli.force);
+  const std::string profile_path = (fs::path(h5_path).parent_path() / (fs::path(h5_path).stem().string() + "_outlet_profile.csv")).string();
+  CheckOutputWritable(profile_path, cli.force);
   const ConfigFile config = ConfigFile::Load(cli.config);
   video::FrameSource source(cli.video);
   const video::TrackOptions options = video::ReadTrackOptions(config, source);
@@ -76,8 +81,21 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
                       {"block_frames", s.flow.block_frames}};
   }
   j["outputs"] = {{"h5", h5_path}};
+  if (s.has_flow) {
+    const cg::OutletProfile& p = s.profile.profile;
+    j["outlet_profile"] = {{"ok", s.profile.ok},
+                           {"message", s.profile.message},
+                           {"bins", p.x_m.size()},
+                           {"bin_mm", s.profile.bin_m * 1e3},
+                           {"band_mm", s.profile.options.band_m * 1e3},
+                           {"phi_c", p.phi_c},
+                           {"vy_c_m_s", p.vy_c_m_s},
+                           {"janda", cg::ToJson(s.profile.janda)}};
+    j["outputs"]["outlet_profile_csv"] = profile_path;
+  }
   j["provenance"] = ToJson(provenance);
   h5.Commit();
+  if (s.has_flow) video::WriteOutletProfileCsv(profile_path, s.profile, cli.force);
   WriteJsonAtomic(json_path, j, cli.force);
 
   fmt::print("frames              {}\n", s.frames);
@@ -88,7 +106,12 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   if (s.has_flow)
     fmt::print("flow rate Q         {:.1f} +- {:.1f} grains/s ({} crossings in {:.4g} s)\n", s.flow.q_grains_s, s.flow.q_se_grains_s,
                s.flow.crossings, s.flow.duration_s);
-  fmt::print("outputs             {} {}\n", h5_path, json_path);
+  if (s.has_flow) {
+    const cg::OutletProfile& p = s.profile.profile;
+    fmt::print("outlet profile      {} bins, v_c = {:.3g} +- {:.2g} m/s, phi_c = {:.3g} +- {:.2g}{}\n", p.x_m.size(), p.vy_c_m_s,
+               p.vy_c_m_s_se, p.phi_c, p.phi_c_se, s.profile.ok ? "" : " (" + s.profile.message + ")");
+  }
+  fmt::print("outputs             {} {}{}\n", h5_path, json_path, s.has_flow ? " " + profile_path : "");
 }
 
 }  // namespace

@@ -22,22 +22,6 @@ std::string Num(double v) {
   return s.str();
 }
 
-// Linear interpolation of a row (values at cell centres) at x, with the standard error
-// interpolated with the same weights (the two cells treated as independent).
-void InterpolateRow(const Fields& f, const std::vector<double>& v, const std::vector<double>& se, int row, double x,
-                    double* value, double* value_se) {
-  const Grid& g = f.grid;
-  double u = (x - g.x0_m) / g.dx_m - 0.5;
-  u = std::clamp(u, 0.0, static_cast<double>(g.nx - 1));
-  const int i0 = std::min(static_cast<int>(std::floor(u)), g.nx - 1);
-  const int i1 = std::min(i0 + 1, g.nx - 1);
-  const double t = u - i0;
-  const double a = v[f.Index(i0, row)], b = v[f.Index(i1, row)];
-  *value = (1.0 - t) * a + t * b;
-  const double sa = se[f.Index(i0, row)], sb = se[f.Index(i1, row)];
-  *value_se = std::sqrt((1.0 - t) * (1.0 - t) * sa * sa + t * t * sb * sb);
-}
-
 }  // namespace
 
 OutletProfile ExtractOutletProfile(const Fields& f, double centre_x_m, double outlet_width_m, int row) {
@@ -73,20 +57,50 @@ OutletProfile ExtractOutletProfile(const Fields& f, double centre_x_m, double ou
   if (p.x_m.empty())
     throw InputError("outlet profile: no cell centre lies within the outlet (width " + Num(outlet_width_m) +
                      " m, cells of " + Num(g.dx_m) + " m)");
-  InterpolateRow(f, f.packing_fraction, f.packing_fraction_se, row, centre_x_m, &p.phi_c, &p.phi_c_se);
-  InterpolateRow(f, f.vy_m_s, f.vy_m_s_se, row, centre_x_m, &p.vy_c_m_s, &p.vy_c_m_s_se);
+  NormaliseOutletProfile(&p);
+  return p;
+}
+
+void CentreValue(const std::vector<double>& x, const std::vector<double>& v, const std::vector<double>& se, double x_c,
+                 double* value, double* value_se) {
+  *value = *value_se = kNaN;
+  std::vector<std::size_t> k;  // the points with a finite value
+  for (std::size_t i = 0; i < x.size() && i < v.size(); ++i)
+    if (std::isfinite(v[i])) k.push_back(i);
+  if (k.empty()) return;
+  auto err = [&](std::size_t i) { return i < se.size() ? se[i] : kNaN; };
+  if (x_c <= x[k.front()] || k.size() == 1) {
+    *value = v[k.front()], *value_se = err(k.front());
+    return;
+  }
+  if (x_c >= x[k.back()]) {
+    *value = v[k.back()], *value_se = err(k.back());
+    return;
+  }
+  std::size_t j = 1;
+  while (x[k[j]] < x_c) ++j;
+  const std::size_t i0 = k[j - 1], i1 = k[j];
+  const double t = (x_c - x[i0]) / (x[i1] - x[i0]);
+  *value = (1.0 - t) * v[i0] + t * v[i1];
+  *value_se = std::sqrt((1.0 - t) * (1.0 - t) * err(i0) * err(i0) + t * t * err(i1) * err(i1));
+}
+
+void NormaliseOutletProfile(OutletProfile* profile) {
+  OutletProfile& p = *profile;
+  CentreValue(p.x_m, p.phi, p.phi_se, p.centre_x_m, &p.phi_c, &p.phi_c_se);
+  CentreValue(p.x_m, p.vy_m_s, p.vy_m_s_se, p.centre_x_m, &p.vy_c_m_s, &p.vy_c_m_s_se);
   if (!(p.phi_c > 0))
     throw InputError("outlet profile: packing fraction at the outlet centre is " + Num(p.phi_c) +
                      " (no grains in the band at y = " + Num(p.y_band_m) + " m)");
   if (p.vy_c_m_s == 0.0)
     throw InputError("outlet profile: v_y at the outlet centre is 0 (no flow in the band at y = " + Num(p.y_band_m) +
                      " m)");
+  p.x_over_R.clear(), p.phi_over_phi_c.clear(), p.v_over_v_c.clear();
   for (std::size_t k = 0; k < p.x_m.size(); ++k) {
-    p.x_over_R.push_back((p.x_m[k] - centre_x_m) / radius);
+    p.x_over_R.push_back((p.x_m[k] - p.centre_x_m) / p.radius_m);
     p.phi_over_phi_c.push_back(p.phi[k] / p.phi_c);
     p.v_over_v_c.push_back(p.vy_m_s[k] / p.vy_c_m_s);
   }
-  return p;
 }
 
 JandaFit FitJanda(const OutletProfile& p, double max_abs_x_over_R) {

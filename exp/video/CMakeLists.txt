@@ -5,6 +5,7 @@ add_library(hopperflow_exp_video STATIC
   src/locate.cpp
   src/link.cpp
   src/analyse.cpp
+  src/outlet_profile.cpp
   src/frame_source.cpp
   src/track_io.cpp
   src/tracking.cpp

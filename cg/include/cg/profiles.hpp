@@ -52,6 +52,18 @@ struct OutletProfile {
 // InputError when the outlet does not lie inside the grid, or phi_c / v_c is zero.
 OutletProfile ExtractOutletProfile(const Fields& fields, double centre_x_m, double outlet_width_m, int row = 0);
 
+// The centre values and normalised forms of a profile whose points (x_m, phi, vy_m_s with their
+// standard errors), centre_x_m and radius_m are set: phi_c, v_c by CentreValue over the points,
+// then x/R, phi/phi_c, v/v_c. The one definition used by ExtractOutletProfile and by the video's
+// profile from tracks (exp/video/outlet_profile.hpp). InputError when phi_c <= 0 or v_c = 0.
+void NormaliseOutletProfile(OutletProfile* profile);
+
+// Value at x_c of a profile sampled at increasing x: linear interpolation between the two points
+// with finite values that bracket x_c (the end point when x_c lies outside), its standard error
+// with the same weights (the two points independent). NaN when no value is finite.
+void CentreValue(const std::vector<double>& x, const std::vector<double>& v, const std::vector<double>& se, double x_c,
+                 double* value, double* value_se);
+
 struct JandaFit {
   bool ok = false;
   std::string message;   // why not ok

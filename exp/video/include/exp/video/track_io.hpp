@@ -10,6 +10,7 @@
 //   /fields/...      cg::WriteFields layout (same as the simulation's fields);
 //   /flow_rate       attributes Q_grains_per_s, Q_se_grains_per_s, crossings, duration_s,
 //                    block_frames, line_y_px, x0_px, x1_px; dataset crossings_per_frame [frames];
+//   /outlet_profile  outlet profile from the tracks (exp/video/outlet_profile.hpp layout);
 //   root attributes: provenance (core/h5.hpp WriteProvenance) and the summary numbers.
 //
 // The truth file of a synthetic clip (`hopper synth video`) holds /truth/frame, /truth/id,

@@ -15,6 +15,9 @@
 //   [link]    search_radius_px (default 0.5 diameter_px), memory_frames = 2,
 //             prior_velocity_px_frame = [vx, vy], neighbour_velocity_radius_px, search = "grid" | "brute"
 //   [outlet]  y_px, x0_px, x1_px (optional table: the line whose crossings give Q)
+//   [profile] band_mm = bead_diameter_mm, bin_mm = bead_diameter_mm, x0_px, x1_px (default:
+//             the [outlet] line's) — the outlet profile from the tracks (exp/video/outlet_profile.hpp),
+//             made whenever there is an [outlet]; the table only changes its defaults
 //   [fields]  cell_mm = 2.0, kernel = "lucy" | "gauss", width_mm = 4.0, block_frames = 50
 //             (optional table: the cg grid covers the frame)
 //
@@ -35,6 +38,7 @@
 #include "exp/video/frame_source.hpp"
 #include "exp/video/link.hpp"
 #include "exp/video/locate.hpp"
+#include "exp/video/outlet_profile.hpp"
 
 namespace hopper::video {
 
@@ -45,6 +49,7 @@ struct TrackOptions {
   double bead_diameter_m = 2e-3;
   bool has_outlet = false;
   OutletLine outlet;
+  OutletProfileOptions profile;  // set with the outlet
   bool has_fields = false;
   cg::Options fields;
   std::int64_t first_frame = 0, max_frames = 0;
@@ -62,6 +67,7 @@ struct TrackSummary {
   double frames_per_s = 0.0;       // processing speed (decode + locate + link + analyse + write)
   bool has_flow = false;
   FlowRateResult flow;
+  VideoOutletProfile profile;  // with the flow rate (has_flow)
   LinkStats link_stats;
 };
 
