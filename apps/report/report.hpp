@@ -64,6 +64,7 @@ struct ReportData {
   std::vector<ProfileArrays> sim_transition; // ΔV(h) profiles, parallel to runs
   std::vector<FieldMap> sim_fields;          // parallel to runs (empty: none)
   std::vector<FieldMap> video_fields;        // parallel to json["video"]["clips"]
+  std::vector<ProfileArrays> video_profiles; // /outlet_profile of tracks.h5, parallel to clips (empty: none)
   std::vector<Trace> traces;                 // one per lab configuration
   std::vector<std::vector<double>> posterior_samples;  // calibration.h5 /posterior/samples (thinned)
 };

@@ -352,6 +352,7 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
 Figure FieldMaps(const ReportData& data, const std::string& dir, const std::string& gp);
 Figure TransitionHeight(const ReportData& data, const std::string& dir, const std::string& gp);
 Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, const std::string& gp);
+Figure CalibrationMisfit(const ReportData& data, const std::string& dir, const std::string& gp);
 Figure LoadcellTraces(const ReportData& data, const std::string& dir, const std::string& gp);
 
 std::vector<Figure> MakeFigures(ReportData* data, const std::string& dir, const std::string& gnuplot, bool force) {
@@ -360,7 +361,7 @@ std::vector<Figure> MakeFigures(ReportData* data, const std::string& dir, const 
   std::vector<Figure> figs;
   using Maker = Figure (*)(const ReportData&, const std::string&, const std::string&);
   for (Maker m : std::initializer_list<Maker>{QAgainstWb, Collapse, QAgainstD, OutletProfiles, FieldMaps,
-                                             TransitionHeight, CalibrationDiagnostics, LoadcellTraces})
+                                             TransitionHeight, CalibrationDiagnostics, CalibrationMisfit, LoadcellTraces})
     figs.push_back(m(*data, dir, gnuplot));
   json list = json::array();
   const std::string base = fs::path(dir).filename().string();

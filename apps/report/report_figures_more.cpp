@@ -6,6 +6,7 @@
 #include <cmath>
 #include <set>
 
+#include "cg/profiles.hpp"
 #include "report/figure_builder.hpp"
 #include "report/report.hpp"
 
@@ -29,84 +30,135 @@ double At(const std::vector<double>* v, std::size_t i) { return v && i < v->size
 
 }  // namespace
 
-// Outlet profiles v_y, φ, flux (raw, top row) and normalised by their centre values against x/R
-// with Janda's forms (bottom row), for every simulation with an /outlet_profile.
+namespace {
+
+// One profile as a data block: raw columns (x in mm, v_y, φ, number flux J in grains/(mm s)) and
+// the normalised forms against x/R; J_c by cg::CentreValue at x/R = 0 (the definition of the
+// other centre values, cg/profiles.hpp), the same for the simulation and the video.
+Block ProfileBlock(const ProfileArrays& p, const std::string& what, const std::vector<double>& number_flux,
+                   const std::vector<double>& number_flux_se, double v_c, double phi_c) {
+  Block blk{what,
+            {"x_mm", "vy_m_s", "vy_se_m_s", "phi", "phi_se", "number_flux_grains_per_mm_s", "number_flux_se_grains_per_mm_s",
+             "x_over_R", "v_over_v_c", "phi_over_phi_c", "flux_over_flux_c", "v_over_v_c_se", "phi_over_phi_c_se",
+             "flux_over_flux_c_se"}};
+  const auto* x = Col(p, "x_m");
+  const auto* xr = Col(p, "x_over_R");
+  double j_c = NAN, j_c_se = NAN;
+  if (xr) cg::CentreValue(*xr, number_flux, number_flux_se, 0.0, &j_c, &j_c_se);
+  for (std::size_t i = 0; i < x->size(); ++i) {
+    const double j = i < number_flux.size() ? number_flux[i] : NAN, j_se = i < number_flux_se.size() ? number_flux_se[i] : NAN;
+    blk.rows.push_back({(*x)[i] * 1e3, At(Col(p, "vy_m_s"), i), At(Col(p, "vy_m_s_se"), i), At(Col(p, "packing_fraction"), i),
+                        At(Col(p, "packing_fraction_se"), i), j, j_se, At(xr, i), At(Col(p, "v_over_v_c"), i),
+                        At(Col(p, "phi_over_phi_c"), i), j / j_c, At(Col(p, "vy_m_s_se"), i) / std::abs(v_c),
+                        At(Col(p, "packing_fraction_se"), i) / phi_c, j_se / std::abs(j_c)});
+  }
+  return blk;
+}
+
+struct ProfilePanels {
+  std::string vy, phi, flux, vy_n, phi_n, flux_n;
+  void Add(int i, const std::string& style, const std::string& title) {
+    auto one = [&](const char* cols) { return fmt::format("dat index {} using {} with yerrorbars {} title '{}', ", i, cols, style, Gp(title)); };
+    vy += one("1:2:3"), phi += one("1:4:5"), flux += one("1:6:7"), vy_n += one("8:9:12"), phi_n += one("8:10:13"), flux_n += one("8:11:14");
+  }
+};
+
+}  // namespace
+
+// Outlet profiles v_y, φ, number flux (raw, top row) and normalised by their centre values
+// against x/R with Janda's forms (bottom row): every simulation with an /outlet_profile and every
+// tracked video with one, on the same axes.
 Figure OutletProfiles(const ReportData& data, const std::string& dir, const std::string& gp) {
   const json& r = data.json;
-  Builder b("outlet_profiles", "Outlet profiles of v_y, φ and flux", 1100, 700);
-  struct Panel { std::string raw, norm; };
-  Panel vy, phi, flux;
-  std::string caption = "Simulation: /outlet_profile of results.h5 (cg/profile_io.hpp layout), error bars ± one standard error. ";
-  const char* colours[] = {"#c0392b", "#8e44ad", "#d35400", "#2c3e50"};
+  Builder b("outlet_profiles", "Outlet profiles of v_y, φ and flux, simulation and video", 1100, 760);
+  ProfilePanels panels;
+  std::string caption = "Error bars ± one standard error. ";
+  const char* sim_colours[] = {"#c0392b", "#8e44ad", "#d35400", "#7f1d1d"};
+  const char* video_colours[] = {"#1f4e9a", "#138d75", "#2e86c1", "#5b2c6f"};
   double nu_plot = NAN;
+  std::string nu_from;
   if (r.contains("sim"))
     for (std::size_t k = 0; k < data.sim_profiles.size(); ++k) {
       const ProfileArrays& p = data.sim_profiles[k];
       const auto* x = Col(p, "x_m");
       if (!x || x->empty()) continue;
       const json& run = r["sim"]["runs"][k];
-      Block blk{"simulation " + RunLabel(run) + ": outlet profile",
-                {"x_mm", "vy_m_s", "vy_se_m_s", "phi", "phi_se", "flux_kg_m_s", "flux_se_kg_m_s", "x_over_R", "v_over_v_c",
-                 "phi_over_phi_c", "flux_over_flux_c", "v_over_v_c_se", "phi_over_phi_c_se", "flux_over_flux_c_se"}};
-      // Centre value of the flux: linear interpolation at x/R = 0.
-      const auto* xr = Col(p, "x_over_R");
-      const auto* fl = Col(p, "flux_kg_m_s");
-      double flux_c = NAN;
-      for (std::size_t i = 0; xr && fl && i + 1 < xr->size(); ++i)
-        if ((*xr)[i] <= 0 && (*xr)[i + 1] >= 0) {
-          const double t = (*xr)[i + 1] > (*xr)[i] ? -(*xr)[i] / ((*xr)[i + 1] - (*xr)[i]) : 0;
-          flux_c = (*fl)[i] + t * ((*fl)[i + 1] - (*fl)[i]);
-        }
-      // Standard errors of the normalised forms: the point's own error over the centre value.
-      const double v_c = Get(run["fields"]["outlet_profile"], "vy_c_m_s"), phi_c = Get(run["fields"]["outlet_profile"], "phi_c");
-      for (std::size_t i = 0; i < x->size(); ++i)
-        blk.rows.push_back({(*x)[i] * 1e3, At(Col(p, "vy_m_s"), i), At(Col(p, "vy_m_s_se"), i), At(Col(p, "packing_fraction"), i),
-                            At(Col(p, "packing_fraction_se"), i), At(fl, i), At(Col(p, "flux_kg_m_s_se"), i), At(xr, i),
-                            At(Col(p, "v_over_v_c"), i), At(Col(p, "phi_over_phi_c"), i), At(fl, i) / flux_c,
-                            At(Col(p, "vy_m_s_se"), i) / std::abs(v_c), At(Col(p, "packing_fraction_se"), i) / phi_c,
-                            At(Col(p, "flux_kg_m_s_se"), i) / std::abs(flux_c)});
-      const int i = b.Add(blk);
-      const char* c = colours[k % 4];
+      // Number flux J = j / m̄ (the mass flux over the mean grain mass), in grains/(mm s).
+      const double m = Get(run, "mean_grain_mass_kg");
+      std::vector<double> j, j_se;
+      for (std::size_t i = 0; i < x->size(); ++i) {
+        j.push_back(At(Col(p, "flux_kg_m_s"), i) / m * 1e-3);
+        j_se.push_back(At(Col(p, "flux_kg_m_s_se"), i) / m * 1e-3);
+      }
+      const json& op = run["fields"].value("outlet_profile", json::object());
       const std::string t = "sim " + run.value("name", std::string());
-      vy.raw += fmt::format("dat index {} using 1:2:3 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
-      phi.raw += fmt::format("dat index {} using 1:4:5 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
-      flux.raw += fmt::format("dat index {} using 1:6:7 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
-      vy.norm += fmt::format("dat index {} using 8:9:12 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
-      phi.norm += fmt::format("dat index {} using 8:10:13 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
-      flux.norm += fmt::format("dat index {} using 8:11:14 with yerrorbars pt 7 ps 0.5 lc rgb '{}' title '{}', ", i, c, t);
+      const int i = b.Add(ProfileBlock(p, "simulation " + RunLabel(run) + ": outlet profile", j, j_se, Get(op, "vy_c_m_s"), Get(op, "phi_c")));
+      panels.Add(i, fmt::format("pt 7 ps 0.5 lc rgb '{}'", sim_colours[k % 4]), t);
       const json janda = run["fields"].value("janda", json::object());
-      if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = Get(janda, "nu");
-      caption += fmt::format("{}: {}/results.h5", t, Shown(r, run.value("dir", std::string())));
+      if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = Get(janda, "nu"), nu_from = t;
+      caption += fmt::format("{}: /outlet_profile of {}/results.h5", t, Shown(r, run.value("dir", std::string())));
+      caption += std::isfinite(m) ? fmt::format(", J = j / m̄ with m̄ = {} mg", FormatNumber(m * 1e6, 3)) : ", no mean grain mass in results.json (no J)";
       caption += janda.value("ok", false) ? fmt::format(", Janda ν = {}. ", FormatPm(Get(janda, "nu"), Get(janda, "nu_se")))
                                           : fmt::format(" (no Janda ν: {}). ", janda.value("message", std::string("not fitted")));
     }
-  if (b.empty()) return b.Missing("no simulation with an outlet profile (a [fields] table in the scene, docs/scene.md)");
+  int videos = 0;
+  if (r.contains("video"))
+    for (std::size_t k = 0; k < data.video_profiles.size(); ++k) {
+      const ProfileArrays& p = data.video_profiles[k];
+      const auto* x = Col(p, "x_m");
+      const json& clip = r["video"]["clips"][k];
+      const std::string name = clip.value("name", std::string());
+      if (!x || x->empty()) continue;
+      const json& op = clip["outlet_profile"];
+      if (Get(op, "ok") != 1) {
+        caption += fmt::format("Video {}: no profile drawn ({}). ", name, op.value("message", std::string("not made")));
+        continue;
+      }
+      std::vector<double> j, j_se;
+      for (std::size_t i = 0; i < x->size(); ++i) {
+        j.push_back(At(Col(p, "number_flux_per_m_s"), i) * 1e-3);
+        j_se.push_back(At(Col(p, "number_flux_per_m_s_se"), i) * 1e-3);
+      }
+      const int i = b.Add(ProfileBlock(p, "video " + name + ": outlet profile from tracks", j, j_se, Get(op, "vy_c_m_s"), Get(op, "phi_c")));
+      panels.Add(i, fmt::format("pt 6 ps 0.7 lc rgb '{}'", video_colours[videos++ % 4]), "video " + name);
+      const std::string shown = Shown(r, op.value("csv", clip.value("file", std::string())));
+      caption += fmt::format("Video {}: /outlet_profile of {}{} (tracked beads in a {} mm band above the outlet line, bins of {} mm)",
+                             name, Shown(r, clip.value("file", std::string())), op.contains("csv") ? " and " + shown : std::string(),
+                             FormatNumber(Get(op, "band_m") * 1e3, 3), FormatNumber(Get(op, "bin_m") * 1e3, 3));
+      caption += Get(op, "janda_ok") == 1 ? fmt::format(", Janda ν = {}. ", FormatPm(Get(op, "janda_nu"), Get(op, "janda_nu_se")))
+                                         : fmt::format(" (no Janda ν: {}). ", op.value("janda_message", std::string("not fitted")));
+    }
+  if (b.empty()) return b.Missing("no simulation with an outlet profile (a [fields] table in the scene, docs/scene.md) and no tracked video with one (an [outlet] in track.toml)");
+  if (videos == 0) caption += "No tracked video with an outlet profile (hopper track with an [outlet] writes one). ";
   // Janda's self-similar forms: v/v_c = sqrt(1 - (x/R)^2), φ/φ_c = (1 - (x/R)^2)^(1/ν).
-  Block janda{"Janda et al. (2012) forms; nu of the first simulation", {"x_over_R", "sqrt_1_minus_x2", "phi_form", "flux_form"}};
+  Block janda{"Janda et al. (2012) forms; nu of " + (nu_from.empty() ? std::string("none") : nu_from),
+              {"x_over_R", "sqrt_1_minus_x2", "phi_form", "flux_form"}};
   for (int k = 0; k <= 100; ++k) {
     const double x = -1 + 2.0 * k / 100, s = std::max(0.0, 1 - x * x);
     const double pf = std::isfinite(nu_plot) && nu_plot > 0 ? std::pow(s, 1 / nu_plot) : NAN;
     janda.rows.push_back({x, std::sqrt(s), pf, std::sqrt(s) * pf});
   }
   const int ij = b.Add(janda);
-  vy.norm += fmt::format("dat index {} using 1:2 with lines lc rgb '#555555' title '√(1−(x/R)^2)', ", ij);
+  panels.vy_n += fmt::format("dat index {} using 1:2 with lines lc rgb '#555555' title '√(1−(x/R)^2)', ", ij);
   if (std::isfinite(nu_plot)) {
-    phi.norm += fmt::format("dat index {} using 1:3 with lines lc rgb '#555555' title '(1−(x/R)^2)^{{1/ν}}, ν = {}', ", ij,
-                            FormatNumber(nu_plot, 3));
-    flux.norm += fmt::format("dat index {} using 1:4 with lines lc rgb '#555555' title 'product of both', ", ij);
+    panels.phi_n += fmt::format("dat index {} using 1:3 with lines lc rgb '#555555' title '(1−(x/R)^2)^{{1/ν}}, ν = {}', ", ij,
+                                FormatNumber(nu_plot, 3));
+    panels.flux_n += fmt::format("dat index {} using 1:4 with lines lc rgb '#555555' title 'product of both', ", ij);
   }
   auto trim = [](std::string s) { return s.substr(0, s.size() - 2); };
-  b.Script("set multiplot layout 2,3 margins 0.07,0.98,0.09,0.95 spacing 0.07,0.12\nset key top center font ',9'");
-  b.Script("set xlabel 'x (mm)'\nset ylabel 'v_y (m/s)'\nplot " + trim(vy.raw));
-  b.Script("set ylabel 'φ'\nplot " + trim(phi.raw));
-  b.Script("set ylabel 'flux j = ρ v_y (kg/(m s))'\nplot " + trim(flux.raw));
-  b.Script("set key bottom center\nset xlabel 'x / R'\nset xrange [-1.05:1.05]\nset yrange [0:1.4]\nset ylabel 'v_y / v_c'\nplot " + trim(vy.norm));
-  b.Script("set ylabel 'φ / φ_c'\nplot " + trim(phi.norm));
-  b.Script("set ylabel 'j / j_c'\nplot " + trim(flux.norm));
+  b.Script("set multiplot layout 2,3 margins 0.07,0.98,0.08,0.97 spacing 0.07,0.1\nset key top center font ',9' samplen 1 spacing 0.9");
+  b.Script("set xlabel 'x (mm)'\nset ylabel 'v_y (m/s)'\nset offsets 0, 0, graph 0.45, 0\nplot " + trim(panels.vy));
+  b.Script("set ylabel 'φ'\nset offsets 0, 0, 0, graph 0.45\nset key bottom center\nplot " + trim(panels.phi));
+  b.Script("set ylabel 'number flux J (grains/(mm s))'\nset offsets 0, 0, graph 0.45, 0\nset key top center\nplot " + trim(panels.flux));
+  b.Script("set offsets 0, 0, 0, 0\nset key bottom center\nset xlabel 'x / R'\nset xrange [-1.05:1.05]\nset yrange [0:1.6]\nset ylabel 'v_y / v_c'\nplot " +
+           trim(panels.vy_n));
+  b.Script("set ylabel 'φ / φ_c'\nplot " + trim(panels.phi_n));
+  b.Script("set ylabel 'J / J_c'\nplot " + trim(panels.flux_n));
   b.Script("unset multiplot");
   b.fig().caption = caption +
-                    "Top: raw profiles across the outlet; bottom: normalised by the centre values against x/R, with "
-                    "Janda's self-similar forms. Video: tracks.h5 holds no outlet profile, so none is drawn from the video.";
+                    "Top: raw profiles across the outlet (v_y and J negative downwards); bottom: normalised by the centre values "
+                    "(interpolated at the outlet centre, cg::NormaliseOutletProfile for both) against x/R, with Janda's "
+                    "self-similar forms. Filled points: simulation; open circles: video.";
   return b.Render(dir, gp);
 }
 
@@ -244,6 +296,41 @@ bool Theta(const json& run, const std::vector<std::string>& names, double* a, do
   return std::isfinite(*a) && std::isfinite(*c);
 }
 
+// The 95 % ellipse of the calibrated parameters from their σ and correlation (calibration.json
+// "parameters", "correlation"): chi2(2 dof, 0.95) = 5.991; 101 points, the first at angle 0.
+Block PosteriorEllipse(const json& c, const std::vector<std::string>& names) {
+  Block ellipse{"95 % ellipse of the calibrated parameters (sigma, correlation)", {names[0], names[1]}};
+  const double m0 = Get(c["parameters"][0], "value"), m1 = Get(c["parameters"][1], "value");
+  const double s0 = Get(c["parameters"][0], "sigma"), s1 = Get(c["parameters"][1], "sigma");
+  double rho = 0;
+  if (c.contains("correlation")) {
+    const json& cm = c["correlation"].is_object() ? c["correlation"].value("matrix", json()) : c["correlation"];
+    if (cm.is_array() && cm.size() >= 2 && cm[0].is_array() && cm[0].size() >= 2 && cm[0][1].is_number()) rho = cm[0][1].get<double>();
+  }
+  if (std::isfinite(m0 * m1 * s0 * s1)) {
+    const double k = std::sqrt(5.991);
+    for (int i = 0; i <= 100; ++i) {
+      const double t = 2 * M_PI * i / 100;
+      const double u = std::cos(t), v = rho * std::cos(t) + std::sqrt(std::max(0.0, 1 - rho * rho)) * std::sin(t);
+      ellipse.rows.push_back({m0 + k * s0 * u, m1 + k * s1 * v});
+    }
+  }
+  return ellipse;
+}
+
+std::vector<double> Numbers(const json& a) {
+  std::vector<double> v;
+  if (a.is_array())
+    for (const json& x : a) v.push_back(x.is_number() ? x.get<double>() : NAN);
+  return v;
+}
+
+bool Uniform(const std::vector<double>& v) {
+  for (std::size_t i = 2; i < v.size(); ++i)
+    if (std::abs((v[i] - v[i - 1]) - (v[1] - v[0])) > 1e-6 * std::abs(v[1] - v[0])) return false;
+  return v.size() >= 2 && v[1] > v[0];
+}
+
 }  // namespace
 
 // DEM design points (coloured by iteration), posterior samples with the 95 % ellipse of the
@@ -265,23 +352,7 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   for (const auto& x : data.posterior_samples) samples.rows.push_back(x);
   for (const json& x : c.value("posterior", json::object()).value("samples", json::array()))
     if (x.is_array() && x.size() >= 2 && x[0].is_number() && x[1].is_number()) samples.rows.push_back({x[0].get<double>(), x[1].get<double>()});
-  // 95 % ellipse from σ and the correlation of the two parameters: chi2(2 dof, 0.95) = 5.991.
-  Block ellipse{"95 % ellipse of the calibrated parameters (sigma, correlation)", {names[0], names[1]}};
-  const double m0 = Get(c["parameters"][0], "value"), m1 = Get(c["parameters"][1], "value");
-  const double s0 = Get(c["parameters"][0], "sigma"), s1 = Get(c["parameters"][1], "sigma");
-  double rho = 0;
-  if (c.contains("correlation")) {
-    const json& cm = c["correlation"].is_object() ? c["correlation"].value("matrix", json()) : c["correlation"];
-    if (cm.is_array() && cm.size() >= 2 && cm[0].is_array() && cm[0].size() >= 2 && cm[0][1].is_number()) rho = cm[0][1].get<double>();
-  }
-  if (std::isfinite(m0 * m1 * s0 * s1)) {
-    const double k = std::sqrt(5.991);
-    for (int i = 0; i <= 100; ++i) {
-      const double t = 2 * M_PI * i / 100;
-      const double u = std::cos(t), v = rho * std::cos(t) + std::sqrt(std::max(0.0, 1 - rho * rho)) * std::sin(t);
-      ellipse.rows.push_back({m0 + k * s0 * u, m1 + k * s1 * v});
-    }
-  }
+  Block ellipse = PosteriorEllipse(c, names);
   // Convergence: the best point θ* of each iteration with its Laplace σ, and the log posterior.
   Block history{"convergence history: iteration, theta* with sigma, log posterior",
                 {"iteration", names[0], names[0] + "_sigma", names[1], names[1] + "_sigma", "log_posterior"}};
@@ -312,6 +383,97 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
                                 "samples of the surrogate and the 95 % ellipse of the calibrated parameters (σ and correlation); "
                                 "right the best point θ* of each iteration with its Laplace σ and the log posterior.",
                                 Shown(r, c.value("file", std::string())), data.posterior_samples.empty() ? "" : " and calibration.h5");
+  return b.Render(dir, gp);
+}
+
+// The misfit surface of the calibration (calibration.json "misfit_surface": chi2[j][i] of the
+// surrogate against the lab at (x[i], y[j])): Δχ² = χ² − χ²_min as a colour map with the
+// contours Δχ² = 2.30 and 6.18 (68.3 % and 95.4 % for two parameters), the DEM design points,
+// θ* and the 95 % ellipse of the calibrated parameters. gnuplot writes the contour lines it
+// draws to calibration_misfit_contours.dat.
+Figure CalibrationMisfit(const ReportData& data, const std::string& dir, const std::string& gp) {
+  const json& r = data.json;
+  Builder b("calibration_misfit", "Calibration misfit surface", 900, 620);
+  if (!r.contains("calibration")) return b.Missing("calibration part missing (no calibration.json of hopper calibrate)");
+  const json& c = r["calibration"];
+  if (!c.contains("misfit_surface") || !c["misfit_surface"].is_object())
+    return b.Missing("calibration.json has no \"misfit_surface\" (written by a hopper calibrate that maps χ² over the parameter grid)");
+  const json& m = c["misfit_surface"];
+  const std::vector<double> x = Numbers(m.value("x", json())), y = Numbers(m.value("y", json()));
+  const json& chi2 = m.value("chi2", json());
+  std::vector<std::string> names;
+  for (const json& p : m.value("parameters", json::array())) names.push_back(p.is_string() ? p.get<std::string>() : "?");
+  bool shape = names.size() == 2 && x.size() >= 2 && y.size() >= 2 && chi2.is_array() && chi2.size() == y.size();
+  for (std::size_t j = 0; shape && j < y.size(); ++j) shape = chi2[j].is_array() && chi2[j].size() == x.size();
+  if (!shape)
+    return b.Missing(fmt::format("calibration.json misfit_surface is not a grid: needs parameters [2 names], x [nx >= 2], y [ny >= 2] "
+                                 "and chi2 [ny][nx] (got {} names, {} x, {} y, {} chi2 rows)",
+                                 names.size(), x.size(), y.size(), chi2.is_array() ? chi2.size() : 0));
+  double chi2_min = Get(m, "chi2_min");
+  if (!std::isfinite(chi2_min)) {
+    chi2_min = INFINITY;
+    for (const json& row : chi2)
+      for (double v : Numbers(row)) chi2_min = std::min(chi2_min, v);
+  }
+  Block grid{"misfit surface: " + names[0] + ", " + names[1] + ", chi2, dchi2 = chi2 - chi2_min (one scan per y)",
+             {names[0], names[1], "chi2", "dchi2"}};
+  grid.scanlines = true;
+  grid.row_length = static_cast<int>(x.size());
+  double dmax = 0;
+  for (std::size_t j = 0; j < y.size(); ++j) {
+    const std::vector<double> row = Numbers(chi2[j]);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      grid.rows.push_back({x[i], y[j], row[i], row[i] - chi2_min});
+      if (std::isfinite(row[i])) dmax = std::max(dmax, row[i] - chi2_min);
+    }
+  }
+  Block design{"DEM design points: " + names[0] + ", " + names[1] + ", iteration, chi2 of the run (NaN: none)",
+               {names[0], names[1], "iteration", "chi2"}};
+  for (const json& run : c.value("runs", json::array())) {
+    double a, t;
+    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, Get(run, "iteration"), Get(run, "chi2")});
+  }
+  std::vector<std::string> cal_names;
+  for (const json& p : c.value("parameters", json::array())) cal_names.push_back(p.value("name", std::string()));
+  const bool same = cal_names.size() >= 2 && cal_names[0] == names[0] && cal_names[1] == names[1];
+  Block star{"theta* (calibrated values) with sigma", {names[0], names[1], names[0] + "_sigma", names[1] + "_sigma"}};
+  if (same && std::isfinite(Get(c["parameters"][0], "value")) && std::isfinite(Get(c["parameters"][1], "value")))
+    star.rows.push_back({Get(c["parameters"][0], "value"), Get(c["parameters"][1], "value"), Get(c["parameters"][0], "sigma"),
+                         Get(c["parameters"][1], "sigma")});
+  const int ig = b.Add(grid);
+  const int id = b.Add(design);
+  const int is = b.Add(star);
+  const int ie = same ? b.Add(PosteriorEllipse(c, names)) : -1;
+  const bool image = Uniform(x) && Uniform(y);
+  const double top = std::min(std::max(dmax, 1e-12), 25.0);
+  // Contour lines Δχ² = 2.30 and 6.18 by gnuplot's contouring of the grid, kept in a table file.
+  b.Script(fmt::format("set table 'calibration_misfit_contours.dat'\nset contour base\nunset surface\nset cntrparam linear\n"
+                       "set cntrparam levels discrete 2.30, 6.18\nsplot dat index {} using 1:2:4 with lines notitle\nunset table\n"
+                       "unset contour\nset surface",
+                       ig));
+  b.Script(fmt::format("set xlabel '{}'\nset ylabel '{}'\nset cblabel 'Δχ^2 = χ^2 − χ^2_{{min}}'\nset cbrange [0:{}]\n"
+                       "set palette defined (0 '#fff7ec', 0.1 '#fdd49e', 0.3 '#fc8d59', 0.6 '#d7301f', 1 '#7f0000')\n"
+                       "set key below font ',9'\nset xrange [{}:{}]\nset yrange [{}:{}]\nunset grid",
+                       Gp(names[0]), Gp(names[1]), top, x.front(), x.back(), y.front(), y.back()));
+  std::string plot = image ? fmt::format("dat index {} using 1:2:4 with image pixels notitle, ", ig)
+                           : fmt::format("dat index {} using 1:2:4 with points pt 5 ps 1.5 lc palette notitle, ", ig);
+  plot += "'calibration_misfit_contours.dat' index 0 using 1:2 with lines lw 2 lc rgb '#08306b' title 'Δχ^2 = 2.30 (68.3 %)', "
+          "'calibration_misfit_contours.dat' index 1 using 1:2 with lines lw 2 dt 2 lc rgb '#08306b' title 'Δχ^2 = 6.18 (95.4 %)', ";
+  if (id >= 0) plot += fmt::format("dat index {} using 1:2 with points pt 6 ps 1.3 lw 1.5 lc rgb '#000000' title 'DEM design points', ", id);
+  if (ie >= 0) plot += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#1b7837' title '95 % ellipse (σ, correlation)', ", ie);
+  if (is >= 0) plot += fmt::format("dat index {} using 1:2 with points pt 3 ps 2.5 lw 2 lc rgb '#1b7837' title 'θ*', ", is);
+  b.Script("plot " + plot.substr(0, plot.size() - 2));
+  int with_chi2 = 0;
+  for (const auto& row : design.rows) with_chi2 += std::isfinite(row[3]) ? 1 : 0;
+  b.fig().caption = fmt::format(
+      "From misfit_surface of {}{}: Δχ² of the surrogate against the lab over a {} × {} grid of ({}, {}), χ²_min = {}{}; "
+      "contours at Δχ² = 2.30 and 6.18 (68.3 % and 95.4 % for two parameters; the lines are in "
+      "calibration_misfit_contours.dat); colours saturate at Δχ² = {}. Open circles: the {} DEM runs ({} with a χ² of their "
+      "own in runs[].chi2){}.",
+      Shown(r, c.value("file", std::string())), m.contains("source") ? " (" + m.value("source", std::string()) + ")" : std::string(),
+      x.size(), y.size(), names[0], names[1], FormatNumber(chi2_min, 4), image ? "" : " (non-uniform grid: cells drawn as squares)",
+      FormatNumber(top, 3), design.rows.size(), with_chi2,
+      same ? "; cross and ellipse: θ* and its 95 % ellipse from σ and the correlation of calibration.json" : "");
   return b.Render(dir, gp);
 }
 

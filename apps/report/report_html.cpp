@@ -386,6 +386,7 @@ std::string RenderHtml(const ReportData& data, const std::vector<Figure>& figs) 
   page.Add("<h2 id=\"sec-calibration\">Calibration</h2>");
   if (!PartMissing(page, r, "calibration", "calibration")) {
     show("calibration");
+    show("calibration_misfit");
     CalibrationTables(page, r["calibration"]);
   }
   page.Add("<h2 id=\"sec-traces\">Load-cell traces</h2>");

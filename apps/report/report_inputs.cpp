@@ -364,7 +364,7 @@ json SimSummary(const json& j, const fs::path& dir) {
   s["name"] = dir.filename().string();
   for (const char* k : {"scene", "status", "message", "grains", "dt_s", "simulated_s", "wall_s", "Q_grains_per_s",
                         "Q_se_grains_per_s", "Q_ci95_grains_per_s", "Q_g_per_s", "Q_se_g_per_s", "warmup_s",
-                        "clog_time_s", "net_crossings"})
+                        "clog_time_s", "net_crossings", "mean_grain_mass_kg"})
     if (j.contains(k)) s[k] = j[k];
   if (j.contains("geometry")) {
     const json& g = j["geometry"];
@@ -508,8 +508,26 @@ void LoadVideo(Reader* r, const fs::path& dir) {
     FieldMap map;
     if (H5Exists(h5.id(), "/fields/vy_m_s")) map = ReadFieldMap(h5.id(), "/fields");
     c["has_fields"] = !map.vy_m_s.empty();
+    // The outlet profile from the tracks (exp/video/outlet_profile.hpp layout).
+    ProfileArrays profile;
+    if (H5Exists(h5.id(), "/outlet_profile/x_m")) {
+      for (const char* k : {"x_m", "x_over_R", "packing_fraction", "packing_fraction_se", "phi_over_phi_c", "vy_m_s", "vy_m_s_se",
+                            "v_over_v_c", "number_flux_per_m_s", "number_flux_per_m_s_se", "flux_over_flux_c"})
+        if (H5Exists(h5.id(), std::string("/outlet_profile/") + k))
+          profile.columns[k] = H5ReadDoubles(h5.id(), std::string("/outlet_profile/") + k);
+      json op;
+      for (const char* k : {"ok", "frames", "bin_m", "band_m", "line_y_m", "phi_c", "phi_c_se", "vy_c_m_s", "vy_c_m_s_se", "janda_ok",
+                            "janda_nu", "janda_nu_se"})
+        if (H5HasAttribute(h5.id(), "/outlet_profile", k)) op[k] = Num(H5GetDoubleAttribute(h5.id(), "/outlet_profile", k));
+      for (const char* k : {"message", "janda_message"})
+        if (H5HasAttribute(h5.id(), "/outlet_profile", k)) op[k] = H5GetStringAttribute(h5.id(), "/outlet_profile", k);
+      const fs::path csv = f.parent_path() / (f.stem().string() + "_outlet_profile.csv");
+      if (fs::exists(csv)) op["csv"] = fs::absolute(csv).lexically_normal().string();
+      c["outlet_profile"] = op;
+    }
     clips.push_back(c);
     r->data->video_fields.push_back(map);
+    r->data->video_profiles.push_back(profile);
   }
   if (clips.empty()) {
     MarkMissing(r->data, "video", fmt::format("no *tracks.h5 below {}", dir.string()));

@@ -2,5 +2,5 @@
 hopper_add_test(apps_cli_test SOURCES cli_test.cpp LIBS hopperflow::core)
 hopper_test_needs_hopper(apps_cli_test)
 # hopper report on a synthetic study: numbers against the inputs, figure data, headless Chromium.
-hopper_add_test(apps_report_test SOURCES report_test.cpp LIBS hopperflow::core hopperflow::cg TIMEOUT 300)
+hopper_add_test(apps_report_test SOURCES report_test.cpp LIBS hopperflow::core hopperflow::cg hopperflow::exp_video TIMEOUT 300)
 hopper_test_needs_hopper(apps_report_test)

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -20,6 +21,8 @@
 #include "cg/profile_io.hpp"
 #include "core/h5.hpp"
 #include "core/hash.hpp"
+#include "exp/video/outlet_profile.hpp"
+#include "exp/video/synthetic.hpp"
 #include "test_util.hpp"
 
 namespace hopper {
@@ -75,6 +78,13 @@ const double kQ[] = {540.5, 490.25, 476.0, 475.5};
 const double kSe[] = {2.5, 1.5, 1.0, 1.25};
 const double kQ0 = 476.0, kBeta1 = 0.3, kBeta2 = 1.3, kD = 2.0;  // lab width.json
 const double kSweepQ0 = 300, kSweepB1 = 0.25, kSweepB2 = 1.2;       // exact sweep data
+const double kGrainMassKg = 3.2e-5;                                  // the simulation's mean grain mass
+// The misfit surface of the calibration: a known quadratic chi2 = chi2_min + ((a - 0.45)/0.02)^2
+// + ((b - 0.3)/0.03)^2 on a 29 x 21 grid, so the contours Delta chi2 = 2.30 and 6.18 are ellipses.
+const double kChi2Min = 1.5;
+double Chi2(double a, double b) { return kChi2Min + std::pow((a - 0.45) / 0.02, 2) + std::pow((b - 0.3) / 0.03, 2); }
+double GridA(int i) { return 0.38 + 0.005 * i; }  // i < 29
+double GridB(int j) { return 0.20 + 0.01 * j; }   // j < 21
 
 // Writes a synthetic study under `root` (lab, fit, sim with HDF5, sweep, calibration, speed;
 // no video).
@@ -109,7 +119,7 @@ void WriteStudy(const fs::path& root) {
         json{{"law", "width"}, {"parameters", p}, {"chi2_per_dof", 1.1}, {"n_points", 4}, {"converged", true}}.dump());
   // A simulation with results.h5: outlet profile, transition height, fields.
   json res = {{"scene", "synthetic"}, {"status", "steady"}, {"Q_grains_per_s", 250.5}, {"Q_se_grains_per_s", 5.25},
-              {"Q_ci95_grains_per_s", 10.5}, {"grains", 900}, {"simulated_s", 2.0},
+              {"Q_ci95_grains_per_s", 10.5}, {"grains", 900}, {"simulated_s", 2.0}, {"mean_grain_mass_kg", kGrainMassKg},
               {"geometry", {{"outlet_mm", 10}, {"baffle_length_mm", 10}, {"width_mm", 30}, {"diameter_mm", 2}}},
               {"fields",
                {{"outlet_profile", {{"phi_c", 0.8}, {"phi_c_se", 0.01}, {"vy_c_m_s", -0.2}, {"vy_c_m_s_se", 0.004}}},
@@ -183,9 +193,9 @@ void WriteStudy(const fs::path& root) {
       {"correlation", {{"matrix", {{1.0, -0.4}, {-0.4, 1.0}}}}},
       {"dem_runs", 3},
       {"runs",
-       {{{"iteration", 0}, {"theta", {0.4, 0.2}}, {"W_B_mm", 2}, {"Q_grains_per_s", 380}, {"status", "steady"}},
-        {{"iteration", 0}, {"theta", {0.5, 0.35}}, {"W_B_mm", 4}, {"Q_grains_per_s", 350}, {"status", "steady"}},
-        {{"iteration", 1}, {"theta", {0.45, 0.3}}, {"W_B_mm", 2}, {"Q_grains_per_s", 372}, {"status", "steady"}}}},
+       {{{"iteration", 0}, {"theta", {0.4, 0.2}}, {"W_B_mm", 2}, {"Q_grains_per_s", 380}, {"status", "steady"}, {"chi2", 4.0}},
+        {{"iteration", 0}, {"theta", {0.5, 0.35}}, {"W_B_mm", 4}, {"Q_grains_per_s", 350}, {"status", "steady"}, {"chi2", nullptr}},
+        {{"iteration", 1}, {"theta", {0.45, 0.3}}, {"W_B_mm", 2}, {"Q_grains_per_s", 372}, {"status", "steady"}, {"chi2", 2.5}}}},
       {"history",
        {{{"iteration", 0}, {"theta_star", {0.42, 0.25}}, {"sigma_laplace", {0.05, 0.06}}, {"log_posterior", -20.0}},
         {{"iteration", 1}, {"theta_star", {0.45, 0.3}}, {"sigma_laplace", {0.02, 0.03}}, {"log_posterior", -3.5}}}},
@@ -198,7 +208,44 @@ void WriteStudy(const fs::path& root) {
     H5File h5 = H5File::Create((root / "calibration/calibration.h5").string());
     H5WriteDoubles(h5.id(), "/posterior/samples", {0.44, 0.31, 0.46, 0.29, 0.45, 0.32}, {3, 2}, "1");
   }
+  // The same calibration without a misfit surface (the second, smaller report names it missing).
+  Write(root / "calibration_no_surface/calibration.json", cal.dump());
+  json surface = {{"parameters", {"contact.friction", "contact.wall_friction"}}, {"chi2_min", kChi2Min}, {"source", "test quadratic"}};
+  for (int i = 0; i < 29; ++i) surface["x"].push_back(GridA(i));
+  for (int j = 0; j < 21; ++j) {
+    surface["y"].push_back(GridB(j));
+    json row = json::array();
+    for (int i = 0; i < 29; ++i) row.push_back(Chi2(GridA(i), GridB(j)));
+    surface["chi2"].push_back(row);
+  }
+  cal["misfit_surface"] = surface;
   Write(root / "calibration/calibration.json", cal.dump());
+  // A tracked video's outlet profile: the profile from tracks of the kinematic flow's exact beads
+  // (exp/video/outlet_profile.hpp), written in the tracks.h5 layout.
+  {
+    video::KinematicOptions k;
+    k.width_px = 160, k.height_px = 100;
+    const video::KinematicFlow flow(k, 4);
+    const double m_per_px = 2e-3 / 12.0;
+    video::OutletProfileOptions o{20 * m_per_px, 2e-3, 40 * m_per_px, 120 * m_per_px, 2.04e-3, 2e-3, 1000.0};
+    video::OutletProfileAccumulator acc(o);
+    for (int f = 0; f < 400; ++f) {
+      const video::TruthFrame t = flow.At(f);
+      video::TrackRows rows;
+      rows.frame = f;
+      for (std::size_t i = 0; i < t.size(); ++i) {
+        rows.track_id.push_back(t.id[i]);
+        rows.x_m.push_back(t.x_px[i] * m_per_px);
+        rows.y_m.push_back((k.height_px - 1 - t.y_px[i]) * m_per_px);
+        rows.vy_m_s.push_back(-t.vy_px_frame[i] * m_per_px * 1000.0 * (1.0 + 0.01 * std::sin(static_cast<double>(t.id[i]))));
+      }
+      rows.x_px = rows.y_px = rows.vx_m_s = rows.confidence = std::vector<double>(rows.track_id.size(), 0.0);
+      acc.Push(rows);
+    }
+    fs::create_directories(root / "video");
+    H5File h5 = H5File::Create((root / "video/kinematic_tracks.h5").string());
+    video::WriteOutletProfileH5(h5.id(), "/outlet_profile", acc.Result());
+  }
   Write(root / "speed/table.md", "# speed\n\n| run | dt (s) | Q ± σ_Q (grains/s) |\n|---|---|---|\n| dt1e-6 | 1e-6 | 941.6 ± 3.7 |\n| dt2e-6 | 2e-6 | 936.0 ± 3.5 |\n");
 }
 
@@ -215,6 +262,13 @@ class Report : public ::testing::Test {
     status_ = c.status;
     err_ = c.err;
     if (c.status == 0) report_ = json::parse(Read(r / "out/report.json"));
+    // A smaller study: the simulation beside a tracked video, a calibration without a misfit surface.
+    const test::CommandResult c2 = test::RunHopper(
+        fmt::format("-q report --sim {0}/sim --video {0}/video --calibration {0}/calibration_no_surface --out {0}/out2/report.html",
+                    r.string()));
+    status2_ = c2.status;
+    err2_ = c2.err;
+    if (c2.status == 0) report2_ = json::parse(Read(r / "out2/report.json"));
   }
   static void TearDownTestSuite() {
     if (std::getenv("HOPPER_KEEP_REPORT_TEST")) return;  // keep test_scratch/report_test to look at the page
@@ -223,14 +277,14 @@ class Report : public ::testing::Test {
   }
   static fs::path Out() { return root_->path() / "out"; }
   static test::ScratchDir* root_;
-  static int status_;
-  static std::string err_;
-  static json report_;
+  static int status_, status2_;
+  static std::string err_, err2_;
+  static json report_, report2_;
 };
 test::ScratchDir* Report::root_ = nullptr;
-int Report::status_ = -1;
-std::string Report::err_;
-json Report::report_;
+int Report::status_ = -1, Report::status2_ = -1;
+std::string Report::err_, Report::err2_;
+json Report::report_, Report::report2_;
 
 TEST_F(Report, NumbersInReportJsonEqualTheInputs) {
   ASSERT_EQ(status_, 0) << err_;
@@ -340,6 +394,97 @@ TEST_F(Report, FigureDataFilesHoldThePlottedPoints) {
     if (f["status"] == "made") {
       EXPECT_GT(fs::file_size(Out() / f["svg"].get<std::string>()), 1000u) << f["id"];
     }
+}
+
+const json* FigureEntry(const json& report, const std::string& id) {
+  for (const json& f : report["figures"])
+    if (f["id"] == id) return &f;
+  return nullptr;
+}
+
+TEST_F(Report, MisfitSurfaceDataAndContoursAreThoseOfTheKnownQuadratic) {
+  ASSERT_EQ(status_, 0) << err_;
+  const json* f = FigureEntry(report_, "calibration_misfit");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ((*f)["status"], "made") << f->dump();
+  const auto c = ReadDat(Out() / "report_files/calibration_misfit.dat");
+  const DatBlock* grid = Find(c, "misfit surface");
+  ASSERT_NE(grid, nullptr);
+  ASSERT_EQ(grid->rows.size(), 29u * 21u);
+  for (int j = 0; j < 21; ++j)
+    for (int i = 0; i < 29; ++i) {
+      const auto& row = grid->rows[j * 29 + i];
+      EXPECT_NEAR(row[0], GridA(i), 1e-12);
+      EXPECT_NEAR(row[1], GridB(j), 1e-12);
+      EXPECT_NEAR(row[2], Chi2(GridA(i), GridB(j)), 1e-8 * row[2]);  // 10 significant digits
+      EXPECT_NEAR(row[3], Chi2(GridA(i), GridB(j)) - kChi2Min, 1e-8 * row[2]);
+    }
+  const DatBlock* design = Find(c, "DEM design points");
+  ASSERT_NE(design, nullptr);
+  ASSERT_EQ(design->rows.size(), 3u);
+  EXPECT_EQ(design->rows[0][3], 4.0);
+  EXPECT_TRUE(std::isnan(design->rows[1][3]));
+  EXPECT_EQ(design->rows[2][3], 2.5);
+  const DatBlock* star = Find(c, "theta*");
+  ASSERT_NE(star, nullptr);
+  EXPECT_EQ(star->rows[0], (std::vector<double>{0.45, 0.3, 0.02, 0.03}));
+  // The contour lines gnuplot drew lie on the analytic ellipses Delta chi2 = 2.30 and 6.18
+  // (linear interpolation between grid nodes: within 3 %).
+  std::map<int, int> on_level;
+  std::ifstream in(Out() / "report_files/calibration_misfit_contours.dat");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::stringstream ss(line);
+    double a, b, z;
+    ss >> a >> b >> z;
+    const double dchi2 = Chi2(a, b) - kChi2Min;
+    ASSERT_TRUE(std::abs(z - 2.30) < 1e-9 || std::abs(z - 6.18) < 1e-9) << line;
+    EXPECT_NEAR(dchi2, z, 0.03 * z) << line;
+    ++on_level[z < 4 ? 0 : 1];
+  }
+  EXPECT_GT(on_level[0], 20);
+  EXPECT_GT(on_level[1], 20);
+}
+
+TEST_F(Report, VideoOutletProfileIsDrawnOnTheSimulationsAxes) {
+  ASSERT_EQ(status2_, 0) << err2_;
+  EXPECT_EQ(report2_["parts"]["video"]["status"], "found");
+  const auto d = ReadDat(Out().parent_path() / "out2/report_files/outlet_profiles.dat");
+  const DatBlock* v = Find(d, "video kinematic_tracks.h5");
+  ASSERT_NE(v, nullptr);
+  // The plotted points are the arrays of /outlet_profile of tracks.h5 (J in grains/(mm s)).
+  H5File h5 = H5File::OpenRead((root_->path() / "video/kinematic_tracks.h5").string());
+  const auto x = H5ReadDoubles(h5.id(), "/outlet_profile/x_m"), vy = H5ReadDoubles(h5.id(), "/outlet_profile/vy_m_s");
+  const auto phi = H5ReadDoubles(h5.id(), "/outlet_profile/packing_fraction"), j = H5ReadDoubles(h5.id(), "/outlet_profile/number_flux_per_m_s");
+  const auto vn = H5ReadDoubles(h5.id(), "/outlet_profile/v_over_v_c"), jn = H5ReadDoubles(h5.id(), "/outlet_profile/flux_over_flux_c");
+  ASSERT_EQ(v->rows.size(), x.size());
+  ASSERT_GE(x.size(), 5u);
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    EXPECT_NEAR(v->rows[i][0], x[i] * 1e3, 1e-9 * x[i] * 1e3);
+    EXPECT_NEAR(v->rows[i][1], vy[i], 1e-9 * std::abs(vy[i]));  // 10 significant digits
+    EXPECT_NEAR(v->rows[i][3], phi[i], 1e-9 * std::abs(phi[i]));
+    EXPECT_NEAR(v->rows[i][5], j[i] * 1e-3, 1e-9 * std::abs(j[i] * 1e-3));
+    EXPECT_NEAR(v->rows[i][8], vn[i], 1e-9 * std::abs(vn[i]));
+    EXPECT_NEAR(v->rows[i][10], jn[i], 1e-9 * std::abs(jn[i]) + 1e-12);  // the report's J/J_c is the video's own (one definition)
+  }
+  // The simulation's number flux on the same axes: j / m̄ in grains/(mm s), and J/J_c.
+  const DatBlock* s = Find(d, "simulation run1");
+  ASSERT_NE(s, nullptr);
+  ASSERT_EQ(s->rows.size(), 21u);
+  for (int i = 0; i <= 20; ++i) {
+    const double xr = -1 + 0.1 * i, sq = std::sqrt(std::max(0.0, 1 - xr * xr));
+    const double flux = -0.2 * sq * 0.8 * std::pow(sq * sq, 0.4) * 10;
+    EXPECT_NEAR(s->rows[i][5], flux / kGrainMassKg * 1e-3, 1e-9 * std::abs(flux / kGrainMassKg * 1e-3) + 1e-12) << i;
+    EXPECT_NEAR(s->rows[i][10], flux / (-0.2 * 0.8 * 10), 1e-9) << i;
+  }
+  // The calibration without a misfit surface names it as missing.
+  const json* f = FigureEntry(report2_, "calibration_misfit");
+  ASSERT_NE(f, nullptr);
+  EXPECT_EQ((*f)["status"], "missing");
+  EXPECT_NE((*f)["reason"].get<std::string>().find("misfit_surface"), std::string::npos);
+  const std::string html = Read(Out().parent_path() / "out2/report.html");
+  EXPECT_NE(html.find("misfit_surface"), std::string::npos);
 }
 
 TEST_F(Report, ExistingOutputNeedsForceAndMissingFolderIsAnError) {
