@@ -73,10 +73,11 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
   Builder b("outlet_profiles", "Outlet profiles of v_y, φ and flux, simulation and video", 1100, 760);
   ProfilePanels panels;
   std::string caption = "Error bars ± one standard error. ";
-  const char* sim_colours[] = {"#c0392b", "#8e44ad", "#d35400", "#7f1d1d"};
-  const char* video_colours[] = {"#1f4e9a", "#138d75", "#2e86c1", "#5b2c6f"};
+  const char* sim_colours[] = {"#c0392b", "#e67e22", "#7f1d1d", "#d4ac0d"};    // warm: simulations
+  const char* video_colours[] = {"#1f4e9a", "#138d75", "#5dade2", "#2c3e50"};  // cold: videos
   double nu_plot = NAN;
   std::string nu_from;
+  int sims = 0;
   if (r.contains("sim"))
     for (std::size_t k = 0; k < data.sim_profiles.size(); ++k) {
       const ProfileArrays& p = data.sim_profiles[k];
@@ -93,7 +94,7 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
       const json& op = run["fields"].value("outlet_profile", json::object());
       const std::string t = "sim " + run.value("name", std::string());
       const int i = b.Add(ProfileBlock(p, "simulation " + RunLabel(run) + ": outlet profile", j, j_se, Get(op, "vy_c_m_s"), Get(op, "phi_c")));
-      panels.Add(i, fmt::format("pt 7 ps 0.5 lc rgb '{}'", sim_colours[k % 4]), t);
+      panels.Add(i, fmt::format("pt 7 ps 0.5 lc rgb '{}'", sim_colours[sims++ % 4]), t);
       const json janda = run["fields"].value("janda", json::object());
       if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = Get(janda, "nu"), nu_from = t;
       caption += fmt::format("{}: /outlet_profile of {}/results.h5", t, Shown(r, run.value("dir", std::string())));
@@ -101,7 +102,15 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
       caption += janda.value("ok", false) ? fmt::format(", Janda ν = {}. ", FormatPm(Get(janda, "nu"), Get(janda, "nu_se")))
                                           : fmt::format(" (no Janda ν: {}). ", janda.value("message", std::string("not fitted")));
     }
+  // The clips with a profile; when one was rendered from a simulation trajectory (the like-for-like
+  // comparison, as in the fields figure) only that one is drawn and the others are named.
   int videos = 0;
+  bool from_trajectory = false;
+  if (r.contains("video"))
+    for (std::size_t k = 0; k < data.video_profiles.size(); ++k)
+      if (Col(data.video_profiles[k], "x_m") && r["video"]["clips"][k].value("name", std::string()).find("trajectory") != std::string::npos)
+        from_trajectory = true;
+  std::string not_drawn;
   if (r.contains("video"))
     for (std::size_t k = 0; k < data.video_profiles.size(); ++k) {
       const ProfileArrays& p = data.video_profiles[k];
@@ -110,6 +119,10 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
       const std::string name = clip.value("name", std::string());
       if (!x || x->empty()) continue;
       const json& op = clip["outlet_profile"];
+      if (from_trajectory && name.find("trajectory") == std::string::npos) {
+        not_drawn += std::string(not_drawn.empty() ? "" : ", ") + Shown(r, op.value("csv", clip.value("file", std::string())));
+        continue;
+      }
       if (Get(op, "ok") != 1) {
         caption += fmt::format("Video {}: no profile drawn ({}). ", name, op.value("message", std::string("not made")));
         continue;
@@ -130,6 +143,8 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
     }
   if (b.empty()) return b.Missing("no simulation with an outlet profile (a [fields] table in the scene, docs/scene.md) and no tracked video with one (an [outlet] in track.toml)");
   if (videos == 0) caption += "No tracked video with an outlet profile (hopper track with an [outlet] writes one). ";
+  if (!not_drawn.empty())
+    caption += "Drawn: the clip rendered from a simulation trajectory; the profiles of the other clips are in " + not_drawn + ". ";
   // Janda's self-similar forms: v/v_c = sqrt(1 - (x/R)^2), φ/φ_c = (1 - (x/R)^2)^(1/ν).
   Block janda{"Janda et al. (2012) forms; nu of " + (nu_from.empty() ? std::string("none") : nu_from),
               {"x_over_R", "sqrt_1_minus_x2", "phi_form", "flux_form"}};
@@ -147,9 +162,9 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
   }
   auto trim = [](std::string s) { return s.substr(0, s.size() - 2); };
   b.Script("set multiplot layout 2,3 margins 0.07,0.98,0.08,0.97 spacing 0.07,0.1\nset key top center font ',9' samplen 1 spacing 0.9");
-  b.Script("set xlabel 'x (mm)'\nset ylabel 'v_y (m/s)'\nset offsets 0, 0, graph 0.45, 0\nplot " + trim(panels.vy));
-  b.Script("set ylabel 'φ'\nset offsets 0, 0, 0, graph 0.45\nset key bottom center\nplot " + trim(panels.phi));
-  b.Script("set ylabel 'number flux J (grains/(mm s))'\nset offsets 0, 0, graph 0.45, 0\nset key top center\nplot " + trim(panels.flux));
+  b.Script("set xlabel 'x (mm)'\nset ylabel 'v_y (m/s)'\nset offsets 0, 0, graph 0.45, graph 0.05\nplot " + trim(panels.vy));
+  b.Script("set ylabel 'φ'\nset offsets 0, 0, graph 0.05, graph 0.45\nset key bottom center\nplot " + trim(panels.phi));
+  b.Script("set ylabel 'number flux J (grains/(mm s))'\nset offsets 0, 0, graph 0.45, graph 0.05\nset key top center\nplot " + trim(panels.flux));
   b.Script("set offsets 0, 0, 0, 0\nset key bottom center\nset xlabel 'x / R'\nset xrange [-1.05:1.05]\nset yrange [0:1.6]\nset ylabel 'v_y / v_c'\nplot " +
            trim(panels.vy_n));
   b.Script("set ylabel 'φ / φ_c'\nplot " + trim(panels.phi_n));
@@ -367,12 +382,26 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   if (is >= 0) left += fmt::format("dat index {} using 1:2 with points pt 7 ps 0.2 lc rgb '#aaaaaa' title 'posterior samples', ", is);
   if (id >= 0) left += fmt::format("dat index {} using 1:2:3 with points pt 7 ps 1.2 lc palette title 'DEM runs (colour: iteration)', ", id);
   if (ie >= 0) left += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#c0392b' title '95 % ellipse', ", ie);
-  b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.92,0.13,0.93 spacing 0.14,0.1\nset xlabel '{}'\nset ylabel '{}'",
+  b.Script(fmt::format("set multiplot layout 1,2 margins 0.08,0.92,0.25,0.95 spacing 0.14,0.1\nset xlabel '{}'\nset ylabel '{}'",
                        Gp(names[0]), Gp(names[1])));
-  b.Script("set key below font ',9'\nset palette defined (0 '#2166ac', 1 '#92c5de', 2 '#f4a582', 3 '#b2182b')\nset cblabel 'iteration'");
+  b.Script("set key below font ',9'\nset palette defined (0 '#2166ac', 1 '#92c5de', 2 '#f4a582', 3 '#b2182b')\nunset cblabel");
+  // Iterations are whole numbers; -1 marks the confirmation runs at θ* (calibration.json runs[].role).
+  double it_lo = 0, it_hi = 1;
+  for (const auto& row : design.rows)
+    if (std::isfinite(row[2])) it_lo = std::min(it_lo, row[2]), it_hi = std::max(it_hi, row[2]);
+  b.Script(fmt::format("set cbrange [{}:{}]\nset cbtics 1\n{}", it_lo - 0.5, it_hi + 0.5, it_lo < 0 ? "set cbtics add ('confirmation' -1)" : ""));
+  // The right panel's θ* axis spans the design, not the (possibly huge) Laplace σ of an
+  // unidentified parameter: error bars leave the frame where σ exceeds it.
+  double y_lo = INFINITY, y_hi = -INFINITY;
+  for (const auto& row : design.rows) y_lo = std::min({y_lo, row[0], row[1]}), y_hi = std::max({y_hi, row[0], row[1]});
+  for (const auto& row : history.rows)
+    for (double v : {row[1], row[3]})
+      if (std::isfinite(v)) y_lo = std::min(y_lo, v), y_hi = std::max(y_hi, v);
+  const std::string theta_range =
+      std::isfinite(y_lo) && y_hi > y_lo ? fmt::format("set yrange [{}:{}]\n", y_lo - 0.15 * (y_hi - y_lo), y_hi + 0.15 * (y_hi - y_lo)) : "";
   if (!left.empty()) b.Script("plot " + left.substr(0, left.size() - 2));
   if (ih >= 0)
-    b.Script(fmt::format("set xlabel 'iteration'\nset ylabel 'θ* ± σ (Laplace)'\nset y2label 'log posterior'\nset y2tics\nset ytics nomirror\n"
+    b.Script(theta_range + fmt::format("set xlabel 'iteration'\nset ylabel 'θ* ± σ (Laplace)'\nset y2label 'log posterior'\nset y2tics\nset ytics nomirror\n"
                          "unset colorbox\nset key below\nset xtics 1\nset offsets 0.3, 0.3, 0, 0\n"
                          "plot dat index {0} using 1:2:3 with yerrorlines pt 7 lc rgb '#1f4e9a' title '{1}', "
                          "dat index {0} using 1:4:5 with yerrorlines pt 5 lc rgb '#e67e22' title '{2}', "
@@ -381,7 +410,8 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   b.Script("unset multiplot");
   b.fig().caption = fmt::format("From {}{}: left the DEM runs in parameter space (colour: iteration), the posterior "
                                 "samples of the surrogate and the 95 % ellipse of the calibrated parameters (σ and correlation); "
-                                "right the best point θ* of each iteration with its Laplace σ and the log posterior.",
+                                "right the best point θ* of each iteration with its Laplace σ (bars leave the frame where σ exceeds "
+                                "the design's range) and the log posterior. Iteration −1: the confirmation runs at θ*.",
                                 Shown(r, c.value("file", std::string())), data.posterior_samples.empty() ? "" : " and calibration.h5");
   return b.Render(dir, gp);
 }
@@ -457,8 +487,9 @@ Figure CalibrationMisfit(const ReportData& data, const std::string& dir, const s
                        Gp(names[0]), Gp(names[1]), top, x.front(), x.back(), y.front(), y.back()));
   std::string plot = image ? fmt::format("dat index {} using 1:2:4 with image pixels notitle, ", ig)
                            : fmt::format("dat index {} using 1:2:4 with points pt 5 ps 1.5 lc palette notitle, ", ig);
-  plot += "'calibration_misfit_contours.dat' index 0 using 1:2 with lines lw 2 lc rgb '#08306b' title 'Δχ^2 = 2.30 (68.3 %)', "
-          "'calibration_misfit_contours.dat' index 1 using 1:2 with lines lw 2 dt 2 lc rgb '#08306b' title 'Δχ^2 = 6.18 (95.4 %)', ";
+  // The table holds both levels (column 3 the level); each line is drawn from its own level's points.
+  plot += "'calibration_misfit_contours.dat' using 1:($3 < 4.24 ? $2 : NaN) with lines lw 2 lc rgb '#08306b' title 'Δχ^2 = 2.30 (68.3 %)', "
+          "'calibration_misfit_contours.dat' using 1:($3 > 4.24 ? $2 : NaN) with lines lw 2 dt 2 lc rgb '#08306b' title 'Δχ^2 = 6.18 (95.4 %)', ";
   if (id >= 0) plot += fmt::format("dat index {} using 1:2 with points pt 6 ps 1.3 lw 1.5 lc rgb '#000000' title 'DEM design points', ", id);
   if (ie >= 0) plot += fmt::format("dat index {} using 1:2 with lines lw 2 lc rgb '#1b7837' title '95 % ellipse (σ, correlation)', ", ie);
   if (is >= 0) plot += fmt::format("dat index {} using 1:2 with points pt 3 ps 2.5 lw 2 lc rgb '#1b7837' title 'θ*', ", is);

@@ -93,7 +93,8 @@ th, td { border: 1px solid var(--line); padding: 0.2rem 0.45rem; text-align: rig
 td.t { white-space: normal; }
 th { background: var(--band); text-align: center; }
 td.t, th.t { text-align: left; }
-td.hash { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.72rem; word-break: break-all; text-align: left; }
+td.hash, span.hash { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.72rem; word-break: break-all; text-align: left; }
+td.file { width: 48%; min-width: 14em; } td.by { font-size: 0.78rem; word-break: break-word; }
 .missing { background: var(--warn); border-left: 4px solid var(--warn-line); padding: 0.45rem 0.7rem; margin: 0.6rem 0; }
 .found { color: #1e7b34; font-weight: 600; }
 .absent { color: #a35a00; font-weight: 600; }
@@ -239,10 +240,17 @@ void CalibrationTables(Page& page, const json& c) {
     const json& v = c[k];
     facts += fmt::format("{} = {}; ", k, v.is_array() ? std::to_string(v.size()) : (v.is_string() ? v.get<std::string>() : v.dump()));
   }
+  if (c.contains("misfit_surface") && c["misfit_surface"].is_object()) {
+    const json& m = c["misfit_surface"];
+    if (m.contains("chi2_min") && m["chi2_min"].is_number())
+      facts += fmt::format("misfit surface χ²_min = {}{}; ", FormatNumber(m["chi2_min"].get<double>(), 4),
+                           m.contains("source") && m["source"].is_string() ? " (" + m["source"].get<std::string>() + ")" : "");
+  }
   for (const char* k : {"confirmation", "confirmation_sweep"})
     if (c.contains(k) && c[k].is_object())
       for (const char* q : {"chi2", "dof", "chi2_per_dof", "p_value"})
-        if (c[k].contains(q)) facts += fmt::format("confirmation {} = {}; ", q, c[k][q].dump());
+        if (c[k].contains(q))
+          facts += fmt::format("confirmation {} = {}; ", q, c[k][q].is_number() ? FormatNumber(c[k][q].get<double>(), 4) : c[k][q].dump());
   if (c.contains("identifiability")) {
     const json& id = c["identifiability"];
     facts += id.is_object() ? fmt::format("identifiable: {}{}; ", id.value("identifiable", false) ? "yes" : "no",
@@ -283,14 +291,17 @@ void Provenance(Page& page, const json& r) {
   for (const auto& [k, v] : t["libraries"].items()) libs += k + " " + (v.is_string() ? v.get<std::string>() : v.dump()) + ", ";
   if (!libs.empty()) page.Add("<p class=\"note\">Libraries: " + HtmlEscape(libs.substr(0, libs.size() - 2)) + ".</p>");
   page.Add("<h3>Input files</h3>");
-  page.TableStart({"part", "file", "bytes", "modified (UTC)", "SHA-256", "written by"});
+  // Three columns only (the path, its size, date and SHA-256 in one cell), so that long paths and
+  // commands wrap instead of squeezing the path into a column of three letters.
+  page.TableStart({"part", "file: path, bytes, modified (UTC), SHA-256", "written by (version, commit, date; command)"});
   for (const json& in : r["inputs"]) {
     const json pv = in.value("provenance", json::object());
     std::string by;
     if (!pv.empty())
       by = fmt::format("{} {} {}; {}", Str(pv, "version"), Str(pv, "git_commit"), Str(pv, "created_utc"), Str(pv, "command"));
-    page.Add("<tr>" + TdT(Str(in, "part")) + "<td class=\"t\"><code>" + HtmlEscape(Str(in, "path")) + "</code></td>" +
-             Td(Str(in, "bytes")) + TdT(Str(in, "modified_utc")) + "<td class=\"hash\">" + Str(in, "sha256") + "</td>" + TdT(by) + "</tr>");
+    page.Add("<tr>" + TdT(Str(in, "part")) + "<td class=\"t file\"><code>" + HtmlEscape(Str(in, "path")) + "</code><br>" +
+             HtmlEscape(Str(in, "bytes")) + " bytes, " + HtmlEscape(Str(in, "modified_utc")) + "<br><span class=\"hash\">" +
+             HtmlEscape(Str(in, "sha256")) + "</span></td><td class=\"t by\">" + HtmlEscape(by) + "</td></tr>");
   }
   page.TableEnd();
   page.Add("<h3>Configurations</h3>");

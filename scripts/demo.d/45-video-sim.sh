@@ -13,6 +13,9 @@ grep -q '^trajectory_interval_s = 0.002$' "$dir/quick_2ms.toml"
 "$HOPPER" --quiet sim "$dir/quick_2ms.toml" --duration-s 0.4 --out "$dir/sim" --force >/dev/null
 "$HOPPER" --quiet synth video --trajectory "$dir/sim/trajectory.h5" --mm-per-px 0.1667 --look backlit \
   --line-y-m 0.025 --exposure-s 0.001 --out "$dir/clip" --force
+# The outlet profile from the tracks across the quick scene's outlet (D = 10 mm centred in W = 30 mm:
+# x = 10..20 mm = 60..120 px at 0.1667 mm/px), not across the whole counting line.
+printf '\n[profile]\nx0_px = %s\nx1_px = %s\n' "$(echo '10 / 0.1667' | bc -l)" "$(echo '20 / 0.1667' | bc -l)" >>"$dir/clip/track.toml"
 "$HOPPER" --quiet track "$dir/clip/clip.mkv" --config "$dir/clip/track.toml" --out "$dir/tracks.h5" --force >/dev/null
 "$HOPPER" synth compare --truth "$dir/clip/truth.h5" --tracks "$dir/tracks.h5"
 jq -r '"simulation          \(.net_crossings) net outlet crossings in \(.simulated_s * 1000 | round) ms (status \(.status))"' \
