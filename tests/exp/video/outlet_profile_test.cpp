@@ -12,9 +12,15 @@
 #include <cmath>
 #include <random>
 
+#include <opencv2/core.hpp>
+
+#include "core/config.hpp"
 #include "core/error.hpp"
+#include "exp/video/frame_source.hpp"
 #include "exp/video/outlet_profile.hpp"
 #include "exp/video/synthetic.hpp"
+#include "exp/video/tracking.hpp"
+#include "test_util.hpp"
 
 namespace hopper::video {
 namespace {
@@ -137,6 +143,55 @@ TEST(OutletProfile, BadOptionsAreInputErrors) {
   o = {0.0, 0.002, 0.0, 0.01, 0.02, 0.002, 1000.0};  // bin wider than the outlet
   EXPECT_FALSE(o.Validate(&why));
   EXPECT_NE(why.find("bin"), std::string::npos) << why;
+}
+
+// The [profile] table of track.toml: defaults from [outlet] and the bead diameter, read in the
+// physical frame, errors naming file, key and rule.
+TrackOptions ReadConfig(const std::string& tables) {
+  static hopper::test::ScratchDir dir("video_outlet_profile_config");
+  static bool written = false;
+  if (!written) {
+    const cv::Mat frame(40, 60, CV_8UC1, cv::Scalar(128));
+    FrameSink sink(dir / "frames", "png", frame.size(), 100.0);
+    sink.Write(frame);
+    written = true;
+  }
+  FrameSource source(dir / "frames");
+  const std::string text = "[video]\nfps = 500\n[scale]\nmm_per_px = 0.1667\n[detect]\ndiameter_px = 12\n" + tables;
+  return ReadTrackOptions(ConfigFile::FromString(text, "t.toml"), source);
+}
+
+TEST(OutletProfileConfig, DefaultsComeFromTheOutletLineAndTheBead) {
+  const TrackOptions o = ReadConfig("[outlet]\ny_px = 30\nx0_px = 10\nx1_px = 50\n");
+  EXPECT_NEAR(o.profile.x0_m, 10 * 0.1667e-3, 1e-12);
+  EXPECT_NEAR(o.profile.x1_m, 50 * 0.1667e-3, 1e-12);
+  EXPECT_NEAR(o.profile.line_y_m, (39 - 30) * 0.1667e-3, 1e-12);  // origin at the bottom-left pixel, y up
+  EXPECT_NEAR(o.profile.band_m, 2e-3, 1e-15);
+  EXPECT_NEAR(o.profile.bin_m, 2e-3, 1e-15);
+  const TrackOptions p = ReadConfig("[outlet]\ny_px = 30\n[profile]\nband_mm = 3\nbin_mm = 1\nx0_px = 20\nx1_px = 40\n");
+  EXPECT_NEAR(p.profile.band_m, 3e-3, 1e-15);
+  EXPECT_NEAR(p.profile.bin_m, 1e-3, 1e-15);
+  EXPECT_NEAR(p.profile.x0_m, 20 * 0.1667e-3, 1e-12);
+}
+
+TEST(OutletProfileConfig, BadValuesAndAProfileWithoutOutletAreInputErrors) {
+  auto message = [](const std::string& tables) {
+    try {
+      ReadConfig(tables);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  std::string m = message("[profile]\nband_mm = 2\n");
+  EXPECT_NE(m.find("[outlet]"), std::string::npos) << m;
+  m = message("[outlet]\ny_px = 30\n[profile]\nbin_mm = 50\n");
+  EXPECT_NE(m.find("t.toml"), std::string::npos) << m;
+  EXPECT_NE(m.find("bin_mm"), std::string::npos) << m;
+  m = message("[outlet]\ny_px = 30\n[profile]\nband_mm = 0\n");
+  EXPECT_NE(m.find("band_mm > 0"), std::string::npos) << m;
+  m = message("[outlet]\ny_px = 30\n[profile]\nbinmm = 1\n");
+  EXPECT_NE(m.find("binmm"), std::string::npos) << m;  // unknown key
 }
 
 }  // namespace
