@@ -120,10 +120,10 @@ void RegisterTrack(CLI::App& app, AppContext& context) {
   auto cli = std::make_shared<TrackCliOptions>();
   CLI::App* cmd = app.add_subcommand(
       "track",
-      "detect and track beads in a video or image sequence; writes tracks, fields and the outlet flow rate (HDF5 + JSON summary)");
+      "detect and track beads in a video or image sequence; writes tracks, fields, the outlet flow rate and outlet profile (HDF5 + JSON summary + profile CSV)");
   cmd->add_option("video", cli->video, "video file (anything OpenCV's FFmpeg backend reads) or a directory of PNG/TIFF frames")
       ->required();
-  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [fields]")
+  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [profile], [fields]")
       ->required();
   cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");
   cmd->add_flag("--force", cli->force, "overwrite existing outputs");
