@@ -5,9 +5,7 @@
 // Outputs (--out FILE.h5, default <video name>_tracks.h5 in the current directory):
 //   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
 //   FILE.json   summary: frames, beads per frame, tracks, mean track length, frames/s processed,
-//               Q ± se (grains/s), the outlet profile's centre values and Janda nu, provenance
-//   FILE_outlet_profile.csv  (with an [outlet]) v_y, phi and number flux per bin across the outlet,
-//               raw and normalised (exp/video/outlet_profile.hpp); also /outlet_profile in FILE.h5
+//               Q ± se (grains/s), provenance
 // A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
 // Exit status: 0 ok; 2 bad input (unreadable video, bad key, a scale that makes no sense, no bead
 // found) with nothing written; existing outputs are kept unless --force.
@@ -40,9 +38,12 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   const std::string h5_path = cli.out.empty() ? fs::path(cli.video).filename().replace_extension("").string() + "_tracks.h5" : cli.out;
   const std::string json_path = fs::path(h5_path).replace_extension(".json").string();
   CheckOutputWritable(h5_path, cli.force);
-  CheckOutputWritable(json_path, cli.force);
+  // With an [outlet]: FILE_outlet_profile.csv, v_y, phi and number flux per bin across the outlet,
+  // raw and normalised (exp/video/outlet_profile.hpp; also /outlet_profile in FILE.h5 and the
+  // centre values and Janda nu under "outlet_profile" in FILE.json).
   const std::string profile_path = (fs::path(h5_path).parent_path() / (fs::path(h5_path).stem().string() + "_outlet_profile.csv")).string();
   CheckOutputWritable(profile_path, cli.force);
+  CheckOutputWritable(json_path, cli.force);
   const ConfigFile config = ConfigFile::Load(cli.config);
   video::FrameSource source(cli.video);
   const video::TrackOptions options = video::ReadTrackOptions(config, source);
@@ -120,10 +121,10 @@ void RegisterTrack(CLI::App& app, AppContext& context) {
   auto cli = std::make_shared<TrackCliOptions>();
   CLI::App* cmd = app.add_subcommand(
       "track",
-      "detect and track beads in a video or image sequence; writes tracks, fields, the outlet flow rate and outlet profile (HDF5 + JSON summary + profile CSV)");
+      "detect and track beads in a video or image sequence; writes tracks, fields and the outlet flow rate (HDF5 + JSON summary)");
   cmd->add_option("video", cli->video, "video file (anything OpenCV's FFmpeg backend reads) or a directory of PNG/TIFF frames")
       ->required();
-  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [profile], [fields]")
+  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [fields]")
       ->required();
   cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");
   cmd->add_flag("--force", cli->force, "overwrite existing outputs");

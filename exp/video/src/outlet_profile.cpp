@@ -10,6 +10,7 @@
 #include "core/error.hpp"
 #include "core/h5.hpp"
 #include "core/output.hpp"
+#include "core/units.hpp"
 
 namespace hopper::video {
 namespace {
@@ -36,6 +37,25 @@ bool OutletProfileOptions::Validate(std::string* why) const {
   if (!(fps > 0)) return fail(fmt::format("fps = {} violates fps > 0", fps));
   if (!std::isfinite(line_y_m)) return fail("the outlet line y is not finite");
   return true;
+}
+
+OutletProfileOptions ReadOutletProfileOptions(const ConfigTable& root, const PixelScale& scale, const OutletLine& outlet,
+                                              double bead_diameter_m) {
+  const ConfigTable profile = root.Table("profile");
+  OutletProfileOptions p;
+  p.line_y_m = scale.YToM(outlet.y_px);
+  p.band_m = MmToM(profile.Double("band_mm", MToMm(bead_diameter_m)));
+  profile.Check("band_mm", p.band_m > 0, "band_mm > 0");
+  const double x0_px = profile.Double("x0_px", outlet.x0_px), x1_px = profile.Double("x1_px", outlet.x1_px);
+  profile.Check("x1_px", x1_px > x0_px, "x1_px > x0_px");
+  p.x0_m = scale.XToM(x0_px);
+  p.x1_m = scale.XToM(x1_px);
+  p.bin_m = MmToM(profile.Double("bin_mm", MToMm(bead_diameter_m)));
+  profile.Check("bin_mm", p.bin_m > 0 && p.bin_m <= p.x1_m - p.x0_m,
+                fmt::format("0 < bin_mm <= the outlet width {:.4g} mm", MToMm(p.x1_m - p.x0_m)));
+  p.bead_diameter_m = bead_diameter_m;
+  p.fps = scale.fps;
+  return p;
 }
 
 OutletProfileAccumulator::OutletProfileAccumulator(const OutletProfileOptions& options) : o_(options) {

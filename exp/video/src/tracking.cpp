@@ -19,27 +19,6 @@
 
 namespace hopper::video {
 
-namespace {
-
-// [profile]: the outlet profile's band and bins (exp/video/outlet_profile.hpp), in the physical frame.
-void ReadProfileOptions(const ConfigTable& root, TrackOptions& o) {
-  const ConfigTable profile = root.Table("profile");
-  OutletProfileOptions& p = o.profile;
-  p.line_y_m = o.scale.YToM(o.outlet.y_px);
-  p.band_m = MmToM(profile.Double("band_mm", MToMm(o.bead_diameter_m)));
-  profile.Check("band_mm", p.band_m > 0, "band_mm > 0");
-  const double x0_px = profile.Double("x0_px", o.outlet.x0_px), x1_px = profile.Double("x1_px", o.outlet.x1_px);
-  profile.Check("x1_px", x1_px > x0_px, "x1_px > x0_px");
-  p.x0_m = o.scale.XToM(x0_px);
-  p.x1_m = o.scale.XToM(x1_px);
-  p.bin_m = MmToM(profile.Double("bin_mm", MToMm(o.bead_diameter_m)));
-  profile.Check("bin_mm", p.bin_m > 0 && p.bin_m <= p.x1_m - p.x0_m, fmt::format("0 < bin_mm <= the outlet width {:.4g} mm", MToMm(p.x1_m - p.x0_m)));
-  p.bead_diameter_m = o.bead_diameter_m;
-  p.fps = o.scale.fps;
-}
-
-}  // namespace
-
 TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source) {
   TrackOptions o;
   o.config_text = config.text();
@@ -156,7 +135,7 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
     o.outlet.x0_px = outlet.Double("x0_px", 0.0);
     o.outlet.x1_px = outlet.Double("x1_px", size.width - 1.0);
     outlet.Check("x1_px", o.outlet.x1_px > o.outlet.x0_px, "x1_px > x0_px");
-    ReadProfileOptions(root, o);
+    o.profile = ReadOutletProfileOptions(root, o.scale, o.outlet, o.bead_diameter_m);
   } else if (root.HasTable("profile")) {
     throw InputError(fmt::format("{}: [profile] needs an [outlet] table (the line the profile is measured on)", root.Table("profile").Where("band_mm")));
   }

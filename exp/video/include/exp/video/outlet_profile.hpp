@@ -38,6 +38,7 @@
 #include <vector>
 
 #include "cg/profiles.hpp"
+#include "core/config.hpp"
 #include "exp/video/analyse.hpp"
 
 namespace hopper::video {
@@ -65,6 +66,13 @@ struct VideoOutletProfile {
   double number_flux_c_per_m_s = 0.0, number_flux_c_se_per_m_s = 0.0;
   std::vector<std::int64_t> crossings, velocity_points, velocity_tracks;
 };
+
+// The [profile] table of track.toml (exp/video/tracking.hpp; the table may be absent): band_mm
+// (default the bead diameter), bin_mm (default the bead diameter), x0_px, x1_px (default the
+// outlet line's), converted to the physical frame of `scale`. InputError naming file:line, key,
+// value and rule.
+OutletProfileOptions ReadOutletProfileOptions(const ConfigTable& root, const PixelScale& scale, const OutletLine& outlet,
+                                              double bead_diameter_m);
 
 class OutletProfileAccumulator {
  public:
