@@ -2,6 +2,7 @@
 hopper_add_test(video_locate_test SOURCES locate_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_link_test SOURCES link_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_analyse_test SOURCES analyse_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_outlet_profile_test SOURCES outlet_profile_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_io_test SOURCES io_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_cli_test SOURCES cli_test.cpp LIBS hopperflow::exp_video)
 hopper_test_needs_hopper(video_cli_test)
@@ -13,4 +14,3 @@ hopper_add_test(video_trajectory_blur_cli_test SOURCES trajectory_blur_cli_test.
 hopper_test_needs_hopper(video_trajectory_blur_cli_test)
 hopper_add_test(video_synth_compare_test SOURCES synth_compare_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_track_config_test SOURCES track_config_test.cpp LIBS hopperflow::exp_video LABELS unit)
-hopper_add_test(video_outlet_profile_test SOURCES outlet_profile_test.cpp LIBS hopperflow::exp_video LABELS unit)
