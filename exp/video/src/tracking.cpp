@@ -135,6 +135,9 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
     o.outlet.x0_px = outlet.Double("x0_px", 0.0);
     o.outlet.x1_px = outlet.Double("x1_px", size.width - 1.0);
     outlet.Check("x1_px", o.outlet.x1_px > o.outlet.x0_px, "x1_px > x0_px");
+    o.profile = ReadOutletProfileOptions(root, o.scale, o.outlet, o.bead_diameter_m);
+  } else if (root.HasTable("profile")) {
+    throw InputError(fmt::format("{}: [profile] needs an [outlet] table (the line the profile is measured on)", root.Table("profile").Where("band_mm")));
   }
   if (root.HasTable("fields")) {
     const ConfigTable fields = root.Table("fields");
@@ -175,11 +178,14 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   OutletCounter counter(options.outlet, options.scale.fps, options.link.memory_frames);
   std::unique_ptr<cg::TimeAveragedFields> fields;
   if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
+  std::unique_ptr<OutletProfileAccumulator> profile;
+  if (options.has_outlet) profile = std::make_unique<OutletProfileAccumulator>(options.profile);
   TrackSummary summary;
   auto consume = [&](const std::vector<TrackRows>& done) {
     for (const TrackRows& rows : done) {
       writer.Write(rows);
       if (fields) AddToFields(rows, options.bead_diameter_m, fields.get());
+      if (profile) profile->Push(rows);
     }
   };
   // Frames are decoded in order into a small batch, located in parallel (one workspace per
@@ -252,6 +258,8 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
     summary.has_flow = true;
     summary.flow = counter.Result();
     WriteFlowRate(file.id(), summary.flow, options.outlet);
+    summary.profile = profile->Result();
+    WriteOutletProfileH5(file.id(), "/outlet_profile", summary.profile);
   }
   if (fields) cg::WriteFields(file.id(), "/fields", fields->Result());
   H5SetAttribute(file.id(), "/", "frames", summary.frames);

@@ -2,6 +2,7 @@
 hopper_add_test(video_locate_test SOURCES locate_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_link_test SOURCES link_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_analyse_test SOURCES analyse_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_outlet_profile_test SOURCES outlet_profile_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_io_test SOURCES io_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_cli_test SOURCES cli_test.cpp LIBS hopperflow::exp_video)
 hopper_test_needs_hopper(video_cli_test)
