@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "core/error.hpp"
@@ -46,6 +47,11 @@ bool LocateOptions::Validate(std::string* why) const {
   if (refine_iterations < 1 || refine_iterations > 50)
     return fail(fmt::format("detect.refine_iterations = {} violates 1 <= refine_iterations <= 50", refine_iterations));
   if (fit_sweeps < 1 || fit_sweeps > 10) return fail(fmt::format("detect.fit_sweeps = {} violates 1 <= fit_sweeps <= 10", fit_sweeps));
+  if (!(max_misfit >= 0.0 && max_misfit <= 10.0))
+    return fail(fmt::format("detect.max_misfit = {} violates 0 <= max_misfit <= 10 (0: no cut)", max_misfit));
+  if (!(misfit_factor >= 1.0 && misfit_factor <= 100.0))
+    return fail(fmt::format("detect.misfit_factor = {} violates 1 <= misfit_factor <= 100", misfit_factor));
+  if (!(min_visible > 0.0 && min_visible <= 1.0)) return fail(fmt::format("detect.min_visible = {} violates 0 < min_visible <= 1", min_visible));
   if (!mask.empty() && mask.type() != CV_8UC1) return fail("detect.mask must be an 8-bit single-channel image");
   return true;
 }
@@ -317,7 +323,7 @@ struct FitScratch {
 };
 
 bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, double window, const cv::Point2d& origin, double max_move,
-             bool update_model, FitScratch* scratch, Bead* bead) {
+             bool update_model, FitScratch* scratch, Bead* bead, double* misfit) {
   const ProfileView view(profile);
   const double cx = bead->x, cy = bead->y;
   const double w2 = window * window;
@@ -333,7 +339,7 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
   // Gather the annulus pixels of the window (look-ups, scalar); sum the plateau residuals.
   std::size_t m = 0;
   int plateau_n = 0;
-  float plateau_res = 0.0f;
+  float plateau_res = 0.0f, plateau_ss = 0.0f;
   const float* table = view.table;
   const float inner2 = view.inner2, outer2 = view.outer2, k = -2.0f * Profile::kInvStep * fa;
   const int y0 = std::max(0, CeilInt(cy - window)), y1 = std::min(values.rows - 1, FloorInt(cy + window));
@@ -362,14 +368,18 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     };
     gather(s.x0, std::min(s.x1, s.p0 - 1));
     gather(std::max(s.x0, s.p1 + 1), s.x1);
-    for (int x = s.p0; x <= s.p1; ++x) plateau_res += nrow[x] - mrow[x];
+    for (int x = s.p0; x <= s.p1; ++x) {
+      const float res = nrow[x] - mrow[x];
+      plateau_res += res;
+      plateau_ss += res * res;
+    }
     plateau_n += std::max(0, s.p1 - s.p0 + 1);
     if (s.p1 >= s.p0) scratch->segments.push_back({y, s.p0, s.p1, FitScratch::kPlateau});
   }
   // Normal equations of (x, y, A, b): upper triangle (xx, xy, xA, xb, yy, yA, yb, AA, Ab, bb).
   float sxx = 0, sxy = 0, syy = 0, sxa = 0, sya = 0, sxb = 0, syb = 0, saa = 0, sab = 0;
-  float gx = 0, gy = 0, ga = 0, gb = 0;
-#pragma omp simd reduction(+ : sxx, sxy, syy, sxa, sya, sxb, syb, saa, sab, gx, gy, ga, gb)
+  float gx = 0, gy = 0, ga = 0, gb = 0, srr = 0;
+#pragma omp simd reduction(+ : sxx, sxy, syy, sxa, sya, sxb, syb, saa, sab, gx, gy, ga, gb, srr)
   for (std::size_t j = 0; j < m; ++j) {
     const float jx = jxv[j], jy = jyv[j], p = pv[j], res = rv[j];
     sxx += jx * jx;
@@ -385,10 +395,20 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     gy += jy * res;
     ga += p * res;
     gb += res;
+    srr += res * res;
   }
   const double h[10] = {sxx, sxy, sxa, sxb, syy, sya, syb, static_cast<double>(saa) + plateau_n, static_cast<double>(sab) + plateau_n,
                         static_cast<double>(m) + plateau_n};
   const double g[4] = {gx, gy, static_cast<double>(ga) + plateau_res, static_cast<double>(gb) + plateau_res};
+  // Goodness of fit: the residual sum of squares after a step c delta is, with H delta = g,
+  // sum r^2 - (2 c - c^2) delta.g (no second pass over the pixels); relative to the energy of the
+  // bead's model A^2 sum P^2.
+  const double model_p2 = static_cast<double>(saa) + plateau_n;
+  const double ss0 = static_cast<double>(srr) + plateau_ss;
+  auto report = [&](double ss, double amplitude) {
+    if (misfit) *misfit = std::max(0.0, ss) / std::max(1e-12, amplitude * amplitude * model_p2);
+  };
+  report(ss0, bead->amplitude);
   // Cholesky solve of the symmetric 4 x 4 system.
   const double a[4][4] = {{h[0], h[1], h[2], h[3]}, {h[1], h[4], h[5], h[6]}, {h[2], h[5], h[7], h[8]}, {h[3], h[6], h[8], h[9]}};
   double l[4][4] = {};
@@ -397,7 +417,10 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
       double sum = a[i][j];
       for (int k = 0; k < j; ++k) sum -= l[i][k] * l[j][k];
       if (i == j) {
-        if (!(sum > 1e-9 * (1.0 + a[i][i]))) return false;
+        if (!(sum > 1e-9 * (1.0 + a[i][i]))) {
+          if (misfit) *misfit = std::numeric_limits<double>::infinity();
+          return false;
+        }
         l[i][i] = std::sqrt(sum);
       } else {
         l[i][j] = sum / l[j][j];
@@ -422,6 +445,7 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
   bead->x = cx + cap * delta[0];
   bead->y = cy + cap * delta[1];
   bead->amplitude = std::max(0.0, bead->amplitude + cap * delta[2]);
+  report(ss0 - (2.0 * cap - cap * cap) * (delta[0] * g[0] + delta[1] * g[1] + delta[2] * g[2] + delta[3] * g[3]), bead->amplitude);
   if (!update_model) return true;
   if (cap * step > kLinearUpdatePx || window < profile.outer - 1e-9) {
     Splat(model, old.x, old.y, -old.amplitude, profile);
@@ -448,6 +472,149 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
   return true;
 }
 
+// Rejection of what the bead model does not fit, in rounds: the beads whose misfit exceeds
+// max_misfit are taken out of the model and the beads within two supports of them refitted (one
+// Gauss-Newton step, the misfit recomputed). A chain of false beads along a dark band explains
+// part of the band between its members, so taking out the worst raises the misfit of the others
+// (an initially poor fit, see below);
+// the rounds stop when no more bead is rejected (at most kRounds). A clean frame costs one pass
+// over the misfits.
+// The cut is max_misfit, raised in noisy or blurred frames to misfit_factor times the frame's
+// median misfit (at most 5 max_misfit, so that a frame of mostly false candidates keeps a cut);
+// returns the cut used.
+double RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profile, const std::vector<cv::Point2d>& starts, double max_move,
+                     double max_misfit, double misfit_factor, std::vector<Bead>* beads, std::vector<double>* misfit) {
+  constexpr int kRounds = 6;
+  const std::size_t n = beads->size();
+  std::vector<double> finite;
+  finite.reserve(n);
+  for (const double m : *misfit)
+    if (std::isfinite(m)) finite.push_back(m);
+  double cut = max_misfit;
+  if (!finite.empty()) {
+    std::nth_element(finite.begin(), finite.begin() + finite.size() / 2, finite.end());
+    cut = std::max(max_misfit, std::min(misfit_factor * finite[finite.size() / 2], 5.0 * max_misfit));
+  }
+  max_misfit = cut;
+  // Only a bead that already fitted poorly in the first round (misfit above cut / 2) can be
+  // rejected later: taking a false bead out of the model also raises the misfit of a true bead
+  // touching it (by up to ~0.15 for touching beads), which must not start a cascade.
+  const std::vector<double> initial = *misfit;
+  std::vector<char> removed(n, 0);
+  std::vector<std::size_t> fresh;
+  FitScratch scratch;
+  const double reach2 = 4.0 * profile.outer * profile.outer;
+  for (int round = 0; round < kRounds; ++round) {
+    fresh.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (removed[i] || !((*misfit)[i] > max_misfit) || (round > 0 && !(initial[i] > 0.5 * max_misfit))) continue;
+      removed[i] = 1;
+      fresh.push_back(i);
+      const Bead& b = (*beads)[i];
+      Splat(model, b.x, b.y, -b.amplitude, profile);
+    }
+    if (fresh.empty() || round + 1 == kRounds) break;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (removed[i]) continue;
+      Bead b = (*beads)[i];
+      bool near = false;
+      for (const std::size_t j : fresh) {
+        const double dx = b.x - (*beads)[j].x, dy = b.y - (*beads)[j].y;
+        if (dx * dx + dy * dy < reach2) {
+          near = true;
+          break;
+        }
+      }
+      if (near && FitStep(values, model, profile, profile.outer, starts[i], max_move, true, &scratch, &b, &(*misfit)[i])) (*beads)[i] = b;
+    }
+  }
+  return cut;
+}
+
+// A refined candidate before the final selection.
+struct Selected {
+  double x, y, signal, misfit;
+};
+
+// Fraction of the disc of radius r around (x, y) inside the frame [-0.5, cols - 0.5) x
+// [-0.5, rows - 0.5), counted on the pixel grid.
+double VisibleFraction(double x, double y, double r, cv::Size size) {
+  const int x0 = FloorInt(x - r), x1 = CeilInt(x + r), y0 = FloorInt(y - r), y1 = CeilInt(y + r);
+  int all = 0, in = 0;
+  for (int yy = y0; yy <= y1; ++yy)
+    for (int xx = x0; xx <= x1; ++xx) {
+      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
+      ++all;
+      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
+    }
+  return all > 0 ? static_cast<double>(in) / all : 0.0;
+}
+
+// The final selection: candidates the bead model does not fit (misfit above the cut) are
+// rejected and counted; then refined positions that converged onto one bead are merged (the
+// stronger kept), margins, the part of a partial bead inside the frame, the ROI and the mask
+// applied (the ROI and mask at the nearest frame pixel of a centre outside the frame).
+Detections SelectBeads(const std::vector<Selected>& c, cv::Size size, const cv::Rect& area, const LocateOptions& options, double min_sep,
+                       double margin, bool partial_beads, double misfit_cut) {
+  const std::size_t n = c.size();
+  const double r = 0.5 * options.diameter_px;
+  Detections out;
+  out.Reserve(n);
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return c[a].signal > c[b].signal; });
+  std::vector<char> keep(n, 1), partial(n, 0);
+  // Cell grid of size min_sep for the duplicate check.
+  const double cell = min_sep;
+  const int gw = static_cast<int>(size.width / cell) + 1, gh = static_cast<int>(size.height / cell) + 1;
+  std::vector<std::vector<std::size_t>> grid(static_cast<std::size_t>(gw) * gh);
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = order[k];
+    const double x = c[i].x, y = c[i].y;
+    const cv::Point nearest(std::clamp(static_cast<int>(std::lround(x)), 0, size.width - 1),
+                            std::clamp(static_cast<int>(std::lround(y)), 0, size.height - 1));
+    if (x < margin || y < margin || x > size.width - 1 - margin || y > size.height - 1 - margin ||
+        (!options.mask.empty() && options.mask.at<std::uint8_t>(nearest) == 0) ||
+        !area.contains(nearest)) {
+      keep[i] = 0;
+      continue;
+    }
+    if (misfit_cut > 0 && c[i].misfit > misfit_cut) {  // NaN (front-lit, no fit) passes
+      keep[i] = 0;
+      ++out.rejected_misfit;
+      continue;
+    }
+    if (partial_beads && (x < r || y < r || x > size.width - 1 - r || y > size.height - 1 - r)) {
+      if (VisibleFraction(x, y, r, size) < options.min_visible) {
+        keep[i] = 0;
+        continue;
+      }
+      partial[i] = 1;
+    }
+    const int gx = std::clamp(static_cast<int>(x / cell), 0, gw - 1), gy = std::clamp(static_cast<int>(y / cell), 0, gh - 1);
+    for (int yy = std::max(0, gy - 1); yy <= std::min(gh - 1, gy + 1) && keep[i]; ++yy)
+      for (int xx = std::max(0, gx - 1); xx <= std::min(gw - 1, gx + 1); ++xx)
+        for (std::size_t j : grid[static_cast<std::size_t>(yy) * gw + xx])
+          if (std::hypot(c[j].x - x, c[j].y - y) < min_sep) keep[i] = 0;
+    if (keep[i]) grid[static_cast<std::size_t>(gy) * gw + gx].push_back(i);
+  }
+  std::vector<double> signals;
+  for (std::size_t i = 0; i < n; ++i)
+    if (keep[i]) signals.push_back(c[i].signal);
+  double median = 1.0;
+  if (!signals.empty()) {
+    std::nth_element(signals.begin(), signals.begin() + signals.size() / 2, signals.end());
+    median = signals[signals.size() / 2];
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!keep[i]) continue;
+    out.Add(c[i].x, c[i].y, c[i].signal, std::min(1.0, c[i].signal / median));
+    out.misfit.back() = c[i].misfit;
+    out.partial.back() = static_cast<std::uint8_t>(partial[i]);
+  }
+  return out;
+}
+
 }  // namespace
 
 Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace) {
@@ -466,7 +633,9 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   const bool back = options.look == Look::kBackLit;
   const double min_sep = options.min_separation_px > 0 ? options.min_separation_px : 0.6 * d;
   const double min_signal = options.min_signal > 0 ? options.min_signal : (back ? 0.3 : 0.1);
-  const double margin = options.edge_margin_px >= 0 ? options.edge_margin_px : r;
+  // Back-lit beads cut by the frame border are fitted with the visible part of their disc.
+  const bool partial_beads = back && options.deblend && options.edge_margin_px < 0;
+  const double margin = options.edge_margin_px >= 0 ? options.edge_margin_px : (partial_beads ? -r : r);
   const double spot_sigma = options.spot_sigma_px > 0 ? options.spot_sigma_px : 0.12 * d;
 
   // 1. Normalise.
@@ -518,17 +687,32 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   cv::compare(f, ws.dilated, ws.peaks, cv::CMP_GE);
   cv::compare(f, min_signal, ws.scratch8, cv::CMP_GE);
   cv::bitwise_and(ws.peaks, ws.scratch8, ws.peaks);
-  for (int y = std::max(area.y, 1); y < std::min(area.y + area.height, f.rows - 1); ++y) {
+  // With partial beads the border pixels are candidates too (pixels beyond the border count as
+  // lower): the centre of a bead cut by the border may lie outside the frame.
+  const int border = partial_beads ? 0 : 1;
+  for (int y = std::max(area.y, border); y < std::min(area.y + area.height, f.rows - border); ++y) {
     const float* row = f.ptr<float>(y);
-    const float* up = f.ptr<float>(y - 1);
-    const float* down = f.ptr<float>(y + 1);
+    const float* up = f.ptr<float>(std::max(0, y - 1));
+    const float* down = f.ptr<float>(std::min(f.rows - 1, y + 1));
     const std::uint8_t* peak = ws.peaks.ptr<std::uint8_t>(y);
-    for (int x = std::max(area.x, 1); x < std::min(area.x + area.width, f.cols - 1); ++x) {
+    const bool edge_row = y == 0 || y == f.rows - 1;
+    for (int x = std::max(area.x, border); x < std::min(area.x + area.width, f.cols - border); ++x) {
       if (!peak[x]) continue;
       const float v = row[x];
-      if (!(v > up[x - 1] && v > up[x] && v > up[x + 1] && v > row[x - 1] && v >= row[x + 1] && v >= down[x - 1] &&
-            v >= down[x] && v >= down[x + 1]))
+      const bool on_border = edge_row || x == 0 || x == f.cols - 1;
+      if (on_border) {
+        bool higher = true;
+        for (int yy = std::max(0, y - 1); yy <= std::min(f.rows - 1, y + 1) && higher; ++yy)
+          for (int xx = std::max(0, x - 1); xx <= std::min(f.cols - 1, x + 1); ++xx) {
+            const bool earlier = yy < y || (yy == y && xx < x);
+            const float w = f.at<float>(yy, xx);
+            if ((yy != y || xx != x) && (w > v || (earlier && w == v))) higher = false;
+          }
+        if (!higher) continue;
+      } else if (!(v > up[x - 1] && v > up[x] && v > up[x + 1] && v > row[x - 1] && v >= row[x + 1] && v >= down[x - 1] &&
+                   v >= down[x] && v >= down[x + 1])) {
         continue;
+      }
       bool is_max = true;
       for (int yy = std::max(0, y - half); yy <= std::min(f.rows - 1, y + half) && is_max; ++yy) {
         const float* rr = f.ptr<float>(yy);
@@ -543,7 +727,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       if (!is_max) continue;
       // Start of the refinement: vertex of the parabola through the maximum and its neighbours.
       double sx = static_cast<double>(x), sy = static_cast<double>(y);
-      if (back) {
+      if (back && !on_border) {
         const double cxx = row[x - 1] - 2.0 * v + row[x + 1], cyy = up[x] - 2.0 * v + down[x];
         if (cxx < 0) sx += std::clamp(0.5 * (row[x - 1] - row[x + 1]) / cxx, -0.5, 0.5);
         if (cyy < 0) sy += std::clamp(0.5 * (up[x] - down[x]) / cyy, -0.5, 0.5);
@@ -554,6 +738,8 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 3. Refinement.
   const std::size_t n = candidates.size();
+  std::vector<double> misfit(n, std::numeric_limits<double>::quiet_NaN());
+  double misfit_cut = 0.0;  // 0: no cut
   if (back) {
     const double s_e = options.edge_sigma_px;
     std::vector<Bead> beads(n);
@@ -591,15 +777,40 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       ws.model.setTo(0.0f);
       for (const Bead& b : beads) Splat(ws.model, b.x, b.y, b.amplitude, profile);
       FitScratch scratch;
+      // Beads whose support reaches the border see only part of their disc: their fit starts
+      // further from the centre (which may lie outside the frame), so they take Gauss-Newton
+      // steps until the step is below 0.01 px (at most kBorderSteps), each redrawn in the model,
+      // and may move up to r from the candidate.
+      constexpr int kBorderSteps = 8;
+      const double reach = profile.outer;
+      std::vector<char> at_border(n, 0);
+      if (partial_beads)
+        for (std::size_t i = 0; i < n; ++i)
+          at_border[i] = candidates[i].x < reach || candidates[i].y < reach || candidates[i].x > frame.cols - 1 - reach ||
+                         candidates[i].y > frame.rows - 1 - reach;
       for (int sweep = 0; sweep < options.fit_sweeps; ++sweep) {
         const bool last = sweep + 1 == options.fit_sweeps;
         for (std::size_t i = 0; i < n; ++i) {
           Bead b = beads[i];
-          // A fit that runs off (more than r/2 from the candidate) keeps the last estimate.
-          if (!FitStep(ws.normalised, ws.model, profile, window, {candidates[i].x, candidates[i].y}, 0.5 * r, !last, &scratch, &b))
+          const cv::Point2d start(candidates[i].x, candidates[i].y);
+          if (at_border[i]) {
+            for (int step = 0; step < kBorderSteps; ++step) {
+              const Bead before = b;
+              if (!FitStep(ws.normalised, ws.model, profile, window, start, r, true, &scratch, &b, &misfit[i])) break;
+              if (std::hypot(b.x - before.x, b.y - before.y) < 0.01) break;
+            }
+            beads[i] = b;
             continue;
+          }
+          // A fit that runs off (more than r/2 from the candidate) keeps the last estimate.
+          if (!FitStep(ws.normalised, ws.model, profile, window, start, 0.5 * r, !last, &scratch, &b, &misfit[i])) continue;
           beads[i] = b;
         }
+      }
+      if (options.max_misfit > 0) {
+        std::vector<cv::Point2d> starts(n);
+        for (std::size_t i = 0; i < n; ++i) starts[i] = {candidates[i].x, candidates[i].y};
+        misfit_cut = RejectMisfits(ws.normalised, ws.model, profile, starts, 0.5 * r, options.max_misfit, options.misfit_factor, &beads, &misfit);
       }
       for (std::size_t i = 0; i < n; ++i) {
         candidates[i].x = beads[i].x;
@@ -616,47 +827,9 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.image, window, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
   }
 
-  // Merge refined positions that converged onto one bead (keep the stronger), apply margins
-  // and the mask.
-  std::vector<std::size_t> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return candidates[a].signal > candidates[b].signal; });
-  std::vector<char> keep(n, 1);
-  {
-    // Cell grid of size min_sep for the duplicate check.
-    const double cell = min_sep;
-    const int gw = static_cast<int>(frame.cols / cell) + 1, gh = static_cast<int>(frame.rows / cell) + 1;
-    std::vector<std::vector<std::size_t>> grid(static_cast<std::size_t>(gw) * gh);
-    for (std::size_t k = 0; k < n; ++k) {
-      const std::size_t i = order[k];
-      const double x = candidates[i].x, y = candidates[i].y;
-      if (x < margin || y < margin || x > frame.cols - 1 - margin || y > frame.rows - 1 - margin ||
-          (!options.mask.empty() && options.mask.at<std::uint8_t>(static_cast<int>(std::lround(y)), static_cast<int>(std::lround(x))) == 0) ||
-          !area.contains(cv::Point(static_cast<int>(std::lround(x)), static_cast<int>(std::lround(y))))) {
-        keep[i] = 0;
-        continue;
-      }
-      const int gx = std::clamp(static_cast<int>(x / cell), 0, gw - 1), gy = std::clamp(static_cast<int>(y / cell), 0, gh - 1);
-      for (int yy = std::max(0, gy - 1); yy <= std::min(gh - 1, gy + 1) && keep[i]; ++yy)
-        for (int xx = std::max(0, gx - 1); xx <= std::min(gw - 1, gx + 1); ++xx)
-          for (std::size_t j : grid[static_cast<std::size_t>(yy) * gw + xx])
-            if (std::hypot(candidates[j].x - x, candidates[j].y - y) < min_sep) keep[i] = 0;
-      if (keep[i]) grid[static_cast<std::size_t>(gy) * gw + gx].push_back(i);
-    }
-  }
-  Detections out;
-  out.Reserve(n);
-  std::vector<double> signals;
-  for (std::size_t i = 0; i < n; ++i)
-    if (keep[i]) signals.push_back(candidates[i].signal);
-  double median = 1.0;
-  if (!signals.empty()) {
-    std::nth_element(signals.begin(), signals.begin() + signals.size() / 2, signals.end());
-    median = signals[signals.size() / 2];
-  }
-  for (std::size_t i = 0; i < n; ++i)
-    if (keep[i]) out.Add(candidates[i].x, candidates[i].y, candidates[i].signal, std::min(1.0, candidates[i].signal / median));
-  return out;
+  std::vector<Selected> beads(n);
+  for (std::size_t i = 0; i < n; ++i) beads[i] = {candidates[i].x, candidates[i].y, candidates[i].signal, misfit[i]};
+  return SelectBeads(beads, frame.size(), area, options, min_sep, margin, partial_beads, misfit_cut);
 }
 
 }  // namespace hopper::video

@@ -90,10 +90,36 @@ bool RenderOptions::Validate(std::string* why) const {
   if (motion_samples < 1) return fail(fmt::format("render.motion_samples = {} violates motion_samples >= 1", motion_samples));
   if (!(spot_sigma_fraction > 0.0 && spot_sigma_fraction < 0.5))
     return fail(fmt::format("render.spot_sigma_fraction = {} violates 0 < spot_sigma_fraction < 0.5", spot_sigma_fraction));
+  for (const DarkLine& l : dark_lines) {
+    if (!(std::hypot(l.x1_px - l.x0_px, l.y1_px - l.y0_px) > 0.0))
+      return fail(fmt::format("render.dark_line through ({}, {}) and ({}, {}) needs two distinct points", l.x0_px, l.y0_px, l.x1_px, l.y1_px));
+    if (!(l.width_px > 0.0 && l.transmission >= 0.0 && l.transmission < 1.0))
+      return fail(fmt::format("render.dark_line width {} px, transmission {} violates width > 0, 0 <= transmission < 1", l.width_px,
+                              l.transmission));
+  }
   return true;
 }
 
 namespace {
+
+// Multiplies the scene by the transmission of the dark bands (DarkLine).
+void DrawDarkLines(const RenderOptions& o, cv::Mat& layer) {
+  if (o.dark_lines.empty()) return;
+  const double s_e = std::sqrt(o.psf_sigma_px * o.psf_sigma_px + 1.0 / 12.0);
+  const double inv = 1.0 / (std::sqrt(2.0) * s_e);
+  for (const DarkLine& l : o.dark_lines) {
+    const double len = std::hypot(l.x1_px - l.x0_px, l.y1_px - l.y0_px);
+    const double nx = -(l.y1_px - l.y0_px) / len, ny = (l.x1_px - l.x0_px) / len;  // unit normal
+    for (int y = 0; y < layer.rows; ++y) {
+      float* row = layer.ptr<float>(y);
+      for (int x = 0; x < layer.cols; ++x) {
+        const double dist = std::abs((x - l.x0_px) * nx + (y - l.y0_px) * ny);
+        const double edge = 0.5 * std::erfc((dist - 0.5 * l.width_px) * inv);
+        if (edge > 1e-7) row[x] *= static_cast<float>(1.0 - (1.0 - l.transmission) * edge);
+      }
+    }
+  }
+}
 
 // Accumulates one instant of the scene into `layer` (CV_32F, 8-bit grey scale, no illumination
 // or noise). Back-lit: layer holds the transmission product; front-lit: the additive scene.
@@ -135,6 +161,7 @@ void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, c
       }
     }
   }
+  DrawDarkLines(o, layer);
 }
 
 cv::Mat Finish(const cv::Mat& scene, const RenderOptions& o, std::mt19937_64& rng) {

@@ -13,3 +13,4 @@ hopper_add_test(video_trajectory_blur_cli_test SOURCES trajectory_blur_cli_test.
 hopper_test_needs_hopper(video_trajectory_blur_cli_test)
 hopper_add_test(video_synth_compare_test SOURCES synth_compare_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_track_config_test SOURCES track_config_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_reject_test SOURCES reject_test.cpp LIBS hopperflow::exp_video LABELS unit)

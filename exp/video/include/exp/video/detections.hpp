@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace hopper::video {
@@ -20,6 +21,13 @@ struct Detections {
   std::vector<double> signal;        // peak of the matched-filter response (normalised image units)
   std::vector<double> confidence;    // 0..1: signal relative to the median signal of the frame
   std::vector<std::int64_t> track_id;  // -1 until linked
+  // Back-lit: the fraction of the bead model's energy the fit leaves unexplained,
+  // sum (N - model)^2 / sum (A P)^2 over the bead's support (locate.hpp); NaN front-lit.
+  std::vector<double> misfit;
+  std::vector<std::uint8_t> partial;   // 1: the bead's disc is cut by the frame border
+  // Per frame: candidates rejected because the bead model did not fit them (misfit above
+  // LocateOptions::max_misfit: dark lines, plate edges, shadows, scratches).
+  std::int64_t rejected_misfit = 0;
 
   std::size_t size() const { return x_px.size(); }
   void Reserve(std::size_t n) {
@@ -28,6 +36,8 @@ struct Detections {
     signal.reserve(n);
     confidence.reserve(n);
     track_id.reserve(n);
+    misfit.reserve(n);
+    partial.reserve(n);
   }
   void Add(double x, double y, double s, double c, std::int64_t id = -1) {
     x_px.push_back(x);
@@ -35,6 +45,8 @@ struct Detections {
     signal.push_back(s);
     confidence.push_back(c);
     track_id.push_back(id);
+    misfit.push_back(std::numeric_limits<double>::quiet_NaN());
+    partial.push_back(0);
   }
 };
 

@@ -65,7 +65,18 @@ struct LocateOptions {
   double diameter_px = 12.0;       // bead diameter in pixels
   double min_separation_px = 0.0;  // 0: 0.6 diameter
   double min_signal = 0.0;         // threshold on F (normalised units); 0: 0.3 back-lit, 0.1 front-lit
-  double edge_margin_px = -1.0;    // beads whose centre is closer to the border are dropped; <0: d/2
+  // Beads whose centre is closer to the border than this are dropped. < 0 (default): back-lit,
+  // beads cut by the border are fitted with the visible part of their disc (centre possibly
+  // outside the frame) and kept, flagged partial, when at least min_visible of the disc's area is
+  // in the frame; front-lit, d/2 (the specular spot must be inside).
+  double edge_margin_px = -1.0;
+  double min_visible = 0.35;       // back-lit partial beads: least fraction of the disc inside the frame (0.35: centre up to 0.1 d outside)
+  // Back-lit goodness of fit: a candidate whose misfit (the fraction of its model's energy the
+  // fit leaves unexplained, Detections::misfit) exceeds the cut is not a bead and is rejected
+  // (counted in Detections::rejected_misfit). The cut is max_misfit, or misfit_factor times the
+  // frame's median misfit when that is larger (noise, blur), at most 5 max_misfit. 0: no cut.
+  double max_misfit = 0.1;
+  double misfit_factor = 6.0;
   double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) of the bead model
   double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
   int refine_iterations = 6;       // centroid iterations at most (front-lit; back-lit without deblend); stops below 1e-3 px

@@ -89,6 +89,16 @@ class KinematicFlow {
   std::vector<double> x_, speed_, phase_;
 };
 
+// A dark straight band that is not a bead (a water or free-surface line, a plate edge, a shadow,
+// a scratch): the light is multiplied by 1 - (1 - transmission) e(|dist| - width / 2), e the erf
+// edge of the beads, dist the distance to the line through (x0, y0) and (x1, y1) [px]. A band
+// centred on the frame border with width 2 w darkens a strip of w px along it (a dark frame edge).
+struct DarkLine {
+  double x0_px = 0.0, y0_px = 0.0, x1_px = 1.0, y1_px = 0.0;
+  double width_px = 3.0;
+  double transmission = 0.15;
+};
+
 struct RenderOptions {
   Look look = Look::kBackLit;
   int bit_depth = 8;                    // 8 or 16
@@ -104,6 +114,7 @@ struct RenderOptions {
   double shot_gain = 0.05;              // variance per grey level (8-bit scale)
   double exposure_fraction = 0.0;       // motion blur: open-shutter fraction of the frame interval
   int motion_samples = 5;               // instants sampled over the exposure (when > 0)
+  std::vector<DarkLine> dark_lines;     // dark bands drawn over the scene (both looks)
   bool Validate(std::string* why) const;
 };
 
