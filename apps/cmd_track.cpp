@@ -4,11 +4,13 @@
 //
 // Outputs (--out FILE.h5, default <video name>_tracks.h5 in the current directory):
 //   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
-//   FILE.json   summary: frames, beads per frame, tracks, mean track length, frames/s processed,
-//               Q ± se (grains/s), provenance
+//   FILE.json   summary: frames, beads per frame, candidates rejected by the bead model's goodness
+//               of fit, detections of beads cut by the border, tracks, mean track length,
+//               frames/s processed, Q ± se (grains/s), provenance
 // A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
-// Exit status: 0 ok; 2 bad input (unreadable video, bad key, a scale that makes no sense, no bead
-// found) with nothing written; existing outputs are kept unless --force.
+// Exit status: 0 ok; 2 bad input (unreadable, truncated or mismatched video, bad key, a mask that
+// keeps nearly nothing, a scale that makes no sense, a bead size that matches nothing in the first
+// frame) with nothing written; existing outputs are kept unless --force.
 #include <fmt/format.h>
 
 #include <filesystem>
@@ -34,12 +36,17 @@ struct TrackCliOptions {
 
 void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   namespace fs = std::filesystem;
-  const std::string h5_path = cli.out.empty() ? fs::path(cli.video).filename().replace_extension("").string() + "_tracks.h5" : cli.out;
+  const ConfigFile config = ConfigFile::Load(cli.config);
+  const std::string video = cli.video.empty() ? video::VideoFromConfig(config) : cli.video;
+  if (video.empty())
+    throw InputError(fmt::format("no video: give it on the command line or as [video] frames = \"dir/*.tif\" in {}", config.path()));
+  std::string stem = fs::path(video).filename().replace_extension("").string();
+  if (stem.find_first_of("*?[") != std::string::npos) stem = fs::path(video).parent_path().filename().string();
+  const std::string h5_path = cli.out.empty() ? (stem.empty() ? std::string("frames") : stem) + "_tracks.h5" : cli.out;
   const std::string json_path = fs::path(h5_path).replace_extension(".json").string();
   CheckOutputWritable(h5_path, cli.force);
   CheckOutputWritable(json_path, cli.force);
-  const ConfigFile config = ConfigFile::Load(cli.config);
-  video::FrameSource source(cli.video);
+  video::FrameSource source(video);
   const video::TrackOptions options = video::ReadTrackOptions(config, source);
 
   Provenance provenance = MakeProvenance();
@@ -57,12 +64,15 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   progress.Finish();
 
   nlohmann::json j;
-  j["video"] = cli.video;
+  j["video"] = video;
   j["frames"] = s.frames;
   j["fps"] = options.scale.fps;
   j["mm_per_px"] = options.scale.m_per_px * 1e3;
   j["detections"] = s.detections;
   j["beads_per_frame"] = s.beads_per_frame;
+  j["rejected_misfit"] = s.rejected_misfit;
+  j["max_misfit"] = options.locate.max_misfit;
+  j["partial_detections"] = s.partial_detections;
   j["tracks"] = s.tracks;
   j["links"] = s.links;
   j["gap_links"] = s.link_stats.gap_links;
@@ -82,6 +92,9 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
 
   fmt::print("frames              {}\n", s.frames);
   fmt::print("beads per frame     {:.1f}\n", s.beads_per_frame);
+  fmt::print("rejected (misfit)   {} candidates the bead model did not fit (detect.max_misfit = {})\n", s.rejected_misfit,
+             options.locate.max_misfit);
+  fmt::print("partial             {} detections of beads cut by the frame border\n", s.partial_detections);
   fmt::print("tracks              {}\n", s.tracks);
   fmt::print("mean track length   {:.1f} frames\n", s.mean_track_length);
   fmt::print("frames/s processed  {:.1f}\n", s.frames_per_s);
@@ -98,8 +111,9 @@ void RegisterTrack(CLI::App& app, AppContext& context) {
   CLI::App* cmd = app.add_subcommand(
       "track",
       "detect and track beads in a video or image sequence; writes tracks, fields and the outlet flow rate (HDF5 + JSON summary)");
-  cmd->add_option("video", cli->video, "video file (anything OpenCV's FFmpeg backend reads) or a directory of PNG/TIFF frames")
-      ->required();
+  cmd->add_option("video", cli->video,
+                  "video file (anything OpenCV's FFmpeg backend reads), a directory of PNG/TIFF frames or a file pattern \"dir/*.tif\" "
+                  "(default: [video] frames of the config)");
   cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [fields]")
       ->required();
   cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");

@@ -10,6 +10,8 @@
 #include <algorithm>
 #include <filesystem>
 
+#include <fnmatch.h>
+
 #include "core/error.hpp"
 
 namespace hopper::video {
@@ -36,8 +38,23 @@ cv::Mat ToGrey(const cv::Mat& frame, const std::string& where) {
 
 FrameSource::FrameSource(const std::string& path) : path_(path) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) throw InputError(fmt::format("{}: no such video file or image directory", path));
-  if (fs::is_directory(path, ec)) {
+  const std::string name = fs::path(path).filename().string();
+  if (name.find_first_of("*?[") != std::string::npos) {
+    // A file pattern: the images of that folder whose name matches it, in name order.
+    sequence_ = true;
+    const fs::path dir = fs::path(path).parent_path().empty() ? fs::path(".") : fs::path(path).parent_path();
+    if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("{}: no such folder {}", path, dir.string()));
+    for (const auto& entry : fs::directory_iterator(dir))
+      if (entry.is_regular_file() && fnmatch(name.c_str(), entry.path().filename().c_str(), 0) == 0) files_.push_back(entry.path().string());
+    std::sort(files_.begin(), files_.end());
+    if (files_.empty()) throw InputError(fmt::format("{}: the pattern matches no file in {}", path, dir.string()));
+    frame_count_ = static_cast<std::int64_t>(files_.size());
+    cv::Mat f = cv::imread(files_[0], cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+    if (f.empty()) throw InputError(fmt::format("{}: cannot decode image (expected PNG or TIFF, 8 or 16 bit)", files_[0]));
+    first_ = f;
+  } else if (!fs::exists(path, ec)) {
+    throw InputError(fmt::format("{}: no such video file or image directory", path));
+  } else if (fs::is_directory(path, ec)) {
     sequence_ = true;
     for (const auto& entry : fs::directory_iterator(path)) {
       std::string ext = entry.path().extension().string();

@@ -617,6 +617,30 @@ Detections SelectBeads(const std::vector<Selected>& c, cv::Size size, const cv::
 
 }  // namespace
 
+std::vector<double> BlobDiameters(const cv::Mat& frame, Look look) {
+  cv::Mat grey, binary, distance, labels;
+  if (frame.depth() == CV_8U) {
+    grey = frame;
+  } else {
+    cv::Mat f;
+    ToFloat(frame, &f);
+    f.convertTo(grey, CV_8U, 255.0);
+  }
+  cv::threshold(grey, binary, 0, 255, (look == Look::kBackLit ? cv::THRESH_BINARY_INV : cv::THRESH_BINARY) | cv::THRESH_OTSU);
+  cv::distanceTransform(binary, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  const int n = cv::connectedComponents(binary, labels, 8, CV_32S);
+  std::vector<double> largest(static_cast<std::size_t>(n), 0.0);
+  for (int y = 0; y < labels.rows; ++y) {
+    const int* l = labels.ptr<int>(y);
+    const float* dist = distance.ptr<float>(y);
+    for (int x = 0; x < labels.cols; ++x) largest[l[x]] = std::max(largest[l[x]], static_cast<double>(dist[x]));
+  }
+  std::vector<double> out;
+  for (int i = 1; i < n; ++i)
+    if (2.0 * largest[i] >= 3.0) out.push_back(2.0 * largest[i]);
+  return out;
+}
+
 Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace) {
   std::string why;
   if (!options.Validate(&why)) throw InputError(why);

@@ -59,9 +59,12 @@ TrackWriter::TrackWriter(hid_t file)
       vx_(file, "/tracks/vx_m_s", "m/s", false),
       vy_(file, "/tracks/vy_m_s", "m/s", false),
       confidence_(file, "/tracks/confidence", "1", false),
+      misfit_(file, "/tracks/misfit", "1", false),
+      partial_(file, "/tracks/partial", "", true),
       frames_frame_(file, "/frames/frame", "", true),
       frames_time_(file, "/frames/time_s", "s", false),
-      frames_count_(file, "/frames/detections", "", true) {}
+      frames_count_(file, "/frames/detections", "", true),
+      frames_rejected_(file, "/frames/rejected_misfit", "", true) {}
 
 void TrackWriter::Write(const TrackRows& rows) {
   const std::size_t n = rows.size();
@@ -75,9 +78,12 @@ void TrackWriter::Write(const TrackRows& rows) {
   vx_.Append(rows.vx_m_s);
   vy_.Append(rows.vy_m_s);
   confidence_.Append(rows.confidence);
+  misfit_.Append(rows.misfit);
+  partial_.Append(std::vector<std::int64_t>(rows.partial.begin(), rows.partial.end()));
   frames_frame_.Append(std::vector<std::int64_t>{rows.frame});
   frames_time_.Append(std::vector<double>{rows.time_s});
   frames_count_.Append(std::vector<std::int64_t>{static_cast<std::int64_t>(n)});
+  frames_rejected_.Append(std::vector<std::int64_t>{rows.rejected_misfit});
 }
 
 void WriteFlowRate(hid_t file, const FlowRateResult& flow, const OutletLine& line) {

@@ -7,6 +7,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -18,6 +19,56 @@
 #include "exp/video/track_io.hpp"
 
 namespace hopper::video {
+
+namespace {
+
+// [detect] mask_keep = "keep.png" (nonzero = use the pixel) or mask_exclude = "exclude.png"
+// (nonzero = ignore it), relative to the configuration file; the result is LocateOptions::mask
+// (0 = ignore). A mask that keeps less than 2 % of the frame is an error (the other convention?),
+// and so is a mask that is one of the frames of an image-folder input.
+void ReadMask(const ConfigFile& config, const ConfigTable& detect, const FrameSource& source, cv::Mat* mask) {
+  namespace fs = std::filesystem;
+  if (detect.Has("mask"))
+    throw InputError(fmt::format("{}: detect.mask does not say its convention: give mask_keep = \"{}\" (nonzero pixels are searched) or "
+                                 "mask_exclude = \"{}\" (nonzero pixels are ignored)",
+                                 detect.Where("mask"), detect.String("mask"), detect.String("mask")));
+  if (detect.Has("mask_keep") && detect.Has("mask_exclude"))
+    throw InputError(fmt::format("{}: give one of detect.mask_keep or detect.mask_exclude, not both", detect.Where("mask_exclude")));
+  const std::string key = detect.Has("mask_keep") ? "mask_keep" : "mask_exclude";
+  if (!detect.Has(key)) return;
+  const std::string name = detect.String(key);
+  fs::path path = name;
+  if (path.is_relative()) path = fs::path(config.path()).parent_path() / path;
+  std::error_code ec;
+  for (const std::string& frame : source.files())
+    if (fs::equivalent(frame, path, ec))
+      throw InputError(fmt::format("{}: detect.{} = \"{}\" is one of the frames of {}: give the frames as a file pattern, e.g. [video] "
+                                   "frames = \"{}/*.tif\", that leaves the mask out",
+                                   detect.Where(key), key, name, source.path(), fs::path(frame).parent_path().string()));
+  const cv::Mat image = cv::imread(path.string(), cv::IMREAD_GRAYSCALE);
+  if (image.empty())
+    throw InputError(fmt::format("{}: detect.{} = \"{}\": cannot read the image {}", detect.Where(key), key, name, path.string()));
+  if (image.size() != source.size())
+    throw InputError(fmt::format("{}: detect.{} is {}x{} px but the frames are {}x{} px", detect.Where(key), key, image.cols, image.rows,
+                                 source.size().width, source.size().height));
+  cv::compare(image, 0, *mask, key == "mask_keep" ? cv::CMP_NE : cv::CMP_EQ);
+  const double kept = static_cast<double>(cv::countNonZero(*mask)) / static_cast<double>(mask->total());
+  if (kept < 0.02)
+    throw InputError(fmt::format("{}: detect.{} = \"{}\" keeps {:.2f} % of the frame ({} px): nearly nothing would be searched; is it "
+                                 "a {} (nonzero = {})?",
+                                 detect.Where(key), key, name, 100.0 * kept, cv::countNonZero(*mask),
+                                 key == "mask_keep" ? "mask_exclude" : "mask_keep", key == "mask_keep" ? "ignored" : "searched"));
+}
+
+}  // namespace
+
+std::string VideoFromConfig(const ConfigFile& config) {
+  const ConfigTable video = config.Root().Table("video");
+  if (!video.Has("frames")) return "";
+  std::filesystem::path path = video.String("frames");
+  if (path.is_relative()) path = std::filesystem::path(config.path()).parent_path() / path;
+  return path.string();
+}
 
 TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source) {
   TrackOptions o;
@@ -39,6 +90,16 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   video.Check("first_frame", o.first_frame >= 0, "first_frame >= 0");
   o.max_frames = video.Int("max_frames", 0);
   video.Check("max_frames", o.max_frames >= 0, "max_frames >= 0 (0: all)");
+  video.String("frames", "");  // the input when the command line gives none (VideoFromConfig)
+  for (const char* key : {"width_px", "height_px"}) {
+    if (!video.Has(key)) continue;
+    const std::int64_t expected = video.Int(key);
+    const int actual = std::string(key) == "width_px" ? size.width : size.height;
+    if (expected != actual)
+      throw InputError(fmt::format("{}: [video] {} = {} but the frames of {} are {}x{} px (another camera setting or another "
+                                   "video than the configuration was written for?)",
+                                   video.Where(key), key, expected, source.path(), size.width, size.height));
+  }
 
   const ConfigTable detect = root.Table("detect");
   Look look = Look::kBackLit;
@@ -58,6 +119,12 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   detect.Check("spot_sigma_px", o.locate.spot_sigma_px >= 0 && o.locate.spot_sigma_px < 0.5 * o.locate.diameter_px,
                "0 <= spot_sigma_px < diameter_px / 2");
   o.locate.edge_margin_px = detect.Double("edge_margin_px", -1.0);
+  o.locate.max_misfit = detect.Double("max_misfit", o.locate.max_misfit);
+  detect.Check("max_misfit", o.locate.max_misfit >= 0 && o.locate.max_misfit <= 10, "0 <= max_misfit <= 10 (0: no goodness-of-fit cut)");
+  o.locate.misfit_factor = detect.Double("misfit_factor", o.locate.misfit_factor);
+  detect.Check("misfit_factor", o.locate.misfit_factor >= 1 && o.locate.misfit_factor <= 100, "1 <= misfit_factor <= 100");
+  o.locate.min_visible = detect.Double("min_visible", o.locate.min_visible);
+  detect.Check("min_visible", o.locate.min_visible > 0 && o.locate.min_visible <= 1, "0 < min_visible <= 1");
   const std::int64_t fit_sweeps = detect.Int("fit_sweeps", o.locate.fit_sweeps);
   detect.Check("fit_sweeps", fit_sweeps >= 1 && fit_sweeps <= 10,
                "1 <= fit_sweeps <= 10 (back-lit Gauss-Newton sweeps; 2: ~30 % smaller error on overlapping beads, ~40 % slower)");
@@ -69,17 +136,7 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
                  fmt::format("roi_px = [x, y, w, h] inside the {}x{} frame", size.width, size.height));
     o.locate.roi = cv::Rect(static_cast<int>(roi[0]), static_cast<int>(roi[1]), static_cast<int>(roi[2]), static_cast<int>(roi[3]));
   }
-  if (detect.Has("mask")) {
-    std::filesystem::path mask_path = detect.String("mask");
-    if (mask_path.is_relative()) mask_path = std::filesystem::path(config.path()).parent_path() / mask_path;
-    o.locate.mask = cv::imread(mask_path.string(), cv::IMREAD_GRAYSCALE);
-    if (o.locate.mask.empty())
-      throw InputError(fmt::format("{}: detect.mask = \"{}\": cannot read the image {}", detect.Where("mask"), detect.String("mask"),
-                                   mask_path.string()));
-    if (o.locate.mask.size() != size)
-      throw InputError(fmt::format("{}: detect.mask is {}x{} px but the frames are {}x{} px", detect.Where("mask"), o.locate.mask.cols,
-                                   o.locate.mask.rows, size.width, size.height));
-  }
+  ReadMask(config, detect, source, &o.locate.mask);
 
   const ConfigTable scale = root.Table("scale");
   o.bead_diameter_m = MmToM(scale.Double("bead_diameter_mm", 2.0));
@@ -124,8 +181,10 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   link.Check("neighbour_velocity_radius_px", o.link.neighbour_velocity_radius_px >= 0, "neighbour_velocity_radius_px >= 0");
   o.link.search = link.Choice("search", "grid", {"grid", "brute"}) == "grid" ? CandidateSearch::kGrid : CandidateSearch::kBruteForce;
   // Tracks end at once when their prediction leaves the frame, or the ROI when one is given.
+  // Back-lit beads cut by the frame border may have their centre up to d/2 outside it.
+  const double outside = o.locate.look == Look::kBackLit && o.locate.deblend && o.locate.edge_margin_px < 0 ? 0.5 * o.locate.diameter_px : 0.0;
   o.link.bounds_px = o.locate.roi.area() > 0 ? cv::Rect2d(o.locate.roi.x, o.locate.roi.y, o.locate.roi.width - 1, o.locate.roi.height - 1)
-                                             : cv::Rect2d(0, 0, size.width - 1, size.height - 1);
+                                             : cv::Rect2d(-outside, -outside, size.width - 1 + 2 * outside, size.height - 1 + 2 * outside);
 
   if (root.HasTable("outlet")) {
     const ConfigTable outlet = root.Table("outlet");
@@ -161,6 +220,28 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   config.RejectUnknownKeys();
   return o;
 }
+
+namespace {
+
+// The first frame must show beads of the configured size: no bead, or many more candidates
+// rejected by the bead model than accepted, is an error that gives the sizes the frame shows.
+void CheckFirstFrame(const cv::Mat& frame, const Detections& d, const LocateOptions& locate, const std::string& where) {
+  const std::int64_t found = static_cast<std::int64_t>(d.size());
+  if (found > 0 && !(d.rejected_misfit >= 20 && d.rejected_misfit > 2 * found)) return;
+  std::vector<double> sizes = BlobDiameters(frame, locate.look);
+  std::string seen = fmt::format("the frame shows no {} blob", locate.look == Look::kBackLit ? "dark" : "bright");
+  if (!sizes.empty()) {
+    std::sort(sizes.begin(), sizes.end());
+    auto at = [&](double q) { return sizes[static_cast<std::size_t>(q * (sizes.size() - 1))]; };
+    seen = fmt::format("the {} blobs of this frame are {:.1f} px across (median of {}; 10-90 %: {:.1f}-{:.1f} px)",
+                       locate.look == Look::kBackLit ? "dark" : "bright", at(0.5), sizes.size(), at(0.1), at(0.9));
+  }
+  throw InputError(fmt::format("{}: the bead size matches nothing: {} beads of detect.diameter_px = {} px ({}) found, {} candidates "
+                               "rejected by the bead model; {}. Check detect.diameter_px, look and min_signal",
+                               where, found, locate.diameter_px, ToString(locate.look), d.rejected_misfit, seen));
+}
+
+}  // namespace
 
 TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path, const Provenance& provenance,
                          const std::function<void(std::int64_t)>& progress) {
@@ -222,10 +303,7 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       if (!errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source.path(), batch_index[k], errors[k]));
       Detections& d = located[k];
       const std::int64_t f = batch_index[k];
-      if (d.size() == 0 && summary.frames == 0)
-        throw InputError(fmt::format("{} frame {}: no bead found with detect.diameter_px = {} and look = {}; check the bead size, the "
-                                     "look and min_signal",
-                                     source.path(), f, options.locate.diameter_px, ToString(options.locate.look)));
+      if (summary.frames == 0) CheckFirstFrame(batch[k], d, options.locate, fmt::format("{} frame {}", source.path(), f));
       if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
       d.frame = f;
       d.time_s = f / options.scale.fps;
@@ -233,6 +311,8 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       if (options.has_outlet) counter.Push(linked);
       consume(velocities.Push(linked));
       summary.detections += static_cast<std::int64_t>(d.size());
+      summary.rejected_misfit += d.rejected_misfit;
+      for (const std::uint8_t p : d.partial) summary.partial_detections += p;
       ++summary.frames;
       if (progress) progress(summary.frames);
     }
@@ -241,6 +321,17 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   if (summary.frames == 0)
     throw InputError(fmt::format("{}: no frame to process (first_frame = {}, the video has {} frames)", source.path(), options.first_frame,
                                  source.frames_read()));
+  // A file that ends before the frame count its container announces is truncated or damaged:
+  // its numbers would be silently short (e.g. a flow rate from 2 frames).
+  const std::int64_t announced = source.frame_count();
+  if (announced > 0) {
+    std::int64_t expected = announced - options.first_frame;
+    if (options.max_frames > 0) expected = std::min(expected, options.max_frames);
+    if (summary.frames < expected)
+      throw InputError(fmt::format("{}: the video ends after {} frames but its container announces {}: the file is truncated or damaged "
+                                   "(nothing written); to track the {} frames that can be read, set [video] max_frames = {}",
+                                   source.path(), source.frames_read(), announced, summary.frames, summary.frames));
+  }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   summary.link_stats = linker.stats();
   summary.tracks = summary.link_stats.tracks_started;
@@ -257,6 +348,9 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   H5SetAttribute(file.id(), "/", "frames", summary.frames);
   H5SetAttribute(file.id(), "/", "tracks", summary.tracks);
   H5SetAttribute(file.id(), "/", "beads_per_frame", summary.beads_per_frame);
+  H5SetAttribute(file.id(), "/", "rejected_misfit", summary.rejected_misfit);
+  H5SetAttribute(file.id(), "/", "partial_detections", summary.partial_detections);
+  H5SetAttribute(file.id(), "/", "max_misfit", options.locate.max_misfit);
   H5SetAttribute(file.id(), "/", "fps", options.scale.fps);
   H5SetAttribute(file.id(), "/", "mm_per_px", options.scale.m_per_px * 1e3);
   H5SetAttribute(file.id(), "/", "diameter_px", options.locate.diameter_px);

@@ -55,6 +55,9 @@ struct TrackRows {
   double time_s = 0.0;
   std::vector<std::int64_t> track_id;
   std::vector<double> x_px, y_px, x_m, y_m, vx_m_s, vy_m_s, confidence;
+  std::vector<double> misfit;           // Detections::misfit
+  std::vector<std::uint8_t> partial;    // Detections::partial
+  std::int64_t rejected_misfit = 0;     // Detections::rejected_misfit of the frame
   std::size_t size() const { return track_id.size(); }
 };
 

@@ -1,5 +1,6 @@
 // Streaming frame input and output: video files through OpenCV's FFmpeg backend, or image
-// sequences (a directory of PNG/TIFF files, 8 or 16 bit, read in name order). Frames come out
+// sequences (a directory of PNG/TIFF files, 8 or 16 bit, read in name order, or the files of one
+// folder matching a pattern, "dir/frame_*.tif": `*`, `?` and `[...]` in the file name). Frames come out
 // one at a time as one-channel CV_8UC1 / CV_16UC1 (colour video is converted to grey), so a
 // long video is never loaded whole.
 //
@@ -33,6 +34,8 @@ class FrameSource {
   cv::Size size() const { return size_; }
   const std::string& path() const { return path_; }
   std::int64_t frames_read() const { return next_; }
+  // The image files of a sequence (empty for a video file).
+  const std::vector<std::string>& files() const { return files_; }
 
  private:
   std::string path_;

@@ -50,6 +50,7 @@
 
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "exp/video/detections.hpp"
 
@@ -92,6 +93,12 @@ struct LocateOptions {
 struct LocateWorkspace {
   cv::Mat image, envelope, normalised, filtered, dilated, model, scratch, peaks, scratch8, fixed, fixed_blurred;
 };
+
+// Sizes of what a frame shows, for the message when the configured bead size matches nothing:
+// the dark (back-lit) or bright (front-lit) blobs after Otsu's threshold, each measured as twice
+// the largest distance from its inside to its outline plus one pixel (the largest inscribed disc:
+// one bead of a cluster of touching beads) [px]; blobs of at least 3 px across.
+std::vector<double> BlobDiameters(const cv::Mat& frame, Look look);
 
 // Detects every bead in `frame` (see the conventions above). frame/time_s of the result are
 // left at 0; the caller sets them.

@@ -4,9 +4,12 @@
 //   /tracks/x_px, /tracks/y_px [n] (unit px; pixel centres at integer coordinates, y down),
 //   /tracks/x_m, /tracks/y_m [n] (unit m; y up, origin at scale.origin_px),
 //   /tracks/vx_m_s, /tracks/vy_m_s [n] (unit m/s; NaN for single-point tracks),
-//   /tracks/confidence [n] (unit 1)
+//   /tracks/confidence [n] (unit 1),
+//   /tracks/misfit [n] (unit 1; back-lit goodness of fit, NaN front-lit; exp/video/locate.hpp),
+//   /tracks/partial [n] int64 (1: the bead's disc is cut by the frame border)
 //       one row per detection, every detection belongs to a track (possibly of length 1);
-//   /frames/frame, /frames/time_s, /frames/detections      one row per frame;
+//   /frames/frame, /frames/time_s, /frames/detections, /frames/rejected_misfit (candidates the
+//                    bead model did not fit)      one row per frame;
 //   /fields/...      cg::WriteFields layout (same as the simulation's fields);
 //   /flow_rate       attributes Q_grains_per_s, Q_se_grains_per_s, crossings, duration_s,
 //                    block_frames, line_y_px, x0_px, x1_px; dataset crossings_per_frame [frames];
@@ -54,8 +57,8 @@ class TrackWriter {
   std::int64_t rows() const { return static_cast<std::int64_t>(frame_.rows()); }
 
  private:
-  ColumnAppender frame_, time_, id_, x_px_, y_px_, x_m_, y_m_, vx_, vy_, confidence_;
-  ColumnAppender frames_frame_, frames_time_, frames_count_;
+  ColumnAppender frame_, time_, id_, x_px_, y_px_, x_m_, y_m_, vx_, vy_, confidence_, misfit_, partial_;
+  ColumnAppender frames_frame_, frames_time_, frames_count_, frames_rejected_;
 };
 
 void WriteFlowRate(hid_t file, const FlowRateResult& flow, const OutletLine& line);

@@ -3,15 +3,17 @@
 //
 // Configuration (TOML, `hopper track VIDEO --config track.toml`; unknown keys are errors):
 //   [video]   fps = 1000.0 (frames/s; absent: the container's rate), first_frame = 0,
-//             max_frames = 0 (0: all)
+//             max_frames = 0 (0: all), frames = "dir/*.tif" (the input when the command line
+//             gives none), width_px, height_px (optional: frames of another size are an error)
 //   [scale]   mm_per_px = 0.1667, or points_px = [x1, y1, x2, y2] with distance_mm (two marked
 //             points, e.g. the side walls: the known hopper width); bead_diameter_mm = 2.0
 //             (checked against diameter_px * scale within 25 %); origin_px = [x, y] (image
 //             point of the physical origin; default: centre of the bottom-left pixel)
 //   [detect]  look = "backlit" | "frontlit", diameter_px (required), min_signal, min_separation_px,
 //             edge_sigma_px, spot_sigma_px, edge_margin_px, fit_sweeps = 1 (back-lit fit sweeps,
-//             1..10), roi_px = [x, y, w, h], mask = "mask.png" (path relative to the config file;
-//             nonzero = use)
+//             1..10), max_misfit = 0.1, misfit_factor = 6, min_visible = 0.35, roi_px = [x, y, w, h],
+//             mask_keep = "keep.png" (nonzero = search) or mask_exclude = "out.png" (nonzero =
+//             ignore), relative to the config file; full table in docs/video.md
 //   [link]    search_radius_px (default 0.5 diameter_px), memory_frames = 2,
 //             prior_velocity_px_frame = [vx, vy], neighbour_velocity_radius_px, search = "grid" | "brute"
 //   [outlet]  y_px, x0_px, x1_px (optional table: the line whose crossings give Q)
@@ -51,12 +53,18 @@ struct TrackOptions {
   std::string config_text, config_path;
 };
 
+// The input named by [video] frames (a video file, an image folder or a file pattern such as
+// "frames/*.tif"), relative to the configuration file; "" when the key is absent.
+std::string VideoFromConfig(const ConfigFile& config);
+
 // Reads and validates the configuration for frames of `source` (size, container fps).
 // InputError names file:line, key, value and rule.
 TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source);
 
 struct TrackSummary {
   std::int64_t frames = 0, detections = 0, tracks = 0, links = 0;
+  std::int64_t rejected_misfit = 0;     // candidates the bead model did not fit (LocateOptions::max_misfit)
+  std::int64_t partial_detections = 0;  // detections of beads cut by the frame border
   double beads_per_frame = 0.0;
   double mean_track_length = 0.0;  // detections per track
   double frames_per_s = 0.0;       // processing speed (decode + locate + link + analyse + write)
@@ -66,8 +74,10 @@ struct TrackSummary {
 };
 
 // Processes the frames of `source` and writes `h5_path` (a temporary name; the caller commits).
-// `progress(frames_done)` is called after each frame (may be empty). InputError when no bead is
-// found in the first frame (wrong diameter_px / look) or in any frame of the video.
+// `progress(frames_done)` is called after each frame (may be empty). InputError when the first
+// frame shows no bead of the configured size (the message gives the sizes it shows), when no
+// frame is processed, and when the video ends before the frame count its container announces
+// (a truncated file).
 TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path,
                          const Provenance& provenance, const std::function<void(std::int64_t)>& progress);
 
