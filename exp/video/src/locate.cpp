@@ -480,10 +480,14 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
 // the rounds stop when no more bead is rejected (at most kRounds). A clean frame costs one pass
 // over the misfits.
 // The cut is max_misfit, raised in noisy or blurred frames to misfit_factor times the frame's
-// median misfit (at most 5 max_misfit, so that a frame of mostly false candidates keeps a cut);
-// returns the cut used.
-double RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profile, const std::vector<cv::Point2d>& starts, double max_move,
-                     double max_misfit, double misfit_factor, std::vector<Bead>* beads, std::vector<double>* misfit) {
+// median misfit (at most 5 max_misfit, so that a frame of mostly false candidates keeps a cut),
+// and doubled for beads whose support comes within 1 px of the frame border: the beads beyond the
+// border that are too little visible to be detected are not modelled, and their visible caps
+// leave up to ~0.15 of unexplained energy in the neighbours' windows (measured on the chain flow).
+// Returns the rejected beads (1).
+std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profile, const std::vector<cv::Point2d>& starts,
+                                double max_move, double max_misfit, double misfit_factor, std::vector<Bead>* beads,
+                                std::vector<double>* misfit) {
   constexpr int kRounds = 6;
   const std::size_t n = beads->size();
   std::vector<double> finite;
@@ -495,10 +499,16 @@ double RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profi
     std::nth_element(finite.begin(), finite.begin() + finite.size() / 2, finite.end());
     cut = std::max(max_misfit, std::min(misfit_factor * finite[finite.size() / 2], 5.0 * max_misfit));
   }
-  max_misfit = cut;
+  const double near = profile.outer + 1.0;
+  std::vector<double> cuts(n, cut);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Bead& b = (*beads)[i];
+    if (b.x < near || b.y < near || b.x > values.cols - 1 - near || b.y > values.rows - 1 - near) cuts[i] = 2.0 * cut;
+  }
   // Only a bead that already fitted poorly in the first round (misfit above cut / 2) can be
   // rejected later: taking a false bead out of the model also raises the misfit of a true bead
-  // touching it (by up to ~0.15 for touching beads), which must not start a cascade.
+  // touching it (by up to ~0.15 for touching beads), which must not start a cascade. (Next to
+  // the border, where the cut is doubled, any bead can.)
   const std::vector<double> initial = *misfit;
   std::vector<char> removed(n, 0);
   std::vector<std::size_t> fresh;
@@ -507,7 +517,7 @@ double RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profi
   for (int round = 0; round < kRounds; ++round) {
     fresh.clear();
     for (std::size_t i = 0; i < n; ++i) {
-      if (removed[i] || !((*misfit)[i] > max_misfit) || (round > 0 && !(initial[i] > 0.5 * max_misfit))) continue;
+      if (removed[i] || !((*misfit)[i] > cuts[i]) || (round > 0 && cuts[i] == cut && !(initial[i] > 0.5 * cut))) continue;
       removed[i] = 1;
       fresh.push_back(i);
       const Bead& b = (*beads)[i];
@@ -517,18 +527,18 @@ double RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profi
     for (std::size_t i = 0; i < n; ++i) {
       if (removed[i]) continue;
       Bead b = (*beads)[i];
-      bool near = false;
+      bool close = false;
       for (const std::size_t j : fresh) {
         const double dx = b.x - (*beads)[j].x, dy = b.y - (*beads)[j].y;
         if (dx * dx + dy * dy < reach2) {
-          near = true;
+          close = true;
           break;
         }
       }
-      if (near && FitStep(values, model, profile, profile.outer, starts[i], max_move, true, &scratch, &b, &(*misfit)[i])) (*beads)[i] = b;
+      if (close && FitStep(values, model, profile, profile.outer, starts[i], max_move, true, &scratch, &b, &(*misfit)[i])) (*beads)[i] = b;
     }
   }
-  return cut;
+  return removed;
 }
 
 // A refined candidate before the final selection.
@@ -555,7 +565,7 @@ double VisibleFraction(double x, double y, double r, cv::Size size) {
 // stronger kept), margins, the part of a partial bead inside the frame, the ROI and the mask
 // applied (the ROI and mask at the nearest frame pixel of a centre outside the frame).
 Detections SelectBeads(const std::vector<Selected>& c, cv::Size size, const cv::Rect& area, const LocateOptions& options, double min_sep,
-                       double margin, bool partial_beads, double misfit_cut) {
+                       double margin, bool partial_beads, const std::vector<char>& misfit_rejected) {
   const std::size_t n = c.size();
   const double r = 0.5 * options.diameter_px;
   Detections out;
@@ -579,7 +589,7 @@ Detections SelectBeads(const std::vector<Selected>& c, cv::Size size, const cv::
       keep[i] = 0;
       continue;
     }
-    if (misfit_cut > 0 && c[i].misfit > misfit_cut) {  // NaN (front-lit, no fit) passes
+    if (!misfit_rejected.empty() && misfit_rejected[i]) {
       keep[i] = 0;
       ++out.rejected_misfit;
       continue;
@@ -763,7 +773,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   // 3. Refinement.
   const std::size_t n = candidates.size();
   std::vector<double> misfit(n, std::numeric_limits<double>::quiet_NaN());
-  double misfit_cut = 0.0;  // 0: no cut
+  std::vector<char> misfit_rejected;  // empty: no cut
   if (back) {
     const double s_e = options.edge_sigma_px;
     std::vector<Bead> beads(n);
@@ -834,7 +844,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       if (options.max_misfit > 0) {
         std::vector<cv::Point2d> starts(n);
         for (std::size_t i = 0; i < n; ++i) starts[i] = {candidates[i].x, candidates[i].y};
-        misfit_cut = RejectMisfits(ws.normalised, ws.model, profile, starts, 0.5 * r, options.max_misfit, options.misfit_factor, &beads, &misfit);
+        misfit_rejected = RejectMisfits(ws.normalised, ws.model, profile, starts, 0.5 * r, options.max_misfit, options.misfit_factor, &beads, &misfit);
       }
       for (std::size_t i = 0; i < n; ++i) {
         candidates[i].x = beads[i].x;
@@ -853,7 +863,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   std::vector<Selected> beads(n);
   for (std::size_t i = 0; i < n; ++i) beads[i] = {candidates[i].x, candidates[i].y, candidates[i].signal, misfit[i]};
-  return SelectBeads(beads, frame.size(), area, options, min_sep, margin, partial_beads, misfit_cut);
+  return SelectBeads(beads, frame.size(), area, options, min_sep, margin, partial_beads, misfit_rejected);
 }
 
 }  // namespace hopper::video

@@ -45,6 +45,11 @@ TEST_F(TrackCli, TracksTheClipAndRecoversTheFlowRate) {
   const nlohmann::json j = nlohmann::json::parse(Slurp(D("out/tracks.json")));
   EXPECT_EQ(j["frames"], 60);
   EXPECT_TRUE(j.contains("provenance"));
+  // Goodness of fit and partial beads are reported: a clean clip has (almost) nothing rejected,
+  // and the beads cut by the border are tracked.
+  EXPECT_LE(j["rejected_misfit"].get<double>(), 1e-3 * j["detections"].get<double>());
+  EXPECT_GT(j["partial_detections"].get<std::int64_t>(), 100);
+  EXPECT_NE(r.out.find("rejected (misfit)"), std::string::npos);
   H5File truth = H5File::OpenRead(D("truth.h5"));
   const double q_true = H5GetDoubleAttribute(truth.id(), "/", "flow_rate_grains_per_s");
   const double q = j["flow_rate"]["Q_grains_per_s"], se = j["flow_rate"]["Q_se_grains_per_s"];
@@ -54,6 +59,9 @@ TEST_F(TrackCli, TracksTheClipAndRecoversTheFlowRate) {
   H5File out = H5File::OpenRead(D("out/tracks.h5"));
   EXPECT_TRUE(H5Exists(out.id(), "/fields/vy_m_s"));
   EXPECT_TRUE(H5Exists(out.id(), "/tracks/track_id"));
+  EXPECT_TRUE(H5Exists(out.id(), "/tracks/partial"));
+  EXPECT_TRUE(H5Exists(out.id(), "/tracks/misfit"));
+  EXPECT_TRUE(H5Exists(out.id(), "/frames/rejected_misfit"));
   EXPECT_EQ(H5GetStringAttribute(out.id(), "/tracks/x_m", "unit"), "m");
   EXPECT_FALSE(H5GetStringAttribute(out.id(), "/", "config").empty());
 
@@ -75,6 +83,9 @@ TEST_F(TrackCli, BadInputsExitTwoAndWriteNothing) {
   };
   {
     std::ofstream(D("broken.mkv")) << "not a video";
+    // The first quarter of the clip (the logger or the copy stopped mid-file).
+    const std::string clip = Slurp(D("clip.mkv"));
+    std::ofstream(D("truncated.mkv"), std::ios::binary) << clip.substr(0, clip.size() / 4);
   }
   // Empty frames (a blank, evenly lit image sequence): nothing to find.
   fs::create_directories(D("blank"));
@@ -88,7 +99,12 @@ TEST_F(TrackCli, BadInputsExitTwoAndWriteNothing) {
       {D("clip.mkv"), write_config("key.toml", "diameter_px = 12", "diameter_px = 12\ndiameter_mm = 2"), "diameter_mm"},
       {D("clip.mkv"), write_config("scale.toml", "mm_per_px = 0.16666", "mm_per_px = 1.6666"), "scale makes no sense"},
       {D("clip.mkv"), write_config("typo.toml", "memory_frames", "memory_frame"), "memory_frame"},
-      {D("blank"), D("track.toml"), "no bead found"},
+      {D("blank"), D("track.toml"), "the bead size matches nothing: 0 beads"},
+      // A bead size that matches nothing names the size of what the frame shows (12 px beads).
+      {D("clip.mkv"), write_config("small.toml", "bead_diameter_mm = 2\n\n[detect]\nlook = \"backlit\"\ndiameter_px = 12\n",
+                                         "bead_diameter_mm = 1.1667\n\n[detect]\nlook = \"backlit\"\ndiameter_px = 7\n"), "the dark blobs of this frame are 1"},
+      // A truncated file: today 2 frames and Q = 1000 +- 1000 grains/s with exit 0.
+      {D("truncated.mkv"), D("track.toml"), "the file is truncated or damaged"},
       {D("clip.mkv"), write_config("fps.toml", "fps = 1000", "fps = -5"), "fps = -5"},
   };
   for (const Case& c : cases) {

@@ -85,7 +85,8 @@ TEST_P(RejectNonBeads, NoFalseDetectionAndEveryBeadFound) {
     EXPECT_LE(m.rms_px, 0.05);
     if (dark) rejected = d.rejected_misfit;
     else EXPECT_EQ(d.rejected_misfit, 0);
-    for (std::size_t i = 0; i < d.size(); ++i) EXPECT_LE(d.misfit[i], 0.1) << "at (" << d.x_px[i] << ", " << d.y_px[i] << ")";
+    // Every detection fits (the cut is doubled within a support of the border).
+    for (std::size_t i = 0; i < d.size(); ++i) EXPECT_LE(d.misfit[i], 0.2) << "at (" << d.x_px[i] << ", " << d.y_px[i] << ")";
   }
   // The line and the edge were found as candidates and rejected by the fit, not missed.
   EXPECT_GE(rejected, 10);
