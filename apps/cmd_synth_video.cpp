@@ -60,6 +60,8 @@ struct SynthVideoOptions {
   double exposure = 0.0;
   double exposure_s = 0.0;
   double illumination_gradient = 0.15;
+  std::vector<double> dark_line_y_px;  // horizontal dark lines (water line, plate edge)
+  double dark_line_width_px = 3.0, dark_edge_px = 0.0;
   int bit_depth = 8;
   std::uint64_t seed = 1;
   bool force = false;
@@ -71,6 +73,27 @@ struct SynthVideoOptions {
 };
 
 void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& context);
+
+// --dark-line-y-px / --dark-edge-px: dark bands that are not beads, as dark as a bead
+// (transmission 0.15): horizontal lines of --dark-line-width-px and a strip along the left border.
+void AddDarkLines(const SynthVideoOptions& o, video::RenderOptions* r) {
+  for (const double y : o.dark_line_y_px) {
+    video::DarkLine line;
+    line.x0_px = 0.0;
+    line.x1_px = 1.0;
+    line.y0_px = line.y1_px = y;
+    line.width_px = o.dark_line_width_px;
+    r->dark_lines.push_back(line);
+  }
+  if (o.dark_edge_px > 0.0) {
+    video::DarkLine edge;
+    edge.x0_px = edge.x1_px = -0.5;
+    edge.y0_px = 0.0;
+    edge.y1_px = 1.0;
+    edge.width_px = 2.0 * o.dark_edge_px;
+    r->dark_lines.push_back(edge);
+  }
+}
 
 // The three outputs of a synthetic clip in DIR: the clip (clip.mkv | clip.avi | frames/),
 // truth.h5 and track.toml, checked before any work (no overwrite without --force). The clip is
@@ -138,6 +161,7 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
     r.exposure_fraction = o.exposure_s * o.fps;
   }
   r.illumination_gradient = o.illumination_gradient;
+  AddDarkLines(o, &r);
   std::string why;
   if (!r.Validate(&why)) throw InputError(why);
   const video::KinematicFlow flow(k, o.seed);  // InputError if invalid
@@ -252,6 +276,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   r.psf_sigma_px = o.psf_sigma_px;
   r.exposure_fraction = 0.0;  // the trajectory path samples the exposure itself (RenderExposure)
   r.illumination_gradient = o.illumination_gradient;
+  AddDarkLines(o, &r);
   if (o.exposure_given)
     throw InputError("--trajectory: --exposure is a fraction of the kinematic frame interval; give the exposure time as --exposure-s");
   if (!r.Validate(&why)) throw InputError(why);
@@ -486,6 +511,10 @@ void RegisterSynthVideo(CLI::App& synth, AppContext& context) {
   cmd->add_option("--illumination-gradient", o->illumination_gradient, "relative illumination change across the frame")
       ->capture_default_str();
   cmd->add_option("--bit-depth", o->bit_depth, "8 or 16 (16 needs --codec png)")->capture_default_str();
+  cmd->add_option("--dark-line-y-px", o->dark_line_y_px,
+                  "draw a horizontal dark line (not a bead: a water line, a plate edge) at this y [px], as dark as a bead; repeatable");
+  cmd->add_option("--dark-line-width-px", o->dark_line_width_px, "width of the dark lines [px]")->capture_default_str();
+  cmd->add_option("--dark-edge-px", o->dark_edge_px, "darken a strip of this width [px] along the left border (a dark frame edge)");
   cmd->add_option("--seed", o->seed, "random seed (column phases, noise)")->capture_default_str();
   cmd->add_flag("--force", o->force, "overwrite existing outputs");
   cmd->add_option("--trajectory", o->trajectory,
