@@ -87,6 +87,11 @@ bool RenderOptions::Validate(std::string* why) const {
   if (!(read_noise >= 0.0 && shot_gain >= 0.0)) return fail(fmt::format("render noise {} / {} violates noise >= 0", read_noise, shot_gain));
   if (!(exposure_fraction >= 0.0 && exposure_fraction <= 1.0))
     return fail(fmt::format("render.exposure_fraction = {} violates 0 <= exposure_fraction <= 1", exposure_fraction));
+  if (!(lens_ring_transmission >= 0.0 && lens_ring_transmission < lens_centre_transmission && lens_centre_transmission <= 1.0))
+    return fail(fmt::format("render.lens transmissions ring {} / centre {} violate 0 <= ring < centre <= 1", lens_ring_transmission,
+                            lens_centre_transmission));
+  if (!(lens_centre_fraction > 0.0 && lens_centre_fraction < 1.0))
+    return fail(fmt::format("render.lens_centre_fraction = {} violates 0 < lens_centre_fraction < 1", lens_centre_fraction));
   if (motion_samples < 1) return fail(fmt::format("render.motion_samples = {} violates motion_samples >= 1", motion_samples));
   if (!(spot_sigma_fraction > 0.0 && spot_sigma_fraction < 0.5))
     return fail(fmt::format("render.spot_sigma_fraction = {} violates 0 < spot_sigma_fraction < 0.5", spot_sigma_fraction));
@@ -125,7 +130,7 @@ void DrawDarkLines(const RenderOptions& o, cv::Mat& layer) {
 // or noise). Back-lit: layer holds the transmission product; front-lit: the additive scene.
 // `diameters_px` holds one diameter for all beads or one per bead.
 void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, const std::vector<double>& diameters_px,
-                 const RenderOptions& o, cv::Mat& layer) {
+                 const RenderOptions& o, cv::Mat& layer, const std::vector<std::uint8_t>* lens = nullptr) {
   const double s_e = std::sqrt(o.psf_sigma_px * o.psf_sigma_px + 1.0 / 12.0);
   const double inv = 1.0 / (std::sqrt(2.0) * s_e);
   if (o.look == Look::kBackLit) {
@@ -150,7 +155,12 @@ void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, c
         const double rho = std::sqrt(dx * dx + dy * dy);
         if (rho > reach) continue;
         const double edge = 0.5 * std::erfc((rho - r) * inv);
-        if (o.look == Look::kBackLit) {
+        if (o.look == Look::kBackLit && lens && (*lens)[i]) {
+          // A transparent bead focuses the back-light into a bright centre inside a dark ring.
+          const double centre = 0.5 * std::erfc((rho - o.lens_centre_fraction * r) * inv);
+          row[x] *= static_cast<float>(1.0 - (1.0 - o.lens_ring_transmission) * edge +
+                                       (o.lens_centre_transmission - o.lens_ring_transmission) * centre);
+        } else if (o.look == Look::kBackLit) {
           row[x] *= static_cast<float>(1.0 - (1.0 - o.transmission) * edge);
         } else {
           const double u = std::min(1.0, rho / r);
@@ -212,6 +222,16 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
   HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size()) << "one diameter per bead";
   cv::Mat scene(size, CV_32FC1);
   DrawInstant(x_px, y_px, diameters_px, options, scene);
+  return Finish(scene, options, rng);
+}
+
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px, const std::vector<double>& diameters_px,
+                        const std::vector<std::uint8_t>& lens, cv::Size size, const RenderOptions& options, std::mt19937_64& rng) {
+  Check(options);
+  HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size() && lens.size() == x_px.size())
+      << "one diameter and one lens flag per bead";
+  cv::Mat scene(size, CV_32FC1);
+  DrawInstant(x_px, y_px, diameters_px, options, scene, &lens);
   return Finish(scene, options, rng);
 }
 

@@ -115,6 +115,12 @@ struct RenderOptions {
   double exposure_fraction = 0.0;       // motion blur: open-shutter fraction of the frame interval
   int motion_samples = 5;               // instants sampled over the exposure (when > 0)
   std::vector<DarkLine> dark_lines;     // dark bands drawn over the scene (both looks)
+  // Back-lit transparent (glass) beads, RenderPositions with lens flags: the bead acts as a lens,
+  // a dark ring with a bright centre. Transmission 1 - (1 - ring) e(rho; r) + (centre - ring)
+  // e(rho; f r), e the erf edge, f = lens_centre_fraction.
+  double lens_ring_transmission = 0.2;
+  double lens_centre_transmission = 0.9;
+  double lens_centre_fraction = 0.45;
   bool Validate(std::string* why) const;
 };
 
@@ -128,6 +134,11 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
 cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px,
                         const std::vector<double>& diameters_px, cv::Size size, const RenderOptions& options,
                         std::mt19937_64& rng);
+
+// Same with a lens flag per bead (1: a transparent bead, drawn as a dark ring with a bright
+// centre back-lit; RenderOptions::lens_*), e.g. a bidisperse flow of opaque and glass beads.
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px, const std::vector<double>& diameters_px,
+                        const std::vector<std::uint8_t>& lens, cv::Size size, const RenderOptions& options, std::mt19937_64& rng);
 
 // Bead centres and diameters [px] at one instant of an exposure (one diameter per bead).
 struct BeadsAt {
