@@ -32,6 +32,15 @@
 //      centroid of the frame I (not N: B varies across spots next to empty areas) in a disc
 //      window of radius 2.5 spot sigma with anti-aliased (fractional) weights at the rim and the
 //      ring mean as baseline, subtracted with the window's own first moment.
+//   4. goodness of fit (back-lit): misfit = sum (N - model - b)^2 / (A^2 sum P^2) over the
+//      bead's support after its last step (the fraction of its model's energy left unexplained;
+//      a bead ~1e-3..1e-2, a dark line, edge or shadow 0.1..5); candidates above the cut
+//      (max_misfit, raised to misfit_factor x the frame's median, doubled next to the border)
+//      are rejected in rounds, each round taking them out of the model and refitting their
+//      neighbours (Detections::rejected_misfit counts them);
+//   5. beads cut by the frame border (back-lit, edge_margin_px < 0): fitted on the visible part
+//      of their disc, centre possibly outside the frame, kept when min_visible of the disc is in
+//      the frame, flagged Detections::partial.
 //   confidence = min(1, signal / median signal of the frame).
 //
 // References: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
