@@ -87,19 +87,50 @@ bool RenderOptions::Validate(std::string* why) const {
   if (!(read_noise >= 0.0 && shot_gain >= 0.0)) return fail(fmt::format("render noise {} / {} violates noise >= 0", read_noise, shot_gain));
   if (!(exposure_fraction >= 0.0 && exposure_fraction <= 1.0))
     return fail(fmt::format("render.exposure_fraction = {} violates 0 <= exposure_fraction <= 1", exposure_fraction));
+  if (!(lens_ring_transmission >= 0.0 && lens_ring_transmission < lens_centre_transmission && lens_centre_transmission <= 1.0))
+    return fail(fmt::format("render.lens transmissions ring {} / centre {} violate 0 <= ring < centre <= 1", lens_ring_transmission,
+                            lens_centre_transmission));
+  if (!(lens_centre_fraction > 0.0 && lens_centre_fraction < 1.0))
+    return fail(fmt::format("render.lens_centre_fraction = {} violates 0 < lens_centre_fraction < 1", lens_centre_fraction));
   if (motion_samples < 1) return fail(fmt::format("render.motion_samples = {} violates motion_samples >= 1", motion_samples));
   if (!(spot_sigma_fraction > 0.0 && spot_sigma_fraction < 0.5))
     return fail(fmt::format("render.spot_sigma_fraction = {} violates 0 < spot_sigma_fraction < 0.5", spot_sigma_fraction));
+  for (const DarkLine& l : dark_lines) {
+    if (!(std::hypot(l.x1_px - l.x0_px, l.y1_px - l.y0_px) > 0.0))
+      return fail(fmt::format("render.dark_line through ({}, {}) and ({}, {}) needs two distinct points", l.x0_px, l.y0_px, l.x1_px, l.y1_px));
+    if (!(l.width_px > 0.0 && l.transmission >= 0.0 && l.transmission < 1.0))
+      return fail(fmt::format("render.dark_line width {} px, transmission {} violates width > 0, 0 <= transmission < 1", l.width_px,
+                              l.transmission));
+  }
   return true;
 }
 
 namespace {
 
+// Multiplies the scene by the transmission of the dark bands (DarkLine).
+void DrawDarkLines(const RenderOptions& o, cv::Mat& layer) {
+  if (o.dark_lines.empty()) return;
+  const double s_e = std::sqrt(o.psf_sigma_px * o.psf_sigma_px + 1.0 / 12.0);
+  const double inv = 1.0 / (std::sqrt(2.0) * s_e);
+  for (const DarkLine& l : o.dark_lines) {
+    const double len = std::hypot(l.x1_px - l.x0_px, l.y1_px - l.y0_px);
+    const double nx = -(l.y1_px - l.y0_px) / len, ny = (l.x1_px - l.x0_px) / len;  // unit normal
+    for (int y = 0; y < layer.rows; ++y) {
+      float* row = layer.ptr<float>(y);
+      for (int x = 0; x < layer.cols; ++x) {
+        const double dist = std::abs((x - l.x0_px) * nx + (y - l.y0_px) * ny);
+        const double edge = 0.5 * std::erfc((dist - 0.5 * l.width_px) * inv);
+        if (edge > 1e-7) row[x] *= static_cast<float>(1.0 - (1.0 - l.transmission) * edge);
+      }
+    }
+  }
+}
+
 // Accumulates one instant of the scene into `layer` (CV_32F, 8-bit grey scale, no illumination
 // or noise). Back-lit: layer holds the transmission product; front-lit: the additive scene.
 // `diameters_px` holds one diameter for all beads or one per bead.
 void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, const std::vector<double>& diameters_px,
-                 const RenderOptions& o, cv::Mat& layer) {
+                 const RenderOptions& o, cv::Mat& layer, const std::vector<std::uint8_t>* lens = nullptr) {
   const double s_e = std::sqrt(o.psf_sigma_px * o.psf_sigma_px + 1.0 / 12.0);
   const double inv = 1.0 / (std::sqrt(2.0) * s_e);
   if (o.look == Look::kBackLit) {
@@ -124,7 +155,12 @@ void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, c
         const double rho = std::sqrt(dx * dx + dy * dy);
         if (rho > reach) continue;
         const double edge = 0.5 * std::erfc((rho - r) * inv);
-        if (o.look == Look::kBackLit) {
+        if (o.look == Look::kBackLit && lens && (*lens)[i]) {
+          // A transparent bead focuses the back-light into a bright centre inside a dark ring.
+          const double centre = 0.5 * std::erfc((rho - o.lens_centre_fraction * r) * inv);
+          row[x] *= static_cast<float>(1.0 - (1.0 - o.lens_ring_transmission) * edge +
+                                       (o.lens_centre_transmission - o.lens_ring_transmission) * centre);
+        } else if (o.look == Look::kBackLit) {
           row[x] *= static_cast<float>(1.0 - (1.0 - o.transmission) * edge);
         } else {
           const double u = std::min(1.0, rho / r);
@@ -135,6 +171,7 @@ void DrawInstant(const std::vector<double>& xs, const std::vector<double>& ys, c
       }
     }
   }
+  DrawDarkLines(o, layer);
 }
 
 cv::Mat Finish(const cv::Mat& scene, const RenderOptions& o, std::mt19937_64& rng) {
@@ -185,6 +222,16 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
   HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size()) << "one diameter per bead";
   cv::Mat scene(size, CV_32FC1);
   DrawInstant(x_px, y_px, diameters_px, options, scene);
+  return Finish(scene, options, rng);
+}
+
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px, const std::vector<double>& diameters_px,
+                        const std::vector<std::uint8_t>& lens, cv::Size size, const RenderOptions& options, std::mt19937_64& rng) {
+  Check(options);
+  HOPPER_CHECK(diameters_px.size() == x_px.size() && y_px.size() == x_px.size() && lens.size() == x_px.size())
+      << "one diameter and one lens flag per bead";
+  cv::Mat scene(size, CV_32FC1);
+  DrawInstant(x_px, y_px, diameters_px, options, scene, &lens);
   return Finish(scene, options, rng);
 }
 

@@ -32,6 +32,15 @@
 //      centroid of the frame I (not N: B varies across spots next to empty areas) in a disc
 //      window of radius 2.5 spot sigma with anti-aliased (fractional) weights at the rim and the
 //      ring mean as baseline, subtracted with the window's own first moment.
+//   4. goodness of fit (back-lit): misfit = sum (N - model - b)^2 / (A^2 sum P^2) over the
+//      bead's support after its last step (the fraction of its model's energy left unexplained;
+//      a bead ~1e-3..1e-2, a dark line, edge or shadow 0.1..5); candidates above the cut
+//      (max_misfit, raised to misfit_factor x the frame's median, doubled next to the border)
+//      are rejected in rounds, each round taking them out of the model and refitting their
+//      neighbours (Detections::rejected_misfit counts them);
+//   5. beads cut by the frame border (back-lit, edge_margin_px < 0): fitted on the visible part
+//      of their disc, centre possibly outside the frame, kept when min_visible of the disc is in
+//      the frame, flagged Detections::partial.
 //   confidence = min(1, signal / median signal of the frame).
 //
 // References: Crocker & Grier, J. Colloid Interface Sci. 179 (1996) 298 (band-pass, centroid);
@@ -50,6 +59,7 @@
 
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "exp/video/detections.hpp"
 
@@ -65,7 +75,18 @@ struct LocateOptions {
   double diameter_px = 12.0;       // bead diameter in pixels
   double min_separation_px = 0.0;  // 0: 0.6 diameter
   double min_signal = 0.0;         // threshold on F (normalised units); 0: 0.3 back-lit, 0.1 front-lit
-  double edge_margin_px = -1.0;    // beads whose centre is closer to the border are dropped; <0: d/2
+  // Beads whose centre is closer to the border than this are dropped. < 0 (default): back-lit,
+  // beads cut by the border are fitted with the visible part of their disc (centre possibly
+  // outside the frame) and kept, flagged partial, when at least min_visible of the disc's area is
+  // in the frame; front-lit, d/2 (the specular spot must be inside).
+  double edge_margin_px = -1.0;
+  double min_visible = 0.35;       // back-lit partial beads: least fraction of the disc inside the frame (0.35: centre up to 0.1 d outside)
+  // Back-lit goodness of fit: a candidate whose misfit (the fraction of its model's energy the
+  // fit leaves unexplained, Detections::misfit) exceeds the cut is not a bead and is rejected
+  // (counted in Detections::rejected_misfit). The cut is max_misfit, or misfit_factor times the
+  // frame's median misfit when that is larger (noise, blur), at most 5 max_misfit. 0: no cut.
+  double max_misfit = 0.1;
+  double misfit_factor = 6.0;
   double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) of the bead model
   double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
   int refine_iterations = 6;       // centroid iterations at most (front-lit; back-lit without deblend); stops below 1e-3 px
@@ -81,6 +102,12 @@ struct LocateOptions {
 struct LocateWorkspace {
   cv::Mat image, envelope, normalised, filtered, dilated, model, scratch, peaks, scratch8, fixed, fixed_blurred;
 };
+
+// Sizes of what a frame shows, for the message when the configured bead size matches nothing:
+// the dark (back-lit) or bright (front-lit) blobs after Otsu's threshold, each measured as twice
+// the largest distance from its inside to its outline plus one pixel (the largest inscribed disc:
+// one bead of a cluster of touching beads) [px]; blobs of at least 3 px across.
+std::vector<double> BlobDiameters(const cv::Mat& frame, Look look);
 
 // Detects every bead in `frame` (see the conventions above). frame/time_s of the result are
 // left at 0; the caller sets them.

@@ -89,6 +89,16 @@ class KinematicFlow {
   std::vector<double> x_, speed_, phase_;
 };
 
+// A dark straight band that is not a bead (a water or free-surface line, a plate edge, a shadow,
+// a scratch): the light is multiplied by 1 - (1 - transmission) e(|dist| - width / 2), e the erf
+// edge of the beads, dist the distance to the line through (x0, y0) and (x1, y1) [px]. A band
+// centred on the frame border with width 2 w darkens a strip of w px along it (a dark frame edge).
+struct DarkLine {
+  double x0_px = 0.0, y0_px = 0.0, x1_px = 1.0, y1_px = 0.0;
+  double width_px = 3.0;
+  double transmission = 0.15;
+};
+
 struct RenderOptions {
   Look look = Look::kBackLit;
   int bit_depth = 8;                    // 8 or 16
@@ -104,6 +114,13 @@ struct RenderOptions {
   double shot_gain = 0.05;              // variance per grey level (8-bit scale)
   double exposure_fraction = 0.0;       // motion blur: open-shutter fraction of the frame interval
   int motion_samples = 5;               // instants sampled over the exposure (when > 0)
+  std::vector<DarkLine> dark_lines;     // dark bands drawn over the scene (both looks)
+  // Back-lit transparent (glass) beads, RenderPositions with lens flags: the bead acts as a lens,
+  // a dark ring with a bright centre. Transmission 1 - (1 - ring) e(rho; r) + (centre - ring)
+  // e(rho; f r), e the erf edge, f = lens_centre_fraction.
+  double lens_ring_transmission = 0.2;
+  double lens_centre_transmission = 0.9;
+  double lens_centre_fraction = 0.45;
   bool Validate(std::string* why) const;
 };
 
@@ -117,6 +134,11 @@ cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<doubl
 cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px,
                         const std::vector<double>& diameters_px, cv::Size size, const RenderOptions& options,
                         std::mt19937_64& rng);
+
+// Same with a lens flag per bead (1: a transparent bead, drawn as a dark ring with a bright
+// centre back-lit; RenderOptions::lens_*), e.g. a bidisperse flow of opaque and glass beads.
+cv::Mat RenderPositions(const std::vector<double>& x_px, const std::vector<double>& y_px, const std::vector<double>& diameters_px,
+                        const std::vector<std::uint8_t>& lens, cv::Size size, const RenderOptions& options, std::mt19937_64& rng);
 
 // Bead centres and diameters [px] at one instant of an exposure (one diameter per bead).
 struct BeadsAt {
