@@ -76,7 +76,7 @@ void RegisterReport(CLI::App& app, AppContext& context) {
   cmd->add_option("--sweep", o->sweep_dir, "the --out folder of hopper sweep (campaign.csv, cases.csv, sweep.json)");
   cmd->add_option("--calibration", o->calibration_dir, "the --out folder of hopper calibrate (calibration.json)");
   cmd->add_option("--video", o->video_dir, "folder of hopper track outputs (*tracks.h5 below it)");
-  cmd->add_option("--speed", o->speed_dir, "the --out folder of scripts/speed-vs-error.sh (table.md)");
+  cmd->add_option("--speed", o->speed_dir, "the --out folder of hopper study speed-error (table.md)");
   cmd->add_option("--out", o->out, "the page, NAME.html (report.json and NAME_files/ beside it)");
   cmd->add_option("--gnuplot", o->gnuplot, "the gnuplot program")->capture_default_str();
   cmd->add_flag("--force", o->force, "overwrite an existing report");

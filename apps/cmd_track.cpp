@@ -138,7 +138,7 @@ void RegisterTrack(CLI::App& app, AppContext& context) {
   cmd->add_option("video", cli->video,
                   "video file (anything OpenCV's FFmpeg backend reads), a directory of PNG/TIFF frames or a file pattern \"dir/*.tif\" "
                   "(default: [video] frames of the config)");
-  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [fields]")
+  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [profile] band_mm/bin_mm (outlet profile), [fields]; docs/video.md")
       ->required();
   cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");
   cmd->add_flag("--force", cli->force, "overwrite existing outputs");

@@ -405,7 +405,7 @@ std::string RenderHtml(const ReportData& data, const std::vector<Figure>& figs) 
   page.Add("<h2 id=\"sec-speed\">Speed versus error of the engine</h2>");
   if (!PartMissing(page, r, "speed_vs_error", "speed-versus-error table")) {
     const json& t = r["speed_vs_error"];
-    page.Add("<p class=\"note\">From <code>" + HtmlEscape(Str(t, "file")) + "</code> (scripts/speed-vs-error.sh).</p>");
+    page.Add("<p class=\"note\">From <code>" + HtmlEscape(Str(t, "file")) + "</code> (hopper study speed-error).</p>");
     std::vector<std::string> h;
     for (const json& c : t["columns"]) h.push_back(c.get<std::string>());
     page.TableStart(h);

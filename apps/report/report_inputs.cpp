@@ -7,7 +7,7 @@
 //   sweep          DIR/campaign.csv + DIR/cases.csv (+ sweep.json) of `hopper sweep`
 //   calibration    DIR/calibration.json of `hopper calibrate`
 //   video          DIR/**/*tracks.h5 of `hopper track`
-//   speed_vs_error DIR/table.md of scripts/speed-vs-error.sh
+//   speed_vs_error DIR/table.md of hopper study speed-error
 // Every file read is listed in json["inputs"] with its size, SHA-256 and modification time.
 // Numbers keep the units of their source (mm, grains/s, g/s, s) and their key names.
 #include <fmt/format.h>
@@ -683,7 +683,7 @@ ReportData CollectInputs(const ReportOptions& o) {
                                                ? PartPlace{(fs::path(demo) / "video").string(), "found in " + demo, ""}
                                                : PartPlace{"", "", "no video/ folder of hopper track outputs (*tracks.h5)"});
   place["speed_vs_error"] = !o.speed_dir.empty() ? Given(o.speed_dir, "--speed", "table.md")
-                                                 : FindInDemo(demo, "table.md", "scripts/speed-vs-error.sh --out DIR");
+                                                 : FindInDemo(demo, "table.md", "hopper study speed-error SCENE --out DIR");
   for (const char* name : {"lab", "fit", "sim", "sweep", "calibration", "video", "speed_vs_error"})
     SetPart(&data, name, place[name]);
 
