@@ -294,7 +294,7 @@ std::string PrepareOutputs(const SimOptions& o, const OutputPaths& paths, const 
 
 void PrintSummary(const sim::Scene& scene, const sim::RunResult& r, const std::string& json_path) {
   std::string q = "-";
-  if (r.status == "steady") {
+  if (r.status == ResultStatus::kSteady) {
     const double to_g = r.mean_grain_mass_kg / kGram_kg;
     q = fmt::format("{} ± {} grains/s ({} ± {} g/s), warm-up {:.3f} s", Num(r.flow.rate_per_s, 5), Num(r.flow.rate_se_per_s, 2),
                     Num(r.flow.rate_per_s * to_g, 5), Num(r.flow.rate_se_per_s * to_g, 2), r.flow.warmup_s);
@@ -303,7 +303,7 @@ void PrintSummary(const sim::Scene& scene, const sim::RunResult& r, const std::s
                "scene: %s\nstatus: %s\nQ: %s\ngrains: %lld  steps: %lld  dt: %.3g s  simulated: %.4g s\n"
                "max overlap: %.3g d  contacts/grain: %.2f  reinjected: %lld\nwall: %.1f s  particle-steps/s: %.3g\n"
                "results: %s\n",
-               scene.name.c_str(), r.status.c_str(), q.c_str(), static_cast<long long>(r.grains), static_cast<long long>(r.steps),
+               scene.name.c_str(), ToString(r.status), q.c_str(), static_cast<long long>(r.grains), static_cast<long long>(r.steps),
                r.dt_s, r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
                r.particle_steps_per_s, json_path.c_str());
 }
@@ -400,10 +400,10 @@ void RunSim(const SimOptions& o, AppContext& context) {
   fs::remove(paths.checkpoint_trajectory, ec);
 
   PrintSummary(scene, r, paths.json);
-  if (!r.message.empty()) std::fprintf(stderr, "hopper sim: %s: %s\n", r.status.c_str(), r.message.c_str());
+  if (!r.message.empty()) std::fprintf(stderr, "hopper sim: %s: %s\n", ToString(r.status), r.message.c_str());
   const std::string note = sim::SigmaQNote(r.flow);
   if (!note.empty()) std::fprintf(stderr, "hopper sim: %s\n", note.c_str());
-  if (r.status == "failed") throw NumericalError(fmt::format("{}: {} (results written to {})", scene.path, r.message, paths.json));
+  if (r.status == ResultStatus::kFailed) throw NumericalError(fmt::format("{}: {} (results written to {})", scene.path, r.message, paths.json));
 }
 
 }  // namespace

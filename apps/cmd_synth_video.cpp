@@ -32,6 +32,7 @@
 
 #include "commands.hpp"
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/h5.hpp"
 #include "core/output.hpp"
 #include "core/provenance.hpp"
@@ -448,8 +449,8 @@ void RunSynthCompare(const SynthCompareOptions& o) {
              total.sum_dx_px / n, total.sum_dy_px / n);
   if (H5Exists(tracks_file.id(), "/flow_rate")) {
     const double tracked = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "crossings");
-    const double q = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "Q_grains_per_s");
-    const double q_se = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "Q_se_grains_per_s");
+    const FlowRate flow = ReadFlowRateH5(tracks_file.id(), "/flow_rate", tracks_file.path());
+    const double q = flow.q_grains_s, q_se = flow.se_grains_s;
     std::string true_text = H5HasAttribute(truth_file.id(), "/", "crossings")
                                 ? fmt::format("{:.0f}", H5GetDoubleAttribute(truth_file.id(), "/", "crossings"))
                                 : std::string("-");

@@ -17,6 +17,7 @@
 #include "commands.hpp"
 #include "core/config.hpp"
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/output.hpp"
 #include "core/provenance.hpp"
 #include "exp/video/tracking.hpp"
@@ -69,11 +70,9 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   j["mean_track_length_frames"] = s.mean_track_length;
   j["frames_per_s_processed"] = s.frames_per_s;
   if (s.has_flow) {
-    j["flow_rate"] = {{"Q_grains_per_s", s.flow.q_grains_s},
-                      {"Q_se_grains_per_s", s.flow.q_se_grains_s},
-                      {"crossings", s.flow.crossings},
-                      {"duration_s", s.flow.duration_s},
-                      {"block_frames", s.flow.block_frames}};
+    nlohmann::json flow = {{"crossings", s.flow.crossings}, {"duration_s", s.flow.duration_s}, {"block_frames", s.flow.block_frames}};
+    AddFlowRateJson(s.flow.Block(), &flow);  // the schema's flow-rate block (docs/formats.md)
+    j["flow_rate"] = flow;
   }
   j["outputs"] = {{"h5", h5_path}};
   j["provenance"] = ToJson(provenance);

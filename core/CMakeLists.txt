@@ -1,6 +1,9 @@
-# hopperflow::core — errors, logging, TOML configuration, safe outputs, HDF5 helpers, provenance.
+# hopperflow::core — errors, logging, TOML configuration, safe outputs, HDF5 helpers, provenance,
+# the flow-rate result schema and the blocking standard error shared by sim/ and exp/.
 add_library(hopperflow_core
+  src/block_error.cpp
   src/config.cpp
+  src/flow_result.cpp
   src/h5.cpp
   src/hash.cpp
   src/log.cpp
@@ -11,7 +14,8 @@ add_dependencies(hopperflow_core hopper_git_info)
 target_include_directories(hopperflow_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   PRIVATE ${HOPPER_GENERATED_DIR})
 target_include_directories(hopperflow_core SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
-target_link_libraries(hopperflow_core PUBLIC ${HDF5_C_LIBRARIES} OpenSSL::Crypto PkgConfig::TOMLPLUSPLUS nlohmann_json::nlohmann_json fmt::fmt)
+target_link_libraries(hopperflow_core PUBLIC ${HDF5_C_LIBRARIES} OpenSSL::Crypto PkgConfig::TOMLPLUSPLUS nlohmann_json::nlohmann_json fmt::fmt
+  PRIVATE GSL::gsl)
 target_compile_definitions(hopperflow_core PUBLIC ${HDF5_C_DEFINITIONS})
 target_compile_definitions(hopperflow_core PRIVATE
   HOPPER_VERSION="${PROJECT_VERSION}"

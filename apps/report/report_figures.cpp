@@ -17,6 +17,7 @@
 #include <sstream>
 
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/output.hpp"
 #include "fit/laws.hpp"
 #include "report/figure_builder.hpp"
@@ -139,10 +140,9 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
   if (r.contains("sim")) {
     Block s{"single simulations (hopper sim): W_B, Q, Q - ci95, Q + ci95", {"W_B_mm", "Q_grains_per_s", "Q_low", "Q_high", "Q_se"}};
     for (const json& run : r["sim"]["runs"]) {
-      const double q = Get(run, "Q_grains_per_s"), h = Get(run, "Q_ci95_grains_per_s");
-      if (std::isfinite(q) && std::isfinite(Get(run, "W_B_mm")))
-        s.rows.push_back({Get(run, "W_B_mm"), q, q - (std::isfinite(h) ? h : 0), q + (std::isfinite(h) ? h : 0),
-                          Get(run, "Q_se_grains_per_s")});
+      const FlowRate f = ReadFlowRateJson(run, run.value("dir", std::string("a simulation run")));
+      if (f.steady() && std::isfinite(Get(run, "W_B_mm")))
+        s.rows.push_back({Get(run, "W_B_mm"), f.q_grains_s, f.ci95_low_grains_s, f.ci95_high_grains_s, f.se_grains_s});
     }
     track_x(s);
     const int i = b.Add(s);

@@ -25,6 +25,7 @@
 
 #include "cg/coarse_graining.hpp"
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/h5.hpp"
 #include "core/hash.hpp"
 #include "core/log.hpp"
@@ -362,9 +363,9 @@ json SimSummary(const json& j, const fs::path& dir) {
   json s;
   s["dir"] = fs::absolute(dir).lexically_normal().string();
   s["name"] = dir.filename().string();
-  for (const char* k : {"scene", "status", "message", "grains", "dt_s", "simulated_s", "wall_s", "Q_grains_per_s",
-                        "Q_se_grains_per_s", "Q_ci95_grains_per_s", "Q_g_per_s", "Q_se_g_per_s", "warmup_s",
-                        "clog_time_s", "net_crossings"})
+  for (const char* k : {"scene", "message", "grains", "dt_s", "simulated_s", "wall_s", "warmup_s", "clog_time_s", "net_crossings"})
+    if (j.contains(k)) s[k] = j[k];
+  for (const std::string& k : FlowRateJsonKeys())  // the flow-rate block (docs/formats.md)
     if (j.contains(k)) s[k] = j[k];
   if (j.contains("geometry")) {
     const json& g = j["geometry"];
@@ -502,9 +503,12 @@ void LoadVideo(Reader* r, const fs::path& dir) {
     for (const char* k : {"frames", "tracks", "beads_per_frame", "fps", "mm_per_px", "diameter_px"})
       if (H5HasAttribute(h5.id(), "/", k)) c[k] = Num(H5GetDoubleAttribute(h5.id(), "/", k));
     if (H5HasAttribute(h5.id(), "/", "look")) c["look"] = H5GetStringAttribute(h5.id(), "/", "look");
-    if (H5Exists(h5.id(), "/flow_rate"))
-      for (const char* k : {"Q_grains_per_s", "Q_se_grains_per_s", "crossings", "duration_s"})
+    if (H5Exists(h5.id(), "/flow_rate")) {
+      const FlowRate flow = ReadFlowRateH5(h5.id(), "/flow_rate", f.string());  // docs/formats.md
+      c["Q_grains_per_s"] = Num(flow.q_grains_s), c["Q_se_grains_per_s"] = Num(flow.se_grains_s);
+      for (const char* k : {"crossings", "duration_s"})
         if (H5HasAttribute(h5.id(), "/flow_rate", k)) c[k] = Num(H5GetDoubleAttribute(h5.id(), "/flow_rate", k));
+    }
     FieldMap map;
     if (H5Exists(h5.id(), "/fields/vy_m_s")) map = ReadFieldMap(h5.id(), "/fields");
     c["has_fields"] = !map.vy_m_s.empty();

@@ -109,7 +109,9 @@ void WriteStudy(const fs::path& root) {
         json{{"law", "width"}, {"parameters", p}, {"chi2_per_dof", 1.1}, {"n_points", 4}, {"converged", true}}.dump());
   // A simulation with results.h5: outlet profile, transition height, fields.
   json res = {{"scene", "synthetic"}, {"status", "steady"}, {"Q_grains_per_s", 250.5}, {"Q_se_grains_per_s", 5.25},
-              {"Q_ci95_grains_per_s", 10.5}, {"grains", 900}, {"simulated_s", 2.0},
+              {"Q_ci95_grains_per_s", {240.0, 261.0}}, {"Q_se_dof", 30.0}, {"Q_se_method", "blocking"},
+              {"window_s", {0.5, 2.0}}, {"Q_g_per_s", 8.0}, {"Q_se_g_per_s", 0.17}, {"Q_ci95_g_per_s", {7.7, 8.3}},
+              {"grains", 900}, {"simulated_s", 2.0},
               {"geometry", {{"outlet_mm", 10}, {"baffle_length_mm", 10}, {"width_mm", 30}, {"diameter_mm", 2}}},
               {"fields",
                {{"outlet_profile", {{"phi_c", 0.8}, {"phi_c_se", 0.01}, {"vy_c_m_s", -0.2}, {"vy_c_m_s_se", 0.004}}},

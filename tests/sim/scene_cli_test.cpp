@@ -87,12 +87,21 @@ TEST(SceneCli, GrainsSceneRunsAndRefusesToOverwrite) {
 }
 
 // The σ_Q fields of results.json and results.h5 agree with each other and are consistent:
-// ci95 >= ci68 > 0, each half-width = t_ν σ_Q (GSL's Student t, an independent evaluation),
+// ci95 ⊇ ci68, both [low, high] pairs around Q, each half-width = t_ν σ_Q (GSL's Student t, an
+// independent evaluation),
 // ν > 0, the method one of the two names, and the plateau flag true exactly for "blocking".
 void CheckSigmaQFields(const nlohmann::json& j, const std::string& h5_path, double grain_mass_kg) {
   ASSERT_EQ(j.at("status"), "steady");
   const double q = j.at("Q_grains_per_s"), se = j.at("Q_se_grains_per_s");
-  const double ci68 = j.at("Q_ci68_grains_per_s"), ci95 = j.at("Q_ci95_grains_per_s"), dof = j.at("Q_se_dof");
+  const auto half = [&](const std::string& key) {  // half-width of a [low, high] pair centred on Q
+    const nlohmann::json& p = j.at(key);
+    const double centre = j.at(key.find("_g_per_s") != std::string::npos ? "Q_g_per_s" : "Q_grains_per_s");
+    EXPECT_TRUE(p.is_array() && p.size() == 2) << key << " = " << p.dump();
+    if (!p.is_array() || p.size() != 2) return std::nan("");
+    EXPECT_NEAR(0.5 * (p[0].get<double>() + p[1].get<double>()), centre, 1e-9 * centre) << key;
+    return 0.5 * (p[1].get<double>() - p[0].get<double>());
+  };
+  const double ci68 = half("Q_ci68_grains_per_s"), ci95 = half("Q_ci95_grains_per_s"), dof = j.at("Q_se_dof");
   const double tau = j.at("correlation_time_s");
   const std::string method = j.at("Q_se_method");
   const bool plateau = j.at("sigma_Q_plateau");
@@ -110,21 +119,31 @@ void CheckSigmaQFields(const nlohmann::json& j, const std::string& h5_path, doub
   EXPECT_NEAR(ci68, gsl_cdf_tdist_Pinv(0.84135, dof) * se, 1e-3 * ci68);
   EXPECT_NEAR(ci95, gsl_cdf_tdist_Pinv(0.975, dof) * se, 1e-9 * ci95);
   const double to_g = grain_mass_kg / kGram_kg;
-  EXPECT_NEAR(j.at("Q_ci68_g_per_s").get<double>(), ci68 * to_g, 1e-12 * ci68 * to_g);
-  EXPECT_NEAR(j.at("Q_ci95_g_per_s").get<double>(), ci95 * to_g, 1e-12 * ci95 * to_g);
+  EXPECT_NEAR(half("Q_ci68_g_per_s"), ci68 * to_g, 1e-9 * ci68 * to_g);
+  EXPECT_NEAR(half("Q_ci95_g_per_s"), ci95 * to_g, 1e-9 * ci95 * to_g);
+  const nlohmann::json& window = j.at("window_s");
+  EXPECT_DOUBLE_EQ(window.at(0).get<double>(), j.at("warmup_s").get<double>());
+  EXPECT_GT(window.at(1).get<double>(), window.at(0).get<double>());
 
   H5File f = H5File::OpenRead(h5_path);
-  const auto one = [&](const std::string& name, const std::string& unit) {
+  const auto values = [&](const std::string& name, const std::string& unit, std::size_t n) {
     EXPECT_EQ(H5GetStringAttribute(f.id(), "/results/" + name, "unit"), unit) << name;
     const std::vector<double> v = H5ReadDoubles(f.id(), "/results/" + name);
-    EXPECT_EQ(v.size(), 1u) << name;
-    return v.empty() ? std::nan("") : v[0];
+    EXPECT_EQ(v.size(), n) << name;
+    return v.size() == n ? v : std::vector<double>(n, std::nan(""));
+  };
+  const auto one = [&](const std::string& name, const std::string& unit) { return values(name, unit, 1)[0]; };
+  const auto pair = [&](const std::string& name, const std::string& unit) {
+    const std::vector<double> v = values(name, unit, 2);
+    EXPECT_DOUBLE_EQ(v[0], j.at(name).at(0).get<double>()) << name;
+    EXPECT_DOUBLE_EQ(v[1], j.at(name).at(1).get<double>()) << name;
   };
   EXPECT_DOUBLE_EQ(one("Q_se_grains_per_s", "1/s"), se);
-  EXPECT_DOUBLE_EQ(one("Q_ci68_grains_per_s", "1/s"), ci68);
-  EXPECT_DOUBLE_EQ(one("Q_ci95_grains_per_s", "1/s"), ci95);
-  EXPECT_DOUBLE_EQ(one("Q_ci68_g_per_s", "g/s"), j.at("Q_ci68_g_per_s").get<double>());
-  EXPECT_DOUBLE_EQ(one("Q_ci95_g_per_s", "g/s"), j.at("Q_ci95_g_per_s").get<double>());
+  pair("Q_ci68_grains_per_s", "1/s");
+  pair("Q_ci95_grains_per_s", "1/s");
+  pair("Q_ci68_g_per_s", "g/s");
+  pair("Q_ci95_g_per_s", "g/s");
+  pair("window_s", "s");
   EXPECT_DOUBLE_EQ(one("Q_se_dof", "1"), dof);
   EXPECT_DOUBLE_EQ(one("correlation_time_s", "s"), tau);
   EXPECT_EQ(H5ReadInts(f.id(), "/results/sigma_Q_plateau"), std::vector<std::int64_t>{plateau ? 1 : 0});
@@ -182,7 +201,7 @@ TEST(SceneCli, NoPlateauIsWrittenAndExplained) {
   scene.kind = sim::SceneKind::kGrains;
   scene.time.sample_interval_s = kBin;
   sim::RunResult r;
-  r.status = "steady";
+  r.status = ResultStatus::kSteady;
   r.flow = q;
   r.mean_grain_mass_kg = 3.2e-5;
   Provenance provenance = MakeProvenance();
@@ -195,7 +214,8 @@ TEST(SceneCli, NoPlateauIsWrittenAndExplained) {
   EXPECT_FALSE(j.at("sigma_Q_plateau").get<bool>());
   CheckSigmaQFields(j, dir / "results.h5", r.mean_grain_mass_kg);
   // Few degrees of freedom: the 95 % half-width is wider than the normal 1.96 σ_Q.
-  EXPECT_GT(j.at("Q_ci95_grains_per_s").get<double>(), 1.96 * j.at("Q_se_grains_per_s").get<double>());
+  EXPECT_GT(j.at("Q_ci95_grains_per_s").at(1).get<double>() - j.at("Q_grains_per_s").get<double>(),
+            1.96 * j.at("Q_se_grains_per_s").get<double>());
 
   const std::string note = sim::SigmaQNote(q);
   EXPECT_EQ(note.find('\n'), std::string::npos) << "one line";
@@ -219,13 +239,13 @@ TEST(SceneCli, NotSteadyHasNoSigmaQFields) {
   scene.name = "synthetic";
   scene.kind = sim::SceneKind::kGrains;
   sim::RunResult r;
-  r.status = "not_steady";
+  r.status = ResultStatus::kNotSteady;
   const Provenance provenance = MakeProvenance();
   test::ScratchDir dir("scene_cli_not_steady");
   sim::WriteResultsH5(dir / "results.h5", scene, r, provenance, false);
   const nlohmann::json j = sim::ResultsToJson(scene, r, provenance);
   for (const char* key : {"sigma_Q_plateau", "Q_se_method", "correlation_time_s", "Q_se_dof", "Q_ci68_grains_per_s",
-                          "Q_ci95_grains_per_s", "Q_ci68_g_per_s", "Q_ci95_g_per_s"})
+                          "Q_ci95_grains_per_s", "Q_ci68_g_per_s", "Q_ci95_g_per_s", "window_s"})
     EXPECT_TRUE(j.at(key).is_null()) << key;
   H5File f = H5File::OpenRead(dir / "results.h5");
   EXPECT_TRUE(std::isnan(H5ReadDoubles(f.id(), "/results/Q_ci95_grains_per_s").at(0)));

@@ -105,8 +105,8 @@ TEST(SceneGrainsFile, CsvAndHdf5WithTheSameGrainsGiveBitIdenticalRuns) {
   EXPECT_EQ(from_h5.explicit_grains[0].omega_rad_s, 20.0);
   const RunResult a = RunFile(dir / "csv.toml");
   const RunResult b = RunFile(dir / "h5.toml");
-  ASSERT_EQ(a.status, "completed") << a.message;
-  ASSERT_EQ(b.status, "completed") << b.message;
+  ASSERT_EQ(a.status, ResultStatus::kCompleted) << a.message;
+  ASSERT_EQ(b.status, ResultStatus::kCompleted) << b.message;
   // The grains touched (the run is not trivially free flight): they moved off their straight lines.
   EXPECT_NE(a.final_particles.omega_rad_s[a.final_particles.size() > 1 ? 1 : 0], 0.0);
   ExpectSameState(a.final_particles, b.final_particles);
@@ -118,7 +118,7 @@ TEST(SceneGrainsFile, RestartFromATrajectoryFrameStartsInThatState) {
             "x_mm,y_mm,vx_m_s,vy_m_s,omega_rad_s,diameter_mm\n0,0,0.5,0.05,20,2\n2.3,0.4,-0.4,0,0,1.5\n8,-2.9,0,-0.3,-5,2\n");
   WriteText(dir / "a.toml", SceneText("g.csv", "", "trajectory_interval_s = 1e-3"));
   const RunResult a = RunFile(dir / "a.toml", dir / "t.h5");
-  ASSERT_EQ(a.status, "completed") << a.message;
+  ASSERT_EQ(a.status, ResultStatus::kCompleted) << a.message;
   ASSERT_EQ(a.trajectory_frames, 5);  // t = 0, 1, 2, 3, 4 ms
   // Last frame = final state of run a, rows by id.
   WriteText(dir / "b.toml", SceneText("t.h5"));

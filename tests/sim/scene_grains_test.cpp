@@ -49,7 +49,7 @@ vx_m_s = -0.5
                                                    e),
                                        "two.toml");
     const RunResult r = RunScene(scene, RunOptions{});
-    ASSERT_EQ(r.status, "completed") << r.message;
+    ASSERT_EQ(r.status, ResultStatus::kCompleted) << r.message;
     const Particles& p = r.final_particles;
     ASSERT_EQ(p.size(), 2u);
     const std::size_t a = p.id[0] == 0 ? 0 : 1, b = 1 - a;
@@ -80,7 +80,7 @@ to_mm = [50, 0]
 )",
                                  "plane.toml");
   const RunResult r = RunScene(scene, RunOptions{});
-  ASSERT_EQ(r.status, "completed");
+  ASSERT_EQ(r.status, ResultStatus::kCompleted);
   EXPECT_NEAR(r.final_particles.vy_m_s[0] / 0.4, 0.7, kRestitutionTolerance * 0.7);
 }
 
@@ -132,7 +132,7 @@ omega_rad_s = 3
   options.trajectory_final_name = "t.h5";
   options.provenance = MakeProvenance();
   const RunResult r = RunScene(scene, options);
-  ASSERT_EQ(r.status, "completed");
+  ASSERT_EQ(r.status, ResultStatus::kCompleted);
 
   const hid_t f = H5Fopen((dir / "t.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(f, 0);

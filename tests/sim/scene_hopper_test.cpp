@@ -23,7 +23,7 @@ TEST(SceneHopper, ReinjectionConservesGrainsAndCountsEveryCrossing) {
   options.duration_s = 0.3;
   options.threads = 1;
   const RunResult r = RunScene(scene, options);
-  ASSERT_NE(r.status, "failed") << r.message;
+  ASSERT_NE(r.status, ResultStatus::kFailed) << r.message;
   // Filling.
   EXPECT_TRUE(r.fill.settled);
   EXPECT_LE(r.fill.max_overlap_d, 0.01);
@@ -57,7 +57,7 @@ TEST(SceneHopper, SmallOutletClogsWithAnArch) {
   RunOptions options;
   options.threads = 1;
   const RunResult r = RunScene(scene, options);
-  ASSERT_EQ(r.status, "clogged") << r.message;
+  ASSERT_EQ(r.status, ResultStatus::kClogged) << r.message;
   EXPECT_TRUE(r.clogged);
   EXPECT_EQ(r.flow.status, FlowStatus::kClogged);
   EXPECT_NEAR(r.clog_detected_s - r.clog_time_s, scene.clog.no_flow_s, 2e-5);

@@ -498,6 +498,24 @@ std::vector<ConfigurationSummary> SummariseCampaign(const std::vector<RunOutcome
   return table;
 }
 
+FlowRate RunFlowRate(const RunOutcome& run) {
+  HOPPER_CHECK(run.ok) << "RunFlowRate of a skipped run";
+  const FlowRateResult& r = run.result;
+  const double m = run.config.grain_mass_kg;
+  FlowRate q;
+  q.status = ResultStatus::kSteady;  // a log without a steady part is an error, not a result
+  q.q_grains_s = r.q_kg_s / m;
+  q.se_grains_s = r.q_se_kg_s / m;
+  q.ci95_low_grains_s = r.q_ci95_low_kg_s / m;
+  q.ci95_high_grains_s = r.q_ci95_high_kg_s / m;
+  q.dof = r.error_batches - 1.0;
+  q.method = "batch_sandwich";
+  q.window_start_s = r.window_start_s;
+  q.window_end_s = r.window_end_s;
+  q.grain_mass_kg = m;
+  return q;
+}
+
 nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   HOPPER_CHECK(run.ok) << "RunToJson of a skipped run";
   const FlowRateResult& r = run.result;
@@ -516,16 +534,10 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
                         {"W_mm", MToMm(c.width_m)},            {"d_mm", MToMm(c.grain_diameter_m)},
                         {"grain_mass_g", m / kGram_kg},        {"repeat", c.repeat},
                         {"manifest_entry", c.where}};
-  j["Q_g_per_s"] = r.q_kg_s * 1e3;
-  j["Q_se_g_per_s"] = r.q_se_kg_s * 1e3;
+  AddFlowRateJson(RunFlowRate(run), &j);  // status, Q, σ_Q, dof, method, 95 % interval, window (docs/formats.md)
   j["Q_se_naive_g_per_s"] = r.q_se_naive_kg_s * 1e3;
-  j["Q_ci95_g_per_s"] = {r.q_ci95_low_kg_s * 1e3, r.q_ci95_high_kg_s * 1e3};
-  j["Q_grains_per_s"] = r.q_kg_s / m;
-  j["Q_se_grains_per_s"] = r.q_se_kg_s / m;
-  j["Q_ci95_grains_per_s"] = {r.q_ci95_low_kg_s / m, r.q_ci95_high_kg_s / m};
   j["Q_reference_g_per_s"] = r.q_reference_kg_s * 1e3;
   j["ci95_definition"] = fmt::format("Q +- t(0.975, {}) SE = Q +- {:.4g} SE (SE from the batch sandwich variance over {} batches of {:g} s)", r.error_batches - 1, r.ci_t_quantile, r.error_batches, r.error_batch_used_s);
-  j["window_s"] = {r.window_start_s, r.window_end_s};
   j["user_window"] = r.user_window;
   j["segments_s"] = segments;
   j["steady_duration_s"] = r.steady_duration_s;

@@ -1,4 +1,4 @@
-// Velocities from tracks, outlet crossings with block-averaged uncertainty, and the feed of
+// Velocities from tracks, outlet crossings with their blocking uncertainty, and the feed of
 // tracked grains into cg/ (see exp/video/analyse.hpp).
 #include "exp/video/analyse.hpp"
 
@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/block_error.hpp"
 #include "core/error.hpp"
 #include "core/units.hpp"
 
@@ -119,6 +120,8 @@ OutletCounter::OutletCounter(const OutletLine& line, double fps, int memory_fram
     : line_(line), fps_(fps), memory_(memory_frames) {}
 
 void OutletCounter::Push(const Detections& linked) {
+  if (counts_.empty()) first_frame_ = linked.frame;
+  last_frame_ = linked.frame;
   std::int64_t count = 0;
   for (std::size_t i = 0; i < linked.size(); ++i) {
     const double x = linked.x_px[i], y = linked.y_px[i];
@@ -141,63 +144,6 @@ void OutletCounter::Push(const Detections& linked) {
   counts_.push_back(count);
 }
 
-// Upper 99 % quantile of chi-squared with `dof` degrees of freedom by the Wilson-Hilferty cube
-// (Abramowitz & Stegun 26.4.17): dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3, z = 2.3263 the 99 %
-// normal quantile. Against gsl_cdf_chisq_Pinv(0.99, dof): 6.586 vs 6.635 at dof 1 (-0.7 %),
-// within 0.22 % for dof 2..60; only the plateau test below uses it (exp_video does not link GSL).
-static double ChiSquared99(int dof) {
-  const double k = static_cast<double>(dof), a = 2.0 / (9.0 * k);
-  return k * std::pow(1.0 - a + 2.3263478740 * std::sqrt(a), 3);
-}
-
-double BlockStandardError(const std::vector<double>& values, int* block_length) {
-  if (block_length) *block_length = 0;
-  if (values.size() < 16) return std::numeric_limits<double>::quiet_NaN();
-  // Level j: n_j block means of 2^j values (pairs of level j-1; an odd last value is dropped),
-  // their variance s_j^2 (1/n_j), lag-1 autocovariance g_j, and the standard error of the
-  // mean of the n_j 2^j values covered, sqrt(s_j^2 / (n_j - 1)), scaled by sqrt(n_j 2^j / n) to
-  // the mean of all n values.
-  const double n_all = static_cast<double>(values.size());
-  std::vector<double> v = values, s2, g, count, se;
-  for (double length = 1.0; v.size() >= 2; length *= 2.0) {
-    const double n = static_cast<double>(v.size());
-    double mean = 0.0;
-    for (double x : v) mean += x;
-    mean /= n;
-    double var = 0.0, cov = 0.0;
-    for (std::size_t i = 0; i < v.size(); ++i) var += (v[i] - mean) * (v[i] - mean);
-    for (std::size_t i = 0; i + 1 < v.size(); ++i) cov += (v[i] - mean) * (v[i + 1] - mean);
-    s2.push_back(var / n);
-    g.push_back(cov / n);
-    count.push_back(n);
-    se.push_back(std::sqrt(var / (n * (n - 1.0)) * (n * length / n_all)));
-    std::vector<double> half(v.size() / 2);
-    for (std::size_t i = 0; i < half.size(); ++i) half[i] = 0.5 * (v[2 * i] + v[2 * i + 1]);
-    v.swap(half);
-  }
-  const int levels = static_cast<int>(s2.size());
-  // Jonsson's test: M_j = sum_{i >= j} n_i ((n_i - 1) s_i^2 / n_i^2 + g_i)^2 / s_i^4 is chi-squared
-  // with (levels - j) degrees of freedom when the block means from level j on are uncorrelated.
-  std::vector<double> m(levels + 1, 0.0);
-  for (int j = levels - 1; j >= 0; --j) {
-    const double t = (count[j] - 1.0) * s2[j] / (count[j] * count[j]) + g[j];
-    m[j] = m[j + 1] + (s2[j] > 0.0 ? count[j] * t * t / (s2[j] * s2[j]) : 0.0);
-  }
-  int chosen = levels - 1;
-  for (int j = 0; j < levels; ++j)
-    if (m[j] < ChiSquared99(levels - j)) {
-      chosen = j;
-      break;
-    }
-  // The first uncorrelated level is still biased low by about tau / B (the correlation across
-  // block boundaries); the largest of levels j, j+1, j+2 that keep >= 32 blocks is taken.
-  int used = chosen;
-  for (int j = chosen + 1; j < std::min(levels, chosen + 3); ++j)
-    if (count[j] >= 32.0 && se[j] > se[used]) used = j;
-  if (block_length) *block_length = 1 << used;
-  return se[used];
-}
-
 FlowRateResult OutletCounter::Result() const {
   FlowRateResult r;
   r.counts_per_frame = counts_;
@@ -206,14 +152,29 @@ FlowRateResult OutletCounter::Result() const {
   const std::int64_t usable = std::max<std::int64_t>(0, r.frames - 1);
   r.duration_s = usable / fps_;
   for (std::int64_t c : counts_) r.crossings += c;
-  if (usable == 0) return r;
+  if (usable == 0) return r;  // too_short
+  r.window_start_s = first_frame_ / fps_;
+  r.window_end_s = last_frame_ / fps_;
+  r.status = r.crossings > 0 ? ResultStatus::kSteady : ResultStatus::kNoFlow;
   r.q_grains_s = r.crossings / r.duration_s;
   std::vector<double> rate(counts_.begin() + 1, counts_.end());
   for (double& x : rate) x *= fps_;
-  const double se = BlockStandardError(rate, &r.block_frames);
   const double poisson = std::sqrt(static_cast<double>(std::max<std::int64_t>(r.crossings, 1))) / r.duration_s;
-  r.q_se_grains_s = std::isfinite(se) ? std::max(se, poisson) : poisson;
+  r.q_se_grains_s = poisson;
+  r.q_se_method = "poisson";
+  r.q_se_dof = std::numeric_limits<double>::quiet_NaN();
+  if (rate.size() >= kBlockingMinValues) {
+    const BlockingResult b = BlockingStandardError(rate);
+    r.block_frames = static_cast<int>(b.block_length());
+    const double se = b.StandardErrorOfAll(rate.size());
+    if (se > poisson) r.q_se_grains_s = se, r.q_se_method = "blocking", r.q_se_dof = b.Dof();
+  }
   return r;
+}
+
+FlowRate FlowRateResult::Block() const {
+  return MakeFlowRate(status, q_grains_s, q_se_grains_s, q_se_dof, q_se_method, window_start_s, window_end_s,
+                      std::numeric_limits<double>::quiet_NaN());
 }
 
 void AddToFields(const TrackRows& rows, double diameter_m, cg::TimeAveragedFields* fields) {

@@ -8,6 +8,7 @@
 #include <algorithm>
 
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/h5.hpp"
 
 namespace hopper::video {
@@ -83,8 +84,7 @@ void TrackWriter::Write(const TrackRows& rows) {
 void WriteFlowRate(hid_t file, const FlowRateResult& flow, const OutletLine& line) {
   H5EnsureGroup(file, "/flow_rate");
   H5WriteInts(file, "/flow_rate/crossings_per_frame", flow.counts_per_frame, {flow.counts_per_frame.size()}, "1");
-  H5SetAttribute(file, "/flow_rate", "Q_grains_per_s", flow.q_grains_s);
-  H5SetAttribute(file, "/flow_rate", "Q_se_grains_per_s", flow.q_se_grains_s);
+  WriteFlowRateH5(file, "/flow_rate", flow.Block());  // the schema's block (docs/formats.md)
   H5SetAttribute(file, "/flow_rate", "crossings", static_cast<std::int64_t>(flow.crossings));
   H5SetAttribute(file, "/flow_rate", "duration_s", flow.duration_s);
   H5SetAttribute(file, "/flow_rate", "block_frames", static_cast<std::int64_t>(flow.block_frames));

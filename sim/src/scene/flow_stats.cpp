@@ -1,4 +1,5 @@
-// Flow-rate statistics: cumulative count, MSER-5 warm-up detection, automated blocking error.
+// Flow-rate statistics: cumulative count, MSER-5 warm-up detection, blocking error and its
+// curve fit (the blocking itself: core/block_error.cpp).
 // Equations and references in sim/include/sim/scene/flow_stats.hpp.
 #include "sim/scene/flow_stats.hpp"
 
@@ -26,74 +27,6 @@ constexpr double kSlowSignificance = 10.0;
 constexpr double kStretch = 4.0;
 // The largest correlation time fitted, as a fraction of the window.
 constexpr double kTauMaxFraction = 0.25;
-
-const char* ToString(FlowStatus status) {
-  switch (status) {
-    case FlowStatus::kSteady:
-      return "steady";
-    case FlowStatus::kNotSteady:
-      return "not_steady";
-    case FlowStatus::kTooShort:
-      return "too_short";
-    case FlowStatus::kClogged:
-      return "clogged";
-    case FlowStatus::kNoFlow:
-      return "no_flow";
-  }
-  return "?";
-}
-
-BlockingResult BlockingStandardError(const std::vector<double>& series) {
-  HOPPER_CHECK(series.size() >= 16) << "blocking needs >= 16 values, got " << series.size();
-  // Largest power of two that fits; keep the last values (furthest from the warm-up).
-  int k = 0;
-  while ((std::size_t{2} << k) <= series.size()) ++k;
-  const std::size_t n0 = std::size_t{1} << k;
-  std::vector<double> x(series.end() - static_cast<std::ptrdiff_t>(n0), series.end());
-
-  BlockingResult r;
-  r.samples_used = n0;
-  r.mean = std::accumulate(x.begin(), x.end(), 0.0) / static_cast<double>(n0);
-  std::vector<double> s2(k), gamma(k), n(k);
-  for (int j = 0; j < k; ++j) {
-    const double nj = static_cast<double>(x.size());
-    double var = 0, cov = 0;
-    for (std::size_t i = 0; i < x.size(); ++i) var += (x[i] - r.mean) * (x[i] - r.mean);
-    for (std::size_t i = 0; i + 1 < x.size(); ++i) cov += (x[i] - r.mean) * (x[i + 1] - r.mean);
-    s2[j] = var / nj;
-    gamma[j] = cov / nj;
-    n[j] = nj;
-    r.standard_error_by_level.push_back(std::sqrt(var / (nj * (nj - 1))));
-    std::vector<double> half(x.size() / 2);
-    for (std::size_t i = 0; i < half.size(); ++i) half[i] = 0.5 * (x[2 * i] + x[2 * i + 1]);
-    x.swap(half);
-  }
-  r.naive_standard_error = std::sqrt(s2[0] / n[0]);
-  // Jonsson (2018) eq. (19): M_j = Σ_{i>=j} n_i ((n_i-1) s_i²/n_i² + γ_i)² / s_i⁴.
-  std::vector<double> m(k, 0.0);
-  for (int j = k - 1; j >= 0; --j) {
-    const double term = s2[j] > 0 ? n[j] * std::pow((n[j] - 1) * s2[j] / (n[j] * n[j]) + gamma[j], 2) / (s2[j] * s2[j]) : 0;
-    m[j] = term + (j + 1 < k ? m[j + 1] : 0.0);
-  }
-  int chosen = k - 1;
-  for (int j = 0; j < k; ++j) {
-    if (m[j] < gsl_cdf_chisq_Pinv(0.99, static_cast<double>(k - j))) {
-      chosen = j;
-      break;
-    }
-  }
-  r.level = chosen;
-  // Conservative plateau: the largest estimate among the chosen level and the next two that
-  // still have >= 32 blocks. Jonsson's level alone under-covers strongly correlated series
-  // (correlation times ~5 % of the series), because the error estimate at the first
-  // acceptable level is still biased low by about tau/B.
-  double se = std::sqrt(s2[chosen] / n[chosen]);
-  r.used_level = chosen;
-  for (int j = chosen + 1; j < std::min(k, chosen + 3); ++j)
-    if (n[j] >= 32 && std::sqrt(s2[j] / n[j]) > se) se = std::sqrt(s2[j] / n[j]), r.used_level = j;
-  r.standard_error = se;
-  return r;
-}
 
 namespace {
 
@@ -341,18 +274,18 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
   }
   const BlockingResult b = BlockingStandardError(steady);
   const double window_s = static_cast<double>(steady.size()) * bin_s;
-  const double subset = std::sqrt(static_cast<double>(b.samples_used) / static_cast<double>(steady.size()));
+  const double subset = std::sqrt(static_cast<double>(b.samples_used) / static_cast<double>(steady.size()));  // to all bins
   // Plateau check: the fitted blocking curve at the block duration the blocking used must be
   // within 10 % of its value at the window (see the header).
   const BlockingCurveFit fit = FitBlockingCurve(steady, bin_s);
-  const double used_block_s = static_cast<double>(std::size_t{1} << b.used_level) * bin_s;
+  const double used_block_s = static_cast<double>(b.block_length()) * bin_s;
   q.se_plateau = !fit.ok || !(fit.slow_variance > 0) || fit.white_only_chi2 - fit.chi2 < kSlowSignificance ||
                  fit.G(used_block_s) >= 0.9 * fit.G(window_s);
   q.correlation_time_s = fit.ok ? fit.correlation_time_s : 0.0;
-  double se = b.standard_error * subset;
+  double se = b.StandardErrorOfAll(steady.size());
   if (q.se_plateau) {
     q.se_method = "blocking";
-    q.se_dof = static_cast<double>(b.samples_used >> b.used_level) - 1.0;
+    q.se_dof = b.Dof();
   } else {
     q.se_method = "blocking_curve_fit";
     se = fit.StandardError(window_s);

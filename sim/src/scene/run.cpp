@@ -10,6 +10,7 @@
 #include <memory>
 
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/h5.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
@@ -126,17 +127,17 @@ World StartWorld(const Scene& scene, const SolverOptions& solver_options, const 
 void Classify(const Scene& scene, RunResult& r) {
   const bool failed = !r.step_status.ok() && r.step_status.code != StepCode::kStopped;
   if (failed) {
-    r.status = "failed";
+    r.status = ResultStatus::kFailed;
     r.message = r.step_status.message;
   } else if (r.interrupted) {
-    r.status = "interrupted";
+    r.status = ResultStatus::kInterrupted;
     r.message = fmt::format("interrupted ({}) at t = {:.4f} s, step {}; {}", r.stopped_by, r.simulated_s, r.steps,
                             scene.kind == SceneKind::kHopper ? "the state is in the checkpoint"
                                                              : "no checkpoint (a grains scene starts afresh)");
   } else if (scene.kind == SceneKind::kGrains) {
-    r.status = "completed";
+    r.status = ResultStatus::kCompleted;
   } else if (r.clogged) {
-    r.status = "clogged";
+    r.status = ResultStatus::kClogged;
     r.flow.status = FlowStatus::kClogged;
     r.message = fmt::format("no grain passed the outlet from t = {:.4f} s to t = {:.4f} s (clogging.no_flow_s = {} s); {}",
                             r.clog_time_s, r.clog_detected_s, scene.clog.no_flow_s,
@@ -144,7 +145,7 @@ void Classify(const Scene& scene, RunResult& r) {
                                          : std::string("arch not identified"));
   } else {
     r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
-    r.status = ToString(r.flow.status);
+    r.status = r.flow.status;
     r.message = r.flow.message;
     if (r.flow.status == FlowStatus::kSteady) {
       double sum = 0;
@@ -293,35 +294,47 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
   return r;
 }
 
+FlowRate RunFlowRate(const RunResult& r) {
+  const FlowRateEstimate& f = r.flow;
+  FlowRate q;
+  q.status = r.status;
+  q.q_grains_s = f.rate_per_s;
+  q.se_grains_s = f.rate_se_per_s;
+  q.ci95_low_grains_s = f.rate_per_s - f.rate_ci95_per_s;
+  q.ci95_high_grains_s = f.rate_per_s + f.rate_ci95_per_s;
+  q.dof = f.se_dof;
+  q.method = f.se_method;
+  q.window_start_s = f.warmup_s;
+  q.window_end_s = f.window_end_s;
+  q.grain_mass_kg = r.mean_grain_mass_kg;
+  return q;
+}
+
 nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance) {
   using nlohmann::json;
   json j;
   j["scene"] = scene.name;
   j["kind"] = ToString(scene.kind);
-  j["status"] = r.status;
   j["message"] = r.message;
   j["grains"] = r.grains;
   j["steps"] = r.steps;
   j["dt_s"] = r.dt_s;
   j["simulated_s"] = r.simulated_s;
   j["threads"] = r.threads;
-  const bool steady = r.status == "steady";
+  // status, Q, σ_Q, its method and dof, the 95 % interval, the window: the schema's block.
+  AddFlowRateJson(RunFlowRate(r), &j);
+  const bool steady = r.status == ResultStatus::kSteady;
   const double to_g_s = r.mean_grain_mass_kg / kGram_kg;
-  j["Q_grains_per_s"] = steady ? json(r.flow.rate_per_s) : json(nullptr);
-  j["Q_se_grains_per_s"] = steady ? json(r.flow.rate_se_per_s) : json(nullptr);
-  j["Q_g_per_s"] = steady ? json(r.flow.rate_per_s * to_g_s) : json(nullptr);
-  j["Q_se_g_per_s"] = steady ? json(r.flow.rate_se_per_s * to_g_s) : json(nullptr);
+  const auto pair = [&](double half, double scale) {
+    return steady ? json::array({(r.flow.rate_per_s - half) * scale, (r.flow.rate_per_s + half) * scale}) : json(nullptr);
+  };
   j["Q_naive_se_grains_per_s"] = steady ? json(r.flow.naive_se_per_s) : json(nullptr);
-  // How σ_Q was obtained (flow_stats.hpp): the blocking plateau, or the blocking-curve fit when
-  // Q fluctuates too slowly for a plateau; its degrees of freedom and the Student-t half-widths.
+  // Whether σ_Q came from the blocking plateau or the blocking-curve fit (flow_stats.hpp), the
+  // fit's correlation time and the 68 % Student-t interval.
   j["sigma_Q_plateau"] = steady ? json(r.flow.se_plateau) : json(nullptr);
-  j["Q_se_method"] = steady ? json(r.flow.se_method) : json(nullptr);
   j["correlation_time_s"] = steady ? json(r.flow.correlation_time_s) : json(nullptr);
-  j["Q_se_dof"] = steady ? json(r.flow.se_dof) : json(nullptr);
-  j["Q_ci68_grains_per_s"] = steady ? json(r.flow.rate_ci68_per_s) : json(nullptr);
-  j["Q_ci95_grains_per_s"] = steady ? json(r.flow.rate_ci95_per_s) : json(nullptr);
-  j["Q_ci68_g_per_s"] = steady ? json(r.flow.rate_ci68_per_s * to_g_s) : json(nullptr);
-  j["Q_ci95_g_per_s"] = steady ? json(r.flow.rate_ci95_per_s * to_g_s) : json(nullptr);
+  j["Q_ci68_grains_per_s"] = pair(r.flow.rate_ci68_per_s, 1.0);
+  j["Q_ci68_g_per_s"] = pair(r.flow.rate_ci68_per_s, to_g_s);
   j["warmup_s"] = steady ? json(r.flow.warmup_s) : json(nullptr);
   j["steady_bins"] = r.flow.bins_used;
   j["bin_s"] = scene.time.sample_interval_s;
@@ -401,27 +414,23 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     const hid_t id = f.id();
     WriteProvenance(id, provenance);
     H5EnsureGroup(id, "/results");
-    H5SetAttribute(id, "/results", "status", r.status);
+    WriteFlowRateH5(id, "/results", RunFlowRate(r));  // status, Q, σ_Q, interval, window (docs/formats.md)
     H5SetAttribute(id, "/results", "message", r.message);
-    const bool steady = r.status == "steady";
+    const bool steady = r.status == ResultStatus::kSteady;
     const double nan = std::nan("");
     const auto scalar = [&](const std::string& name, double v, const std::string& unit) {
       H5WriteDoubles(id, "/results/" + name, {v}, {1}, unit);
     };
+    const auto pair = [&](const std::string& name, double half, double scale, const std::string& unit) {
+      const std::vector<double> v = {steady ? (r.flow.rate_per_s - half) * scale : nan, steady ? (r.flow.rate_per_s + half) * scale : nan};
+      H5WriteDoubles(id, "/results/" + name, v, {2}, unit);
+    };
     const double to_g_s = r.mean_grain_mass_kg / kGram_kg;
-    scalar("Q_grains_per_s", steady ? r.flow.rate_per_s : nan, "1/s");
-    scalar("Q_se_grains_per_s", steady ? r.flow.rate_se_per_s : nan, "1/s");
-    scalar("Q_g_per_s", steady ? r.flow.rate_per_s * to_g_s : nan, "g/s");
-    scalar("Q_se_g_per_s", steady ? r.flow.rate_se_per_s * to_g_s : nan, "g/s");
     scalar("correlation_time_s", steady ? r.flow.correlation_time_s : nan, "s");
-    scalar("Q_se_dof", steady ? r.flow.se_dof : nan, "1");
-    scalar("Q_ci68_grains_per_s", steady ? r.flow.rate_ci68_per_s : nan, "1/s");
-    scalar("Q_ci95_grains_per_s", steady ? r.flow.rate_ci95_per_s : nan, "1/s");
-    scalar("Q_ci68_g_per_s", steady ? r.flow.rate_ci68_per_s * to_g_s : nan, "g/s");
-    scalar("Q_ci95_g_per_s", steady ? r.flow.rate_ci95_per_s * to_g_s : nan, "g/s");
+    pair("Q_ci68_grains_per_s", r.flow.rate_ci68_per_s, 1.0, "1/s");
+    pair("Q_ci68_g_per_s", r.flow.rate_ci68_per_s, to_g_s, "g/s");
     // 1 = σ_Q from the blocking plateau, 0 = from the blocking-curve fit, -1 = no Q (not steady).
     H5WriteInts(id, "/results/sigma_Q_plateau", {steady ? (r.flow.se_plateau ? 1 : 0) : -1}, {1}, "1");
-    H5SetAttribute(id, "/results", "Q_se_method", steady ? r.flow.se_method : std::string());
     scalar("warmup_s", steady ? r.flow.warmup_s : nan, "s");
     scalar("clog_time_s", r.clogged ? r.clog_time_s : nan, "s");
     scalar("kinetic_energy_J", r.kinetic_energy_J, "J");

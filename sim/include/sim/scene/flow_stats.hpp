@@ -10,14 +10,8 @@
 // end of the warm-up. A minimum at the limit n/2 means the series has not settled: status
 // kNotSteady (the run is too short), never a Q over a transient.
 //
-// Error: the automated blocking method (Flyvbjerg & Petersen 1989, J. Chem. Phys. 91, 461;
-// automated plateau choice by Jonsson 2018, Phys. Rev. E 98, 043304). The series is truncated
-// to its last 2^k bins, then repeatedly averaged in pairs. At level j with n_j values, variance
-// s_j² and lag-1 autocovariance γ_j, M_j = Σ_{i≥j} n_i ((n_i−1) s_i²/n_i² + γ_i)² / s_i⁴ is
-// compared with the 99 % quantile of χ² with (k − j) degrees of freedom; the first level
-// where M_j is below it is where the blocked values are uncorrelated, and
-// σ_Q = sqrt(s_j² / n_j) (s_j² with 1/n; Jonsson's estimator), taken conservatively as the
-// largest of levels j, j+1, j+2 that still have >= 32 blocks (see the .cpp for why).
+// Error: the blocking standard error of core/block_error.hpp (Flyvbjerg & Petersen; Jonsson's
+// automated plateau choice, taken conservatively over three levels), over the last 2^k bins.
 //
 // Slow fluctuations (no plateau): when Q fluctuates on time scales that are a sizeable part
 // of the window, the blocking curve has not levelled off at the levels that keep >= 32 blocks
@@ -67,6 +61,9 @@
 #include <string>
 #include <vector>
 
+#include "core/block_error.hpp"
+#include "core/flow_result.hpp"
+
 namespace hopper::sim {
 
 // One crossing of the outlet line: time and direction (+1 down, −1 up).
@@ -75,17 +72,7 @@ struct Crossing {
   int sign = +1;
 };
 
-struct BlockingResult {
-  double mean = 0;
-  double standard_error = 0;      // of the mean
-  int level = 0;                  // chosen blocking level j (block size 2^j bins)
-  int used_level = 0;             // the level whose estimate was taken (level .. level+2)
-  std::size_t samples_used = 0;   // 2^k values used (the last ones of the series)
-  std::vector<double> standard_error_by_level;  // sqrt(s_j²/(n_j − 1)) for every level (diagnostic)
-  double naive_standard_error = 0;  // level 0: what one would get ignoring correlations
-};
-// Needs at least 16 values. HOPPER_CHECK on fewer (programmer error: callers check first).
-BlockingResult BlockingStandardError(const std::vector<double>& series);
+// BlockingResult, BlockingStandardError: core/block_error.hpp.
 
 // The fit of the blocking curve to white noise plus an exponentially correlated modulation
 // (see the top of this file). ok = false with fewer than 64 values or when no tau fits.
@@ -115,8 +102,9 @@ MserResult MserTruncation(const std::vector<double>& series, std::size_t batch =
 
 // kNoFlow: not one grain crossed the outlet line after the minimum warm-up (an outlet barely
 // wider than the grains, g* = 0, a pile that never reached the outlet): never "steady", Q = 0.
-enum class FlowStatus { kSteady, kNotSteady, kTooShort, kClogged, kNoFlow };
-const char* ToString(FlowStatus status);
+// The flow statuses are the first five words of hopper::ResultStatus (core/flow_result.hpp:
+// kSteady, kNotSteady, kTooShort, kClogged, kNoFlow), with their strings there.
+using FlowStatus = ResultStatus;
 
 struct FlowRateEstimate {
   FlowStatus status = FlowStatus::kTooShort;

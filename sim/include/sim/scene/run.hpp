@@ -15,8 +15,8 @@
 //
 // Results files (WriteResultsJson / WriteResultsH5) hold Q (grains/s and g/s) with σ_Q and how
 // it was obtained (sigma_Q_plateau, Q_se_method "blocking" or "blocking_curve_fit",
-// correlation_time_s, Q_se_dof, the Student-t half-widths Q_ci68_/Q_ci95_ in grains/s and g/s;
-// flow_stats.hpp), status,
+// correlation_time_s, Q_se_dof, the Student-t intervals Q_ci68_/Q_ci95_ as [low, high] in grains/s
+// and g/s; flow_stats.hpp) in the schema's flow-rate block (core/flow_result.hpp, docs/formats.md),
 // N, kinetic energy, max overlap, contacts per grain, warm-up time, wall time, particle-steps per
 // second, the fill report, the time series and the provenance; with [fields] also the
 // coarse-grained fields, the outlet profile and H_Tr (fields.hpp: /fields, /outlet_fields,
@@ -69,7 +69,7 @@ struct RunOptions {
 };
 
 struct RunResult {
-  std::string status;
+  ResultStatus status = ResultStatus::kTooShort;  // its word: ToString (core/flow_result.hpp)
   std::string message;
   StepStatus step_status;
   FillReport fill;
@@ -108,6 +108,8 @@ struct RunResult {
 void CheckTimeStep(const Scene& scene, bool allow_large_time_step);
 RunResult RunScene(const Scene& scene, const RunOptions& options);
 
+// The run's flow-rate block (core/flow_result.hpp): status, Q, σ_Q, dof, method, 95 % interval, window.
+FlowRate RunFlowRate(const RunResult& r);
 nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance);
 void WriteResultsJson(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);
 void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult& r, const Provenance& provenance, bool force);

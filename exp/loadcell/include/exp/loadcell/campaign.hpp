@@ -34,6 +34,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/flow_result.hpp"
 #include "core/output.hpp"
 #include "core/provenance.hpp"
 #include "exp/loadcell/flow_rate.hpp"
@@ -116,6 +117,9 @@ struct ConfigurationSummary {
 // Groups the runs by configuration (sorted by D, then W_B, W, d) and summarises each.
 std::vector<ConfigurationSummary> SummariseCampaign(const std::vector<RunOutcome>& runs, const CampaignOptions& options);
 
+// The run's flow-rate block (core/flow_result.hpp; status always steady, method "batch_sandwich",
+// dof = error batches - 1, the interval at FlowRateOptions::confidence, 0.95 by default).
+FlowRate RunFlowRate(const RunOutcome& run);
 // Per-file JSON (see docs/loadcell.md for the keys), with a "provenance" object.
 nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance);
 // The campaign table (columns listed in docs/loadcell.md; '#' lines carry units and provenance).

@@ -9,19 +9,13 @@
 //
 // Flow rate: a crossing is a track whose consecutive points go from above (y_px < line) to on
 // or below the line with x between outlet_x0_px and outlet_x1_px (interpolated at the line).
-// Q = N / T (grains/s) over the frames seen; its standard error comes from block averaging of the
-// per-frame rates (Flyvbjerg & Petersen, J. Chem. Phys. 91 (1989) 461) and is never below the
-// Poisson value sqrt(N)/T. Blocks are doubled (level j: blocks of 2^j frames) and the level is
-// chosen by Jonsson's test (Phys. Rev. E 98 (2018) 043304): the first level j whose
-// M_j = sum_{i>=j} n_i ((n_i-1) s_i^2/n_i^2 + g_i)^2 / s_i^4 (s_i^2 variance, g_i lag-1
-// autocovariance of the n_i block means) is below the 99 % quantile of chi^2 with (levels - j)
-// degrees of freedom; the estimate is the largest of levels j..j+2 that keep >= 32 blocks, each
-// sqrt(sum (y - mean)^2 / (m (m - 1))) of its m block means y. The first uncorrelated level is
-// biased low by about tau/B; the two further levels remove most of it (AR(1) with rho = 0.9,
-// 2^14 values: mean -1 %, spread 8 %; white noise: +0.5 %, 1.3 %; 300 values at rho = 0.5, where
-// 32 blocks cap B at 8: -9 %). Keeping the largest estimate of ALL levels down to 8 blocks (as
-// earlier) biased it high by 11-14 % with a 14-16 % spread: the few-block levels, relative
-// spread 1/sqrt(2 (m - 1)) for m blocks, dominate the maximum.
+// Q = N / T (grains/s) over the frames seen; its standard error is the blocking error of the
+// per-frame rates (core/block_error.hpp, the same rule as the simulation's), never below the
+// Poisson value sqrt(N)/T (Q_se_method "blocking" or "poisson"; degrees of freedom: the blocks
+// minus one, or the normal quantile for Poisson). The video does not test stationarity: the
+// status is "steady" when grains crossed (a flow that starts or stops inside the video gives
+// the mean over the video), "no_flow" when none did, "too_short" with fewer than two frames.
+// FlowRateResult::Block() is the flow-rate block of docs/formats.md (core/flow_result.hpp).
 //
 //   hopper::video::PixelScale s{1.667e-4, 0.0, 199.0, 1000.0};
 //   hopper::video::VelocityStage velocities(s, memory_frames);
@@ -36,6 +30,7 @@
 #include <vector>
 
 #include "cg/coarse_graining.hpp"
+#include "core/flow_result.hpp"
 #include "exp/video/detections.hpp"
 
 namespace hopper::video {
@@ -81,12 +76,18 @@ struct OutletLine {
 };
 
 struct FlowRateResult {
+  ResultStatus status = ResultStatus::kTooShort;
   double q_grains_s = 0.0, q_se_grains_s = 0.0;
+  double q_se_dof = 0.0;           // NaN with the Poisson error (normal quantile)
+  std::string q_se_method;         // "blocking" or "poisson"
+  double window_start_s = 0.0, window_end_s = 0.0;  // times of the first and last frame
   std::int64_t crossings = 0;
   std::int64_t frames = 0;
   double duration_s = 0.0;
   int block_frames = 0;  // block length behind the standard error (0: too few frames, Poisson only)
   std::vector<std::int64_t> counts_per_frame;
+  // The schema's flow-rate block (grain mass unknown: no g/s values).
+  FlowRate Block() const;
 };
 
 class OutletCounter {
@@ -105,11 +106,8 @@ class OutletCounter {
   };
   std::unordered_map<std::int64_t, Last> last_;
   std::vector<std::int64_t> counts_;
+  std::int64_t first_frame_ = 0, last_frame_ = 0;
 };
-
-// Block-averaged standard error of the mean of `values` (see the header comment); NaN for fewer
-// than 16 values. `block_length` (if given) receives the block length of the estimate (0 if NaN).
-double BlockStandardError(const std::vector<double>& values, int* block_length = nullptr);
 
 // Feeds completed track rows (points with a finite velocity) to the cg time average as grains of
 // diameter `diameter_m` (mass 1 per grain: the velocity is then the number-weighted mean).

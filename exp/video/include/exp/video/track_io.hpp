@@ -8,7 +8,8 @@
 //       one row per detection, every detection belongs to a track (possibly of length 1);
 //   /frames/frame, /frames/time_s, /frames/detections      one row per frame;
 //   /fields/...      cg::WriteFields layout (same as the simulation's fields);
-//   /flow_rate       attributes Q_grains_per_s, Q_se_grains_per_s, crossings, duration_s,
+//   /flow_rate       the flow-rate block (core/flow_result.hpp: datasets Q_grains_per_s, ...,
+//                    attributes status, Q_se_method) and attributes crossings, duration_s,
 //                    block_frames, line_y_px, x0_px, x1_px; dataset crossings_per_frame [frames];
 //   root attributes: provenance (core/h5.hpp WriteProvenance) and the summary numbers.
 //
