@@ -1,4 +1,4 @@
-// hopper fit beverloo|janda|width|velocity|height --data TABLE.csv: fits a flow law of DESIGN.md §4
+// hopper fit beverloo|janda|width|velocity|height --data TABLE.csv: fits a flow law of docs/fitting.md
 // to a table of measurements (the campaign table of `hopper rate`, a simulated sweep, or any CSV
 // whose columns are chosen with --x/--y/--sigma) and reports parameters ± σ, correlations,
 // χ²/dof, R², AIC, residuals and identifiability; a readable table on stdout, JSON with --out.
@@ -22,6 +22,7 @@
 #include "core/log.hpp"
 #include "core/output.hpp"
 #include "core/provenance.hpp"
+#include "core/units.hpp"
 #include "fit/csv_table.hpp"
 #include "fit/fit_law.hpp"
 #include "fit/gsl_fit.hpp"
@@ -37,7 +38,7 @@ struct FitCommandOptions {
   std::string sigma_model = "measured";
   std::string sd_column = "Q_sd_grains_per_s", n_column = "n_used";
   std::optional<double> d_mm;
-  double g_star_m_s2 = 9.8 * std::sin(15.0 * 3.14159265358979323846 / 180.0);
+  double g_star_m_s2 = StudyInPlaneGravity_m_s2();
   bool free_exponent = false;
   double exponent = 1.5;
   std::string y0_mode = "fit";

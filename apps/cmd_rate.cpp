@@ -41,7 +41,7 @@ struct RateOptions {
   // Reading.
   bool no_header = false;
   std::string time_col, mass_col, delimiter, decimal, time_unit, mass_unit;
-  double gravity_m_s2 = 9.80665;
+  double gravity_m_s2 = kStandardGravity_m_s2;
   // Configuration of single files.
   double outlet_mm = 0.0, baffle_mm = -1.0, width_mm = -1.0;
   double grain_diameter_mm = 2.0, grain_density_kg_m3 = 7800.0, grain_mass_g = 0.0;

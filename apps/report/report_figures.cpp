@@ -19,6 +19,7 @@
 #include "core/error.hpp"
 #include "core/flow_result.hpp"
 #include "core/output.hpp"
+#include "core/units.hpp"
 #include "fit/laws.hpp"
 #include "report/figure_builder.hpp"
 #include "report/report.hpp"
@@ -64,7 +65,7 @@ Block Curve(const json& fit, fit::Law law, double x0, double x1, double grain_mm
   for (int i = 0; i <= 200; ++i) {
     const double x = x0 + (x1 - x0) * i / 200.0;
     double y = NAN;
-    if (fit::EvaluateLaw(law, p, x, grain_mm, std::isfinite(g) ? g : 9.8 * std::sin(M_PI / 12), &y) && std::isfinite(y))
+    if (fit::EvaluateLaw(law, p, x, grain_mm, std::isfinite(g) ? g : StudyInPlaneGravity_m_s2(), &y) && std::isfinite(y))
       b.rows.push_back({x, y});
   }
   return b;

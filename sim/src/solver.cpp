@@ -96,7 +96,7 @@ bool SolverOptions::Validate(std::string* why) const {
 
 namespace {
 
-// Contact laws selected once per run (STYLE.md §2). Each names whether it has a tangential
+// Contact laws selected once per run, not per contact. Each names whether it has a tangential
 // force (and hence rotation and history) and evaluates the shared header kernel.
 struct HertzMindlinLaw {
   static constexpr bool kTangential = true;

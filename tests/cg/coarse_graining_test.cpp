@@ -1,4 +1,4 @@
-// Coarse-grained fields against hand derivations (STYLE item 30, MercuryCG
+// Coarse-grained fields against hand derivations (MercuryCG
 // CGParticleParticleUnitTest): mass and area of one grain, momentum-weighted velocity, kinetic
 // stress of two counter-moving grains, contact stress of a known contact (integral, trace,
 // symmetry, the closed-form line integral at the midpoint), the packing fraction of a

@@ -20,9 +20,9 @@ using test_data::MakeData;
 using test_data::Outlets;
 using test_data::Range;
 
-const std::array<double, 3> kBeverlooTruth = {5.3, 1.6, 1.5};   // C, k, n (DESIGN.md §4 scale)
+const std::array<double, 3> kBeverlooTruth = {5.3, 1.6, 1.5};   // C, k, n (the scale of docs/fitting.md)
 const std::array<double, 3> kJandaTruth = {6.0, 0.6, 4.0};      // C', alpha1, alpha2 (mm)
-const std::array<double, 3> kWidthTruth = {477.0, 0.29, 1.3};   // Q0, beta1, beta2 (DESIGN.md §5)
+const std::array<double, 3> kWidthTruth = {477.0, 0.29, 1.3};   // Q0, beta1, beta2 (the source study's lab values, docs/fitting.md)
 
 FitOptions Options(Law law) {
   FitOptions o;

@@ -1,6 +1,6 @@
 // Binary collisions through the full solver against analytic results: head-on restitution of
 // grain–grain and grain–wall impacts, the Hertz contact duration, the rebound of the
-// DESIGN.md linear-spring mapping against an independent GSL integration, oblique impacts in
+// The linear-spring mapping (docs/model.md) against an independent GSL integration, oblique impacts in
 // the sliding (Coulomb-limited, exact) and sticking (Mindlin) regimes, free fall, the static
 // overlap of a grain resting on a wall, and energy conservation of an elastic gas.
 #include <gtest/gtest.h>
@@ -99,7 +99,7 @@ TEST(Collision, HertzContactDurationWithinTwoPercent) {
   }
 }
 
-// With the linear-spring mapping of DESIGN.md the solver's rebound equals the restitution of the
+// With the linear-spring mapping (docs/model.md) the solver's rebound equals the restitution of the
 // damped Hertz ODE integrated independently by GSL (rk8pd), not the requested e.
 TEST(Collision, LinearSpringMappingReboundMatchesGslIntegration) {
   for (double e : {0.3, 0.6, 0.9}) {

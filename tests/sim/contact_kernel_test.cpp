@@ -1,4 +1,4 @@
-// Contact kernels and material helpers against closed forms (STYLE.md §29, §32): Hertz force at a
+// Contact kernels and material helpers against closed forms: Hertz force at a
 // given overlap, mixing rules, the Mindlin stick→slip transition at |F_t| = μ F_n with the
 // Cundall–Strack spring rewrite, the restitution mapping, the Hertz contact time and the
 // time-step rule; plus the registry loop (every model documented and tested) and the generic
@@ -134,7 +134,7 @@ TEST(ContactKernel, HertzContactTimeAndTimeStepRule) {
   EXPECT_LT(StableTimeStep_s(p, r, m, v), 2e-6);
 }
 
-// Registry loop (STYLE.md §4): every row parses back, is documented in docs/model.md and names
+// Registry loop: every row parses back, is documented in docs/model.md and names
 // a test suite that exists in tests/sim/.
 TEST(ContactModelRegistry, EveryRowIsDocumentedAndTested) {
   const std::string doc = ReadFile(test::SourceDir() + "/docs/model.md");
@@ -157,7 +157,7 @@ TEST(ContactModelRegistry, EveryRowIsDocumentedAndTested) {
   EXPECT_FALSE(ParseContactModel("hooke", &kind));
 }
 
-// Generic checks over every registered model (STYLE.md §32).
+// Generic checks over every registered model.
 class EveryContactModel : public ::testing::TestWithParam<ContactModelInfo> {};
 
 TEST_P(EveryContactModel, ZeroForceAtZeroOverlapAndFiniteOutputs) {

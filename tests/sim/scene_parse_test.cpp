@@ -34,7 +34,7 @@ TEST(SceneParse, DefaultsAreTableIInSi) {
   EXPECT_DOUBLE_EQ(s.geometry.outlet_m, 0.018);
   EXPECT_NEAR(s.geometry.baffle_length_m, 0.030, 1e-15);  // 15 d
   EXPECT_NEAR(s.geometry.width_m, 0.078, 1e-15);
-  // g* = 9.8 sin 15° = 2.536 m/s² (DESIGN.md §1).
+  // g* = 9.8 sin 15° = 2.536 m/s² (docs/scene.md, core/units.hpp).
   EXPECT_NEAR(s.gravity_m_s2, 2.5364, 1e-4);
   EXPECT_DOUBLE_EQ(s.contact.plate_friction, 0.0);
 }

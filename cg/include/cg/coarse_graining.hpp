@@ -1,7 +1,7 @@
 // Coarse-graining of 2D grain data into continuum fields (MercuryCG style; Weinhart et al.,
 // Granular Matter 14 (2012) 289; Goldhirsch, Granular Matter 12 (2010) 239).
 //
-// Three independent choices (STYLE item 11): the kernel W (Lucy or Gauss, cg/kernel.hpp), the
+// Three independent choices: the kernel W (Lucy or Gauss, cg/kernel.hpp), the
 // averaging geometry (full 2D grid XY, or a 1D profile along x in a horizontal band X) and the
 // field set below; time averaging is the wrapper TimeAveragedFields. Everything is SI.
 //

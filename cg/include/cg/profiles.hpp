@@ -1,4 +1,4 @@
-// Outlet profiles and the transition height, computed from coarse-grained Fields (DESIGN §3).
+// Outlet profiles and the transition height, computed from coarse-grained Fields (docs/coarse_graining.md).
 //
 // Outlet profiles (Janda, Zuriguel & Maza, PRL 108 (2012) 248001): across the outlet of width
 // D = 2R centred at x_c, from fields in a band just above the outlet line (Geometry::kX, or

@@ -1,4 +1,4 @@
-// Error channels shared by every module (STYLE.md §26, Ceres-like):
+// Error channels shared by every module (Ceres-like):
 //   - programmer errors: HOPPER_CHECK(cond) << "context"; aborts with file:line and message;
 //   - bad user input: throw InputError("file:line: key = value violates rule"); apps exit 2;
 //   - numerical failure (NaN, instability, no convergence): NumericalError or a status field in

@@ -1,4 +1,4 @@
-// A small levelled logger with a replaceable sink (STYLE.md §28, MercuryDPM Logger.h).
+// A small levelled logger with a replaceable sink (MercuryDPM Logger.h).
 // Library code never writes to std::cout; it logs here. The default sink writes
 // "hopper: warning: ..." to stderr for levels >= the threshold (default kInfo).
 //

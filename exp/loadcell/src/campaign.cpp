@@ -28,7 +28,7 @@ namespace hopper::loadcell {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (DESIGN.md §1)
+constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (the source study's)
 
 std::string Trimmed(const std::string& s) {
   std::size_t a = 0, b = s.size();
@@ -82,7 +82,7 @@ void CheckRunUnits(const EntryKeys& keys) {
   double f = 0.0;
   if (!keys.time_unit.empty() && !TimeUnitToSeconds(keys.time_unit, &f))
     throw InputError(fmt::format("{}: time_unit = \"{}\" is not one of s, ms, us, min", keys.time_unit_where, keys.time_unit));
-  if (!keys.mass_unit.empty() && !MassUnitToKilograms(keys.mass_unit, 9.80665, &f))
+  if (!keys.mass_unit.empty() && !MassUnitToKilograms(keys.mass_unit, kStandardGravity_m_s2, &f))
     throw InputError(fmt::format("{}: mass_unit = \"{}\" is not one of g, kg, mg, N, mN", keys.mass_unit_where, keys.mass_unit));
 }
 

@@ -193,7 +193,7 @@ void SplitNameAndUnit(const std::string& name, std::string* base, std::string* u
   const std::string n(Trim(name));
   auto known = [](const std::string& u) {
     double f;
-    return TimeUnitToSeconds(u, &f) || MassUnitToKilograms(u, 9.8, &f);
+    return TimeUnitToSeconds(u, &f) || MassUnitToKilograms(u, kStandardGravity_m_s2, &f);
   };
   for (const auto& [open, close] : {std::pair{'[', ']'}, std::pair{'(', ')'}}) {
     const std::size_t a = n.rfind(open);
@@ -237,7 +237,7 @@ bool ReadOptions::Validate(std::string* why) const {
     *why = fmt::format("time unit \"{}\" is not one of s, ms, us, min", time_unit);
     return false;
   }
-  if (!mass_unit.empty() && !MassUnitToKilograms(mass_unit, 9.8, &f)) {
+  if (!mass_unit.empty() && !MassUnitToKilograms(mass_unit, kStandardGravity_m_s2, &f)) {
     *why = fmt::format("mass unit \"{}\" is not one of g, kg, mg, N, mN", mass_unit);
     return false;
   }

@@ -30,6 +30,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/units.hpp"
 #include "fit/fit_report.hpp"
 #include "fit/laws.hpp"
 
@@ -61,7 +62,7 @@ bool ParseY0Mode(std::string_view text, Y0Mode* mode);  // "fit", "wide-mean"
 
 struct FitOptions {
   Law law = Law::kBeverloo;
-  double g_star_m_s2 = 9.8 * 0.25881904510252074;  // 9.8 sin 15° = 2.5364 m/s²; DESIGN.md §1
+  double g_star_m_s2 = StudyInPlaneGravity_m_s2();  // 9.8 sin 15° = 2.5364 m/s² (core/units.hpp)
   std::string y_unit;           // unit of y in reports; "" = the law's default
   bool free_exponent = false;   // Beverloo: fit n instead of holding it at `exponent`
   double exponent = 1.5;        // Beverloo n when held constant

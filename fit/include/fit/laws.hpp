@@ -1,4 +1,4 @@
-// The flow laws of DESIGN.md §4 as Ceres residual functors, one functor per law.
+// The flow laws of docs/fitting.md as Ceres residual functors, one functor per law.
 //
 // Units are those the lab uses, stated in every name: outlet width D and half-width R in mm,
 // baffle length W_B in mm, grain diameter d in mm, in-plane gravity g* in m/s², flow rate Q in
@@ -21,7 +21,7 @@
 // References: W. A. Beverloo, H. A. Leniger, J. van de Velde, Chem. Eng. Sci. 15, 260 (1961)
 // (2D form with exponent 3/2: e.g. C. Mankoc et al., Granular Matter 9, 407 (2007));
 // A. Janda, I. Zuriguel, D. Maza, Phys. Rev. Lett. 108, 248001 (2012);
-// the width law: DESIGN.md §4 and the source study's lab values Q0 = 477 s^-1, β1 = 0.29, β2 = 1.3.
+// the width law: docs/fitting.md and the source study's lab values Q0 = 477 s^-1, β1 = 0.29, β2 = 1.3.
 //
 // The usual mistakes: writing the 3D exponent 5/2 for a quasi-2D hopper; using g = 9.8 m/s²
 // instead of the in-plane g* = 9.8 sin 15° = 2.536 m/s²; mixing R and D in Janda's law (the

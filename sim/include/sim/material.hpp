@@ -1,7 +1,7 @@
 // Material parameters and the helpers that turn them into contact coefficients and a time step
-// (STYLE.md §9, in the spirit of MercuryDPM's setCollisionTimeAndRestitutionCoefficient).
+// (in the spirit of MercuryDPM's setCollisionTimeAndRestitutionCoefficient).
 //
-// Mixing rules (DESIGN.md §2):
+// Mixing rules (docs/model.md):
 //   1/E* = (1−ν_i²)/E_i + (1−ν_j²)/E_j        1/G* = 2(2−ν_i)(1+ν_i)/E_i + 2(2−ν_j)(1+ν_j)/E_j
 // Hertz contact duration of an elastic head-on impact at relative speed v (Johnson 1985, §11.4):
 //   δ_max = (15 m* v² / (16 E* sqrt(R*)))^{2/5},   t_c = 2.9432 δ_max / v
@@ -27,7 +27,7 @@ namespace hopper::sim {
 //                 x'(0) = 1, d = −2 sqrt(5/6) β, and e = −x' when the force first vanishes (after
 //                 which the clamped force is zero and the grains separate at constant speed). We
 //                 integrate it with GSL's rk8pd and invert e(β) with GSL's Brent solver.
-//   kLinearSpring: β = ln e / sqrt(ln² e + π²), the formula of DESIGN.md §2 and LIGGGHTS, exact for a
+//   kLinearSpring: β = ln e / sqrt(ln² e + π²), the formula of LIGGGHTS (docs/model.md), exact for a
 //                 linear spring only; with Hertz it rebounds with more than e (e = 0.3 → 0.397,
 //                 0.6 → 0.632, 0.9 → 0.902; docs/model.md). Kept to compare with LIGGGHTS runs.
 enum class RestitutionMapping { kHertzExact, kLinearSpring };

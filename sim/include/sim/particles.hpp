@@ -1,4 +1,4 @@
-// Grains of the 2D DEM solver as a structure of arrays (STYLE.md §7), SI units.
+// Grains of the 2D DEM solver as a structure of arrays (one array per field, for vectorised loops), SI units.
 //
 // Grains are spheres that translate in the x–y plane and rotate about the axis normal to it, so
 // the angular velocity ω and the torque are scalars (z components). Moment of inertia of a solid

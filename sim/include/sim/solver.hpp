@@ -55,7 +55,7 @@ namespace hopper::sim {
 
 class Solver;
 
-// Lifecycle hooks (STYLE.md §10). Observers are owned by the caller and registered on the solver;
+// Lifecycle hooks (observers by composition, not subclasses of the solver). Observers are owned by the caller and registered on the solver;
 // they run in registration order. They may read everything and may call MoveGrain / RequestStop.
 class Observer {
  public:
@@ -94,7 +94,7 @@ struct SolverOptions {
   double wall_restitution = 0.9;                // grain–wall e
   double wall_friction = 0.5;                   // grain–wall and grain–baffle μ_w
   // How β follows from e (material.hpp): "hertz_exact" (default, rebounds with e) or
-  // "linear_spring" (DESIGN.md §2 / LIGGGHTS formula).
+  // "linear_spring" (the LIGGGHTS formula, docs/model.md).
   RestitutionMapping restitution_mapping = RestitutionMapping::kHertzExact;
   PlateFriction plate;
   double skin_m = 0.0;                 // Verlet skin; 0 → 0.2 × the largest radius

@@ -1,6 +1,6 @@
 // Reading load-cell logs: every accepted format variant gives the same SI columns, and every
 // malformed input is an InputError whose message names the file, the line, the column, the value
-// and the rule (STYLE.md §27).
+// and the rule.
 #include "exp/loadcell/log_reader.hpp"
 
 #include <gmock/gmock.h>

@@ -1,6 +1,6 @@
 // Stateless contact-force kernels of the 2D DEM solver: Hertz normal force with viscous damping
 // derived from the restitution coefficient, Mindlin tangential spring with Cundall–Strack history
-// and the Coulomb cap (DESIGN.md §2; LIGGGHTS `hertz` + `tangential history`).
+// and the Coulomb cap (docs/model.md; LIGGGHTS `hertz` + `tangential history`).
 //
 // Depends on <cmath> only and takes plain structs, so every law can be unit-tested one call at a
 // time. All quantities SI: m, m/s, kg, N, Pa. 2D: the tangent is a single direction t = (-n_y, n_x)
@@ -8,7 +8,7 @@
 //
 // Equations (one contact with overlap δ_n > 0, effective radius R*, effective mass m*):
 //   S_n = 2 E* sqrt(R* δ_n)             S_t = 8 G* sqrt(R* δ_n)
-//   β   = damping coefficient from e: ln e / sqrt(ln² e + π²) in DESIGN.md §2 (exact for a linear
+//   β   = damping coefficient from e: ln e / sqrt(ln² e + π²) as in LIGGGHTS (docs/model.md; exact for a linear
 //         spring); material.hpp by default uses the β that makes this Hertz law rebound with e
 //         exactly (β < 0 for e < 1, β = 0 for e = 1)
 //   γ_n = −2 sqrt(5/6) β sqrt(S_n m*)    γ_t = −2 sqrt(5/6) β sqrt(S_t m*)

@@ -1,4 +1,4 @@
-// The one registry of contact models (STYLE.md §4, like LAMMPS gran_sub_mod_register.cpp): it
+// The one registry of contact models (like LAMMPS gran_sub_mod_register.cpp): it
 // maps the configuration keyword to the model, its documentation and the test that checks it.
 // Adding a model means one kernel (hertz_mindlin_kernel.hpp), one row here and one analytic test.
 //

@@ -1,7 +1,7 @@
-// Coarse-grained fields, outlet profiles and the transition height of a hopper run (DESIGN.md
-// §3), computed by cg/ (the same code as the video analysis) from snapshots of the flow.
+// Coarse-grained fields, outlet profiles and the transition height of a hopper run
+// (docs/coarse_graining.md), computed by cg/ (the same code as the video analysis) from snapshots of the flow.
 //
-// FieldSampler is an observer (STYLE.md §10) registered only when the scene has a [fields]
+// FieldSampler is an observer registered only when the scene has a [fields]
 // table (FieldsParams.enabled): otherwise nothing is sampled and the run pays nothing. From
 // fields.start_s after the outlet opened, every fields.interval_s (rounded to whole steps; the
 // same rounding as the trajectory frames), it takes one snapshot of the grains (and, with

@@ -1,6 +1,6 @@
 // Building the hopper: its walls, the solver options of a scene, and the filling of the pile.
 //
-// Walls (DESIGN.md §1): side walls x = 0 and x = W from y = reinject line − 10 d to y = H; the
+// Walls (docs/scene.md): side walls x = 0 and x = W from y = reinject line − 10 d to y = H; the
 // baffles y = H_b for 0 ≤ x ≤ W_B and W_B + D ≤ x ≤ W. While filling, the outlet is closed: the
 // baffles are replaced by ONE floor segment y = H_b, 0 ≤ x ≤ W (the engine asks not to split a
 // straight wall into collinear pieces), which is removed (a new solver with the open walls) when

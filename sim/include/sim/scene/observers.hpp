@@ -1,4 +1,4 @@
-// The observers that make a DEM run a hopper experiment (STYLE.md §10: hooks by composition).
+// The observers that make a DEM run a hopper experiment (hooks by composition: each is registered on the solver).
 // Each is a separate unit registered on the solver (sim/solver.hpp) in this order:
 //
 //   FlowCounter  — counts crossings of the outlet line y = H_b (down +1, up −1), every

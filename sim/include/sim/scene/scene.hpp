@@ -3,7 +3,7 @@
 // rule is listed in docs/scene.md.
 //
 // Two kinds of scene:
-//   kind = "hopper"  the quasi-2D hopper of DESIGN.md §1: side walls at x = 0 and x = W, two
+//   kind = "hopper"  the quasi-2D hopper of the source study (docs/scene.md): side walls at x = 0 and x = W, two
 //                    horizontal baffles at y = H_b of length W_B leaving a central outlet D
 //                    (W = D + 2 W_B), filled to a pile height, with periodic re-injection;
 //   kind = "grains"  explicit grains (inline [[grain]] tables or a CSV file) in free space or
@@ -27,6 +27,7 @@
 
 #include "cg/coarse_graining.hpp"
 #include "core/config.hpp"
+#include "core/units.hpp"
 
 namespace hopper::sim {
 
@@ -123,7 +124,7 @@ struct NeighbourParams {
   double skin_d = 0.2;  // neighbour-list skin as a fraction of the largest d
 };
 
-// Coarse-grained fields, outlet profiles and the transition height (DESIGN.md §3; [fields] in
+// Coarse-grained fields, outlet profiles and the transition height (docs/coarse_graining.md; [fields] in
 // the scene, docs/scene.md), sampled by the FieldSampler observer (fields.hpp). Off unless the
 // scene has a [fields] table: then no observer is registered and the run pays nothing.
 struct FieldsParams {
@@ -165,7 +166,7 @@ struct Scene {
   HopperGeometry geometry;
   GrainMaterial grains;
   ContactParams contact;
-  double inclination_deg = 15.0;
+  double inclination_deg = kHopperInclination_deg;
   double gravity_m_s2 = 0.0;  // in-plane gravity g* (from the inclination unless given)
   TimeParams time;
   FillParams fill;

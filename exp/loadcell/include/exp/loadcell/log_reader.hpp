@@ -26,6 +26,8 @@
 #include <string>
 #include <vector>
 
+#include "core/units.hpp"
+
 namespace hopper::loadcell {
 
 // Mass against time, SI, in file order (time strictly increasing).
@@ -62,7 +64,7 @@ struct ReadOptions {
   // an InputError naming both (a header unit that is not understood is replaced, with a warning).
   std::string time_unit;  // "s", "ms", "us", "min"; empty = from the header
   std::string mass_unit;  // "g", "kg", "mg", "N", "mN"; empty = from the header
-  double gravity_m_s2 = 9.80665;  // converts a force column to mass (standard gravity, as scales do)
+  double gravity_m_s2 = kStandardGravity_m_s2;  // converts a force column to mass (standard gravity, as scales do)
   std::int64_t min_samples = 100;
   // Read only the header (columns and units, checked as above) and return a log without samples:
   // the check of every file of a campaign before any is analysed.

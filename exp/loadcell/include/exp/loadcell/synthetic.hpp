@@ -1,4 +1,4 @@
-// Synthetic load-cell logs with a known flow rate (STYLE.md §21, §31; trackpy artificial.py).
+// Synthetic load-cell logs with a known flow rate (trackpy artificial.py).
 //
 // Model of the reading r(t) of a container on a force sensor, expressed as mass [kg]:
 //   r(t) = tare + M(t) + I(t) + knock(t) + v(t) + w(t),  quantised to `resolution_kg`,
@@ -40,6 +40,7 @@
 #include <string>
 #include <vector>
 
+#include "core/units.hpp"
 #include "exp/loadcell/flow_rate.hpp"
 #include "exp/loadcell/log_reader.hpp"
 
@@ -105,7 +106,7 @@ struct LogFormat {
   bool bom = false;              // UTF-8 byte-order mark
   bool crlf = false;             // CRLF line ends
   int trailing_blank_lines = 0;
-  double gravity_m_s2 = 9.80665; // for "N"
+  double gravity_m_s2 = kStandardGravity_m_s2;  // for "N"
 };
 
 // Text of a log: '#' comment lines, a header, one row per sample.
