@@ -11,7 +11,7 @@
 // grains instead, one video frame per trajectory frame (fps = 1 / trajectory interval), mapped
 // to pixels with --mm-per-px and the origin --origin-x-m/--origin-y-m (exp/video/trajectory_source.hpp;
 // by default the whole box, y up in metres -> y down in pixels). The truth file has the same
-// layout; flow_rate_per_frame counts the true downward crossings of the line --line-y-m.
+// layout; flow_rate_per_frame counts the true net crossings (down +1, back up -1, core/crossing_line.hpp) of the line --line-y-m.
 // --exposure-s T adds motion blur: each frame integrates the grains over [t_k - T/2, t_k + T/2],
 // positions between trajectory frames by cubic Hermite interpolation of the stored positions and
 // velocities (rule and jump handling in exp/video/trajectory_source.hpp); the truth stays the
@@ -31,6 +31,7 @@
 #include <string>
 
 #include "commands.hpp"
+#include "core/crossing_line.hpp"
 #include "core/error.hpp"
 #include "core/flow_result.hpp"
 #include "core/h5.hpp"
@@ -277,6 +278,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
   provenance.seed = o.seed;
 
   const double x0 = 0.0, x1 = width - 1.0;
+  const CrossingLine crossing{line_y_px, x0, x1, /*downstream_below=*/false};  // as hopper track counts
   std::int64_t crossings = 0;
   int most_samples = 1;  // exposure instants of the most blurred frame
   AtomicOutput truth_out(outputs.truth_path, o.force);
@@ -286,7 +288,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
     video::TruthWriter truth(h5.id());
     video::FrameSink sink(outputs.clip_temp, o.codec, cv::Size(width, height), fps);
     std::mt19937_64 rng(o.seed + 1);
-    std::vector<double> previous_y(trajectory.grains(), std::nan("")), diameters;
+    std::vector<double> previous_x(trajectory.grains(), std::nan("")), previous_y(trajectory.grains(), std::nan("")), diameters;
     // Frames k - 1, k, k + 1 around the one rendered (only k without motion blur).
     std::optional<video::TrajectoryFrame> previous, next;
     video::TrajectoryFrame current = trajectory.Read(0);
@@ -321,12 +323,13 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
       } else {
         sink.Write(video::RenderPositions(t.x_px, t.y_px, diameters, cv::Size(width, height), r, rng));
       }
-      std::vector<double> y_now(trajectory.grains(), std::nan(""));
+      std::vector<double> x_now(trajectory.grains(), std::nan("")), y_now(trajectory.grains(), std::nan(""));
       for (std::size_t i = 0; i < t.size(); ++i) {
         const std::size_t id = static_cast<std::size_t>(t.id[i]);
-        y_now[id] = t.y_px[i];
-        if (previous_y[id] < line_y_px && t.y_px[i] >= line_y_px && t.x_px[i] >= x0 && t.x_px[i] <= x1) ++crossings;
+        x_now[id] = t.x_px[i], y_now[id] = t.y_px[i];
+        if (std::isfinite(previous_y[id])) crossings += crossing.Crossing(previous_x[id], previous_y[id], t.x_px[i], t.y_px[i]);
       }
+      previous_x.swap(x_now);
       previous_y.swap(y_now);
       t.frame = f;
       truth.Write(t);

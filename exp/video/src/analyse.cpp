@@ -117,7 +117,7 @@ TrackRows VelocityStage::Complete(std::size_t k) const {
 }
 
 OutletCounter::OutletCounter(const OutletLine& line, double fps, int memory_frames)
-    : line_(line), fps_(fps), memory_(memory_frames) {}
+    : line_(line), crossing_{line.y_px, line.x0_px, line.x1_px, /*downstream_below=*/false}, fps_(fps), memory_(memory_frames) {}
 
 void OutletCounter::Push(const Detections& linked) {
   if (counts_.empty()) first_frame_ = linked.frame;
@@ -128,11 +128,7 @@ void OutletCounter::Push(const Detections& linked) {
     auto it = last_.find(linked.track_id[i]);
     if (it != last_.end()) {
       const Last& p = it->second;
-      if (p.y < line_.y_px && y >= line_.y_px) {
-        const double u = (line_.y_px - p.y) / (y - p.y);
-        const double xc = p.x + u * (x - p.x);
-        if (xc >= line_.x0_px && xc <= line_.x1_px) ++count;
-      }
+      count += crossing_.Crossing(p.x, p.y, x, y);  // net: down +1, back up -1 (core/crossing_line.hpp)
       it->second = {x, y, linked.frame};
     } else {
       last_.emplace(linked.track_id[i], Last{x, y, linked.frame});

@@ -9,6 +9,7 @@
 #include <deque>
 #include <limits>
 
+#include "core/crossing_line.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
 
@@ -104,6 +105,7 @@ void FlowCounter::AfterStep(Solver& solver) {
   if (step % check_every_ == 0 && !clogged_) {
     const Particles& p = solver.particles();
     const double line = scene_.geometry.baffle_height_m;
+    const CrossingLine crossing{line};  // the whole width, downstream below (core/crossing_line.hpp)
     const double jump = scene_.grains.diameter_m;
     const double t = solver.time_s();
     next_near_ids_.clear();
@@ -113,15 +115,12 @@ void FlowCounter::AfterStep(Solver& solver) {
       if (!(std::abs(y - line) < jump)) continue;
       const std::uint32_t id = p.id[i];
       const double prev = previous_y_[id];  // NaN: the grain was farther than d from the line
-      if (std::abs(y - prev) < jump) {
-        if (prev >= line && y < line) {
-          crossings_.push_back({t, +1});
-          net_ += 1;
-          last_down_s_ = t;
-        } else if (prev < line && y >= line) {
-          crossings_.push_back({t, -1});
-          net_ -= 1;
-        }
+      // A move longer than d is a re-injection, not a crossing.
+      const int sign = std::abs(y - prev) < jump ? crossing.Crossing(0.0, prev, 0.0, y) : 0;
+      if (sign != 0) {
+        crossings_.push_back({t, sign});
+        net_ += sign;
+        if (sign > 0) last_down_s_ = t;
       }
       next_near_ids_.push_back(id);
       next_near_y_.push_back(y);

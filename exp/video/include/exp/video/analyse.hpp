@@ -8,7 +8,8 @@
 // (one-sided at track ends, NaN for a single point), v = dx / dt with dt = frames / fps.
 //
 // Flow rate: a crossing is a track whose consecutive points go from above (y_px < line) to on
-// or below the line with x between outlet_x0_px and outlet_x1_px (interpolated at the line).
+// or below the line with x between outlet_x0_px and outlet_x1_px (interpolated at the line),
+// counted +1, and back up -1: the rule of core/crossing_line.hpp, shared with the simulation.
 // Q = N / T (grains/s) over the frames seen; its standard error is the blocking error of the
 // per-frame rates (core/block_error.hpp, the same rule as the simulation's), never below the
 // Poisson value sqrt(N)/T (Q_se_method "blocking" or "poisson"; degrees of freedom: the blocks
@@ -30,6 +31,7 @@
 #include <vector>
 
 #include "cg/coarse_graining.hpp"
+#include "core/crossing_line.hpp"
 #include "core/flow_result.hpp"
 #include "exp/video/detections.hpp"
 
@@ -98,6 +100,7 @@ class OutletCounter {
 
  private:
   OutletLine line_;
+  CrossingLine crossing_;  // the counting rule of core/crossing_line.hpp on line_
   double fps_;
   int memory_;
   struct Last {
