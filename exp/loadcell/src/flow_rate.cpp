@@ -1,13 +1,11 @@
-// Steady window, robust slope and HAC standard error of a load-cell log (see flow_rate.hpp and
-// docs/loadcell.md). Everything is O(n) except GSL's robust regression, which is O(n p^2) per
-// iteration with p = 1 + number of fitted runs.
+// Steady window, robust (Huber) slope and its batch sandwich standard error of a load-cell log
+// (equations in flow_rate.hpp, step 5; docs/loadcell.md). Everything is O(n) except the Huber
+// fit, O(n) per iteration. The AR(p) spectrum of the residuals (LongRunVariance) gives only the
+// diagnostic noise_ar_order; the error itself comes from the batches.
 //
 // References: Huber (1981) Robust Statistics; den Haan & Levin (1997), "A practitioner's guide to
-// robust covariance matrix estimation", Handbook of Statistics 15 (autoregressive spectral
-// estimate at frequency zero with the order chosen by BIC). A Bartlett/Newey-West kernel with
-// an AR(1) plug-in bandwidth was tried first and under-estimated the error by a factor of two on
-// AR(1)-plus-white noise (the residual of a quantised reading): AR(1) prewhitening leaves the
-// slow part of the correlation in place.
+// robust covariance matrix estimation", Handbook of Statistics 15 (the AR spectral estimate at
+// frequency zero with the order chosen by AIC, n ln σ² + 2p, used for the diagnostic).
 #include "exp/loadcell/flow_rate.hpp"
 
 #include <fmt/format.h>
@@ -266,7 +264,7 @@ double LongRunVariance(const std::vector<double>& u, const std::vector<char>& br
     if (ar_order) *ar_order = 0;
     return 0.0;
   }
-  // Levinson-Durbin recursion for AR(1..pmax); order by BIC; S(0) = sigma_e^2 / (1 - sum phi)^2.
+  // Levinson-Durbin recursion for AR(1..pmax); order by AIC (n ln sigma_e^2 + 2 k); S(0) = sigma_e^2 / (1 - sum phi)^2.
   std::vector<double> phi, next;
   double err = gamma[0];
   double best_bic = static_cast<double>(n) * std::log(err);
@@ -730,9 +728,9 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       res.flags.push_back("error_widened");
     }
   }
+  // Diagnostic only: the order of the residual scores' autoregression (the error is the batches').
   int ar_order = 0;
-  double lag1 = 0.0;
-  LongRunVariance(psi, breaks, &ar_order, &lag1);
+  LongRunVariance(psi, breaks, &ar_order, nullptr);
   res.noise_ar_order = ar_order;
   res.error_batches = batches;
   const double t_quantile = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;

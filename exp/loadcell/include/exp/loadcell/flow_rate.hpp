@@ -91,7 +91,7 @@ struct Interruption {
 
 struct FlowRateResult {
   double q_kg_s = 0.0;             // slope of the steady part
-  double q_se_kg_s = 0.0;          // HAC standard error (see above)
+  double q_se_kg_s = 0.0;          // batch sandwich standard error (step 5 above)
   double q_se_naive_kg_s = 0.0;    // OLS standard error assuming white residuals (for comparison)
   double q_ci95_low_kg_s = 0.0;    // q -/+ ci_t_quantile * q_se
   double q_ci95_high_kg_s = 0.0;
@@ -137,7 +137,7 @@ HuberLineFit FitHuberLine(const std::vector<double>& x, const std::vector<double
                           int n_groups);
 
 // Zero-frequency spectrum S(0) = sum_l Cov(u_i, u_{i+l}) of a stationary scalar series (so that
-// Var(sum of n values) ~ n S(0)), by an AR(p) fit (Levinson-Durbin, p <= 60 by BIC). `breaks[i]`
+// Var(sum of n values) ~ n S(0)), by an AR(p) fit (Levinson-Durbin, p <= 60 by AIC). `breaks[i]`
 // true starts a new independent run at i (no lag products across runs). Reports the order and
 // the lag-1 autocorrelation if asked.
 double LongRunVariance(const std::vector<double>& u, const std::vector<char>& breaks, int* ar_order,
