@@ -3,3 +3,4 @@ hopper_add_test(core_h5_test SOURCES h5_test.cpp LIBS hopperflow::core LABELS un
 hopper_add_test(core_output_test SOURCES output_test.cpp LIBS hopperflow::core LABELS unit)
 hopper_add_test(core_hash_test SOURCES hash_test.cpp LIBS hopperflow::core LABELS unit)
 hopper_add_test(core_block_error_test SOURCES block_error_test.cpp LIBS hopperflow::core LABELS unit)
+hopper_add_test(core_crossing_line_test SOURCES crossing_line_test.cpp LIBS hopperflow::core LABELS unit)
