@@ -28,7 +28,7 @@ namespace hopper::loadcell {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (DESIGN.md §1)
+constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (the source study's)
 
 std::string Trimmed(const std::string& s) {
   std::size_t a = 0, b = s.size();
@@ -82,7 +82,7 @@ void CheckRunUnits(const EntryKeys& keys) {
   double f = 0.0;
   if (!keys.time_unit.empty() && !TimeUnitToSeconds(keys.time_unit, &f))
     throw InputError(fmt::format("{}: time_unit = \"{}\" is not one of s, ms, us, min", keys.time_unit_where, keys.time_unit));
-  if (!keys.mass_unit.empty() && !MassUnitToKilograms(keys.mass_unit, 9.80665, &f))
+  if (!keys.mass_unit.empty() && !MassUnitToKilograms(keys.mass_unit, kStandardGravity_m_s2, &f))
     throw InputError(fmt::format("{}: mass_unit = \"{}\" is not one of g, kg, mg, N, mN", keys.mass_unit_where, keys.mass_unit));
 }
 
@@ -498,6 +498,24 @@ std::vector<ConfigurationSummary> SummariseCampaign(const std::vector<RunOutcome
   return table;
 }
 
+FlowRate RunFlowRate(const RunOutcome& run) {
+  HOPPER_CHECK(run.ok) << "RunFlowRate of a skipped run";
+  const FlowRateResult& r = run.result;
+  const double m = run.config.grain_mass_kg;
+  FlowRate q;
+  q.status = ResultStatus::kSteady;  // a log without a steady part is an error, not a result
+  q.q_grains_s = r.q_kg_s / m;
+  q.se_grains_s = r.q_se_kg_s / m;
+  q.ci95_low_grains_s = r.q_ci95_low_kg_s / m;
+  q.ci95_high_grains_s = r.q_ci95_high_kg_s / m;
+  q.dof = r.error_batches - 1.0;
+  q.method = "batch_sandwich";
+  q.window_start_s = r.window_start_s;
+  q.window_end_s = r.window_end_s;
+  q.grain_mass_kg = m;
+  return q;
+}
+
 nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   HOPPER_CHECK(run.ok) << "RunToJson of a skipped run";
   const FlowRateResult& r = run.result;
@@ -516,17 +534,11 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
                         {"W_mm", MToMm(c.width_m)},            {"d_mm", MToMm(c.grain_diameter_m)},
                         {"grain_mass_g", m / kGram_kg},        {"repeat", c.repeat},
                         {"manifest_entry", c.where}};
-  j["Q_g_per_s"] = r.q_kg_s * 1e3;
-  j["Q_se_g_per_s"] = r.q_se_kg_s * 1e3;
+  AddFlowRateJson(RunFlowRate(run), &j);  // status, Q, σ_Q, dof, method, 95 % interval, window (docs/formats.md)
   j["Q_se_naive_g_per_s"] = r.q_se_naive_kg_s * 1e3;
-  j["Q_ci95_g_per_s"] = {r.q_ci95_low_kg_s * 1e3, r.q_ci95_high_kg_s * 1e3};
-  j["Q_grains_per_s"] = r.q_kg_s / m;
-  j["Q_se_grains_per_s"] = r.q_se_kg_s / m;
-  j["Q_ci95_grains_per_s"] = {r.q_ci95_low_kg_s / m, r.q_ci95_high_kg_s / m};
   j["Q_reference_g_per_s"] = r.q_reference_kg_s * 1e3;
   j["ci95_definition"] = fmt::format("Q +- t(0.975, {}) SE = Q +- {:.4g} SE (SE from the batch sandwich variance over {} batches of {:g} s{})", r.error_batches - 1, r.ci_t_quantile, r.error_batches, r.error_batch_used_s,
                                      r.trend_allowance ? ", and the change of the local rate across the steady part added to the half-width in quadrature" : "");
-  j["window_s"] = {r.window_start_s, r.window_end_s};
   j["user_window"] = r.user_window;
   j["segments_s"] = segments;
   j["steady_duration_s"] = r.steady_duration_s;

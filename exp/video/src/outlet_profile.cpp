@@ -7,6 +7,8 @@
 #include <cmath>
 #include <limits>
 
+#include "core/block_error.hpp"
+#include "core/crossing_line.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
 #include "core/output.hpp"
@@ -21,6 +23,13 @@ double Mean(const std::vector<double>& v) {
   double s = 0.0;
   for (double x : v) s += x;
   return v.empty() ? kNaN : s / static_cast<double>(v.size());
+}
+
+// Standard error of the mean of per-frame values by blocking (core/block_error.hpp); NaN for a
+// series shorter than blocking accepts.
+double BlockSe(const std::vector<double>& v) {
+  if (v.size() < kBlockingMinValues) return kNaN;
+  return BlockingStandardError(v).StandardErrorOfAll(v.size());
 }
 
 }  // namespace
@@ -93,12 +102,17 @@ void OutletProfileAccumulator::Push(const TrackRows& rows) {
         }
       }
     }
-    // A downward crossing: the previous point of the track above the line, this one on or below.
+    // Crossings of the line by the rule of core/crossing_line.hpp (down +1, back up -1, as the
+    // video's outlet counter and the simulation's), binned at the x where the track crosses.
     const auto it = last_.find(id);
-    if (it != last_.end() && it->second.y > o_.line_y_m && y <= o_.line_y_m) {
-      const double t = (it->second.y - o_.line_y_m) / (it->second.y - y);
-      const int b = Bin(it->second.x + t * (x - it->second.x));
-      if (b >= 0) cross_[b].back() += 1.0;
+    if (it != last_.end()) {
+      const CrossingLine line{o_.line_y_m};
+      const int crossing = line.Crossing(it->second.x, it->second.y, x, y);
+      if (crossing != 0) {
+        const double t = (it->second.y - o_.line_y_m) / (it->second.y - y);
+        const int b = Bin(it->second.x + t * (x - it->second.x));
+        if (b >= 0) cross_[b].back() += crossing;
+      }
     }
     last_[id] = {x, y, rows.frame};
   }
@@ -126,7 +140,7 @@ VideoOutletProfile OutletProfileAccumulator::Result() const {
     std::vector<double> phi(count_[b].size());
     for (std::size_t k = 0; k < phi.size(); ++k) phi[k] = count_[b][k] * phi_per_bead;
     p.phi.push_back(Mean(phi));
-    p.phi_se.push_back(BlockStandardError(phi));
+    p.phi_se.push_back(BlockSe(phi));
     // v_y: mean over points, standard error clustered by track.
     double sum = 0.0;
     std::int64_t n = 0;
@@ -143,10 +157,10 @@ VideoOutletProfile OutletProfileAccumulator::Result() const {
     double crossings = 0.0;
     for (double c : cross_[b]) crossings += c;
     const double scale = r.duration_s > 0 ? 1.0 / (r.duration_s * bin_m_) : kNaN;
-    const double block_se = BlockStandardError(cross_[b]) * o_.fps / bin_m_;  // per-frame counts -> per second
+    const double block_se = BlockSe(cross_[b]) * o_.fps / bin_m_;  // per-frame counts -> per second
     r.crossings.push_back(static_cast<std::int64_t>(crossings));
     r.number_flux_per_m_s.push_back(-crossings * scale);
-    r.number_flux_se_per_m_s.push_back(std::max(std::isfinite(block_se) ? block_se : 0.0, std::sqrt(crossings) * scale));
+    r.number_flux_se_per_m_s.push_back(std::max(std::isfinite(block_se) ? block_se : 0.0, std::sqrt(std::max(crossings, 0.0)) * scale));
   }
   cg::CentreValue(p.x_m, r.number_flux_per_m_s, r.number_flux_se_per_m_s, p.centre_x_m, &r.number_flux_c_per_m_s,
                   &r.number_flux_c_se_per_m_s);

@@ -11,10 +11,10 @@
 //             t's points, N = sum n_t, T tracks (NaN for T < 2);
 //   phi       bead area in the cell over the cell area, per frame phi_k = N_k pi d^2/4 / (w h) (a
 //             bead counts with its whole cross-section when its centre is in the cell), averaged
-//             over frames; standard error by block averaging (BlockStandardError, NaN for < 16
+//             over frames; standard error by blocking (core/block_error.hpp, NaN for < 16
 //             frames);
-//   flux      number flux J = -C / (T_s w) [grains/(m s)], C the tracks crossing the outlet line
-//             downwards in the bin (x interpolated at the line), T_s = frames / fps; negative
+//   flux      number flux J = -C / (T_s w) [grains/(m s)], C the net crossings of the outlet line in
+//             the bin (core/crossing_line.hpp: down +1, back up -1; x interpolated at the line), T_s = frames / fps; negative
 //             downwards like the simulation's j = rho v_y. Standard error: the larger of the block
 //             standard error of the per-frame counts and the Poisson value sqrt(C)/(T_s w).
 // Normalised forms: cg::NormaliseOutletProfile (phi_c, v_c interpolated at x_c, x/R, phi/phi_c,
