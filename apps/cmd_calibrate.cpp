@@ -35,6 +35,7 @@
 #include "core/output.hpp"
 #include "core/provenance.hpp"
 #include "fit/calibration.hpp"
+#include "fit/calibration_target.hpp"
 #include "fit/csv_table.hpp"
 
 namespace hopper::apps {
@@ -52,7 +53,8 @@ struct RunSettings {
   int jobs = 2, threads = 1;
   double duration_s = 0.0;  // 0: the scene's
   std::vector<std::pair<std::string, double>> truth;  // [truth] name = value
-  std::string campaign;  // absolute path of the lab campaign
+  std::string campaign;   // absolute path of the lab campaign ("" without one)
+  std::string width_fit;  // absolute path of the width-law fit ("" without one)
 };
 
 std::string Resolve(const std::string& base_file, const std::string& path) {
@@ -121,16 +123,83 @@ fit::LabTarget ReadCampaign(const std::string& path, const std::string& sigma) {
   return lab;
 }
 
+// The grain diameter d of a width-law fit: [target] d_mm, else the fit's own (its data.d_source:
+// "--d-mm X", or "column NAME" of its data table when every row has the same d).
+double WidthFitGrainMm(const ConfigTable& target, const nlohmann::json& j, const std::string& path) {
+  if (target.Has("d_mm")) {
+    const double d = target.Double("d_mm");
+    target.Check("d_mm", d > 0, "d_mm > 0 (the grain diameter of the width law)");
+    return d;
+  }
+  const nlohmann::json data = j.is_object() && j.contains("data") ? j.at("data") : nlohmann::json::object();
+  const std::string source = data.value("d_source", std::string());
+  const std::string data_path = data.value("path", std::string());
+  auto need = [&](const std::string& why) {
+    target.Check("width_fit", false,
+                 fmt::format("a fit that states its grain diameter, or [target] d_mm = d of the fit ({}: {})", path, why));
+  };
+  if (source.rfind("--d-mm ", 0) == 0) {
+    char* end = nullptr;
+    const double d = std::strtod(source.c_str() + 7, &end);
+    if (d > 0 && std::isfinite(d)) return d;
+    need(fmt::format("data.d_source = \"{}\"", source));
+  }
+  if (source.rfind("column ", 0) != 0) need(fmt::format("data.d_source = \"{}\"", source));
+  if (!fs::exists(data_path)) need(fmt::format("its data table {} is not there to read d from", data_path));
+  const fit::CsvTable t = fit::ReadCsvTable(data_path);
+  const int col = t.Column(source.substr(7));
+  double d = std::numeric_limits<double>::quiet_NaN();
+  for (int r = 0; r < static_cast<int>(t.rows.size()); ++r) {
+    if (t.IsEmpty(r, col)) continue;
+    const double v = t.Number(r, col);
+    if (std::isnan(d)) d = v;
+    if (std::abs(v - d) > 1e-9 * std::abs(d)) need(fmt::format("{} has more than one d in column {}", data_path, source.substr(7)));
+  }
+  if (!(d > 0)) need(fmt::format("{} has no d > 0 in column {}", data_path, source.substr(7)));
+  return d;
+}
+
+// The `hopper fit width --out` result named by [target] width_fit; errors carry the key's file:line.
+fit::WidthFitLaw ReadWidthFitFile(const ConfigTable& target, const std::string& path) {
+  if (!fs::exists(path)) target.Check("width_fit", false, fmt::format("the file exists (looked for {})", path));
+  std::ifstream in(path);
+  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  if (j.is_discarded()) target.Check("width_fit", false, fmt::format("a JSON file of hopper fit width --out ({} is not JSON)", path));
+  const double d_mm = WidthFitGrainMm(target, j, path);
+  try {
+    return fit::ReadWidthFit(j, path, d_mm);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {}", target.Where("width_fit"), e.what()));
+  }
+}
+
 // Reads the calibration file; every error names file:line and key.
 fit::CalibrationOptions ReadCalibrationFile(const ConfigFile& file, RunSettings* run) {
   fit::CalibrationOptions o;
   const ConfigTable root = file.Root();
   const ConfigTable target = root.Table("target");
-  if (!target.Has("campaign"))
-    target.Check("campaign", false, "[target] campaign = \"path/to/campaign.csv\" (of hopper rate --manifest) is required");
-  run->campaign = Resolve(file.path(), target.String("campaign"));
-  const std::string sigma = target.Choice("sigma", "measured", {"measured", "pooled"});
-  o.lab = ReadCampaign(Resolve(file.path(), target.String("campaign")), sigma);
+  const bool has_campaign = target.Has("campaign"), has_fit = target.Has("width_fit");
+  if (!has_campaign && !has_fit)
+    target.Check("campaign", false,
+                 "[target] campaign = \"campaign.csv\" (of hopper rate --manifest) and/or width_fit = \"fit.json\" (of "
+                 "hopper fit width --out)");
+  fit::LabTarget campaign;
+  if (has_campaign) {
+    run->campaign = Resolve(file.path(), target.String("campaign"));
+    if (!fs::exists(run->campaign))
+      target.Check("campaign", false, fmt::format("the file exists (looked for {})", run->campaign));
+    const std::string sigma = target.Choice("sigma", "measured", {"measured", "pooled"});
+    campaign = ReadCampaign(run->campaign, sigma);
+  } else if (target.Has("sigma")) {
+    target.Check("sigma", false, "no sigma without a campaign (it chooses the campaign's standard errors)");
+  }
+  fit::WidthFitLaw law;
+  if (has_fit) {
+    run->width_fit = Resolve(file.path(), target.String("width_fit"));
+    law = ReadWidthFitFile(target, run->width_fit);
+  } else if (target.Has("d_mm")) {
+    target.Check("d_mm", false, "no d_mm without a width_fit (it is the grain diameter of the width law)");
+  }
   const ConfigTable scene = root.Table("scene");
   if (!scene.Has("base")) scene.Check("base", false, "[scene] base = \"path/to/scene.toml\" is required");
   run->base_scene = Resolve(file.path(), scene.String("base"));
@@ -159,6 +228,21 @@ fit::CalibrationOptions ReadCalibrationFile(const ConfigFile& file, RunSettings*
   const ConfigTable design = root.Table("design");
   o.widths_mm = design.DoubleArray("widths_mm", {});
   for (double w : o.widths_mm) design.Check("widths_mm", w >= 0, "every width >= 0 mm");
+  if (has_fit) {
+    // The simulated widths: given, else the campaign's, else those the width law was fitted to.
+    if (o.widths_mm.empty()) o.widths_mm = has_campaign ? campaign.wb_mm : law.data_widths_mm;
+    if (o.widths_mm.empty())
+      design.Check("widths_mm", false,
+                   fmt::format("[design] widths_mm: {} lists no fitted widths (residuals) to simulate", run->width_fit));
+    try {
+      o.lab = fit::WidthFitTarget(law, o.widths_mm);
+    } catch (const InputError& e) {
+      throw InputError(fmt::format("{}: {}", design.Where("widths_mm"), e.what()));
+    }
+    o.confirmation_lab = campaign;  // empty without a campaign: the confirmation is against the law
+  } else {
+    o.lab = campaign;
+  }
   auto seeds = [&](const std::string& key, std::vector<std::uint64_t> fallback) {
     if (!design.Has(key)) return fallback;
     std::vector<std::uint64_t> s;
@@ -422,8 +506,10 @@ void RunCalibrate(const CalibrateCommandOptions& c, AppContext& context) {
   const std::string dir = c.out;
   const std::string json_path = dir + "/calibration.json", h5_path = dir + "/calibration.h5",
                     state_path = dir + "/state.json";
-  const std::string fingerprint =
-      Sha256Hex(file.text() + "\n" + Sha256FileHex(run.base_scene) + "\n" + Sha256FileHex(run.campaign));
+  std::string inputs = file.text() + "\n" + Sha256FileHex(run.base_scene) + "\n";
+  if (!run.campaign.empty()) inputs += Sha256FileHex(run.campaign);
+  if (!run.width_fit.empty()) inputs += "\nwidth_fit " + Sha256FileHex(run.width_fit);
+  const std::string fingerprint = Sha256Hex(inputs);
   fit::CalibrationState state;
   if (c.resume && fs::exists(state_path)) {
     std::ifstream in(state_path);
@@ -431,7 +517,7 @@ void RunCalibrate(const CalibrateCommandOptions& c, AppContext& context) {
     if (j.is_discarded()) throw InputError(fmt::format("{}: not valid JSON (remove it or run with --force)", state_path));
     state = fit::StateFromJson(j);
     if (state.fingerprint != fingerprint)
-      throw InputError(fmt::format("{}: belongs to another calibration file, base scene or lab campaign than {}; "
+      throw InputError(fmt::format("{}: belongs to another calibration file, base scene or lab target than {}; "
                                    "start over with --force",
                                    state_path, c.file));
     LogInfo("resuming from {} ({} runs done)", state_path, state.runs.size());

@@ -7,6 +7,7 @@
 #include <gsl/gsl_qrng.h>
 #include <gsl/gsl_statistics_double.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
@@ -255,16 +256,16 @@ struct PosteriorFit {
 PosteriorFit AnalysePosterior(const Posterior& post, int samples, std::uint64_t seed) {
   PosteriorFit f;
   f.max = post.Maximise(SobolPoints(post.n_params(), 512));
-  f.laplace = post.LaplaceAt(f.max.u);
+  f.laplace = post.LaplaceAt(f.max.u, seed);
   f.samples = post.Sample(f.max.u, f.laplace.covariance, samples, seed, &f.acceptance);
   f.surrogate_ratio = post.SurrogateRatio(f.max.u);
   return f;
 }
 
-std::vector<double> Sigmas(const CalibrationOptions& o, const Eigen::MatrixXd& cov_scaled) {
+// Physical standard deviations from scaled ones.
+std::vector<double> Sigmas(const CalibrationOptions& o, const Eigen::VectorXd& sd_scaled) {
   std::vector<double> s;
-  for (int j = 0; j < cov_scaled.rows(); ++j)
-    s.push_back(std::sqrt(std::max(cov_scaled(j, j), 0.0)) * (o.parameters[j].max - o.parameters[j].min));
+  for (int j = 0; j < sd_scaled.size(); ++j) s.push_back(sd_scaled(j) * (o.parameters[j].max - o.parameters[j].min));
   return s;
 }
 
@@ -278,7 +279,7 @@ bool CalibrationRun::Used() const {
 int CalibrationOptions::InitialPoints() const {
   if (initial_points > 0) return initial_points;
   const int p = static_cast<int>(parameters.size());
-  const int confirmation = static_cast<int>(lab.wb_mm.size() * confirmation_seeds.size());
+  const int confirmation = ConfirmationRuns();
   const int available = (budget_runs - confirmation) / std::max(1, RunsPerPoint());
   return std::clamp(available / 2 + 1, p + 2, std::max(available, p + 2));
 }
@@ -306,7 +307,11 @@ bool CalibrationOptions::Validate(std::string* why) const {
   for (double wb : lab.wb_mm)
     if (wb < *wmin - 1e-9 || wb > *wmax + 1e-9)
       return fail(fmt::format("lab width W_B = {} mm lies outside the simulated widths {}..{} mm", wb, *wmin, *wmax));
-  const int confirmation = static_cast<int>(lab.wb_mm.size() * confirmation_seeds.size());
+  for (int i = 0; i < confirmation_lab.size(); ++i)
+    if (!(confirmation_lab.q_grains_per_s[i] > 0) || !(confirmation_lab.q_cov(i, i) > 0))
+      return fail(fmt::format("confirmation point W_B = {} mm: Q = {} and its variance {} must be > 0",
+                              confirmation_lab.wb_mm[i], confirmation_lab.q_grains_per_s[i], confirmation_lab.q_cov(i, i)));
+  const int confirmation = ConfirmationRuns();
   const int p = static_cast<int>(parameters.size());
   if (budget_runs < (p + 2) * RunsPerPoint() + confirmation)
     return fail(fmt::format("budget of {} runs is below the minimum {} ({} θ points × {} runs each + {} for the "
@@ -356,12 +361,15 @@ void Summarise(const CalibrationOptions& o, const PosteriorFit& f, CalibrationRe
     for (int b = 0; b < p; ++b) ps.correlation(a, b) = cov(a, b) / std::sqrt(cov(a, a) * cov(b, b));
   r->correlation = ps.correlation;
   const std::vector<double> theta_star = ToPhysical(o, f.max.u);
-  r->sigma_laplace = Sigmas(o, f.laplace.covariance);
+  r->sigma_laplace = Sigmas(o, f.laplace.sd_in_bounds);
   Eigen::VectorXd range(p);
   for (int j = 0; j < p; ++j) range(j) = o.parameters[j].max - o.parameters[j].min;
   r->covariance_laplace = range.asDiagonal() * f.laplace.covariance * range.asDiagonal();
   r->hessian_eigen_ratio = f.laplace.eigenvalues(0) / std::max(f.laplace.eigenvalues(p - 1), 1e-300);
-  bool ridge = p > 1 && (!f.laplace.full_rank || r->hessian_eigen_ratio < 1e-6);
+  // A flat direction is a ridge when it mixes parameters; along one parameter's axis it is that
+  // parameter left undetermined (flagged below from its posterior spread).
+  const bool flat = !f.laplace.full_rank || r->hessian_eigen_ratio < 1e-6;
+  bool ridge = p > 1 && flat && f.laplace.eigenvectors.col(0).cwiseAbs().maxCoeff() < 0.99;
   for (int a = 0; a < p; ++a)
     for (int b = a + 1; b < p; ++b)
       if (std::abs(ps.correlation(a, b)) > o.ridge_correlation) ridge = true;
@@ -413,16 +421,17 @@ void Summarise(const CalibrationOptions& o, const PosteriorFit& f, CalibrationRe
 
 void Confirm(const CalibrationOptions& o, Runner& runner, const std::vector<double>& theta_star,
              CalibrationResult* r) {
+  const LabTarget& target = o.ConfirmationTarget();
   std::vector<Design> designs;
-  for (double wb : o.lab.wb_mm)
+  for (double wb : target.wb_mm)
     for (std::uint64_t seed : o.confirmation_seeds) designs.push_back({theta_star, wb, seed});
   const std::vector<CalibrationRun> runs = runner.Run(designs, "confirmation", -1);
   CalibrationResult::Confirmation& c = r->confirmation;
   c.done = true;
-  c.chi2 = 0.0;
   int bad = 0;
   const size_t ns = o.confirmation_seeds.size();
-  for (int k = 0; k < o.lab.size(); ++k) {
+  std::vector<int> steady;
+  for (int k = 0; k < target.size(); ++k) {
     // Mean of the seeds at this width (inverse-variance weighted).
     double sw = 0.0, swq = 0.0;
     std::string status = "steady";
@@ -436,20 +445,26 @@ void Confirm(const CalibrationOptions& o, Runner& runner, const std::vector<doub
       sw += w;
       swq += w * run.result.q_grains_per_s;
     }
-    c.wb_mm.push_back(o.lab.wb_mm[k]);
-    c.q_lab.push_back(o.lab.q_grains_per_s[k]);
-    c.q_lab_se.push_back(std::sqrt(o.lab.q_cov(k, k)));
+    c.wb_mm.push_back(target.wb_mm[k]);
+    c.q_lab.push_back(target.q_grains_per_s[k]);
+    c.q_lab_se.push_back(std::sqrt(target.q_cov(k, k)));
     c.status.push_back(sw > 0 ? "steady" : status);
     c.q.push_back(sw > 0 ? swq / sw : kCalibrationNaN);
     c.q_se.push_back(sw > 0 ? 1.0 / std::sqrt(sw) : kCalibrationNaN);
-    if (sw > 0) {
-      const double d = c.q_lab[k] - c.q[k];
-      c.chi2 += d * d / (o.lab.q_cov(k, k) + c.q_se[k] * c.q_se[k]);
-      ++c.dof;
-    } else {
-      ++bad;
-    }
+    if (sw > 0) steady.push_back(k);
+    else ++bad;
   }
+  // χ² = dᵀ (Σ_lab + diag σ_conf²)⁻¹ d over the widths with a steady run.
+  const int n = static_cast<int>(steady.size());
+  Eigen::VectorXd d(n);
+  Eigen::MatrixXd cov(n, n);
+  for (int a = 0; a < n; ++a) {
+    d(a) = c.q_lab[steady[a]] - c.q[steady[a]];
+    for (int b = 0; b < n; ++b) cov(a, b) = target.q_cov(steady[a], steady[b]);
+    cov(a, a) += c.q_se[steady[a]] * c.q_se[steady[a]];
+  }
+  c.dof = n;
+  c.chi2 = n > 0 ? d.dot(cov.llt().solve(d)) : kCalibrationNaN;
   c.p_value = c.dof > 0 ? gsl_cdf_chisq_Q(c.chi2, c.dof) : kCalibrationNaN;
   if (bad > 0) c.note = fmt::format("{} width(s) without a steady run at θ* are left out of χ²", bad);
 }
@@ -471,7 +486,7 @@ CalibrationResult Calibrate(const CalibrationOptions& o, Simulator& simulator, C
   const auto [wmin, wmax] = std::minmax_element(o.Widths().begin(), o.Widths().end());
   const WidthScale ws{*wmin, *wmax};
   const LabLog lab = MakeLabLog(o, ws);
-  const int confirmation_runs = static_cast<int>(o.lab.wb_mm.size() * o.confirmation_seeds.size());
+  const int confirmation_runs = o.ConfirmationRuns();
   Runner runner(o, simulator, state, on_state);
   CalibrationResult result;
 
@@ -501,7 +516,7 @@ CalibrationResult Calibrate(const CalibrationOptions& o, Simulator& simulator, C
     h.runs_used = static_cast<int>(std::count_if(runner.done().begin(), runner.done().end(),
                                                  [](const CalibrationRun& r) { return r.Used(); }));
     h.theta_star = ToPhysical(o, f.max.u);
-    h.sigma_laplace = Sigmas(o, f.laplace.covariance);
+    h.sigma_laplace = Sigmas(o, f.laplace.sd_in_bounds);
     h.log_posterior = f.max.log_posterior;
     h.surrogate_ratio = f.surrogate_ratio;
     h.hyper = gp.hyper();
@@ -565,8 +580,8 @@ CalibrationResult Calibrate(const CalibrationOptions& o, Simulator& simulator, C
     result.surrogate_sd_q.push_back(std::exp(mean(k)) * std::sqrt(std::max(cov(k, k), 0.0)));
   }
   Summarise(o, f, &result);
-  progress(fmt::format("θ* = ({}); confirmation at the {} lab widths", fmt::join(ToPhysical(o, f.max.u), ", "),
-                       o.lab.size()));
+  progress(fmt::format("θ* = ({}); confirmation at the {} widths of the target", fmt::join(ToPhysical(o, f.max.u), ", "),
+                       o.ConfirmationTarget().size()));
   Confirm(o, runner, ToPhysical(o, f.max.u), &result);
   result.runs = runner.done();
   result.runs_executed = runner.executed();

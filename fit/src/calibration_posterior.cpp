@@ -3,6 +3,7 @@
 #include "fit/calibration_posterior.hpp"
 
 #include <ceres/ceres.h>
+#include <gsl/gsl_cdf.h>
 #include <gsl/gsl_randist.h>
 #include <gsl/gsl_rng.h>
 
@@ -136,20 +137,118 @@ PosteriorMaximum Posterior::Maximise(const std::vector<std::vector<double>>& sta
   return best;
 }
 
-Laplace Posterior::LaplaceAt(const Eigen::VectorXd& u) const {
-  const int k = n_residuals();
-  Eigen::MatrixXd jac(k, n_params_);
+double Posterior::NegLogPosteriorUnbounded(const Eigen::VectorXd& u) const {
+  std::vector<double> r(n_residuals());
+  if (!Residuals(u.data(), r.data())) return std::numeric_limits<double>::infinity();
+  double sum = 0.0;
+  for (double x : r) sum += x * x;
+  return 0.5 * sum;
+}
+
+namespace {
+
+// Gauss–Newton JᵀJ of the residuals at u (central differences, one-sided at a bound).
+Eigen::MatrixXd GaussNewtonHessian(const Posterior& post, const Eigen::VectorXd& u) {
+  const int k = post.n_residuals(), p = post.n_params();
+  Eigen::MatrixXd jac(k, p);
   std::vector<double> rp(k), rm(k);
-  for (int j = 0; j < n_params_; ++j) {
+  for (int j = 0; j < p; ++j) {
     const double h = 1e-4;
     Eigen::VectorXd up = u, um = u;
     up(j) = std::min(1.0, u(j) + h);
     um(j) = std::max(0.0, u(j) - h);
-    const bool ok = Residuals(up.data(), rp.data()) && Residuals(um.data(), rm.data());
+    const bool ok = post.Residuals(up.data(), rp.data()) && post.Residuals(um.data(), rm.data());
     for (int i = 0; i < k; ++i) jac(i, j) = ok ? (rp[i] - rm[i]) / (up(j) - um(j)) : 0.0;
   }
+  return jac.transpose() * jac;
+}
+
+// Full Hessian of −ln p at u by central differences (step h in scaled units, beyond the bounds
+// where needed); false when a value is not finite.
+bool FullHessian(const Posterior& post, const Eigen::VectorXd& u, Eigen::MatrixXd* hessian) {
+  const int p = post.n_params();
+  constexpr double h = 1e-3;
+  const double f0 = post.NegLogPosteriorUnbounded(u);
+  auto f = [&](int a, double da, int b, double db) {
+    Eigen::VectorXd x = u;
+    x(a) += da;
+    x(b) += db;
+    return post.NegLogPosteriorUnbounded(x);
+  };
+  hessian->resize(p, p);
+  for (int a = 0; a < p; ++a) {
+    (*hessian)(a, a) = (f(a, h, a, 0) - 2 * f0 + f(a, -h, a, 0)) / (h * h);
+    for (int b = 0; b < a; ++b)
+      (*hessian)(a, b) = (*hessian)(b, a) = (f(a, h, b, h) - f(a, h, b, -h) - f(a, -h, b, h) + f(a, -h, b, -h)) / (4 * h * h);
+  }
+  return std::isfinite(f0) && hessian->allFinite();
+}
+
+// A draw of N(mu, s²) truncated to [lo, hi] by inversion (upper tail through Q for precision).
+double TruncatedNormal(double mu, double s, double lo, double hi, gsl_rng* rng) {
+  if (!(hi > lo)) return lo;
+  if (!(s > 0) || !std::isfinite(s)) return std::clamp(mu, lo, hi);
+  const double a = (lo - mu) / s, b = (hi - mu) / s, v = gsl_rng_uniform_pos(rng);
+  double z = 0.0;
+  if (a > 0) {
+    const double qa = gsl_cdf_ugaussian_Q(a), qb = gsl_cdf_ugaussian_Q(b);
+    if (!(qa > qb)) return lo;
+    z = gsl_cdf_ugaussian_Qinv(qa - v * (qa - qb));
+  } else {
+    const double pa = gsl_cdf_ugaussian_P(a), pb = gsl_cdf_ugaussian_P(b);
+    if (!(pb > pa)) return hi;
+    z = gsl_cdf_ugaussian_Pinv(pa + v * (pb - pa));
+  }
+  return std::isfinite(z) ? std::clamp(mu + s * z, lo, hi) : std::clamp(mu, lo, hi);
+}
+
+}  // namespace
+
+Eigen::VectorXd TruncatedGaussianSd(const Eigen::VectorXd& mean, const Eigen::MatrixXd& precision, int samples,
+                                    std::uint64_t seed) {
+  const int p = static_cast<int>(mean.size());
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (precision + precision.transpose()));
+  Eigen::VectorXd ev = eig.eigenvalues();
+  const double floor = std::max(1e-10 * ev.maxCoeff(), 1e-12);
+  for (int j = 0; j < p; ++j) ev(j) = std::isfinite(ev(j)) ? std::max(ev(j), floor) : floor;
+  const Eigen::MatrixXd prec = eig.eigenvectors() * ev.asDiagonal() * eig.eigenvectors().transpose();
+  std::vector<Eigen::VectorXd> directions;
+  for (int j = 0; j < p; ++j) directions.push_back(Eigen::VectorXd::Unit(p, j));
+  for (int j = 0; j < p; ++j) directions.push_back(eig.eigenvectors().col(j));
+  std::unique_ptr<gsl_rng, decltype(&gsl_rng_free)> rng(gsl_rng_alloc(gsl_rng_mt19937), &gsl_rng_free);
+  gsl_rng_set(rng.get(), static_cast<unsigned long>(seed));
+  Eigen::VectorXd u = mean.cwiseMax(0.0).cwiseMin(1.0);
+  const int burn = std::max(10, samples / 10);
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(p), sum2 = Eigen::VectorXd::Zero(p);
+  for (int sweep = 0; sweep < burn + samples; ++sweep) {
+    for (const Eigen::VectorXd& d : directions) {
+      // Along u + t d the Gaussian is N(t0, 1/a); the box allows t ∈ [lo, hi].
+      const double a = d.dot(prec * d);
+      const double t0 = -d.dot(prec * (u - mean)) / a;
+      double lo = -std::numeric_limits<double>::infinity(), hi = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < p; ++j) {
+        if (std::abs(d(j)) < 1e-14) continue;
+        const double t1 = (0.0 - u(j)) / d(j), t2 = (1.0 - u(j)) / d(j);
+        lo = std::max(lo, std::min(t1, t2));
+        hi = std::min(hi, std::max(t1, t2));
+      }
+      u += TruncatedNormal(t0, 1.0 / std::sqrt(a), lo, hi, rng.get()) * d;
+      u = u.cwiseMax(0.0).cwiseMin(1.0);
+    }
+    if (sweep >= burn) {
+      sum += u;
+      sum2 += u.cwiseProduct(u);
+    }
+  }
+  const Eigen::VectorXd m = sum / samples;
+  return (sum2 / samples - m.cwiseProduct(m)).cwiseMax(0.0).cwiseSqrt() *
+         std::sqrt(static_cast<double>(samples) / std::max(1, samples - 1));
+}
+
+Laplace Posterior::LaplaceAt(const Eigen::VectorXd& u, std::uint64_t seed) const {
   Laplace l;
-  l.hessian = jac.transpose() * jac;
+  l.full_hessian = FullHessian(*this, u, &l.hessian);
+  if (!l.full_hessian) l.hessian = GaussNewtonHessian(*this, u);
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(l.hessian);
   l.eigenvalues = eig.eigenvalues();
   l.eigenvectors = eig.eigenvectors();
@@ -158,9 +257,10 @@ Laplace Posterior::LaplaceAt(const Eigen::VectorXd& u) const {
   for (int j = 0; j < n_params_; ++j) {
     const bool keep = l.eigenvalues(j) > 1e-10 * largest;
     if (!keep) l.full_rank = false;
-    inv(j) = keep ? 1.0 / l.eigenvalues(j) : 0.0;
+    inv(j) = 1.0 / std::max(l.eigenvalues(j), 1e-10 * largest);
   }
   l.covariance = l.eigenvectors * inv.asDiagonal() * l.eigenvectors.transpose();
+  l.sd_in_bounds = TruncatedGaussianSd(u, l.hessian, 4000, seed);
   return l;
 }
 

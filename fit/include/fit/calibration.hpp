@@ -19,8 +19,10 @@
 //   5. stop when the budget (runs or wall time) leaves room only for the confirmation, or on
 //      convergence: θ* moved by < 0.2 σ and the surrogate variance at θ* is < `converge_ratio`
 //      of the lab's at every width;
-//   6. confirmation sweep at θ* (other seeds) at the lab widths:
-//        χ² = Σ_k (Q_lab,k − Q_conf,k)² / (σ_lab,k² + σ_conf,k²),  dof = number of widths.
+//   6. confirmation sweep at θ* (other seeds) at the widths of the confirmation target (the
+//      campaign when given besides a width-law target, else the lab target):
+//        χ² = dᵀ (Σ_lab + diag σ_conf²)⁻¹ d,  d_k = Q_lab,k − Q_conf,k,  dof = number of widths
+//      with a steady run (for a campaign Σ_lab is diagonal: Σ_k d_k² / (σ_lab,k² + σ_conf,k²)).
 // Ridge: |ρ| > ridge_correlation, or the smallest eigenvalue of the Laplace Hessian below
 // 1e-6 of the largest, flags `identifiable = false` and reports the combination vᵀθ along the
 // best-determined direction v with its σ. A parameter whose posterior σ exceeds 0.25 of its range
@@ -90,7 +92,8 @@ struct LabTarget {
 
 struct CalibrationOptions {
   std::vector<CalibrationParameter> parameters;
-  LabTarget lab;
+  LabTarget lab;                          // the misfit's target (campaign, or width law: calibration_target.hpp)
+  LabTarget confirmation_lab;             // compared with the confirmation sweep (empty: `lab`)
   std::vector<double> widths_mm;          // W_B of the simulated runs (empty: the lab's)
   std::vector<std::uint64_t> seeds{1};    // seeds of every design point
   std::vector<std::uint64_t> confirmation_seeds{1001};
@@ -106,6 +109,8 @@ struct CalibrationOptions {
   // Widths actually simulated.
   const std::vector<double>& Widths() const { return widths_mm.empty() ? lab.wb_mm : widths_mm; }
   int RunsPerPoint() const { return static_cast<int>(Widths().size() * seeds.size()); }
+  const LabTarget& ConfirmationTarget() const { return confirmation_lab.size() > 0 ? confirmation_lab : lab; }
+  int ConfirmationRuns() const { return static_cast<int>(ConfirmationTarget().size() * confirmation_seeds.size()); }
   int InitialPoints() const;
   bool Validate(std::string* why) const;
 };
