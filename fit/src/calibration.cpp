@@ -11,6 +11,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <memory>
 
@@ -469,7 +470,46 @@ void Confirm(const CalibrationOptions& o, Runner& runner, const std::vector<doub
   if (bad > 0) c.note = fmt::format("{} width(s) without a steady run at θ* are left out of χ²", bad);
 }
 
+MisfitSurface ComputeMisfitSurface(const CalibrationOptions& o, const Posterior& post, const Eigen::VectorXd& u_star) {
+  constexpr int kGrid = 41;
+  const int p = static_cast<int>(o.parameters.size());
+  MisfitSurface m;
+  const int gridded = std::min(p, 2);
+  for (int a = 0; a < gridded; ++a) m.parameters.push_back(o.parameters[a].name);
+  auto value = [&](int a, int i) { return o.parameters[a].min + (o.parameters[a].max - o.parameters[a].min) * i / (kGrid - 1.0); };
+  for (int i = 0; i < kGrid; ++i) m.x.push_back(value(0, i));
+  if (gridded == 2)
+    for (int i = 0; i < kGrid; ++i) m.y.push_back(value(1, i));
+  const int rows = gridded == 2 ? kGrid : 1;
+  double best = std::numeric_limits<double>::infinity();
+  for (int jy = 0; jy < rows; ++jy) {
+    std::vector<double> row;
+    for (int ix = 0; ix < kGrid; ++ix) {
+      Eigen::VectorXd u = u_star;
+      u(0) = ix / (kGrid - 1.0);
+      if (gridded == 2) u(1) = jy / (kGrid - 1.0);
+      double chi2 = kCalibrationNaN;
+      if (!std::isfinite(post.LogPosterior(u, &chi2))) chi2 = kCalibrationNaN;
+      row.push_back(chi2);
+      if (std::isfinite(chi2)) best = std::min(best, chi2);
+    }
+    m.chi2.push_back(row);
+  }
+  m.chi2_min = std::isfinite(best) ? best : kCalibrationNaN;
+  return m;
+}
+
 }  // namespace
+
+double RunChi2(const CalibrationRun& run, const LabTarget& lab) {
+  if (!run.Used()) return kCalibrationNaN;
+  for (int k = 0; k < lab.size(); ++k) {
+    if (std::abs(lab.wb_mm[k] - run.design.wb_mm) > 1e-9 * std::max(1.0, std::abs(lab.wb_mm[k]))) continue;
+    const double d = run.result.q_grains_per_s - lab.q_grains_per_s[k];
+    return d * d / (run.result.q_se_grains_per_s * run.result.q_se_grains_per_s + lab.q_cov(k, k));
+  }
+  return kCalibrationNaN;
+}
 
 CalibrationResult Calibrate(const CalibrationOptions& o, Simulator& simulator, CalibrationState* state,
                             const std::function<void(const CalibrationState&)>& on_state,
@@ -580,6 +620,7 @@ CalibrationResult Calibrate(const CalibrationOptions& o, Simulator& simulator, C
     result.surrogate_sd_q.push_back(std::exp(mean(k)) * std::sqrt(std::max(cov(k, k), 0.0)));
   }
   Summarise(o, f, &result);
+  result.misfit_surface = ComputeMisfitSurface(o, post, f.max.u);
   progress(fmt::format("θ* = ({}); confirmation at the {} widths of the target", fmt::join(ToPhysical(o, f.max.u), ", "),
                        o.ConfirmationTarget().size()));
   Confirm(o, runner, ToPhysical(o, f.max.u), &result);

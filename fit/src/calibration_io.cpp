@@ -47,6 +47,7 @@ nlohmann::json RunJson(const CalibrationRun& r, const CalibrationOptions* o) {
   j["wall_s"] = Number(r.result.wall_s);
   j["cached"] = r.result.cached;
   j["used"] = r.Used();
+  if (o != nullptr) j["chi2"] = Number(RunChi2(r, o->lab));
   return j;
 }
 
@@ -178,6 +179,15 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                        {"note", it.note}});
   }
   j["history"] = history;
+  const MisfitSurface& ms = r.misfit_surface;
+  nlohmann::json chi2 = nlohmann::json::array();
+  for (const auto& row : ms.chi2) chi2.push_back(Numbers(row));
+  j["misfit_surface"] = {{"parameters", ms.parameters},
+                         {"x", Numbers(ms.x)},
+                         {"y", Numbers(ms.y)},
+                         {"chi2", chi2},
+                         {"chi2_min", Number(ms.chi2_min)},
+                         {"source", "surrogate mean against the lab target, weighted by lab and surrogate variance"}};
   const auto& c = r.confirmation;
   j["confirmation"] = {{"done", c.done},
                        {"seeds", o.confirmation_seeds},

@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <gsl/gsl_cdf.h>
+#include <algorithm>
 #include <functional>
 #include <random>
 #include <set>
@@ -138,6 +139,35 @@ TEST_F(Calibration, ConvergesToTheKnownOptimumWithinBudget) {
     EXPECT_LT(p.sigma, 0.15 * (o.parameters[j].max - o.parameters[j].min)) << p.name;
     EXPECT_NEAR(r.sigma_laplace[j] / p.sigma, 1.0, 0.35) << p.name;
   }
+  // The misfit surface: 41 × 41 over the bounds, its minimum at θ* within a grid step (and a half:
+  // θ* maximises the posterior, whose ln|C| term moves it from the χ² minimum by a fraction of σ).
+  const MisfitSurface& ms = r.misfit_surface;
+  ASSERT_EQ(ms.x.size(), 41u);
+  ASSERT_EQ(ms.y.size(), 41u);
+  ASSERT_EQ(ms.chi2.size(), 41u);
+  size_t best_i = 0, best_j = 0;
+  for (size_t jy = 0; jy < 41; ++jy) {
+    ASSERT_EQ(ms.chi2[jy].size(), 41u);
+    for (size_t ix = 0; ix < 41; ++ix)
+      if (ms.chi2[jy][ix] < ms.chi2[best_j][best_i]) best_i = ix, best_j = jy;
+  }
+  EXPECT_EQ(ms.chi2[best_j][best_i], ms.chi2_min);
+  EXPECT_LE(std::abs(ms.x[best_i] - r.parameters[0].value), 1.5 * (ms.x[1] - ms.x[0])) << ms.x[best_i];
+  EXPECT_LE(std::abs(ms.y[best_j] - r.parameters[1].value), 1.5 * (ms.y[1] - ms.y[0])) << ms.y[best_j];
+  EXPECT_NEAR(ms.x.front(), 0.0, 1e-12);
+  EXPECT_NEAR(ms.y.back(), 0.6, 1e-12);
+  // Each run's own χ² against the lab at its width (every design width is a lab width here).
+  const nlohmann::json j = ToJson(r, o);
+  ASSERT_EQ(j.at("runs").size(), r.runs.size());
+  for (size_t i = 0; i < r.runs.size(); ++i) {
+    const CalibrationRun& run = r.runs[i];
+    const auto k = std::find(o.lab.wb_mm.begin(), o.lab.wb_mm.end(), run.design.wb_mm) - o.lab.wb_mm.begin();
+    const double expected = std::pow(run.result.q_grains_per_s - o.lab.q_grains_per_s[k], 2) /
+                            (std::pow(run.result.q_se_grains_per_s, 2) + o.lab.q_cov(k, k));
+    EXPECT_NEAR(j["runs"][i]["chi2"].get<double>(), expected, 1e-9 * expected) << i;
+  }
+  EXPECT_EQ(j["misfit_surface"]["parameters"], (std::vector<std::string>{"mu_p", "mu_w"}));
+  EXPECT_EQ(j["misfit_surface"]["chi2"][3][5].get<double>(), ms.chi2[3][5]);
   EXPECT_TRUE(r.confirmation.done);
   EXPECT_EQ(r.confirmation.dof, 5);
   EXPECT_GT(r.confirmation.p_value, 1e-3);
@@ -221,6 +251,31 @@ TEST_F(Calibration, FailingRegionIsRecordedAndAvoided) {
     EXPECT_LE(r.parameters[j].ci95_low, kTruth[j]);
     EXPECT_GE(r.parameters[j].ci95_high, kTruth[j]);
   }
+}
+
+TEST_F(Calibration, NewRunsStayOutOfAFailingRegionThePosteriorReaches) {
+  // μ_w has no effect, so its posterior spans its whole range, including μ_w > 0.35 where every run
+  // jams; the surrogate is least sure there (no steady run), which makes it the most
+  // "informative" place to run: only the rule against failing regions keeps new runs out.
+  auto plate_only = [](const std::vector<double>& t, double wb) {
+    return 400.0 * (1.0 - 1.8 * t[0]) * (1.0 + 0.3 * std::exp(-wb / (1.3 * kGrainMm)));
+  };
+  AnalyticSimulator sim(plate_only, 0.02, test::Seed() + 51);
+  sim.failing = [](const std::vector<double>& t) -> std::string { return t[1] > 0.35 ? "clogged" : ""; };
+  CalibrationOptions o = MakeOptions(MakeLab(plate_only, kTruth, 0.01, test::Seed() + 52));
+  o.points_per_iteration = 3;
+  o.budget_runs = 80;
+  CalibrationState state;
+  const CalibrationResult r = Calibrate(o, sim, &state);
+  std::set<std::vector<double>> refined, refined_failing;
+  for (const CalibrationRun& run : r.runs) {
+    if (run.role != "refine") continue;
+    refined.insert(run.design.theta);
+    if (run.design.theta[1] > 0.35) refined_failing.insert(run.design.theta);
+  }
+  std::printf("refined θ points: %zu, of which in the failing region: %zu\n", refined.size(), refined_failing.size());
+  EXPECT_GE(refined.size(), 6u);
+  EXPECT_LE(refined_failing.size(), 1u);  // without the rule 4 of 7 went there (tried)
 }
 
 // Interrupts the calibration (throws) after a number of batches.

@@ -154,6 +154,16 @@ struct CalibrationIteration {
   std::string note;
 };
 
+// χ²(θ) = rᵀC⁻¹r of the surrogate mean against the lab target (C = Σ_lab + Σ_sur(θ), the misfit
+// of the posterior without its ln|C| term) on a grid over the bounds of the first two parameters
+// (the others at θ*): chi2[j][i] at (x[i], y[j]); one parameter: y empty and a single row.
+struct MisfitSurface {
+  std::vector<std::string> parameters;  // names of the gridded parameters
+  std::vector<double> x, y;             // grid values (physical units)
+  std::vector<std::vector<double>> chi2;
+  double chi2_min = kCalibrationNaN;    // smallest value on the grid
+};
+
 struct CalibrationResult {
   bool converged = false;      // stopped on convergence rather than on budget
   std::string stop_reason;
@@ -173,6 +183,7 @@ struct CalibrationResult {
   double surrogate_ratio = 0.0;
   GpSurrogate surrogate;
   std::vector<double> surrogate_mean_q, surrogate_sd_q;  // Q at the lab widths at θ*
+  MisfitSurface misfit_surface;  // on the final surrogate, 41 points per gridded parameter
   std::vector<CalibrationRun> runs;  // all, in order
   int runs_executed = 0;       // executed now (not from the state or a cache)
   int runs_cached = 0;
@@ -195,6 +206,10 @@ struct CalibrationResult {
 CalibrationResult Calibrate(const CalibrationOptions& options, Simulator& simulator, CalibrationState* state,
                             const std::function<void(const CalibrationState&)>& on_state = {},
                             const std::function<void(const std::string&)>& on_progress = {});
+
+// A run's own misfit against the lab target: (Q_sim − Q_lab(W_B))² / (σ_sim² + σ_lab²) where the
+// target has the run's W_B and the run is steady; NaN otherwise.
+double RunChi2(const CalibrationRun& run, const LabTarget& lab);
 
 // JSON of the result (without provenance). Key names are documented in docs/calibration.md.
 nlohmann::json ToJson(const CalibrationResult& result, const CalibrationOptions& options);
