@@ -1,6 +1,8 @@
 // hopper calibrate FILE.toml --out DIR [--resume] [--force]: finds the scene parameters (plate
 // friction, wall friction, ...) whose simulated width sweep matches a lab campaign, with
 // uncertainties, in a budget of DEM runs (docs/calibration.md; the loop is fit/calibration.hpp).
+// The lab target is the campaign table of `hopper rate --manifest` and/or the width law of
+// `hopper fit width --out` ([target] width_fit; fit/calibration_target.hpp).
 //
 // The DEM runs go through `hopper sweep` (this same executable): every batch of designs becomes a
 // sweep file with explicit [[case]] tables under DIR/sweeps/batch_NNN/, run with the shared run
@@ -145,8 +147,11 @@ double WidthFitGrainMm(const ConfigTable& target, const nlohmann::json& j, const
     need(fmt::format("data.d_source = \"{}\"", source));
   }
   if (source.rfind("column ", 0) != 0) need(fmt::format("data.d_source = \"{}\"", source));
-  if (!fs::exists(data_path)) need(fmt::format("its data table {} is not there to read d from", data_path));
-  const fit::CsvTable t = fit::ReadCsvTable(data_path);
+  // The table as the fit named it (relative to where it ran), else beside the fit's JSON.
+  std::string table = data_path;
+  if (!fs::exists(table) && !data_path.empty()) table = (fs::path(path).parent_path() / fs::path(data_path).filename()).string();
+  if (data_path.empty() || !fs::exists(table)) need(fmt::format("its data table {} is not there to read d from", data_path));
+  const fit::CsvTable t = fit::ReadCsvTable(table);
   const int col = t.Column(source.substr(7));
   double d = std::numeric_limits<double>::quiet_NaN();
   for (int r = 0; r < static_cast<int>(t.rows.size()); ++r) {
@@ -183,6 +188,13 @@ fit::CalibrationOptions ReadCalibrationFile(const ConfigFile& file, RunSettings*
     target.Check("campaign", false,
                  "[target] campaign = \"campaign.csv\" (of hopper rate --manifest) and/or width_fit = \"fit.json\" (of "
                  "hopper fit width --out)");
+  fit::WidthFitLaw law;
+  if (has_fit) {
+    run->width_fit = Resolve(file.path(), target.String("width_fit"));
+    law = ReadWidthFitFile(target, run->width_fit);
+  } else if (target.Has("d_mm")) {
+    target.Check("d_mm", false, "no d_mm without a width_fit (it is the grain diameter of the width law)");
+  }
   fit::LabTarget campaign;
   if (has_campaign) {
     run->campaign = Resolve(file.path(), target.String("campaign"));
@@ -192,13 +204,6 @@ fit::CalibrationOptions ReadCalibrationFile(const ConfigFile& file, RunSettings*
     campaign = ReadCampaign(run->campaign, sigma);
   } else if (target.Has("sigma")) {
     target.Check("sigma", false, "no sigma without a campaign (it chooses the campaign's standard errors)");
-  }
-  fit::WidthFitLaw law;
-  if (has_fit) {
-    run->width_fit = Resolve(file.path(), target.String("width_fit"));
-    law = ReadWidthFitFile(target, run->width_fit);
-  } else if (target.Has("d_mm")) {
-    target.Check("d_mm", false, "no d_mm without a width_fit (it is the grain diameter of the width law)");
   }
   const ConfigTable scene = root.Table("scene");
   if (!scene.Has("base")) scene.Check("base", false, "[scene] base = \"path/to/scene.toml\" is required");
@@ -565,7 +570,7 @@ void RegisterCalibrate(CLI::App& app, AppContext& context) {
       "calibrate",
       "find scene parameters (plate and wall friction, ...) that match a lab campaign, with uncertainties, "
       "in a budget of DEM runs (docs/calibration.md)");
-  cmd->add_option("file", o->file, "calibration file (TOML): [target], [scene], [[parameter]], [budget], [design], [run], [truth]")
+  cmd->add_option("file", o->file, "calibration file (TOML): [target] (campaign and/or width_fit), [scene], [[parameter]], [budget], [design], [run], [truth]")
       ->required();
   cmd->add_option("--out", o->out, "output directory: calibration.json, calibration.h5, state.json, sweeps/, cache/")->required();
   cmd->add_flag("--resume", o->resume, "continue the calibration in --out from its state.json (finished runs are not repeated)");

@@ -11,7 +11,8 @@
 #   hopper rate --manifest  -> twin_lab/campaign.csv (per width: the mean of the three repeats,
 #                          Q_se from their scatter, which holds the DEM's run-to-run noise)
 # Outputs: twin_lab/campaign.csv (+ campaign.h5, files/), twin_lab/dem_runs.csv (every DEM run),
-# twin_lab/manifest.toml and the logs. About 12 DEM runs of 2-20 s each.
+# twin_lab/manifest.toml and the logs, twin_lab/fit_width.json (hopper fit width of the campaign).
+# About 12 DEM runs of 2-20 s each.
 #   data_samples/calibration/generate.sh [path/to/hopper]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -57,3 +58,5 @@ done
 cp "$work/dem_runs.csv" "$out/dem_runs.csv"
 "$hopper" --quiet rate --manifest "$out/manifest.toml" --out "$out" --force > "$out/summary.txt"
 cat "$out/summary.txt"
+# The width law of the campaign, the lab target of twin_width_fit.toml.
+(cd "$here" && "$hopper" --quiet fit width --data twin_lab/campaign.csv --out twin_lab/fit_width.json --force > /dev/null)

@@ -162,6 +162,8 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
   std::vector<double> se;
   for (int k = 0; k < o.lab.size(); ++k) se.push_back(std::sqrt(o.lab.q_cov(k, k)));
   lab["Q_se_grains_per_s"] = Numbers(se);
+  lab["kind"] = o.lab.kind;
+  lab["Q_covariance"] = Matrix(o.lab.q_cov);
   j["lab"] = lab;
   nlohmann::json history = nlohmann::json::array();
   for (const CalibrationIteration& it : r.history) {
@@ -190,6 +192,7 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                          {"source", "surrogate mean against the lab target, weighted by lab and surrogate variance"}};
   const auto& c = r.confirmation;
   j["confirmation"] = {{"done", c.done},
+                       {"source", o.ConfirmationTarget().source},
                        {"seeds", o.confirmation_seeds},
                        {"W_B_mm", Numbers(c.wb_mm)},
                        {"Q_grains_per_s", Numbers(c.q)},

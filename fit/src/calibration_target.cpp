@@ -132,6 +132,7 @@ std::vector<double> WidthFitComparisonWidths(const std::vector<double>& simulate
 LabTarget WidthFitTarget(const WidthFitLaw& law, const std::vector<double>& simulated_widths_mm) {
   const std::vector<double> widths = WidthFitComparisonWidths(simulated_widths_mm);
   LabTarget lab;
+  lab.kind = "width_fit";
   Eigen::Matrix3d jac;
   for (int k = 0; k < 3; ++k) {
     const double wb = widths[k], e = std::exp(-wb / (law.beta2 * law.d_mm));

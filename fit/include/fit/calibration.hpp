@@ -4,15 +4,18 @@
 // Simulator with batches of designs (θ, W_B, seed) and gets Q ± σ_Q and a status back.
 //
 // The loop, with y = ln Q throughout:
-//   1. initial design: n_initial Sobol points over the θ bounds (gsl_qrng_sobol) × every width;
+// The lab target is a campaign (Q ± σ per width) or the width law fitted to one, evaluated at
+// three simulated widths with its propagated covariance (fit/calibration_target.hpp).
+//   1. initial design: Sobol points over the θ bounds and the widths jointly (gsl_qrng_sobol);
 //   2. surrogate: Gaussian-process regression of ln Q over scaled (θ, W_B) carrying each run's
 //      σ_Q/Q (fit/calibration_surrogate.hpp); runs that are not steady are recorded and left out;
 //   3. posterior on the surrogate, uniform prior inside the bounds:
 //        −2 ln p(θ) = rᵀC⁻¹r + ln|C|,  r_k = ln Q_lab,k − μ(θ, W_B,k),  C = Σ_lab + Σ_sur(θ),
 //      Σ_lab the lab covariance of ln Q, Σ_sur(θ) the surrogate's predictive covariance at the lab
 //      widths (its own error, correlated across widths). θ* = argmax p (Ceres within the bounds,
-//      started from the best of 512 Sobol points); Laplace covariance from the Gauss–Newton
-//      Hessian at θ*; Metropolis samples (seeded) checked against it;
+//      started from the best of 512 Sobol points); Laplace approximation from the full Hessian
+//      of −ln p at θ*, truncated to the bounds (fit/calibration_posterior.hpp); Metropolis
+//      samples (seeded) checked against it;
 //   4. new runs: θ* and the posterior sample where the surrogate's variance relative to the lab's
 //      is largest (where a run reduces the uncertainty of θ most), each at every width; points
 //      where most nearby runs failed (kernel-weighted, width 0.1 of the range) are avoided;
@@ -24,7 +27,8 @@
 //        χ² = dᵀ (Σ_lab + diag σ_conf²)⁻¹ d,  d_k = Q_lab,k − Q_conf,k,  dof = number of widths
 //      with a steady run (for a campaign Σ_lab is diagonal: Σ_k d_k² / (σ_lab,k² + σ_conf,k²)).
 // Ridge: |ρ| > ridge_correlation, or the smallest eigenvalue of the Laplace Hessian below
-// 1e-6 of the largest, flags `identifiable = false` and reports the combination vᵀθ along the
+// 1e-6 of the largest along a direction that mixes parameters (no component > 0.99), flags
+// `identifiable = false` and reports the combination vᵀθ along the
 // best-determined direction v with its σ. A parameter whose posterior σ exceeds 0.25 of its range
 // (a uniform prior has 0.29) is also flagged as not determined.
 //
@@ -87,6 +91,7 @@ struct LabTarget {
   std::vector<double> q_grains_per_s;
   Eigen::MatrixXd q_cov;  // covariance of Q [grains²/s²] (diagonal for a campaign table)
   std::string source;     // what it was read from
+  std::string kind = "campaign";  // "campaign" or "width_fit" (fit/calibration_target.hpp)
   int size() const { return static_cast<int>(wb_mm.size()); }
 };
 
