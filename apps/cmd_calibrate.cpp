@@ -174,7 +174,7 @@ fit::WidthFitLaw ReadWidthFitFile(const ConfigTable& target, const std::string& 
   try {
     return fit::ReadWidthFit(j, path, d_mm);
   } catch (const InputError& e) {
-    throw InputError(fmt::format("{}: {}", target.Where("width_fit"), e.what()));
+    throw InputError(fmt::format("{}: {}: {}", target.Where("width_fit"), target.Name("width_fit"), e.what()));
   }
 }
 

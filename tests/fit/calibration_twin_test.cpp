@@ -7,7 +7,9 @@
 // run in the same --out is refused, and bad calibration files exit 2 naming file:line and key.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -98,6 +100,42 @@ TEST(CalibrateTwin, BadCalibrationFilesExit2WithTheLocation) {
     const test::CommandResult r = test::RunCommand(test::HopperExe() + " calibrate " + path + " --out " + (dir / "o"));
     EXPECT_EQ(r.status, 2) << c.to << ": " << r.err;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.to << ": " << r.err;
+    EXPECT_FALSE(std::filesystem::exists(dir / "o/calibration.json"));
+  }
+}
+
+TEST(CalibrateTwin, WidthFitTargetErrorsNameTheLineAndKey) {
+  test::ScratchDir dir("calibrate_width_fit_bad");
+  const std::string src = test::SourceDir() + "/data_samples/calibration";
+  const std::string good = Read(CiTwinFile(dir, 25));
+  // The width law fitted to the twin campaign, and a copy that claims another law.
+  const test::CommandResult fit = test::RunCommand(test::HopperExe() + " --quiet fit width --data " + src +
+                                                   "/twin_lab/campaign.csv --out " + (dir / "fit.json"));
+  ASSERT_EQ(fit.status, 0) << fit.err;
+  nlohmann::json other = nlohmann::json::parse(Read(dir / "fit.json"));
+  other["law"] = "beverloo";
+  std::ofstream(dir / "beverloo.json") << other.dump();
+  const std::string campaign = "campaign = \"" + src + "/twin_lab/campaign.csv\"";
+  struct Case {
+    std::string from, to, expect;
+  } cases[] = {
+      {campaign, "width_fit = \"" + (dir / "missing.json") + "\"", "looked for"},
+      {campaign, "width_fit = \"" + (dir / "beverloo.json") + "\"", "law = \"beverloo\": expected \"width\""},
+      {campaign, campaign + "\nwidth_fit = \"" + (dir / "fit.json") + "\"\nd_mm = -1", "d_mm > 0"},
+      {campaign, "width_fit = \"" + (dir / "fit.json") + "\"", "no sigma without a campaign"},
+      {campaign, "", "width_fit"},
+  };
+  for (const Case& c : cases) {
+    std::string text = good;
+    text.replace(text.find(c.from), c.from.size(), c.to);
+    const std::string path = dir / "bad.toml";
+    std::ofstream(path) << text;
+    const test::CommandResult r = test::RunCommand(test::HopperExe() + " calibrate " + path + " --out " + (dir / "o"));
+    EXPECT_EQ(r.status, 2) << c.to << ": " << r.err;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.to << ": " << r.err;
+    const auto at = r.err.find("bad.toml:");
+    ASSERT_NE(at, std::string::npos) << r.err;
+    EXPECT_TRUE(std::isdigit(static_cast<unsigned char>(r.err[at + 9]))) << "file:line in " << r.err;
     EXPECT_FALSE(std::filesystem::exists(dir / "o/calibration.json"));
   }
 }
