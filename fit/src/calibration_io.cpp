@@ -47,6 +47,7 @@ nlohmann::json RunJson(const CalibrationRun& r, const CalibrationOptions* o) {
   j["wall_s"] = Number(r.result.wall_s);
   j["cached"] = r.result.cached;
   j["used"] = r.Used();
+  if (o != nullptr) j["chi2"] = Number(RunChi2(r, o->lab));
   return j;
 }
 
@@ -161,6 +162,8 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
   std::vector<double> se;
   for (int k = 0; k < o.lab.size(); ++k) se.push_back(std::sqrt(o.lab.q_cov(k, k)));
   lab["Q_se_grains_per_s"] = Numbers(se);
+  lab["kind"] = o.lab.kind;
+  lab["Q_covariance"] = Matrix(o.lab.q_cov);
   j["lab"] = lab;
   nlohmann::json history = nlohmann::json::array();
   for (const CalibrationIteration& it : r.history) {
@@ -178,8 +181,18 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                        {"note", it.note}});
   }
   j["history"] = history;
+  const MisfitSurface& ms = r.misfit_surface;
+  nlohmann::json chi2 = nlohmann::json::array();
+  for (const auto& row : ms.chi2) chi2.push_back(Numbers(row));
+  j["misfit_surface"] = {{"parameters", ms.parameters},
+                         {"x", Numbers(ms.x)},
+                         {"y", Numbers(ms.y)},
+                         {"chi2", chi2},
+                         {"chi2_min", Number(ms.chi2_min)},
+                         {"source", "surrogate mean against the lab target, weighted by lab and surrogate variance"}};
   const auto& c = r.confirmation;
   j["confirmation"] = {{"done", c.done},
+                       {"source", o.ConfirmationTarget().source},
                        {"seeds", o.confirmation_seeds},
                        {"W_B_mm", Numbers(c.wb_mm)},
                        {"Q_grains_per_s", Numbers(c.q)},

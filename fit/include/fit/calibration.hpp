@@ -4,25 +4,31 @@
 // Simulator with batches of designs (θ, W_B, seed) and gets Q ± σ_Q and a status back.
 //
 // The loop, with y = ln Q throughout:
-//   1. initial design: n_initial Sobol points over the θ bounds (gsl_qrng_sobol) × every width;
+// The lab target is a campaign (Q ± σ per width) or the width law fitted to one, evaluated at
+// three simulated widths with its propagated covariance (fit/calibration_target.hpp).
+//   1. initial design: Sobol points over the θ bounds and the widths jointly (gsl_qrng_sobol);
 //   2. surrogate: Gaussian-process regression of ln Q over scaled (θ, W_B) carrying each run's
 //      σ_Q/Q (fit/calibration_surrogate.hpp); runs that are not steady are recorded and left out;
 //   3. posterior on the surrogate, uniform prior inside the bounds:
 //        −2 ln p(θ) = rᵀC⁻¹r + ln|C|,  r_k = ln Q_lab,k − μ(θ, W_B,k),  C = Σ_lab + Σ_sur(θ),
 //      Σ_lab the lab covariance of ln Q, Σ_sur(θ) the surrogate's predictive covariance at the lab
 //      widths (its own error, correlated across widths). θ* = argmax p (Ceres within the bounds,
-//      started from the best of 512 Sobol points); Laplace covariance from the Gauss–Newton
-//      Hessian at θ*; Metropolis samples (seeded) checked against it;
+//      started from the best of 512 Sobol points); Laplace approximation from the full Hessian
+//      of −ln p at θ*, truncated to the bounds (fit/calibration_posterior.hpp); Metropolis
+//      samples (seeded) checked against it;
 //   4. new runs: θ* and the posterior sample where the surrogate's variance relative to the lab's
 //      is largest (where a run reduces the uncertainty of θ most), each at every width; points
 //      where most nearby runs failed (kernel-weighted, width 0.1 of the range) are avoided;
 //   5. stop when the budget (runs or wall time) leaves room only for the confirmation, or on
 //      convergence: θ* moved by < 0.2 σ and the surrogate variance at θ* is < `converge_ratio`
 //      of the lab's at every width;
-//   6. confirmation sweep at θ* (other seeds) at the lab widths:
-//        χ² = Σ_k (Q_lab,k − Q_conf,k)² / (σ_lab,k² + σ_conf,k²),  dof = number of widths.
+//   6. confirmation sweep at θ* (other seeds) at the widths of the confirmation target (the
+//      campaign when given besides a width-law target, else the lab target):
+//        χ² = dᵀ (Σ_lab + diag σ_conf²)⁻¹ d,  d_k = Q_lab,k − Q_conf,k,  dof = number of widths
+//      with a steady run (for a campaign Σ_lab is diagonal: Σ_k d_k² / (σ_lab,k² + σ_conf,k²)).
 // Ridge: |ρ| > ridge_correlation, or the smallest eigenvalue of the Laplace Hessian below
-// 1e-6 of the largest, flags `identifiable = false` and reports the combination vᵀθ along the
+// 1e-6 of the largest along a direction that mixes parameters (no component > 0.99), flags
+// `identifiable = false` and reports the combination vᵀθ along the
 // best-determined direction v with its σ. A parameter whose posterior σ exceeds 0.25 of its range
 // (a uniform prior has 0.29) is also flagged as not determined.
 //
@@ -85,12 +91,14 @@ struct LabTarget {
   std::vector<double> q_grains_per_s;
   Eigen::MatrixXd q_cov;  // covariance of Q [grains²/s²] (diagonal for a campaign table)
   std::string source;     // what it was read from
+  std::string kind = "campaign";  // "campaign" or "width_fit" (fit/calibration_target.hpp)
   int size() const { return static_cast<int>(wb_mm.size()); }
 };
 
 struct CalibrationOptions {
   std::vector<CalibrationParameter> parameters;
-  LabTarget lab;
+  LabTarget lab;                          // the misfit's target (campaign, or width law: calibration_target.hpp)
+  LabTarget confirmation_lab;             // compared with the confirmation sweep (empty: `lab`)
   std::vector<double> widths_mm;          // W_B of the simulated runs (empty: the lab's)
   std::vector<std::uint64_t> seeds{1};    // seeds of every design point
   std::vector<std::uint64_t> confirmation_seeds{1001};
@@ -106,6 +114,8 @@ struct CalibrationOptions {
   // Widths actually simulated.
   const std::vector<double>& Widths() const { return widths_mm.empty() ? lab.wb_mm : widths_mm; }
   int RunsPerPoint() const { return static_cast<int>(Widths().size() * seeds.size()); }
+  const LabTarget& ConfirmationTarget() const { return confirmation_lab.size() > 0 ? confirmation_lab : lab; }
+  int ConfirmationRuns() const { return static_cast<int>(ConfirmationTarget().size() * confirmation_seeds.size()); }
   int InitialPoints() const;
   bool Validate(std::string* why) const;
 };
@@ -149,6 +159,16 @@ struct CalibrationIteration {
   std::string note;
 };
 
+// χ²(θ) = rᵀC⁻¹r of the surrogate mean against the lab target (C = Σ_lab + Σ_sur(θ), the misfit
+// of the posterior without its ln|C| term) on a grid over the bounds of the first two parameters
+// (the others at θ*): chi2[j][i] at (x[i], y[j]); one parameter: y empty and a single row.
+struct MisfitSurface {
+  std::vector<std::string> parameters;  // names of the gridded parameters
+  std::vector<double> x, y;             // grid values (physical units)
+  std::vector<std::vector<double>> chi2;
+  double chi2_min = kCalibrationNaN;    // smallest value on the grid
+};
+
 struct CalibrationResult {
   bool converged = false;      // stopped on convergence rather than on budget
   std::string stop_reason;
@@ -168,6 +188,7 @@ struct CalibrationResult {
   double surrogate_ratio = 0.0;
   GpSurrogate surrogate;
   std::vector<double> surrogate_mean_q, surrogate_sd_q;  // Q at the lab widths at θ*
+  MisfitSurface misfit_surface;  // on the final surrogate, 41 points per gridded parameter
   std::vector<CalibrationRun> runs;  // all, in order
   int runs_executed = 0;       // executed now (not from the state or a cache)
   int runs_cached = 0;
@@ -190,6 +211,10 @@ struct CalibrationResult {
 CalibrationResult Calibrate(const CalibrationOptions& options, Simulator& simulator, CalibrationState* state,
                             const std::function<void(const CalibrationState&)>& on_state = {},
                             const std::function<void(const std::string&)>& on_progress = {});
+
+// A run's own misfit against the lab target: (Q_sim − Q_lab(W_B))² / (σ_sim² + σ_lab²) where the
+// target has the run's W_B and the run is steady; NaN otherwise.
+double RunChi2(const CalibrationRun& run, const LabTarget& lab);
 
 // JSON of the result (without provenance). Key names are documented in docs/calibration.md.
 nlohmann::json ToJson(const CalibrationResult& result, const CalibrationOptions& options);
