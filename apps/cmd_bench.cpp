@@ -122,7 +122,7 @@ nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
 std::vector<BenchCase> StandardCases(bool large) {
   const auto make = [](const std::string& name, double width_mm, double height_mm, double fill_mm) {
     const std::string text = fmt::format(
-        "[scene]\nname = \"{}\"\n[geometry]\noutlet_mm = 18\nwidth_mm = {}\nheight_mm = {}\nfill_height_mm = {}\n"
+        "[scene]\nname = \"{}\"\nkind = \"hopper\"\n[geometry]\noutlet_mm = 18\nwidth_mm = {}\nheight_mm = {}\nfill_height_mm = {}\n"
         "[time]\nstep_s = 1e-6\n",
         name, width_mm, height_mm, fill_mm);
     return BenchCase{name, sim::ParseScene(text, name)};

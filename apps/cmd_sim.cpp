@@ -50,6 +50,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
+#include "number_option.hpp"
 #include "core/error.hpp"
 #include "core/hash.hpp"
 #include "core/log.hpp"
@@ -67,6 +68,9 @@ namespace hopper::apps {
 namespace {
 
 namespace fs = std::filesystem;
+
+// Upper bound of --checkpoint-interval-s (wall seconds): a year.
+constexpr double kMaxCheckpointInterval_s = 3.2e7;
 
 struct SimOptions {
   std::string scene_path;
@@ -299,12 +303,16 @@ void PrintSummary(const sim::Scene& scene, const sim::RunResult& r, const std::s
     q = fmt::format("{} ± {} grains/s ({} ± {} g/s), warm-up {:.3f} s", Num(r.flow.rate_per_s, 5), Num(r.flow.rate_se_per_s, 2),
                     Num(r.flow.rate_per_s * to_g, 5), Num(r.flow.rate_se_per_s * to_g, 2), r.flow.warmup_s);
   }
+  std::string dt_note;
+  if (r.allow_unsafe_dt)
+    dt_note = r.dt_above_bound ? fmt::format(" (--allow-unsafe-dt: above the stable bound {:.3g} s)", r.stable_bound_s)
+                               : fmt::format(" (--allow-unsafe-dt given; within the stable bound {:.3g} s)", r.stable_bound_s);
   std::fprintf(stdout,
-               "scene: %s\nstatus: %s\nQ: %s\ngrains: %lld  steps: %lld  dt: %.3g s  simulated: %.4g s\n"
+               "scene: %s\nstatus: %s\nQ: %s\ngrains: %lld  steps: %lld  dt: %.3g s%s  simulated: %.4g s\n"
                "max overlap: %.3g d  contacts/grain: %.2f  reinjected: %lld\nwall: %.1f s  particle-steps/s: %.3g\n"
                "results: %s\n",
                scene.name.c_str(), r.status.c_str(), q.c_str(), static_cast<long long>(r.grains), static_cast<long long>(r.steps),
-               r.dt_s, r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
+               r.dt_s, dt_note.c_str(), r.simulated_s, r.max_overlap_d, r.contacts_per_grain, static_cast<long long>(r.reinjected), r.wall_s,
                r.particle_steps_per_s, json_path.c_str());
 }
 
@@ -329,6 +337,7 @@ void FinishInterrupted(const SimOptions& o, const OutputPaths& paths, const sim:
 void RunSim(const SimOptions& o, AppContext& context) {
   sim::Scene scene = sim::LoadScene(o.scene_path);
   sim::CheckTimeStep(scene, o.allow_unsafe_dt);
+  sim::CheckMemory(scene, o.duration_s.value_or(scene.time.duration_s));
   const std::string out = o.out.empty() ? "out/sim/" + scene.name : o.out;
   const OutputPaths paths = MakePaths(out);
   const bool trajectory = scene.time.trajectory_interval_s > 0;
@@ -424,16 +433,16 @@ void RegisterSim(CLI::App& app, AppContext& context) {
       ->excludes(force);
   cmd->add_option("--threads", options->threads, "OpenMP threads (default: the scene's run.threads; 0 = one per 4000 grains, at most all cores)")
       ->check(CLI::Range(0, 1024));
-  cmd->add_option("--duration-s", options->duration_s, "simulated time after filling, s (overrides time.duration_s)")
-      ->check(CLI::PositiveNumber);
+  cmd->add_option("--duration-s", options->duration_s, "simulated time after filling, s (overrides time.duration_s; 0 < T <= 1e4)")
+      ->check(FiniteNumber(0, sim::kMaxDuration_s, "s", /*lo_open=*/true));
   cmd->add_option("--checkpoint-interval-s", options->checkpoint_interval_s,
                   "wall seconds between checkpoints of the flow phase (overrides run.checkpoint_interval_s, default 600; "
                   "0 = only at an interruption)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(FiniteNumber(0, kMaxCheckpointInterval_s, "s"));
   cmd->add_option("--stop-after-s", options->stop_after_s,
                   "testing: stop as if interrupted (checkpoint, status interrupted, exit 143) at the first chunk boundary "
                   "at or after this simulated time, s")
-      ->check(CLI::NonNegativeNumber);
+      ->check(FiniteNumber(0, sim::kMaxDuration_s, "s"));
   cmd->add_flag("--allow-unsafe-dt", options->allow_unsafe_dt,
                 "accept a time step above the engine's stable bound t_c/40 (speed-versus-error studies)");
   cmd->footer(

@@ -279,7 +279,7 @@ void RegisterSweep(CLI::App& app, AppContext& context) {
   cmd->add_flag("--dry-run", o->dry_run, "list the cases, which are cached, and the estimated cost; run nothing");
   cmd->add_option("--emit", o->emit, "write a job script instead of running: slurm (OUT/sweep.slurm, OUT/cases.txt)");
   cmd->add_option("--case-index", o->case_index, "run only case I (0-based, as listed by --dry-run; a Slurm array task)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::Range(0, 1000000000));
   cmd->add_flag("--collect", o->collect, "build the tables from the complete cases and name the missing ones; run nothing");
   cmd->add_flag("--force", o->force, "write the tables into an OUT that holds another sweep's tables");
   cmd->callback([o, &context] { RunSweep(*o, context); });

@@ -100,4 +100,11 @@ inline CommandResult RunCommand(const std::string& args) {
 // Runs the hopper binary with the given arguments.
 inline CommandResult RunHopper(const std::string& args) { return RunCommand(HopperExe() + " " + args); }
 
+// A hopper scene text that names its kind (every scene must): `text` with [scene] kind =
+// "hopper" appended when it has no [scene] table (appended, so the line numbers of the
+// messages stay those of `text`).
+inline std::string WithHopperKind(const std::string& text) {
+  return text.find("[scene]") == std::string::npos ? text + "\n[scene]\nkind = \"hopper\"\n" : text;
+}
+
 }  // namespace hopper::test

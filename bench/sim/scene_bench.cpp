@@ -16,7 +16,7 @@ namespace hopper::sim {
 namespace {
 
 Scene BenchScene(double width_mm, double fill_mm) {
-  Scene s = ParseScene(fmt::format("[geometry]\noutlet_mm = 18\nwidth_mm = {}\nfill_height_mm = {}\n[time]\nstep_s = 1e-6\n"
+  Scene s = ParseScene(fmt::format("[scene]\nkind = \"hopper\"\n[geometry]\noutlet_mm = 18\nwidth_mm = {}\nfill_height_mm = {}\n[time]\nstep_s = 1e-6\n"
                                    "[fill]\nlattice_gap = 0.01\njitter = 0.0\n",
                                    width_mm, fill_mm),
                        "bench.toml");

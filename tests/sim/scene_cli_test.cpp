@@ -49,7 +49,7 @@ TEST(SceneCli, BadScenesExitTwoWithLocationAndWriteNothing) {
   for (const BadScene& c : cases) {
     SCOPED_TRACE(c.name);
     const std::string scene = dir / "bad.toml";
-    Write(scene, c.text);
+    Write(scene, test::WithHopperKind(c.text));
     const std::string out = dir / (std::string("out_") + c.name);
     const test::CommandResult r = test::RunHopper("sim " + scene + " --out " + out);
     EXPECT_EQ(r.status, 2) << r.err;

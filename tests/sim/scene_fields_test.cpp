@@ -207,7 +207,7 @@ TEST(SceneFields, BadFieldsKeysAreInputErrors) {
   const std::string base = "[geometry]\noutlet_mm = 10\nbaffle_length_d = 5\nheight_mm = 100\nfill_height_mm = 60\n";
   const auto error = [&](const std::string& fields) {
     try {
-      ParseScene(base + "[fields]\n" + fields, "f.toml");
+      ParseScene(test::WithHopperKind(base + "[fields]\n" + fields), "f.toml");
     } catch (const InputError& e) {
       return std::string(e.what());
     }
@@ -218,8 +218,8 @@ TEST(SceneFields, BadFieldsKeysAreInputErrors) {
   EXPECT_NE(error("outlet_width_mm = 20\n").find("outlet_width_mm <= outlet_mm"), std::string::npos);
   EXPECT_NE(error("transition_cell_mm = 20\n").find("at least 3 columns"), std::string::npos);
   EXPECT_NE(error("cel_mm = 2\n").find("fields.cel_mm"), std::string::npos);  // unknown key
-  EXPECT_FALSE(ParseScene(base, "f.toml").fields.enabled);
-  EXPECT_TRUE(ParseScene(base + "[fields]\n", "f.toml").fields.enabled);
+  EXPECT_FALSE(ParseScene(test::WithHopperKind(base), "f.toml").fields.enabled);
+  EXPECT_TRUE(ParseScene(test::WithHopperKind(base + "[fields]\n"), "f.toml").fields.enabled);
 }
 
 }  // namespace

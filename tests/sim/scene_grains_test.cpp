@@ -27,7 +27,7 @@ constexpr double kRestitutionTolerance = 0.01;
 TEST(SceneGrains, TwoGrainHeadOnCollisionGivesRestitution) {
   for (double e : {0.5, 0.9}) {
     SCOPED_TRACE(e);
-    const Scene scene = ParseScene(fmt::format(R"(
+    const Scene scene = ParseScene(test::WithHopperKind(fmt::format(R"(
 [scene]
 kind = "grains"
 [gravity]
@@ -46,7 +46,7 @@ x_mm = 2.4
 y_mm = 0
 vx_m_s = -0.5
 )",
-                                                   e),
+                                                   e)),
                                        "two.toml");
     const RunResult r = RunScene(scene, RunOptions{});
     ASSERT_EQ(r.status, "completed") << r.message;
@@ -61,7 +61,7 @@ vx_m_s = -0.5
 }
 
 TEST(SceneGrains, GrainOnAPlaneBouncesWithRestitution) {
-  const Scene scene = ParseScene(R"(
+  const Scene scene = ParseScene(test::WithHopperKind(R"(
 [scene]
 kind = "grains"
 [gravity]
@@ -77,7 +77,7 @@ vy_m_s = -0.4
 [[wall]]
 from_mm = [-50, 0]
 to_mm = [50, 0]
-)",
+)"),
                                  "plane.toml");
   const RunResult r = RunScene(scene, RunOptions{});
   ASSERT_EQ(r.status, "completed");
@@ -103,7 +103,7 @@ std::vector<double> ReadDoubles(hid_t file, const char* path, std::vector<hsize_
 
 TEST(SceneGrains, H5mdTrajectoryReadsBackWithPlainHdf5) {
   test::ScratchDir dir("scene_h5md");
-  const Scene scene = ParseScene(R"(
+  const Scene scene = ParseScene(test::WithHopperKind(R"(
 [scene]
 kind = "grains"
 [gravity]
@@ -125,7 +125,7 @@ diameter_mm = 1.5
 x_mm = 10
 y_mm = 0
 omega_rad_s = 3
-)",
+)"),
                                  "traj.toml");
   RunOptions options;
   options.trajectory_write_path = dir / "t.h5";
@@ -172,7 +172,7 @@ omega_rad_s = 3
 }
 
 TEST(SceneGrains, LatticeFillHasNoOverlapAndIsReproducible) {
-  const Scene scene = ParseScene(R"(
+  const Scene scene = ParseScene(test::WithHopperKind(R"(
 [geometry]
 outlet_mm = 10
 baffle_length_d = 5
@@ -185,7 +185,7 @@ lattice_gap = 0.05
 jitter = 0.02
 [run]
 seed = 11
-)",
+)"),
                                  "fill.toml");
   const std::vector<LatticeSite> a = LatticeFill(scene), b = LatticeFill(scene);
   ASSERT_EQ(static_cast<std::int64_t>(a.size()), HopperGrainCount(scene));

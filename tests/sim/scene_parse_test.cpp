@@ -18,7 +18,7 @@ namespace {
 
 std::string ErrorOf(const std::string& text) {
   try {
-    ParseScene(text, "s.toml");
+    ParseScene(test::WithHopperKind(text), "s.toml");
   } catch (const InputError& e) {
     return e.what();
   }
@@ -26,7 +26,7 @@ std::string ErrorOf(const std::string& text) {
 }
 
 TEST(SceneParse, DefaultsAreTableIInSi) {
-  const Scene s = ParseScene("", "empty.toml");
+  const Scene s = ParseScene(test::WithHopperKind(""), "empty.toml");
   EXPECT_EQ(s.kind, SceneKind::kHopper);
   EXPECT_DOUBLE_EQ(s.grains.diameter_m, 0.002);
   EXPECT_DOUBLE_EQ(s.grains.density_kg_m3, 7800.0);
@@ -40,17 +40,17 @@ TEST(SceneParse, DefaultsAreTableIInSi) {
 }
 
 TEST(SceneParse, WidthFormsAreConsistent) {
-  const Scene a = ParseScene("[geometry]\noutlet_mm = 10\nwidth_mm = 50\n", "a.toml");
+  const Scene a = ParseScene(test::WithHopperKind("[geometry]\noutlet_mm = 10\nwidth_mm = 50\n"), "a.toml");
   EXPECT_NEAR(a.geometry.baffle_length_m, 0.020, 1e-15);
-  const Scene b = ParseScene("[geometry]\nbaffle_length_mm = 12\nwidth_mm = 40\n", "b.toml");
+  const Scene b = ParseScene(test::WithHopperKind("[geometry]\nbaffle_length_mm = 12\nwidth_mm = 40\n"), "b.toml");
   EXPECT_NEAR(b.geometry.outlet_m, 0.016, 1e-15);
-  const Scene c = ParseScene("[geometry]\noutlet_mm = 6\nbaffle_length_d = 4\n", "c.toml");
+  const Scene c = ParseScene(test::WithHopperKind("[geometry]\noutlet_mm = 6\nbaffle_length_d = 4\n"), "c.toml");
   EXPECT_NEAR(c.geometry.width_m, 0.006 + 2 * 0.008, 1e-15);
   EXPECT_NE(ErrorOf("[geometry]\noutlet_mm = 6\nbaffle_length_mm = 4\nwidth_mm = 20\n").find("give two of"), std::string::npos);
 }
 
 TEST(SceneParse, AutoTimeStepIsHertzContactTimeOverFifty) {
-  const Scene s = ParseScene("[time]\nstep_s = \"auto\"\n", "auto.toml");
+  const Scene s = ParseScene(test::WithHopperKind("[time]\nstep_s = \"auto\"\n"), "auto.toml");
   // Closed form (Johnson 1985 §11.4) for two 2 mm steel beads at 1 m/s, independent of the engine:
   // δ_max = (15 m* v² / (16 E* sqrt(R*)))^{2/5}, t_c = 2.9432 δ_max / v.
   const double m = SphereMass_kg(0.002, 7800.0), m_star = m / 2, r_star = 0.0005;
@@ -95,14 +95,14 @@ TEST(SceneParse, ErrorsNameFileLineKeyValueAndRule) {
 }
 
 TEST(SceneParse, PlateSpringPeriodReachesTheEngineAndTheOldKeyIsAnError) {
-  const Scene s = ParseScene("[contact]\nplate_friction = 0.3\nplate_spring_period_steps = 80\n", "p.toml");
+  const Scene s = ParseScene(test::WithHopperKind("[contact]\nplate_friction = 0.3\nplate_spring_period_steps = 80\n"), "p.toml");
   EXPECT_DOUBLE_EQ(s.contact.plate_spring_period_steps, 80.0);
   const SolverOptions o = MakeSolverOptions(s, 1, false);
   EXPECT_TRUE(o.plate.enabled);
   EXPECT_DOUBLE_EQ(o.plate.mu_p, 0.3);
   EXPECT_DOUBLE_EQ(o.plate.spring_period_steps, 80.0);
   // Default: the engine's own default period.
-  EXPECT_DOUBLE_EQ(ParseScene("[contact]\nplate_friction = 0.3\n", "d.toml").contact.plate_spring_period_steps,
+  EXPECT_DOUBLE_EQ(ParseScene(test::WithHopperKind("[contact]\nplate_friction = 0.3\n"), "d.toml").contact.plate_spring_period_steps,
                    PlateFriction{}.spring_period_steps);
   EXPECT_EQ(ErrorOf("[contact]\nplate_spring_period_steps = 5\n"),
             "s.toml:2: contact.plate_spring_period_steps = 5 violates 10 <= plate_spring_period_steps <= 1e6 (below 10 "
@@ -138,7 +138,7 @@ TEST(SceneParse, GrainsSceneFromInlineTablesAndCsv) {
     f << "x_mm,y_mm\n0,0\n1,abc\n";
   }
   try {
-    ParseScene("[scene]\nkind = \"grains\"\ngrains_file = \"" + (dir / "bad.csv") + "\"\n", "t.toml");
+    ParseScene(test::WithHopperKind("[scene]\nkind = \"grains\"\ngrains_file = \"" + (dir / "bad.csv") + "\"\n"), "t.toml");
     FAIL() << "no error";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("bad.csv:3: column \"y_mm\": \"abc\" is not a finite number"), std::string::npos)

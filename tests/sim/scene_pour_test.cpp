@@ -87,10 +87,10 @@ TEST(ScenePour, Psi6IsLowInARandomGas) {
 
 // A small, soft hopper (about 100 grains) with ±0.5 % diameters.
 Scene SmallHopper(const std::string& method, std::uint64_t seed) {
-  return ParseScene(fmt::format("[geometry]\noutlet_mm = 8\nbaffle_length_d = 3\nheight_mm = 70\nfill_height_mm = 45\n"
+  return ParseScene(test::WithHopperKind(fmt::format("[geometry]\noutlet_mm = 8\nbaffle_length_d = 3\nheight_mm = 70\nfill_height_mm = 45\n"
                                 "[grains]\nsize_spread = 0.005\nyoungs_modulus_Pa = 1e8\n[time]\nduration_s = 0.5\n"
                                 "[fill]\nmethod = \"{}\"\nsettle_max_s = 0.3\n[run]\nseed = {}\n",
-                                method, seed),
+                                method, seed)),
                     "small.toml");
 }
 
@@ -230,9 +230,9 @@ class After : public Observer {
 };
 
 TEST(ScenePour, PeriodicReentryKeepsXAndVelocityAndConservesN) {
-  Scene scene = ParseScene("[geometry]\noutlet_mm = 10\nbaffle_length_d = 5\nheight_mm = 100\nfill_height_mm = 60\n"
+  Scene scene = ParseScene(test::WithHopperKind("[geometry]\noutlet_mm = 10\nbaffle_length_d = 5\nheight_mm = 100\nfill_height_mm = 60\n"
                            "[grains]\nyoungs_modulus_Pa = 1e8\n[gravity]\ngravity_m_s2 = 0\n[reinject]\nmode = \"periodic\"\n"
-                           "interval_s = 1e-4\n",
+                           "interval_s = 1e-4\n"),
                            "periodic.toml");
   const SolverOptions options = MakeSolverOptions(scene, 1, false);
   World world;
@@ -265,13 +265,13 @@ TEST(ScenePour, PeriodicReentryKeepsXAndVelocityAndConservesN) {
 }
 
 TEST(ScenePour, SceneKeysAndErrors) {
-  const Scene s = ParseScene("", "defaults.toml");
+  const Scene s = ParseScene(test::WithHopperKind(""), "defaults.toml");
   EXPECT_EQ(s.fill.method, FillMethod::kDeposit);
   EXPECT_EQ(s.reinject.mode, ReinjectMode::kPeriodic);
   EXPECT_DOUBLE_EQ(s.order.interval_s, s.time.sample_interval_s);
   const auto error = [](const std::string& text) {
     try {
-      ParseScene(text, "e.toml");
+      ParseScene(test::WithHopperKind(text), "e.toml");
     } catch (const InputError& e) {
       return std::string(e.what());
     }

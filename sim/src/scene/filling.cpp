@@ -87,6 +87,56 @@ std::int64_t HopperGrainCount(const Scene& scene) {
   return std::max<std::int64_t>(1, std::llround(scene.fill.packing_fraction * g.width_m * (g.fill_height_m - g.baffle_height_m) / area));
 }
 
+namespace {
+
+// Rows of the filling lattice (pitch a = d_max (1 + lattice_gap), rows a √3/2 apart, the first
+// at y = H_b + a/2, alternate rows shifted by a/2): how many grains fit below the top of the box,
+// and the height the top row of N grains reaches.
+struct LatticeRows {
+  std::int64_t capacity = 0;  // grains whose site keeps y + a/2 <= H
+  double top_for_n_m = 0;     // y + a/2 of the row holding grain N
+  std::int64_t per_row = 0;   // sites of the first row (0: narrower than one grain)
+};
+
+LatticeRows CountLatticeRows(const Scene& scene, std::int64_t n) {
+  const HopperGeometry& g = scene.geometry;
+  const double a = scene.grains.MaxDiameter_m() * (1 + scene.fill.lattice_gap);
+  const double row_dy = a * std::sqrt(3.0) / 2;
+  const auto sites_in_row = [&](int row) {
+    const double x0 = a / 2 + (row % 2 ? a / 2 : 0.0);
+    const double last = g.width_m - a / 2 + 1e-12;
+    return last < x0 ? std::int64_t{0} : static_cast<std::int64_t>(std::floor((last - x0) / a)) + 1;
+  };
+  LatticeRows rows;
+  rows.per_row = sites_in_row(0);
+  if (rows.per_row == 0) return rows;
+  std::int64_t placed = 0;
+  for (int row = 0; placed < n || rows.top_for_n_m == 0; ++row) {
+    const double top = g.baffle_height_m + a + row * row_dy;
+    const std::int64_t k = sites_in_row(row);
+    if (top <= g.height_m) rows.capacity += k;
+    if (placed < n && placed + k >= n) rows.top_for_n_m = top;
+    placed += k;
+    if (placed >= n && top > g.height_m) break;
+  }
+  return rows;
+}
+
+// The refusal of a pile that does not fit, at the key that sets N (fill.grains or
+// geometry.fill_height_mm), with how many fit and the height N would need.
+[[noreturn]] void ThrowTooManyGrains(const Scene& scene, std::int64_t n, std::int64_t fit, double needed_height_m,
+                                     const char* how) {
+  const std::string where = scene.fill.grains_where.empty() ? scene.path : scene.fill.grains_where;
+  throw InputError(fmt::format(
+      "{}: {} grains do not fit in the box: {} holds about {} of them below geometry.height_mm = {:.1f}, and {} grains "
+      "need geometry.height_mm >= {:.1f}; {}",
+      where, n, how, fit, MToMm(scene.geometry.height_m), n, MToMm(needed_height_m),
+      scene.fill.grains > 0 ? "lower fill.grains or raise geometry.height_mm"
+                            : "lower geometry.fill_height_mm (or fill.packing_fraction) or raise geometry.height_mm"));
+}
+
+}  // namespace
+
 std::vector<LatticeSite> LatticeFill(const Scene& scene) {
   HOPPER_CHECK(scene.kind == SceneKind::kHopper);
   const HopperGeometry& g = scene.geometry;
@@ -95,6 +145,11 @@ std::vector<LatticeSite> LatticeFill(const Scene& scene) {
   const double row_dy = a * std::sqrt(3.0) / 2;
   const double jitter = scene.fill.jitter * d_max;
   const std::int64_t n = HopperGrainCount(scene);
+  const LatticeRows rows = CountLatticeRows(scene, n);
+  if (rows.per_row == 0)
+    throw InputError(fmt::format("{}: geometry.width_mm = {} is too narrow for one grain of diameter {} mm", scene.path,
+                                 MToMm(g.width_m), MToMm(d_max)));
+  if (rows.capacity < n) ThrowTooManyGrains(scene, n, rows.capacity, rows.top_for_n_m, "the filling lattice");
   std::mt19937_64 rng(scene.seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   std::vector<LatticeSite> sites;
@@ -102,21 +157,12 @@ std::vector<LatticeSite> LatticeFill(const Scene& scene) {
   for (int row = 0; static_cast<std::int64_t>(sites.size()) < n; ++row) {
     const double y = g.baffle_height_m + a / 2 + row * row_dy;
     const double x0 = a / 2 + (row % 2 ? a / 2 : 0.0);
-    const std::size_t before = sites.size();
     for (double x = x0; x <= g.width_m - a / 2 + 1e-12 && static_cast<std::int64_t>(sites.size()) < n; x += a) {
       // Jitter uniform in a disc of radius `jitter`, so neighbours keep a gap >= a − 2 jitter − d_max > 0.
       const double rho = jitter * std::sqrt(unit(rng)), phi = 2 * kPi * unit(rng);
       const double diameter = scene.grains.diameter_m * (1 + scene.grains.size_spread * (2 * unit(rng) - 1));
       sites.push_back({x + rho * std::cos(phi), y + rho * std::sin(phi), 0.5 * diameter});
     }
-    if (sites.size() == before)
-      throw InputError(fmt::format("{}: geometry.width_mm = {} is too narrow for one grain of diameter {} mm", scene.path,
-                                   MToMm(g.width_m), MToMm(d_max)));
-    if (y + a / 2 > g.height_m)
-      throw InputError(fmt::format(
-          "{}: {} grains need a filling lattice up to y = {:.1f} mm, above geometry.height_mm = {:.1f}; lower "
-          "geometry.fill_height_mm (or fill.grains, fill.lattice_gap) or raise geometry.height_mm",
-          scene.path, n, MToMm(y + a / 2), MToMm(g.height_m)));
   }
   return sites;
 }
@@ -275,10 +321,13 @@ std::vector<LatticeSite> DepositFill(const Scene& scene) {
     std::uniform_real_distribution<double> pick_x(r, g.width_m - r);
     const double x = pick_x(rng);
     sites.push_back(pile.Drop(x, r, rng));
-    if (sites.back().y_m + r > g.height_m)
-      throw InputError(fmt::format("{}: the deposited pile of {} grains rises above geometry.height_mm = {:.1f}; lower "
-                                   "geometry.fill_height_mm (or fill.grains) or raise geometry.height_mm",
-                                   scene.path, diameters.size(), MToMm(g.height_m)));
+    if (sites.back().y_m + r > g.height_m) {
+      // The pile so far (sites.size() − 1 grains below the top) scales to the height N need.
+      const auto fit = static_cast<std::int64_t>(sites.size()) - 1;
+      const auto n = static_cast<std::int64_t>(diameters.size());
+      const double needed = g.baffle_height_m + (g.height_m - g.baffle_height_m) * static_cast<double>(n) / std::max<double>(1, fit);
+      ThrowTooManyGrains(scene, n, fit, needed, "the deposited pile");
+    }
   }
   return sites;
 }
@@ -400,7 +449,7 @@ Particles Pour(const Scene& scene, const SolverOptions& options, FillReport* rep
       throw InputError(fmt::format(
           "{}: the poured pile fills the insertion band (y > {:.1f} mm) with {} of {} grains created; raise "
           "geometry.height_mm or fill.pour_band_d, lower geometry.fill_height_mm (or fill.grains), or use fill.method = \"deposit\"",
-          scene.path, MToMm(band_lo), next, diameters.size()));
+          scene.fill.grains_where.empty() ? scene.path : scene.fill.grains_where, MToMm(band_lo), next, diameters.size()));
     world.walls = HopperWalls(scene, /*outlet_closed=*/true, /*lid=*/true);
     Solver solver(std::move(world), options);
     const StepStatus status = solver.Run(batch_steps);
@@ -415,7 +464,8 @@ Particles Pour(const Scene& scene, const SolverOptions& options, FillReport* rep
   // The last batch still falls from the band to the pile: settle at least that free-fall time.
   world.walls = HopperWalls(scene, /*outlet_closed=*/true, /*lid=*/true);
   Solver solver(std::move(world), options);
-  Settle(scene, solver, fall_time(band_lo - g.baffle_height_m), report);
+  report->settle_min_s = fall_time(band_lo - g.baffle_height_m);
+  Settle(scene, solver, report->settle_min_s, report);
   report->settle_time_s = report->pour_time_s + solver.time_s();
   report->settle_steps += solver.step();
   return solver.particles();
@@ -438,18 +488,23 @@ World FillHopper(const Scene& scene, const SolverOptions& options, FillReport* r
       world.walls = HopperWalls(scene, /*outlet_closed=*/true);
       Solver solver(std::move(world), options);
       double t_min;
-      if (report->method == FillMethod::kLattice) {
+      if (scene.gravity_m_s2 <= 0) {
+        // No gravity: nothing falls or loads the contacts, the pile stays as placed; it is
+        // settled as soon as its rms speed is below the threshold.
+        t_min = 0;
+      } else if (report->method == FillMethod::kLattice) {
         // The top row falls through every lattice gap: allow at least twice that free-fall time
         // before accepting a small rms speed as "settled" (at t = 0 every grain is at rest).
         double lattice_top = scene.geometry.baffle_height_m;
         for (const LatticeSite& s : sites) lattice_top = std::max(lattice_top, s.y_m);
         const double total_gap = (lattice_top - scene.geometry.baffle_height_m) * scene.fill.lattice_gap;
-        t_min = 2 * std::sqrt(2 * total_gap / std::max(scene.gravity_m_s2, 1e-9));
+        t_min = 2 * std::sqrt(2 * total_gap / scene.gravity_m_s2);
       } else {
         // The deposit touches everywhere: two free-fall times over one diameter to load the contacts.
-        t_min = 2 * std::sqrt(2 * scene.grains.diameter_m / std::max(scene.gravity_m_s2, 1e-9));
+        t_min = 2 * std::sqrt(2 * scene.grains.diameter_m / scene.gravity_m_s2);
       }
       Settle(scene, solver, t_min, report);
+      report->settle_min_s = t_min;
       report->settle_time_s = solver.time_s();
       report->settle_steps = solver.step();
       world = World{};
@@ -458,9 +513,17 @@ World FillHopper(const Scene& scene, const SolverOptions& options, FillReport* r
   }
   report->grains = static_cast<std::int64_t>(world.particles.size());
   const double d = scene.grains.diameter_m;
-  if (!skip_settling && !report->settled)
-    LogWarning("{}: the pile did not settle within fill.settle_max_s = {} s (rms speed {:.3g} m/s > {} m/s); opening anyway",
-               scene.path, scene.fill.settle_max_s, report->rms_speed_m_s, scene.fill.settle_speed_m_s);
+  if (!skip_settling && !report->settled) {
+    if (report->rms_speed_m_s >= scene.fill.settle_speed_m_s)
+      LogWarning("{}: the pile did not settle within fill.settle_max_s = {} s (rms speed {:.3g} m/s >= fill.settle_speed_m_s "
+                 "= {} m/s); opening anyway",
+                 scene.path, scene.fill.settle_max_s, report->rms_speed_m_s, scene.fill.settle_speed_m_s);
+    else
+      LogWarning("{}: fill.settle_max_s = {} s ended the settling before its minimum time of {:.3g} s (the time for the "
+                 "top of the pile to fall into place and load the contacts); the rms speed {:.3g} m/s is below "
+                 "fill.settle_speed_m_s = {} m/s, but the pile may not be loaded yet; opening anyway (raise settle_max_s)",
+                 scene.path, scene.fill.settle_max_s, report->settle_min_s, report->rms_speed_m_s, scene.fill.settle_speed_m_s);
+  }
   const bool lid = scene.reinject.mode == ReinjectMode::kPeriodic;
   world.walls = HopperWalls(scene, /*outlet_closed=*/false, lid);
   // Overlaps against the closed floor too (the state the settling ended in).

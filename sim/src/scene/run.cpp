@@ -3,11 +3,15 @@
 #include "sim/scene/run.hpp"
 
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <memory>
+#include <string>
 
 #include "core/error.hpp"
 #include "core/h5.hpp"
@@ -83,6 +87,51 @@ void CheckTimeStep(const Scene& scene, bool allow_large_time_step) {
         "--allow-unsafe-dt",
         scene.time.step_where, scene.time.step_s, scene.time.stable_bound_s, scene.time.impact_speed_m_s, kStepsPerContact,
         scene.time.stable_bound_s * kStepsPerContact / scene.time.auto_steps_per_contact));
+}
+
+double EstimateRunMemoryBytes(const Scene& scene, double duration_s) {
+  const double n = scene.kind == SceneKind::kHopper ? static_cast<double>(HopperGrainCount(scene))
+                                                    : static_cast<double>(scene.explicit_grains.size());
+  const double samples = duration_s / scene.time.sample_interval_s + 2;
+  // Time series (4 doubles a sample) and crossings (time and id, about one per grain per second).
+  const double series = samples * 4 * 8 + n * std::max(1.0, duration_s) * 16;
+  return kRunBaseBytes + n * kRunBytesPerGrain + series;
+}
+
+double AvailableMemoryBytes() {
+  double available = 0;
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  double kb = 0;
+  std::string unit;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:") available = kb * 1024;
+  if (available <= 0) {
+    const long pages = ::sysconf(_SC_AVPHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+    if (pages > 0 && page > 0) available = static_cast<double>(pages) * static_cast<double>(page);
+  }
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");
+  std::string limit;
+  if (cgroup >> limit && limit != "max") {
+    char* end = nullptr;
+    const double bytes = std::strtod(limit.c_str(), &end);
+    if (end != limit.c_str() && bytes > 0 && (available <= 0 || bytes < available)) available = bytes;
+  }
+  return available;
+}
+
+void CheckMemory(const Scene& scene, double duration_s) {
+  const double need = EstimateRunMemoryBytes(scene, duration_s);
+  const double have = AvailableMemoryBytes();
+  if (have <= 0 || need <= have) return;
+  const double n = scene.kind == SceneKind::kHopper ? static_cast<double>(HopperGrainCount(scene))
+                                                    : static_cast<double>(scene.explicit_grains.size());
+  const std::string where = scene.kind == SceneKind::kHopper && !scene.fill.grains_where.empty() ? scene.fill.grains_where : scene.path;
+  throw InputError(fmt::format(
+      "{}: the run needs about {:.3g} GB of memory for {:.4g} grains ({:.0f} bytes a grain), but {:.3g} GB are available "
+      "(MemAvailable, or the cgroup limit); about {:.3g} grains fit: lower the number of grains (fill.grains, or the "
+      "geometry and geometry.fill_height_mm) or run on a larger machine",
+      where, need / 1e9, n, kRunBytesPerGrain, have / 1e9, std::max(0.0, (have - kRunBaseBytes) / kRunBytesPerGrain)));
 }
 
 namespace {
@@ -162,8 +211,12 @@ void Classify(const Scene& scene, RunResult& r) {
 RunResult RunScene(const Scene& scene, const RunOptions& options) {
   RunResult r;
   CheckTimeStep(scene, options.allow_large_time_step);
+  CheckMemory(scene, options.duration_s.value_or(scene.time.duration_s));
   SolverOptions solver_options = MakeSolverOptions(scene, options.threads, options.allow_large_time_step);
   r.dt_s = solver_options.time_step_s;
+  r.stable_bound_s = scene.time.stable_bound_s;
+  r.allow_unsafe_dt = options.allow_large_time_step;
+  r.dt_above_bound = r.dt_s > r.stable_bound_s;
   r.threads = solver_options.threads;
   const double duration_s = options.duration_s.value_or(scene.time.duration_s);
   const std::int64_t steps = std::max<std::int64_t>(1, std::llround(duration_s / r.dt_s));
@@ -303,6 +356,9 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["grains"] = r.grains;
   j["steps"] = r.steps;
   j["dt_s"] = r.dt_s;
+  j["dt_stable_bound_s"] = r.stable_bound_s;
+  j["allow_unsafe_dt"] = r.allow_unsafe_dt;
+  j["dt_above_stable_bound"] = r.dt_above_bound;
   j["simulated_s"] = r.simulated_s;
   j["threads"] = r.threads;
   const bool steady = r.status == "steady";
@@ -431,6 +487,10 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     scalar("wall_s", r.wall_s, "s");
     scalar("particle_steps_per_s", r.particle_steps_per_s, "1/s");
     scalar("dt_s", r.dt_s, "s");
+    scalar("dt_stable_bound_s", r.stable_bound_s, "s");
+    // 1 = run with --allow-unsafe-dt; dt_above_stable_bound: 1 = dt exceeded the engine's bound.
+    H5WriteInts(id, "/results/allow_unsafe_dt", {r.allow_unsafe_dt ? 1 : 0}, {1}, "1");
+    H5WriteInts(id, "/results/dt_above_stable_bound", {r.dt_above_bound ? 1 : 0}, {1}, "1");
     scalar("simulated_s", r.simulated_s, "s");
     scalar("fill_max_overlap_m", r.fill.max_overlap_m, "m");
     H5WriteInts(id, "/results/grains", {r.grains}, {1});

@@ -74,6 +74,7 @@ struct FillReport {
   double settle_time_s = 0;       // simulated time of the whole filling (pouring and settling)
   std::int64_t settle_steps = 0;  // steps of the whole filling
   double rms_speed_m_s = 0;       // at the end of settling
+  double settle_min_s = 0;        // settling time required before a small rms speed counts as settled
   double max_overlap_m = 0;       // after settling, grains and walls
   double max_overlap_d = 0;       // the same as a fraction of the mean diameter d
   double pile_height_m = 0;       // top of the pile (highest grain top) after settling

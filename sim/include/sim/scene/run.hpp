@@ -80,6 +80,9 @@ struct RunResult {
   std::int64_t grains = 0, steps = 0;
   int threads = 0;                       // OpenMP threads of the solver
   double dt_s = 0, simulated_s = 0;
+  double stable_bound_s = 0;             // the engine's stable bound of dt (time.stable_bound_s)
+  bool allow_unsafe_dt = false;          // run with --allow-unsafe-dt (a dt above the bound accepted)
+  bool dt_above_bound = false;           // dt_s > stable_bound_s (only possible with allow_unsafe_dt)
   double mean_grain_mass_kg = 0;
   double kinetic_energy_J = 0;           // at the end
   double mean_kinetic_energy_J = 0;      // over the steady window (hopper, steady only)
@@ -106,6 +109,19 @@ struct RunResult {
 
 // InputError naming time.step_s when dt exceeds the engine's stable bound and it is not allowed.
 void CheckTimeStep(const Scene& scene, bool allow_large_time_step);
+
+// Memory of a run before any allocation: N grains (fill.grains, or from the fill height and
+// packing fraction) times kRunBytesPerGrain (measured peak resident memory of hopper sim per
+// grain, about 2x the 176 B measured, docs/reliability.md) plus the time series and crossings of `duration_s`, and
+// kRunBaseBytes for the program itself.
+inline constexpr double kRunBytesPerGrain = 400.0;
+inline constexpr double kRunBaseBytes = 96e6;
+double EstimateRunMemoryBytes(const Scene& scene, double duration_s);
+// Memory a run may use: MemAvailable of /proc/meminfo (else the available physical pages of
+// sysconf), lowered to the cgroup's memory.max when that is smaller; 0 when unknown.
+double AvailableMemoryBytes();
+// InputError naming the key that sets N when the estimate exceeds the available memory.
+void CheckMemory(const Scene& scene, double duration_s);
 RunResult RunScene(const Scene& scene, const RunOptions& options);
 
 nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Provenance& provenance);

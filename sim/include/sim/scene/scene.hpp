@@ -31,6 +31,9 @@
 namespace hopper::sim {
 
 enum class SceneKind { kHopper, kGrains };
+
+// Upper bound of the simulated time of a run, s (time.duration_s and hopper sim --duration-s).
+inline constexpr double kMaxDuration_s = 1e4;
 const char* ToString(SceneKind kind);
 
 struct HopperGeometry {
@@ -99,6 +102,8 @@ struct FillParams {
   double settle_max_s = 1.0;   // upper bound of the settling time with the outlet closed
   double settle_speed_m_s = 0.01;  // settled when the rms grain speed is below this
   std::int64_t grains = 0;     // explicit N (0 = from fill height and packing fraction)
+  std::string grains_where;    // "file:line: key" of the key that sets N (fill.grains or
+                               // geometry.fill_height_mm), for the messages of the filling
 };
 
 // Where a grain that left re-enters (docs/scene.md "[reinject]", observers.hpp Reinjector):
