@@ -16,3 +16,8 @@ hopper_add_test(checkpoint_state_test SOURCES checkpoint_state_test.cpp LIBS hop
 hopper_add_test(checkpoint_test SOURCES checkpoint_test.cpp LIBS hopperflow::sim LABELS slow)
 hopper_test_needs_hopper(checkpoint_test)
 hopper_add_test(scene_pour_test SOURCES scene_pour_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(scene_reliability_test SOURCES scene_reliability_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_test_needs_hopper(scene_reliability_test)
+# The stability suite (ctest -L stability): hard cases, each cut to the shortest run that shows it.
+hopper_add_test(stability_test SOURCES stability_test.cpp LIBS hopperflow::sim LABELS stability TIMEOUT 300)
+hopper_test_needs_hopper(stability_test)
