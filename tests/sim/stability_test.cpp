@@ -6,7 +6,7 @@
 //   a 5 m/s grain at a baffle tip and into a corner: rebound ≤ the incoming energy, overlap bounded;
 //   a dense crystal under 100 m/s²: it holds its lattice, overlap bounded by the Hertz estimate;
 //   a polydisperse pile 1:3 draining: the run ends with a flow status, overlap bounded;
-//   an arch that clogs, then is broken by the re-injected grains landing on it;
+//   a clog, then broken by a re-injected grain landing on it: counted, not reported "clogged";
 //   re-injection at the largest Q a box allows (W_B = 0: free fall): N conserved, no grain lost;
 //   e = 1 in a closed box: the energy drift over 10⁶ steps bounded;
 //   dt beyond the stable bound with --allow-unsafe-dt: detected within a few steps, exit 3.
@@ -251,6 +251,35 @@ TEST(Stability, PolydispersePileOneToThreeDrains) {
   EXPECT_TRUE(status == "steady" || status == "not_steady" || status == "too_short" || status == "clogged") << status;
   EXPECT_LT(j["max_overlap_d"].get<double>(), 0.02) << "overlap in mean diameters";
   EXPECT_GT(j["net_crossings"].get<double>(), 0) << "it drained";
+}
+
+TEST(Stability, ClogThenBrokenByAReinjectedGrain) {
+  // Without gravity a grain A resting just above the outlet is a clog (grains above the outlet,
+  // none passing for no_flow_s = 20 ms); grain B, moving down at 1 m/s as a re-injected grain
+  // does, hits it at t ≈ 52 ms and pushes it through: the clog is broken, the counting must go
+  // on (both grains pass, A is re-injected at the top) and the run must not end "clogged".
+  const Scene scene = ParseScene(
+      "[scene]\nkind = \"hopper\"\n[geometry]\noutlet_mm = 10\nbaffle_length_mm = 5\nheight_mm = 100\nfill_height_mm = 60\n"
+      "[gravity]\ngravity_m_s2 = 0\n[grains]\nyoungs_modulus_Pa = 1e8\n[contact]\nrestitution = 0.1\n[reinject]\nmode = \"periodic\"\n"
+      "[clogging]\nno_flow_s = 0.02\nstop_on_clog = false\n",
+      "arch.toml");
+  World world;
+  world.particles.Add(0.010, 0.026, 1e-3, scene.grains.density_kg_m3);              // A, at rest above the outlet
+  world.particles.Add(0.010, 0.080, 1e-3, scene.grains.density_kg_m3, 0.0, -1.0);   // B, arriving
+  world.walls = HopperWalls(scene, /*outlet_closed=*/false, /*lid=*/true);
+  const SolverOptions o = MakeSolverOptions(scene, 1, false);
+  Solver solver(std::move(world), o);
+  FlowCounter counter(scene, o.time_step_s);
+  Reinjector reinjector(scene, o.time_step_s);
+  solver.AddObserver(&counter);
+  solver.AddObserver(&reinjector);
+  ASSERT_TRUE(solver.Run(std::llround(0.12 / o.time_step_s)).ok());
+  EXPECT_EQ(counter.clogs_broken(), 1) << "the clog at t = 20 ms, broken at 52 ms";
+  EXPECT_FALSE(counter.clogged());
+  int net = 0;
+  for (const Crossing& c : counter.crossings()) net += c.sign;
+  EXPECT_EQ(net, 2) << "A and B passed after the clog";
+  EXPECT_EQ(reinjector.reinjected(), 2) << "both went round once (below y = 0 at t ≈ 100 and 113 ms)";
 }
 
 TEST(Stability, ReinjectionAtTheLargestFlowABoxAllows) {

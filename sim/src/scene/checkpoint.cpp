@@ -160,6 +160,7 @@ class CheckpointAccess {
                {c.start_time_s_, c.last_down_s_, c.clog_time_s_, c.clog_detected_s_, c.max_overlap_m_, c.net_});
     PutInts(f, g + "steps", {c.check_every_, c.sample_every_});
     PutInt(f, g + "clogged", c.clogged_ ? 1 : 0);
+    PutInt(f, g + "clogs_broken", c.clogs_broken_);
     PutInt(f, g + "arch/found", c.arch_.found ? 1 : 0);
     PutInts(f, g + "arch/ids", ToInts(c.arch_.ids));
     PutDoubles(f, g + "arch/x_m", c.arch_.x_m);
@@ -191,6 +192,7 @@ class CheckpointAccess {
     c->start_time_s_ = v[0], c->last_down_s_ = v[1], c->clog_time_s_ = v[2], c->clog_detected_s_ = v[3],
     c->max_overlap_m_ = v[4], c->net_ = v[5];
     c->clogged_ = GetInt(f, g + "clogged") != 0;
+    c->clogs_broken_ = H5Exists(f, g + "clogs_broken") ? GetInt(f, g + "clogs_broken") : 0;  // older checkpoints: none
     c->arch_.found = GetInt(f, g + "arch/found") != 0;
     c->arch_.ids = FromInts<std::uint32_t>(f, g + "arch/ids");
     c->arch_.x_m = H5ReadDoubles(f, g + "arch/x_m");

@@ -101,7 +101,9 @@ void FlowCounter::Sample(Solver& solver) {
 
 void FlowCounter::AfterStep(Solver& solver) {
   const std::int64_t step = solver.step();
-  if (step % check_every_ == 0 && !clogged_) {
+  // Counting goes on after a clog (stop_on_clog = false): an arch that breaks (a re-injected
+  // grain landing on it) lets grains pass again, and the run must see that.
+  if (step % check_every_ == 0) {
     const Particles& p = solver.particles();
     const double line = scene_.geometry.baffle_height_m;
     const double jump = scene_.grains.diameter_m;
@@ -118,6 +120,12 @@ void FlowCounter::AfterStep(Solver& solver) {
           crossings_.push_back({t, +1});
           net_ += 1;
           last_down_s_ = t;
+          if (clogged_) {
+            clogged_ = false;
+            ++clogs_broken_;
+            LogInfo("{}: the arch of the clog at t = {:.4f} s broke: a grain passed the outlet at t = {:.4f} s", scene_.path,
+                    clog_time_s_, t);
+          }
         } else if (prev < line && y >= line) {
           crossings_.push_back({t, -1});
           net_ -= 1;
@@ -130,7 +138,7 @@ void FlowCounter::AfterStep(Solver& solver) {
     for (std::size_t k = 0; k < next_near_ids_.size(); ++k) previous_y_[next_near_ids_[k]] = next_near_y_[k];
     near_ids_.swap(next_near_ids_);
     max_overlap_m_ = std::max(max_overlap_m_, solver.max_overlap_m());
-    if (t - last_down_s_ >= scene_.clog.no_flow_s) {
+    if (!clogged_ && t - last_down_s_ >= scene_.clog.no_flow_s) {
       const HopperGeometry& g = scene_.geometry;
       bool grains_above = false;
       for (std::size_t i = 0; i < p.size() && !grains_above; ++i)

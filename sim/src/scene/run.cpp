@@ -195,6 +195,10 @@ void Classify(const Scene& scene, RunResult& r) {
     r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
     r.status = ToString(r.flow.status);
     r.message = r.flow.message;
+    if (r.clogs_broken > 0)
+      r.message += fmt::format("{}the flow stopped for clogging.no_flow_s = {} s and resumed {} time(s) (an arch broke, the last "
+                               "clog at t = {:.4f} s); Q and its error include those pauses",
+                               r.message.empty() ? "" : "; ", scene.clog.no_flow_s, r.clogs_broken, r.clog_time_s);
     if (r.flow.status == FlowStatus::kSteady) {
       double sum = 0;
       int count = 0;
@@ -335,6 +339,7 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.reinjected = reinjector->reinjected();
     r.reinjection_failures = reinjector->failures();
     r.clogged = counter->clogged();
+    r.clogs_broken = counter->clogs_broken();
     r.clog_time_s = counter->clog_time_s();
     r.clog_detected_s = counter->clog_detected_s();
     r.arch = counter->arch();
@@ -385,6 +390,7 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["net_crossings"] = r.flow.net_crossings;
   j["drift_z"] = r.flow.drift_z;
   j["clogged"] = r.clogged;
+  j["clogs_broken"] = r.clogs_broken;
   if (r.clogged) {
     j["clog_time_s"] = r.clog_time_s;
     j["clog_detected_s"] = r.clog_detected_s;
@@ -496,6 +502,7 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     H5WriteInts(id, "/results/grains", {r.grains}, {1});
     H5WriteInts(id, "/results/steps", {r.steps}, {1});
     H5WriteInts(id, "/results/reinjected", {r.reinjected}, {1});
+    H5WriteInts(id, "/results/clogs_broken", {r.clogs_broken}, {1});
     const std::size_t n = r.samples.size();
     std::vector<double> t(n), c(n), ke(n), ov(n);
     for (std::size_t i = 0; i < n; ++i) t[i] = r.samples[i].time_s, c[i] = r.samples[i].cumulative,

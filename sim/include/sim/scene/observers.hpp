@@ -92,6 +92,9 @@ class FlowCounter : public Observer {
   double clog_time_s() const { return clog_time_s_; }          // when the last grain passed
   double clog_detected_s() const { return clog_detected_s_; }  // when the no-flow time was reached
   const Arch& arch() const { return arch_; }
+  // Clogs whose arch broke again (flow resumed after no_flow_s without a crossing; only with
+  // clogging.stop_on_clog = false): clogged() is then false, clog_time_s() that of the last one.
+  std::int64_t clogs_broken() const { return clogs_broken_; }
   double max_overlap_m() const { return max_overlap_m_; }      // over every check of the run
 
  private:
@@ -109,6 +112,7 @@ class FlowCounter : public Observer {
   double start_time_s_ = 0, last_down_s_ = 0;
   bool clogged_ = false;
   double clog_time_s_ = 0, clog_detected_s_ = 0;
+  std::int64_t clogs_broken_ = 0;
   double max_overlap_m_ = 0;
   double net_ = 0;
   Arch arch_;

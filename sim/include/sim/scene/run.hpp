@@ -75,6 +75,7 @@ struct RunResult {
   FillReport fill;
   FlowRateEstimate flow;
   bool clogged = false;
+  std::int64_t clogs_broken = 0;         // clogs whose arch broke again (stop_on_clog = false)
   double clog_time_s = 0, clog_detected_s = 0;
   Arch arch;
   std::int64_t grains = 0, steps = 0;
