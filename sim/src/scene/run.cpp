@@ -3,11 +3,15 @@
 #include "sim/scene/run.hpp"
 
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <memory>
+#include <string>
 
 #include "core/error.hpp"
 #include "core/flow_result.hpp"
@@ -86,6 +90,51 @@ void CheckTimeStep(const Scene& scene, bool allow_large_time_step) {
         scene.time.stable_bound_s * kStepsPerContact / scene.time.auto_steps_per_contact));
 }
 
+double EstimateRunMemoryBytes(const Scene& scene, double duration_s) {
+  const double n = scene.kind == SceneKind::kHopper ? static_cast<double>(HopperGrainCount(scene))
+                                                    : static_cast<double>(scene.explicit_grains.size());
+  const double samples = duration_s / scene.time.sample_interval_s + 2;
+  // Time series (4 doubles a sample) and crossings (time and id, about one per grain per second).
+  const double series = samples * 4 * 8 + n * std::max(1.0, duration_s) * 16;
+  return kRunBaseBytes + n * kRunBytesPerGrain + series;
+}
+
+double AvailableMemoryBytes() {
+  double available = 0;
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  double kb = 0;
+  std::string unit;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:") available = kb * 1024;
+  if (available <= 0) {
+    const long pages = ::sysconf(_SC_AVPHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+    if (pages > 0 && page > 0) available = static_cast<double>(pages) * static_cast<double>(page);
+  }
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");
+  std::string limit;
+  if (cgroup >> limit && limit != "max") {
+    char* end = nullptr;
+    const double bytes = std::strtod(limit.c_str(), &end);
+    if (end != limit.c_str() && bytes > 0 && (available <= 0 || bytes < available)) available = bytes;
+  }
+  return available;
+}
+
+void CheckMemory(const Scene& scene, double duration_s) {
+  const double need = EstimateRunMemoryBytes(scene, duration_s);
+  const double have = AvailableMemoryBytes();
+  if (have <= 0 || need <= have) return;
+  const double n = scene.kind == SceneKind::kHopper ? static_cast<double>(HopperGrainCount(scene))
+                                                    : static_cast<double>(scene.explicit_grains.size());
+  const std::string where = scene.kind == SceneKind::kHopper && !scene.fill.grains_where.empty() ? scene.fill.grains_where : scene.path;
+  throw InputError(fmt::format(
+      "{}: the run needs about {:.3g} GB of memory for {:.4g} grains ({:.0f} bytes a grain), but {:.3g} GB are available "
+      "(MemAvailable, or the cgroup limit); about {:.3g} grains fit: lower the number of grains (fill.grains, or the "
+      "geometry and geometry.fill_height_mm) or run on a larger machine",
+      where, need / 1e9, n, kRunBytesPerGrain, have / 1e9, std::max(0.0, (have - kRunBaseBytes) / kRunBytesPerGrain)));
+}
+
 namespace {
 
 // The world of the flow phase: filled and settled (hopper), the explicit grains (grains scene),
@@ -147,6 +196,10 @@ void Classify(const Scene& scene, RunResult& r) {
     r.flow = EstimateFlowRate(r.crossings, 0.0, r.simulated_s, scene.time.sample_interval_s, scene.time.warmup_min_s);
     r.status = r.flow.status;
     r.message = r.flow.message;
+    if (r.clogs_broken > 0)
+      r.message += fmt::format("{}the flow stopped for clogging.no_flow_s = {} s and resumed {} time(s) (an arch broke, the last "
+                               "clog at t = {:.4f} s); Q and its error include those pauses",
+                               r.message.empty() ? "" : "; ", scene.clog.no_flow_s, r.clogs_broken, r.clog_time_s);
     if (r.flow.status == FlowStatus::kSteady) {
       double sum = 0;
       int count = 0;
@@ -163,8 +216,12 @@ void Classify(const Scene& scene, RunResult& r) {
 RunResult RunScene(const Scene& scene, const RunOptions& options) {
   RunResult r;
   CheckTimeStep(scene, options.allow_large_time_step);
+  CheckMemory(scene, options.duration_s.value_or(scene.time.duration_s));
   SolverOptions solver_options = MakeSolverOptions(scene, options.threads, options.allow_large_time_step);
   r.dt_s = solver_options.time_step_s;
+  r.stable_bound_s = scene.time.stable_bound_s;
+  r.allow_unsafe_dt = options.allow_large_time_step;
+  r.dt_above_bound = r.dt_s > r.stable_bound_s;
   r.threads = solver_options.threads;
   const double duration_s = options.duration_s.value_or(scene.time.duration_s);
   const std::int64_t steps = std::max<std::int64_t>(1, std::llround(duration_s / r.dt_s));
@@ -283,6 +340,7 @@ RunResult RunScene(const Scene& scene, const RunOptions& options) {
     r.reinjected = reinjector->reinjected();
     r.reinjection_failures = reinjector->failures();
     r.clogged = counter->clogged();
+    r.clogs_broken = counter->clogs_broken();
     r.clog_time_s = counter->clog_time_s();
     r.clog_detected_s = counter->clog_detected_s();
     r.arch = counter->arch();
@@ -319,6 +377,9 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["grains"] = r.grains;
   j["steps"] = r.steps;
   j["dt_s"] = r.dt_s;
+  j["dt_stable_bound_s"] = r.stable_bound_s;
+  j["allow_unsafe_dt"] = r.allow_unsafe_dt;
+  j["dt_above_stable_bound"] = r.dt_above_bound;
   j["simulated_s"] = r.simulated_s;
   j["threads"] = r.threads;
   // status, Q, σ_Q, its method and dof, the 95 % interval, the window: the schema's block.
@@ -342,6 +403,7 @@ nlohmann::json ResultsToJson(const Scene& scene, const RunResult& r, const Prove
   j["net_crossings"] = r.flow.net_crossings;
   j["drift_z"] = r.flow.drift_z;
   j["clogged"] = r.clogged;
+  j["clogs_broken"] = r.clogs_broken;
   if (r.clogged) {
     j["clog_time_s"] = r.clog_time_s;
     j["clog_detected_s"] = r.clog_detected_s;
@@ -440,11 +502,16 @@ void WriteResultsH5(const std::string& path, const Scene& scene, const RunResult
     scalar("wall_s", r.wall_s, "s");
     scalar("particle_steps_per_s", r.particle_steps_per_s, "1/s");
     scalar("dt_s", r.dt_s, "s");
+    scalar("dt_stable_bound_s", r.stable_bound_s, "s");
+    // 1 = run with --allow-unsafe-dt; dt_above_stable_bound: 1 = dt exceeded the engine's bound.
+    H5WriteInts(id, "/results/allow_unsafe_dt", {r.allow_unsafe_dt ? 1 : 0}, {1}, "1");
+    H5WriteInts(id, "/results/dt_above_stable_bound", {r.dt_above_bound ? 1 : 0}, {1}, "1");
     scalar("simulated_s", r.simulated_s, "s");
     scalar("fill_max_overlap_m", r.fill.max_overlap_m, "m");
     H5WriteInts(id, "/results/grains", {r.grains}, {1});
     H5WriteInts(id, "/results/steps", {r.steps}, {1});
     H5WriteInts(id, "/results/reinjected", {r.reinjected}, {1});
+    H5WriteInts(id, "/results/clogs_broken", {r.clogs_broken}, {1});
     const std::size_t n = r.samples.size();
     std::vector<double> t(n), c(n), ke(n), ov(n);
     for (std::size_t i = 0; i < n; ++i) t[i] = r.samples[i].time_s, c[i] = r.samples[i].cumulative,
