@@ -1,7 +1,10 @@
 // Material mixing, Hertz contact duration and the time-step rule (see sim/material.hpp).
 #include "sim/material.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
+#include <mutex>
 
 #include <fmt/format.h>
 #include <gsl/gsl_errno.h>
@@ -87,9 +90,14 @@ double RestitutionFromDamping(double d) {
 
 double HertzRestitutionOfBeta(double beta) { return RestitutionFromDamping(-2.0 * kSqrtFiveSixths * beta); }
 
-double HertzBetaForRestitution(double restitution) {
-  HOPPER_CHECK(restitution > 0.0 && restitution <= 1.0) << "e = " << restitution;
-  if (restitution >= 1.0) return 0.0;
+namespace {
+
+double LinearSpringBeta(double restitution) {
+  const double l = std::log(restitution);
+  return l / std::sqrt(l * l + kKernelPi * kKernelPi);
+}
+
+double SolveHertzBeta(double restitution) {
   struct Target {
     double e;
   } target{restitution};
@@ -98,7 +106,7 @@ double HertzBetaForRestitution(double restitution) {
   f.params = &target;
   // e(β) decreases monotonically from 1 at β = 0. The linear-spring β is not enough damping for
   // Hertz (it rebounds with more than e), so start the bracket there and widen it until e(lo) < e.
-  double lo = DampingBeta(restitution), hi = 0.0;
+  double lo = LinearSpringBeta(restitution), hi = 0.0;
   for (int it = 0; it < 60 && HertzRestitutionOfBeta(lo) >= restitution; ++it) lo *= 1.5;
   gsl_root_fsolver* solver = gsl_root_fsolver_alloc(gsl_root_fsolver_brent);
   gsl_root_fsolver_set(solver, &f, lo, hi);
@@ -113,6 +121,24 @@ double HertzBetaForRestitution(double restitution) {
   return beta;
 }
 
+}  // namespace
+
+double HertzBetaForRestitution(double restitution) {
+  HOPPER_CHECK(restitution > 0.0 && restitution <= 1.0) << "e = " << restitution;
+  if (restitution >= 1.0) return 0.0;
+  static std::mutex mutex;
+  static std::map<double, double> solved;  // e → β
+  std::lock_guard<std::mutex> lock(mutex);
+  auto it = solved.find(restitution);
+  if (it == solved.end()) it = solved.emplace(restitution, SolveHertzBeta(restitution)).first;
+  return it->second;
+}
+
+double DampingBeta(double restitution, RestitutionMapping mapping) {
+  return mapping == RestitutionMapping::kHertzExact ? HertzBetaForRestitution(restitution)
+                                                    : LinearSpringBeta(restitution);
+}
+
 HertzMindlinParams FromMaterials(const Material& a, const Material& b, double restitution, double mu,
                                  RestitutionMapping mapping) {
   HertzMindlinParams p;
@@ -122,8 +148,7 @@ HertzMindlinParams FromMaterials(const Material& a, const Material& b, double re
                        2.0 * (2.0 - b.poisson_ratio) * (1.0 + b.poisson_ratio) / b.youngs_modulus_Pa;
   p.e_star_Pa = 1.0 / inv_e;
   p.g_star_Pa = 1.0 / inv_g;
-  p.beta = mapping == RestitutionMapping::kHertzExact ? HertzBetaForRestitution(restitution)
-                                                      : DampingBeta(restitution);
+  p.beta = DampingBeta(restitution, mapping);
   p.mu = mu;
   p.restitution = restitution;
   p.tangential_ratio = std::sqrt(4.0 * p.g_star_Pa / p.e_star_Pa);
@@ -146,8 +171,35 @@ double HertzContactTime_s(const HertzMindlinParams& p, double r_star_m, double m
   return kHertzDurationConstant * HertzMaxOverlap_m(p, r_star_m, m_star_kg, impact_speed_m_s) / impact_speed_m_s;
 }
 
-double StableTimeStep_s(const HertzMindlinParams& p, double r_min_m, double m_min_kg, double impact_speed_m_s) {
-  return HertzContactTime_s(p, 0.5 * r_min_m, 0.5 * m_min_kg, impact_speed_m_s) / kStepsPerContact;
+double DampedStabilityLimit(double zeta) { return 2.0 * (std::sqrt(1.0 + zeta * zeta) - zeta); }
+
+namespace {
+
+// The bound of one kind of contact (see material.hpp), for steps_per_contact steps per contact.
+double ContactStepBound_s(const HertzMindlinParams& p, double r_star_m, double m_star_kg, double v, bool tangential,
+                          double steps_per_contact) {
+  const double resolution = HertzContactTime_s(p, r_star_m, m_star_kg, v) / steps_per_contact;
+  const double delta_max = HertzMaxOverlap_m(p, r_star_m, m_star_kg, v);
+  const double omega_n = std::sqrt(2.0 * p.e_star_Pa * std::sqrt(r_star_m * delta_max) / m_star_kg);
+  const double zeta_n = -kSqrtFiveSixths * p.beta;
+  double omega_dt = DampedStabilityLimit(zeta_n) / omega_n;
+  if (tangential) {
+    const double sqrt_seven_halves = std::sqrt(3.5);  // m_t = 2/7 m*
+    omega_dt = std::min(omega_dt, DampedStabilityLimit(sqrt_seven_halves * zeta_n) /
+                                      (p.tangential_ratio * sqrt_seven_halves * omega_n));
+  }
+  const double stability = kDampedStabilityFraction * omega_dt * (kStepsPerContact / steps_per_contact);
+  return std::min(resolution, stability);
+}
+
+}  // namespace
+
+double StableTimeStep_s(const HertzMindlinParams& gg, const HertzMindlinParams* gw, double r_min_m, double m_min_kg,
+                        double impact_speed_m_s, bool tangential, double steps_per_contact) {
+  double dt = ContactStepBound_s(gg, 0.5 * r_min_m, 0.5 * m_min_kg, impact_speed_m_s, tangential, steps_per_contact);
+  if (gw != nullptr)
+    dt = std::min(dt, ContactStepBound_s(*gw, r_min_m, m_min_kg, impact_speed_m_s, tangential, steps_per_contact));
+  return dt;
 }
 
 bool ValidateMaterial(const Material& m, const std::string& name, std::string* why) {

@@ -1,17 +1,24 @@
-// The registry of contact models: keyword → model, documentation section and test suite.
+// The registry of contact models: keyword → law, documentation section and test suite, all
+// taken from the laws registered in ContactLaws (model_registry.hpp).
 #include "sim/contact/model_registry.hpp"
 
 namespace hopper::sim {
 
+namespace {
+
+template <std::size_t... I>
+std::vector<ContactModelInfo> MakeRegistry(std::index_sequence<I...>) {
+  return {ContactModelInfo{static_cast<ContactModelKind>(I), std::tuple_element_t<I, ContactLaws>::kKeyword,
+                           std::tuple_element_t<I, ContactLaws>::kDescription,
+                           std::tuple_element_t<I, ContactLaws>::kDocSection,
+                           std::tuple_element_t<I, ContactLaws>::kTestName}...};
+}
+
+}  // namespace
+
 const std::vector<ContactModelInfo>& ContactModelRegistry() {
-  static const std::vector<ContactModelInfo> kRegistry = {
-      {ContactModelKind::kHertzMindlin, "hertz_mindlin",
-       "Hertz normal + viscous damping from e; Mindlin tangential spring with Cundall-Strack history, Coulomb cap",
-       "Contact law", "ContactKernel"},
-      {ContactModelKind::kHertzFrictionless, "hertz_frictionless",
-       "Hertz normal + viscous damping from e; no tangential force (mu = 0), no rotation", "Contact law",
-       "ContactKernel"},
-  };
+  static const std::vector<ContactModelInfo> kRegistry =
+      MakeRegistry(std::make_index_sequence<std::tuple_size_v<ContactLaws>>{});
   return kRegistry;
 }
 
@@ -39,13 +46,13 @@ std::string ContactModelNames() {
   return s;
 }
 
+ContactModelKind EffectiveContactModel(ContactModelKind requested, double friction, double wall_friction) {
+  return friction == 0.0 && wall_friction == 0.0 ? ContactModelKind::kHertzFrictionless : requested;
+}
+
 ContactForce EvaluateContactModel(ContactModelKind kind, const HertzMindlinParams& p, const PairGeometry& g,
                                   double dt_s, double* spring_m) {
-  switch (kind) {
-    case ContactModelKind::kHertzMindlin: return HertzMindlinForce(p, g, dt_s, spring_m);
-    case ContactModelKind::kHertzFrictionless: return HertzNormalForce(p, g);
-  }
-  return {};
+  return VisitContactLaw(kind, [&](auto law) { return decltype(law)::Evaluate(p, g, dt_s, spring_m); });
 }
 
 }  // namespace hopper::sim

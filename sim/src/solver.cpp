@@ -11,10 +11,10 @@
 //     adds after a barrier in thread order. The summation order is fixed: bit-identical results
 //     for the same inputs and thread count.
 // A step on each thread: kick + drift of the own chunk | barrier | rebuild by thread 0 if needed
-// (two more barriers) | per block of 256 grains: pass A (branch-free pair kernel, AVX-512 where
-// the build allows, into the thread's L1-resident block buffers) and pass B (scatter, walls,
-// plate; then the second half kick of the block's grains that no lower thread's spill reaches) |
-// barrier | spills of lower threads + the remaining half kicks. Steps(n) runs n such steps in
+// (two more barriers) | per block of 256 grains: pass A (the branch-free law on every listed pair,
+// sim/src/pair_forces.hpp, into the thread's L1-resident block buffers) and pass B (scatter,
+// walls, plate; then the second half kick of the block's grains that no lower thread's spill
+// reaches) | barrier | spills of lower threads + the remaining half kicks (ForcesOnChunk). Steps(n) runs n such steps in
 // one OpenMP parallel region; after each, thread 0 alone checks the results and runs the
 // observers between two barriers (StepBarrier: a spinning barrier, see there why).
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i. Swapping the roles of i and j
@@ -29,6 +29,7 @@
 #include <exception>
 #include <limits>
 #include <thread>
+#include <tuple>
 #include <type_traits>
 #include <utility>
 #include <variant>
@@ -38,7 +39,7 @@
 
 #include "core/error.hpp"
 #include "core/log.hpp"
-#include "pair_forces_avx512.hpp"
+#include "pair_forces.hpp"
 
 namespace hopper::sim {
 
@@ -96,21 +97,17 @@ bool SolverOptions::Validate(std::string* why) const {
 
 namespace {
 
-// Contact laws selected once per run (STYLE.md §2). Each names whether it has a tangential
-// force (and hence rotation and history) and evaluates the shared header kernel.
-struct HertzMindlinLaw {
-  static constexpr bool kTangential = true;
-  static ContactForce Evaluate(const HertzMindlinParams& p, const PairGeometry& g, double dt, double* spring) {
-    return HertzMindlinForce(p, g, dt, spring);
-  }
+// The registered laws as a variant (model_registry.hpp), selected once per run.
+template <typename Tuple>
+struct VariantOf;
+template <typename... Laws>
+struct VariantOf<std::tuple<Laws...>> {
+  using type = std::variant<Laws...>;
 };
-struct HertzFrictionlessLaw {
-  static constexpr bool kTangential = false;
-  static ContactForce Evaluate(const HertzMindlinParams& p, const PairGeometry& g, double, double*) {
-    return HertzNormalForce(p, g);
-  }
-};
-using ContactLaw = std::variant<HertzMindlinLaw, HertzFrictionlessLaw>;
+using ContactLaw = VariantOf<ContactLaws>::type;
+ContactLaw MakeContactLaw(ContactModelKind kind) {
+  return VisitContactLaw(kind, [](auto law) { return ContactLaw(law); });
+}
 
 template <bool B>
 using Flag = std::integral_constant<bool, B>;
@@ -191,6 +188,8 @@ void RunOnThreads(int threads, Job& job) {
 
 struct Solver::Impl {
   ContactLaw law;
+  bool tangential = true;    // the law has a tangential force (and so rotation and history)
+  bool simd_pairs = false;   // pass A in SIMD batches (PairForces<SimdPairs>)
   HertzMindlinParams grain_grain, grain_wall;
   bool mono = true;          // one radius and one mass for every grain
   double mono_r_star = 0.0, mono_m_star = 0.0;
@@ -260,18 +259,18 @@ Solver::Solver(World world, SolverOptions options)
     if (!std::isfinite(s.x0_m) || !std::isfinite(s.y0_m) || !std::isfinite(s.x1_m) || !std::isfinite(s.y1_m))
       throw InputError(fmt::format("wall {}: end points must be finite", w));
   }
-  ParseContactModel(options_.contact_model, &model_);
+  ContactModelKind requested = ContactModelKind::kHertzMindlin;
+  ParseContactModel(options_.contact_model, &requested);
+  model_ = EffectiveContactModel(requested, options_.friction, options_.wall_friction);
   Impl& m = *impl_;
   m.grain_grain = FromMaterials(options_.grain_material, options_.grain_material, options_.restitution,
                                 options_.friction, options_.restitution_mapping);
   m.grain_wall = FromMaterials(options_.grain_material, options_.wall_material, options_.wall_restitution,
                                options_.wall_friction, options_.restitution_mapping);
-  const bool frictionless = model_ == ContactModelKind::kHertzFrictionless ||
-                            (options_.friction == 0.0 && options_.wall_friction == 0.0);
-  if (frictionless)
-    m.law = HertzFrictionlessLaw{};
-  else
-    m.law = HertzMindlinLaw{};
+  m.law = MakeContactLaw(model_);
+  m.tangential = std::visit([](auto law) { return decltype(law)::kTangential; }, m.law);
+  m.simd_pairs = options_.pair_pass == PairPass::kSimd ||
+                 (options_.pair_pass == PairPass::kAuto && kSimdPairsByDefault);
   m.mono = n > 0;
   for (std::size_t i = 1; i < n; ++i)
     if (p.radius_m[i] != p.radius_m[0] || p.mass_kg[i] != p.mass_kg[0]) m.mono = false;
@@ -289,17 +288,17 @@ Solver::Solver(World world, SolverOptions options)
   m.anchor_y.assign(n, 0.0);
   m.moved.assign(n, 0);
 
-  // Time-step rule: grain–grain at the smallest grains, and grain–wall (R* = r, m* = m).
+  // Time-step rule (material.hpp): grain–grain at the smallest grains, and grain–wall (R* = r, m* = m).
   if (n > 0) {
     const double v = options_.impact_speed_m_s;
-    const double dt_gg = StableTimeStep_s(m.grain_grain, r_min, m_min, v);
-    const double dt_gw = walls_.empty() ? dt_gg : HertzContactTime_s(m.grain_wall, r_min, m_min, v) / kStepsPerContact;
-    stable_dt_s_ = std::min(dt_gg, dt_gw);
+    stable_dt_s_ = StableTimeStep_s(m.grain_grain, walls_.empty() ? nullptr : &m.grain_wall, r_min, m_min, v,
+                                    m.tangential);
     if (options_.time_step_s > stable_dt_s_) {
       const std::string msg = fmt::format(
-          "time_step_s = {:.4g} exceeds the stable bound {:.4g} s (Hertz contact time at impact speed {} m/s "
-          "divided by {}; grain radius {} m)",
-          options_.time_step_s, stable_dt_s_, v, kStepsPerContact, r_min);
+          "time_step_s = {:.4g} exceeds the stable bound {:.4g} s (the Hertz contact time at impact speed {} m/s "
+          "divided by {}, or for heavy damping the damped-oscillator stability limit; grain radius {} m, "
+          "restitution {})",
+          options_.time_step_s, stable_dt_s_, v, kStepsPerContact, r_min, options_.restitution);
       if (!options_.allow_large_time_step) throw InputError(msg + "; lower the time step or allow it explicitly");
       LogWarning("{} (allowed by the caller)", msg);
     }
@@ -583,61 +582,6 @@ void Solver::PartitionThreads() {
 
 namespace {
 
-// Pass A of the force evaluation: every listed pair of one thread's range, contact or not, through
-// the branch-free kernel; the force on i is stored per pair. No scatter and no branches, so the
-// compiler vectorises it (square roots and divisions dominate the cost of a contact).
-template <typename Law, bool kMono>
-void PairForces(const HertzMindlinParams& gg, double mono_r_star, double mono_m_star, double dt, const double* __restrict x,
-                const double* __restrict y, const double* __restrict vx, const double* __restrict vy,
-                const double* __restrict om, const double* __restrict rad, const double* __restrict mass,
-                const double* __restrict inv_rad, const std::uint32_t* __restrict pi, const std::uint32_t* __restrict pj,
-                double* __restrict spring, double* __restrict pfx, double* __restrict pfy, double* __restrict pft,
-                double* __restrict pov, std::size_t n, std::size_t k0, std::size_t k1) {
-  // pfx, pfy, pft, pov: the results of pair k at k − k0 (one block's buffers)
-  constexpr bool kTangential = Law::kTangential;
-  const std::size_t base = k0;
-  const double mono_r = 2.0 * mono_r_star;
-#if defined(__AVX512F__)
-  // Whole groups of eight pairs through the AVX-512 kernel, the rest below.
-  const std::size_t groups = (k1 - k0) / 8;
-  avx512::PairForces8<kTangential, kMono>(gg, mono_r_star, mono_m_star, dt, n, x, y, vx, vy, om, rad, mass, pi, pj,
-                                          spring, pfx, pfy, pft, pov, base, k0, groups);
-  k0 += 8 * groups;
-#else
-  (void)n;
-#endif
-  for (std::size_t k = k0; k < k1; ++k) {
-    const std::uint32_t i = pi[k], j = pj[k];
-    const double dx = x[i] - x[j], dy = y[i] - y[j];
-    double r2 = dx * dx + dy * dy;
-    r2 = r2 > 1e-300 ? r2 : 1e-300;  // coincident centres: finite, arbitrary normal
-    const double ri = kMono ? mono_r : rad[i];
-    const double rj = kMono ? mono_r : rad[j];
-    const double r = std::sqrt(r2);
-    const double inv_r = 1.0 / r;
-    const double nx = dx * inv_r, ny = dy * inv_r;  // from j to i
-    PairGeometry g;
-    g.overlap_m = ri + rj - r;
-    const double dvx = vx[i] - vx[j], dvy = vy[i] - vy[j];
-    g.v_n_m_s = -(dvx * nx + dvy * ny);
-    // contact-point velocity of i relative to j along t = (−n_y, n_x): (v_i − v_j)·t − r_i ω_i − r_j ω_j
-    g.v_t_m_s = kTangential ? -dvx * ny + dvy * nx - ri * om[i] - rj * om[j] : 0.0;
-    if constexpr (kMono) {
-      g.r_star_m = mono_r_star;
-      g.m_star_kg = mono_m_star;
-    } else {
-      g.r_star_m = ri * rj / (ri + rj);
-      g.m_star_kg = mass[i] * mass[j] / (mass[i] + mass[j]);
-    }
-    const ContactForce f = Law::Evaluate(gg, g, dt, spring + k);
-    // F on i = F_n n + F_t t
-    pfx[k - base] = f.f_n_N * nx - f.f_t_N * ny;
-    pfy[k - base] = f.f_n_N * ny + f.f_t_N * nx;
-    if constexpr (kTangential) pft[k - base] = f.f_t_N;
-    pov[k - base] = g.overlap_m;  // the maximum is taken after the loop (a reduction here blocks vectorisation)
-  }
-}
-
 // Largest of 0 and v[k0 .. k1). Eight independent maxima, so there is no loop-carried dependency
 // through one register (a single running maximum costs a compare-and-select latency per pair).
 inline double RangeMax(const double* __restrict v, std::size_t k0, std::size_t k1) {
@@ -749,8 +693,11 @@ void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
       const std::size_t g1 = std::min(end, g0 + kBlockGrains);
       // Pass A on the pairs of this block.
       const std::size_t kb = pstart[g0];  // first pair of the block
-      PairForces<Law, kMono>(gg, m.mono_r_star, m.mono_m_star, dt, x, y, vx, vy, om, rad, mass, inv_rad, pi, pj,
-                             m.pair_spring.data(), bfx, bfy, bft, bov, n, kb, pstart[g1]);
+      const PairPassData pass{x, y, vx, vy, om, rad, mass, pi, pj, m.pair_spring.data(), bfx, bfy, bft, bov, kb,
+                              m.mono_r_star, m.mono_m_star};
+      std::size_t k = kb;
+      if (m.simd_pairs) k = PairForces<SimdPairs, Law, kMono>(gg, dt, pass, k, pstart[g1]);
+      PairForces<double, Law, kMono>(gg, dt, pass, k, pstart[g1]);
       const double block_overlap = RangeMax(bov, 0, pstart[g1] - kb);
       max_overlap = block_overlap > max_overlap ? block_overlap : max_overlap;
       const double block_fraction =
@@ -988,7 +935,7 @@ void Solver::KickDriftChunk(int t) {
   const Box box = options_.domain;
   const std::size_t begin = m.chunk[t], end = m.chunk[t + 1], count = end - begin;
   KickDrift(count, options_.time_step_s, options_.gravity_x_m_s2, options_.gravity_y_m_s2,
-            std::holds_alternative<HertzMindlinLaw>(m.law), p.x_m.data() + begin, p.y_m.data() + begin,
+            m.tangential, p.x_m.data() + begin, p.y_m.data() + begin,
             p.vx_m_s.data() + begin, p.vy_m_s.data() + begin, p.omega_rad_s.data() + begin, p.fx_N.data() + begin,
             p.fy_N.data() + begin, p.torque_N_m.data() + begin, p.inv_mass.data() + begin,
             p.inv_inertia.data() + begin);

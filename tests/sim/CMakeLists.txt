@@ -6,3 +6,6 @@ hopper_add_test(sim_safety_test SOURCES safety_test.cpp LIBS hopperflow::sim LAB
 hopper_add_test(sim_neighbour_test SOURCES neighbour_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_rest_test SOURCES rest_test.cpp LIBS hopperflow::sim LABELS slow)
 include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake)  # the scene layer's tests: required
+hopper_add_test(sim_pair_kernel_test SOURCES pair_kernel_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_time_step_test SOURCES time_step_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_test_needs_hopper(sim_time_step_test)

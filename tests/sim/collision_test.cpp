@@ -104,7 +104,7 @@ TEST(Collision, HertzContactDurationWithinTwoPercent) {
 TEST(Collision, LinearSpringMappingReboundMatchesGslIntegration) {
   for (double e : {0.3, 0.6, 0.9}) {
     const Impact i = RunImpact(true, e, 0.0, 0.5, 0.0, 2e-7, RestitutionMapping::kLinearSpring);
-    EXPECT_NEAR(i.restitution, HertzRestitutionOfBeta(DampingBeta(e)), 1e-3) << e;
+    EXPECT_NEAR(i.restitution, HertzRestitutionOfBeta(DampingBeta(e, RestitutionMapping::kLinearSpring)), 1e-3) << e;
   }
 }
 

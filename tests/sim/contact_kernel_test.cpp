@@ -114,8 +114,8 @@ TEST(ContactKernel, HertzExactRestitutionMappingInvertsTheOde) {
     const double beta = HertzBetaForRestitution(e);
     EXPECT_NEAR(HertzRestitutionOfBeta(beta), e, 1e-8) << e;
     // the linear-spring formula under-damps Hertz: it rebounds with more than e
-    EXPECT_GT(HertzRestitutionOfBeta(DampingBeta(e)), e) << e;
-    EXPECT_LT(beta, DampingBeta(e)) << e;
+    EXPECT_GT(HertzRestitutionOfBeta(DampingBeta(e, RestitutionMapping::kLinearSpring)), e) << e;
+    EXPECT_LT(beta, DampingBeta(e, RestitutionMapping::kLinearSpring)) << e;
   }
   EXPECT_EQ(HertzRestitutionOfBeta(0.0), 1.0);
   EXPECT_EQ(HertzBetaForRestitution(1.0), 0.0);
@@ -128,10 +128,10 @@ TEST(ContactKernel, HertzContactTimeAndTimeStepRule) {
   const double e_star = kE / (2 * (1 - kNu * kNu));
   const double t_c = 2.9432 * std::pow(15 * (m / 2) / (16 * e_star * std::sqrt(r / 2)), 0.4) * std::pow(v, -0.2);
   EXPECT_NEAR(HertzContactTime_s(p, r / 2, m / 2, v) / t_c, 1.0, 1e-12);
-  EXPECT_NEAR(StableTimeStep_s(p, r, m, v), t_c / kStepsPerContact, 1e-18);
+  EXPECT_NEAR(StableTimeStep_s(p, nullptr, r, m, v, true), t_c / kStepsPerContact, 1e-18);
   // the source study's dt = 1e-6 s for its beads is inside the bound, 2e-6 s is not
-  EXPECT_GT(StableTimeStep_s(p, r, m, v), 1e-6);
-  EXPECT_LT(StableTimeStep_s(p, r, m, v), 2e-6);
+  EXPECT_GT(StableTimeStep_s(p, nullptr, r, m, v, true), 1e-6);
+  EXPECT_LT(StableTimeStep_s(p, nullptr, r, m, v, true), 2e-6);
 }
 
 // Registry loop (STYLE.md §4): every row parses back, is documented in docs/model.md and names

@@ -83,6 +83,12 @@ struct PlateFriction {
   double spring_period_steps = 50.0;    // anchor-spring period in time steps (≥ 10 for stability)
 };
 
+// How pass A of the force evaluation (the pair kernel) runs: one pair at a time in a loop the
+// compiler vectorises, or in explicit SIMD batches of 8 pairs (sim/src/pair_forces.hpp). Both
+// evaluate the one definition of the contact law and agree to rounding; kAuto takes the SIMD
+// batches when the engine is built for AVX-512, else the loop.
+enum class PairPass { kAuto, kScalar, kSimd };
+
 struct SolverOptions {
   double time_step_s = 1e-6;
   double gravity_x_m_s2 = 0.0, gravity_y_m_s2 = 0.0;
@@ -104,6 +110,7 @@ struct SolverOptions {
   double impact_speed_m_s = 1.0;       // expected impact speed for the time-step rule
   bool allow_large_time_step = false;  // accept dt above StableTimeStep_s (warns instead)
   bool sort_grains = true;             // sort grains by cell at each rebuild (cache locality)
+  PairPass pair_pass = PairPass::kAuto;  // tests compare the two passes
 
   // Checks every field; on failure writes "key = value violates rule" to *why.
   bool Validate(std::string* why) const;

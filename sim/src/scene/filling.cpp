@@ -42,8 +42,8 @@ SolverOptions MakeSolverOptions(const Scene& scene, int threads, bool allow_larg
   o.time_step_s = scene.time.step_s;
   o.gravity_x_m_s2 = 0.0;
   o.gravity_y_m_s2 = -scene.gravity_m_s2;
-  const bool frictionless = scene.contact.friction == 0.0 && scene.contact.wall_friction == 0.0;
-  o.contact_model = frictionless ? "hertz_frictionless" : "hertz_mindlin";
+  o.contact_model = ToString(EffectiveContactModel(ContactModelKind::kHertzMindlin, scene.contact.friction,
+                                                   scene.contact.wall_friction));
   o.grain_material = {scene.grains.youngs_modulus_Pa, scene.grains.poisson_ratio};
   o.wall_material = o.grain_material;
   o.restitution = scene.contact.restitution;

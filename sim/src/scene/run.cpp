@@ -79,7 +79,7 @@ void CheckTimeStep(const Scene& scene, bool allow_large_time_step) {
   if (scene.time.step_s > scene.time.stable_bound_s && !allow_large_time_step)
     throw InputError(fmt::format(
         "{}: time.step_s = {:.4g} s exceeds the stable bound {:.4g} s (Hertz contact time of the smallest grains at "
-        "time.impact_speed_m_s = {} m/s divided by {}); lower it, use \"auto\" ({:.4g} s here), or override with "
+        "time.impact_speed_m_s = {} m/s divided by {}, or for heavy damping the damped-oscillator limit); lower it, use \"auto\" ({:.4g} s here), or override with "
         "--allow-unsafe-dt",
         scene.time.step_where, scene.time.step_s, scene.time.stable_bound_s, scene.time.impact_speed_m_s, kStepsPerContact,
         scene.time.stable_bound_s * kStepsPerContact / scene.time.auto_steps_per_contact));

@@ -16,6 +16,7 @@
 #include "core/error.hpp"
 #include "core/h5.hpp"
 #include "core/units.hpp"
+#include "sim/contact/model_registry.hpp"
 #include "sim/material.hpp"
 
 namespace hopper::sim {
@@ -37,9 +38,13 @@ void ResolveTimeStep(Scene* scene) {
   const double r_min_m = 0.5 * d_min_m;
   const double m_min_kg = SphereMass_kg(d_min_m, g.density_kg_m3);
   const double v = scene->time.impact_speed_m_s;
-  scene->time.stable_bound_s = StableTimeStep_s(p, r_min_m, m_min_kg, v);
+  // The engine's rule (material.hpp), for the law the run evaluates; walls are of the grain
+  // material, so the grain–wall bound is the same law at R* = r, m* = m.
+  const bool tangential = EffectiveContactModel(ContactModelKind::kHertzMindlin, scene->contact.friction,
+                                                scene->contact.wall_friction) != ContactModelKind::kHertzFrictionless;
+  scene->time.stable_bound_s = StableTimeStep_s(p, &p, r_min_m, m_min_kg, v, tangential);
   if (scene->time.step_auto)
-    scene->time.step_s = HertzContactTime_s(p, 0.5 * r_min_m, 0.5 * m_min_kg, v) / scene->time.auto_steps_per_contact;
+    scene->time.step_s = StableTimeStep_s(p, &p, r_min_m, m_min_kg, v, tangential, scene->time.auto_steps_per_contact);
 }
 
 namespace {

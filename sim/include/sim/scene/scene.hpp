@@ -187,10 +187,11 @@ Scene LoadScene(const std::string& path);
 // Same from TOML text; `name` is used in messages.
 Scene ParseScene(const std::string& text, const std::string& name);
 
-// Time-step rule. The engine refuses dt above its bound StableTimeStep_s = t_c(v)/40
-// (sim/material.hpp: t_c the Hertz contact duration of the two smallest grains meeting at the
-// impact speed v). "auto" takes dt = t_c(v)/auto_steps_per_contact (default 50, i.e. 0.8 of the
-// bound: 1.0e-6 s for the 2 mm steel beads of the source study at v = 1 m/s).
+// Time-step rule. The engine refuses dt above its bound StableTimeStep_s (sim/material.hpp):
+// t_c(v)/40, t_c the Hertz contact duration of the two smallest grains meeting at the impact
+// speed v, or, for heavy damping (small e), half the damped oscillator's stability limit.
+// "auto" takes 40/auto_steps_per_contact of that bound (default 50, i.e. 0.8 of it, t_c/50:
+// 1.0e-6 s for the 2 mm steel beads of the source study at v = 1 m/s).
 // Sets time.stable_bound_s and, for "auto", time.step_s. Called by ParseScene.
 void ResolveTimeStep(Scene* scene);
 
