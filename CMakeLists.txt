@@ -80,3 +80,13 @@ endif()
 if(HOPPER_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+
+# hopper_check_build: what the sanitizer/fuzz stage of scripts/test runs (the hopper command, the
+# tests labelled "unit", the fuzz harnesses), as one target so that make builds it in parallel.
+add_custom_target(hopper_check_build)
+get_property(HOPPER_UNIT_TEST_TARGETS GLOBAL PROPERTY HOPPER_UNIT_TEST_TARGETS)
+foreach(t hopper ${HOPPER_UNIT_TEST_TARGETS} ${HOPPER_FUZZ_TARGETS})
+  if(TARGET ${t})
+    add_dependencies(hopper_check_build ${t})
+  endif()
+endforeach()

@@ -2,7 +2,8 @@
 #
 # One GoogleTest executable registered with ctest under <name>. The shared test main
 # (tests/test_main.cpp) prints and honours the seed (HOPPER_TEST_SEED) and installs a log sink.
-# Label "unit" marks tests that also run in the sanitizer build; "slow" marks long physics runs.
+# Label "unit" marks tests that also run in the sanitizer build (target hopper_check_build builds
+# them all); "slow" marks long physics runs.
 function(hopper_add_test name)
   cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
@@ -13,6 +14,9 @@ function(hopper_add_test name)
     ENVIRONMENT "HOPPER_SOURCE_DIR=${CMAKE_SOURCE_DIR};HOPPER_BINARY_DIR=${CMAKE_BINARY_DIR}")
   if(T_LABELS)
     set_tests_properties(${name} PROPERTIES LABELS "${T_LABELS}")
+  endif()
+  if("unit" IN_LIST T_LABELS)
+    set_property(GLOBAL APPEND PROPERTY HOPPER_UNIT_TEST_TARGETS ${name})
   endif()
   if(T_TIMEOUT)
     set_tests_properties(${name} PROPERTIES TIMEOUT ${T_TIMEOUT})
