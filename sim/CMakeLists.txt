@@ -13,6 +13,11 @@ target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg Open
 # contact kernels (selects around divisions) vectorise. Neither changes any result: no code here
 # reads errno or floating-point exception flags.
 target_compile_options(hopperflow_sim PRIVATE -fno-math-errno -fno-trapping-math)
+# clang: no fused multiply-add contraction. Its default contracts a*b+c within one expression,
+# i.e. in the plain pair pass but not across the SIMD pass's separate batch operations, and the
+# two passes then differ in the last bits (tests/sim/pair_kernel_test.cpp failed by 1.3e-12
+# relative). GCC's default contracts both passes alike and is left as it is.
+target_compile_options(hopperflow_sim PRIVATE $<$<CXX_COMPILER_ID:Clang>:-ffp-contract=off>)
 # Instruction set of the engine. The default, "native", uses what the building machine has
 # (AVX2/AVX-512 on the development machines: about 1.5x the throughput of plain x86-64, see
 # docs/performance.md); scripts/demo and scripts/test build and run on the same machine. For a
