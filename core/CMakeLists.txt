@@ -7,6 +7,7 @@ add_library(hopperflow_core
   src/h5.cpp
   src/hash.cpp
   src/log.cpp
+  src/machine.cpp
   src/output.cpp
   src/provenance.cpp)
 add_library(hopperflow::core ALIAS hopperflow_core)

@@ -11,7 +11,6 @@
 // Every file read is listed in json["inputs"] with its size, SHA-256 and modification time.
 // Numbers keep the units of their source (mm, grains/s, g/s, s) and their key names.
 #include <fmt/format.h>
-#include <sys/utsname.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -24,6 +23,7 @@
 #include <thread>
 
 #include "cg/coarse_graining.hpp"
+#include "core/machine.hpp"
 #include "core/error.hpp"
 #include "core/flow_result.hpp"
 #include "core/h5.hpp"
@@ -628,25 +628,6 @@ json FitTable(const json& rows, fit::Law law, const std::string& source, const j
   return s;
 }
 
-// Tool and machine, for the provenance section.
-json Machine() {
-  json m;
-  char host[256] = {0};
-  gethostname(host, sizeof host - 1);
-  m["hostname"] = host;
-  std::ifstream cpu("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(cpu, line))
-    if (line.rfind("model name", 0) == 0) {
-      m["cpu_model"] = line.substr(line.find(':') + 2);
-      break;
-    }
-  m["cores"] = std::thread::hardware_concurrency();
-  utsname u{};
-  if (uname(&u) == 0) m["os"] = fmt::format("{} {} {}", u.sysname, u.release, u.machine);
-  return m;
-}
-
 }  // namespace
 
 ReportData CollectInputs(const ReportOptions& o) {
@@ -661,7 +642,7 @@ ReportData CollectInputs(const ReportOptions& o) {
                        {"libraries", prov.libraries}};
   data.json["command"] = CommandLine();
   data.json["created_utc"] = prov.created_utc;
-  data.json["machine"] = Machine();
+  data.json["machine"] = MachineJson();  // core/machine.hpp
   const std::string& demo = o.demo_dir;
   if (!demo.empty() && !fs::is_directory(demo)) throw InputError(fmt::format("{}: no such folder", demo));
 

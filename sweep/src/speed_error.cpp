@@ -13,6 +13,7 @@
 #include <fstream>
 #include <thread>
 
+#include "core/machine.hpp"
 #include "core/config.hpp"
 #include "core/error.hpp"
 #include "core/units.hpp"
@@ -93,24 +94,6 @@ json SceneDescriptor(const sim::Scene& s) {
           {"restitution", s.contact.restitution},
           {"friction", s.contact.friction},
           {"gravity_m_s2", s.gravity_m_s2}};
-}
-
-json Machine() {
-  json m;
-  char host[256] = {0};
-  gethostname(host, sizeof host - 1);
-  m["hostname"] = host;
-  std::ifstream cpu("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(cpu, line))
-    if (line.rfind("model name", 0) == 0) {
-      m["cpu_model"] = line.substr(line.find(':') + 2);
-      break;
-    }
-  m["cores"] = std::thread::hardware_concurrency();
-  double load[3] = {NAN, NAN, NAN};
-  if (getloadavg(load, 3) == 3) m["load_average_1_5_15_min"] = {load[0], load[1], load[2]};
-  return m;
 }
 
 }  // namespace
@@ -370,7 +353,7 @@ json SpeedErrorJson(const SweepPlan& plan, const StudyResult& result, const std:
                      {"message", r.message}});
   }
   j["cases"] = cases;
-  j["machine"] = Machine();
+  j["machine"] = MachineJson();  // core/machine.hpp
   j["provenance"] = ToJson(provenance);
   return j;
 }
