@@ -89,7 +89,7 @@ TEST(ScenePour, Psi6IsLowInARandomGas) {
 Scene SmallHopper(const std::string& method, std::uint64_t seed) {
   return ParseScene(test::WithHopperKind(fmt::format("[geometry]\noutlet_mm = 8\nbaffle_length_d = 3\nheight_mm = 70\nfill_height_mm = 45\n"
                                 "[grains]\nsize_spread = 0.005\nyoungs_modulus_Pa = 1e8\n[time]\nduration_s = 0.5\n"
-                                "[fill]\nmethod = \"{}\"\nsettle_max_s = 0.3\n[run]\nseed = {}\n",
+                                "[fill]\nmethod = \"{}\"\nsettle_max_s = 0.6\n[run]\nseed = {}\n",
                                 method, seed)),
                     "small.toml");
 }
