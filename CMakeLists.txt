@@ -29,6 +29,18 @@ if(HOPPER_BUILD_FUZZERS)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# LLVM's lld links the project's ~70 executables in a quarter of the CPU time of GNU ld (the
+# sanitizer build's hopper: 0.7 s against 4.1 s; docs/performance.md "Build and test time").
+# Used when the compiler accepts it (Debian package lld); -DHOPPER_USE_LLD=OFF keeps the default.
+option(HOPPER_USE_LLD "Link with lld when the compiler accepts -fuse-ld=lld" ON)
+if(HOPPER_USE_LLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "-fuse-ld=lld" HOPPER_HAVE_LLD)
+  if(HOPPER_HAVE_LLD)
+    add_link_options(-fuse-ld=lld)
+  endif()
+endif()
+
 # Dependencies (minimum versions are those of Debian 12); docs/dependencies.md says why each is here.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4.5 REQUIRED COMPONENTS core imgproc imgcodecs videoio)
