@@ -12,12 +12,6 @@ add_executable(hopper
   ${HOPPER_APP_SOURCES_CORE} ${HOPPER_APP_SOURCES_SIM} ${HOPPER_APP_SOURCES_SWEEP} ${HOPPER_APP_SOURCES_LOADCELL}
   ${HOPPER_APP_SOURCES_FIT} ${HOPPER_APP_SOURCES_VIDEO} ${HOPPER_APP_SOURCES_REPORT} ${HOPPER_APP_SOURCES_CALIBRATE})
 target_include_directories(hopper PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-# The sanitizer build compiles the command's own code (options, orchestration, the report) at
-# -O0: it does no heavy computing, and the libraries it calls keep -O1 (docs/performance.md
-# "Build and test time").
-if(HOPPER_SANITIZE)
-  target_compile_options(hopper PRIVATE -O0)
-endif()
 target_link_libraries(hopper PRIVATE hopperflow::core hopperflow::cg hopperflow::sim hopperflow::sweep hopperflow::exp hopperflow::fit CLI11::CLI11)
 # hopper sim's "predicted error" line reads the speed-error studies shipped in the source tree
 # (docs/speed-vs-error.md); $HOPPER_SPEED_STUDIES overrides the folder.
