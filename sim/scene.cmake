@@ -2,6 +2,7 @@
 # clogging, H5MD trajectories and results (sim/include/sim/scene/, sim/src/scene/).
 target_sources(hopperflow_sim PRIVATE
   src/scene/scene.cpp
+  src/scene/scene_toml.cpp
   src/scene/flow_stats.cpp
   src/scene/h5md_writer.cpp
   src/scene/filling.cpp

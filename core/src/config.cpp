@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -96,6 +97,14 @@ void ConfigFile::RejectUnknownKeys() const {
   };
   walk(state_->root, "");
   if (first) throw InputError(first->message);
+}
+
+std::vector<std::string> ConfigFile::AskedKeys() const {
+  std::vector<std::string> keys;
+  for (const auto& [table, asked] : state_->asked)
+    for (const std::string& key : asked) keys.push_back(table.empty() ? key : table + "." + key);
+  std::sort(keys.begin(), keys.end());
+  return keys;
 }
 
 ConfigTable::ConfigTable(std::shared_ptr<ConfigFile::State> state, const toml::table* table, std::string path)

@@ -243,80 +243,17 @@ std::string EffectiveSceneText(const std::string& base_text, const std::string& 
   return ss.str();
 }
 
-std::string CanonicalSceneText(const sim::Scene& s) {
-  std::string t;
-  auto put = [&](const char* key, double v) { t += fmt::format("{} = {:.12g}\n", key, v); };
-  auto put_int = [&](const char* key, long long v) { t += fmt::format("{} = {}\n", key, v); };
-  t += fmt::format("kind = {}\n", sim::ToString(s.kind));
-  put("geometry.outlet_m", s.geometry.outlet_m);
-  put("geometry.baffle_length_m", s.geometry.baffle_length_m);
-  put("geometry.width_m", s.geometry.width_m);
-  put("geometry.height_m", s.geometry.height_m);
-  put("geometry.baffle_height_m", s.geometry.baffle_height_m);
-  put("geometry.fill_height_m", s.geometry.fill_height_m);
-  put("grains.diameter_m", s.grains.diameter_m);
-  put("grains.size_spread", s.grains.size_spread);
-  put("grains.density_kg_m3", s.grains.density_kg_m3);
-  put("grains.youngs_modulus_Pa", s.grains.youngs_modulus_Pa);
-  put("grains.poisson_ratio", s.grains.poisson_ratio);
-  put("contact.friction", s.contact.friction);
-  put("contact.wall_friction", s.contact.wall_friction);
-  put("contact.restitution", s.contact.restitution);
-  put("contact.plate_friction", s.contact.plate_friction);
-  put("contact.plate_spring_period_steps", s.contact.plate_spring_period_steps);
-  put("gravity_m_s2", s.gravity_m_s2);
-  put("time.step_s", s.time.step_s);
-  put("time.duration_s", s.time.duration_s);
-  put("time.warmup_min_s", s.time.warmup_min_s);
-  put("time.sample_interval_s", s.time.sample_interval_s);
-  put("time.trajectory_interval_s", s.time.trajectory_interval_s);
-  t += fmt::format("fill.method = {}\n", sim::ToString(s.fill.method));
-  put("fill.pour_speed_m_s", s.fill.pour_speed_m_s);
-  put("fill.pour_band_d", s.fill.pour_band_d);
-  put("fill.pour_fraction", s.fill.pour_fraction);
-  put("fill.lattice_gap", s.fill.lattice_gap);
-  put("fill.jitter", s.fill.jitter);
-  put("fill.packing_fraction", s.fill.packing_fraction);
-  put("fill.settle_max_s", s.fill.settle_max_s);
-  put("fill.settle_speed_m_s", s.fill.settle_speed_m_s);
-  put_int("fill.grains", s.fill.grains);
-  t += fmt::format("reinject.mode = {}\n", sim::ToString(s.reinject.mode));
-  put("reinject.below_m", s.reinject.below_m);
-  put("reinject.speed_m_s", s.reinject.speed_m_s);
-  put("reinject.interval_s", s.reinject.interval_s);
-  put("order.interval_s", s.order.interval_s);
-  put("order.neighbour_factor", s.order.neighbour_factor);
-  put("order.ordered_above", s.order.ordered_above);
-  put("clog.no_flow_s", s.clog.no_flow_s);
-  put_int("clog.stop_on_clog", s.clog.stop_on_clog);
-  put("neighbour.skin_d", s.neighbour.skin_d);
-  const sim::FieldsParams& f = s.fields;
-  put_int("fields.enabled", f.enabled);
-  if (f.enabled) {
-    put("fields.interval_s", f.interval_s);
-    put("fields.start_s", f.start_s);
-    put("fields.cell_m", f.cell_m);
-    put_int("fields.kernel", static_cast<int>(f.kernel));
-    put("fields.width_m", f.width_m);
-    put_int("fields.block_snapshots", f.block_snapshots);
-    put_int("fields.contacts", f.contacts);
-    put("fields.outlet_band_m", f.outlet_band_m);
-    put("fields.outlet_cell_m", f.outlet_cell_m);
-    put("fields.outlet_width_m", f.outlet_width_m);
-    put("fields.transition_cell_m", f.transition_cell_m);
-    put("fields.transition_fraction", f.transition_fraction);
-  }
-  put_int("seed", static_cast<long long>(s.seed));
-  for (const sim::ExplicitGrain& g : s.explicit_grains)
-    t += fmt::format("grain = {:.12g} {:.12g} {:.12g} {:.12g} {:.12g} {:.12g}\n", g.x_m, g.y_m, g.vx_m_s, g.vy_m_s, g.omega_rad_s,
-                     g.diameter_m);
-  for (const sim::WallSegment& w : s.walls)
-    t += fmt::format("wall = {:.12g} {:.12g} {:.12g} {:.12g}\n", w.x0_m, w.y0_m, w.x1_m, w.y1_m);
-  return t;
+sim::Scene CaseKeyScene(const sim::Scene& scene) {
+  sim::Scene key = scene;
+  key.name.clear();
+  key.threads = 0;
+  key.checkpoint_interval_s = 0;
+  key.time.step_auto = false;  // the resolved step, however it was asked for
+  return key;
 }
 
 std::string CaseHash(const sim::Scene& scene) {
-  return Sha256Hex(CanonicalSceneText(scene) + fmt::format("engine = {}\n", kEngineVersion));
+  return Sha256Hex(sim::SceneToToml(CaseKeyScene(scene)) + fmt::format("engine = {}\n", kEngineVersion));
 }
 
 CaseCost EstimateCost(const sim::Scene& scene) {

@@ -21,3 +21,5 @@ hopper_test_needs_hopper(scene_reliability_test)
 # The stability suite (ctest -L stability): hard cases, each cut to the shortest run that shows it.
 hopper_add_test(stability_test SOURCES stability_test.cpp LIBS hopperflow::sim LABELS stability TIMEOUT 300)
 hopper_test_needs_hopper(stability_test)
+# The canonical scene text (sim::SceneToToml): round trips and every key the parser asks for.
+hopper_add_test(scene_toml_test SOURCES scene_toml_test.cpp LIBS hopperflow::sim LABELS unit)

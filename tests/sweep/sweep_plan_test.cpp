@@ -9,11 +9,17 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
 
 #include "core/error.hpp"
 #include "core/hash.hpp"
 #include "sweep/plan.hpp"
 #include "sweep/tables.hpp"
+#include "../sim/every_key_scenes.hpp"
 #include "test_util.hpp"
 
 namespace hopper::sweep {
@@ -99,8 +105,84 @@ TEST(SweepPlan, HashIsTheResolvedSceneSeedAndEngine) {
   s.name = "renamed";
   s.text = "# other comments";
   EXPECT_EQ(CaseHash(s), d.cases[0].hash);
-  EXPECT_NE(CanonicalSceneText(s).find("geometry.baffle_length_m = 0.01\n"), std::string::npos) << CanonicalSceneText(s);
-  EXPECT_NE(Sha256Hex(CanonicalSceneText(s)), d.cases[0].hash) << "kEngineVersion must enter the key";
+  const std::string canonical = sim::SceneToToml(CaseKeyScene(s));
+  EXPECT_NE(canonical.find("\n[geometry]\noutlet_mm = 10.0\nbaffle_length_d = 5.0\n"), std::string::npos) << canonical;
+  EXPECT_EQ(Sha256Hex(canonical + "engine = " + kEngineVersion + "\n"), d.cases[0].hash);
+  EXPECT_NE(Sha256Hex(canonical), d.cases[0].hash) << "kEngineVersion must enter the key";
+  // "auto" and the same step given as a number are one run.
+  sim::Scene explicit_step = s;
+  explicit_step.time.step_auto = false;
+  EXPECT_EQ(CaseHash(explicit_step), d.cases[0].hash);
+}
+
+// A changed value on any line of the canonical scene text (a small change of a number, the other
+// boolean, another word) must change the case key, except for the keys that change no result
+// (CaseKeyScene): the key holds every scene key, also one added after this test was written.
+// scene.kind is not changed (the other kind is another set of tables).
+std::string ChangedValue(const std::string& key, const std::string& value, int attempt) {
+  if (value == "true") return "false";
+  if (value == "false") return "true";
+  if (value == "\"auto\"") return "2e-6";
+  if (value.front() == '"') {
+    static const std::map<std::string, std::string> other = {{"fill.method", "\"deposit\""}, {"reinject.mode", "\"periodic\""},
+                                                              {"fields.kernel", "\"lucy\""}, {"scene.name", "\"other\""}};
+    return other.count(key) ? other.at(key) : "";
+  }
+  if (value.front() == '[') {  // a wall end [x, y]: shift x
+    const double x = std::stod(value.substr(1));
+    return fmt::format("[{}, {}", x + 0.5, value.substr(value.find(',') + 2));
+  }
+  if (value.find_first_of(".eE") == std::string::npos) return std::to_string(std::stoll(value) + (attempt == 0 ? 1 : -1));
+  const double v = std::stod(value);
+  const double factors[] = {1.01, 0.99};
+  return fmt::format("{}", v == 0 ? (attempt == 0 ? 0.01 : 0.001) : v * factors[attempt % 2]);
+}
+
+TEST(SweepPlan, EveryKeyOfTheSceneIsInTheCaseKey) {
+  const std::set<std::string> not_in_key = {"scene.name", "run.threads", "run.checkpoint_interval_s"};
+  for (const char* scene : {test::kEveryKeyHopperScene, test::kEveryKeyGrainsScene}) {
+    const std::string text = sim::SceneToToml(sim::ParseScene(scene, "every_key.toml"));
+    const std::string hash = CaseHash(sim::ParseScene(text, "canonical"));
+    std::istringstream lines(text);
+    std::vector<std::string> all;
+    for (std::string line; std::getline(lines, line);) all.push_back(line);
+    std::string table;
+    int changed = 0;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const std::string& line = all[i];
+      if (line.empty()) continue;
+      if (line.front() == '[') {
+        table = line.substr(line.find_first_not_of('['), line.find(']') - line.find_first_not_of('['));
+        continue;
+      }
+      const std::string key = table + "." + line.substr(0, line.find(" = "));
+      const std::string value = line.substr(line.find(" = ") + 3);
+      if (key == "scene.kind") continue;
+      bool parsed = false;
+      for (int attempt = 0; attempt < 2 && !parsed; ++attempt) {
+        const std::string v = ChangedValue(key, value, attempt);
+        ASSERT_FALSE(v.empty()) << key << " = " << value << ": no other value known to this test";
+        std::vector<std::string> other = all;
+        other[i] = line.substr(0, line.find(" = ") + 3) + v;
+        std::string changed_text;
+        for (const std::string& l : other) changed_text += l + "\n";
+        try {
+          const std::string other_hash = CaseHash(sim::ParseScene(changed_text, "changed"));
+          parsed = true;
+          if (not_in_key.count(key)) {
+            EXPECT_EQ(other_hash, hash) << key << " = " << v << " changes no result";
+          } else {
+            EXPECT_NE(other_hash, hash) << key << " = " << v << " (was " << value << ") must change the case key";
+          }
+        } catch (const InputError&) {
+          // that value breaks a rule: try the other direction
+        }
+      }
+      EXPECT_TRUE(parsed) << key << " = " << value << ": no valid changed value";
+      ++changed;
+    }
+    EXPECT_GT(changed, 20) << text;
+  }
 }
 
 TEST(SweepPlan, EffectiveSceneAssignsDottedKeys) {

@@ -42,6 +42,9 @@ class ConfigFile {
   const std::string& text() const { return state_->text; }
   // Throws InputError for the first key (in file order) that no reader asked for.
   void RejectUnknownKeys() const;
+  // Every key a reader asked for so far, present or not, as dotted names in sorted order
+  // ("geometry.outlet_mm", "grain[0].x_mm"; a table asked for by Table() is a key of its parent).
+  std::vector<std::string> AskedKeys() const;
 
   struct State {
     std::string path;

@@ -537,5 +537,6 @@ Scene Parse(const ConfigFile& file) {
 
 Scene LoadScene(const std::string& path) { return Parse(ConfigFile::Load(path)); }
 Scene ParseScene(const std::string& text, const std::string& name) { return Parse(ConfigFile::FromString(text, name)); }
+Scene ParseScene(const ConfigFile& file) { return Parse(file); }
 
 }  // namespace hopper::sim

@@ -15,10 +15,10 @@
 //
 // Effective scene of a case: the base scene's TOML with the dotted keys assigned, run.seed set
 // to the case's seed and time.duration_s to [sweep] duration_s (when given); parsed with
-// sim::ParseScene. Case hash = SHA-256 of CanonicalSceneText(scene) (every resolved physical
-// value, 12 significant digits; not the scene name, paths, comments or thread count) plus the
-// seed and kEngineVersion: baffle_length_d = 5 and baffle_length_mm = 10 with d = 2 mm are the
-// same case.
+// sim::ParseScene. Case hash = SHA-256 of the scene's canonical TOML (sim::SceneToToml: every
+// key after defaults and derived values, exact; not the scene name, paths, comments, thread count
+// or checkpoint interval) plus kEngineVersion: baffle_length_d = 5 and baffle_length_mm = 10 with
+// d = 2 mm are the same case.
 //
 //   hopper::sweep::SweepPlan plan = hopper::sweep::LoadSweep("data_samples/sweeps/quick_width.toml");
 //   for (const hopper::sweep::SweepCase& c : plan.cases) use(c.hash, c.scene_text, c.seed);
@@ -83,10 +83,12 @@ std::string EffectiveSceneText(const std::string& base_text, const std::string& 
                                const std::vector<Assignment>& assignments, std::uint64_t seed,
                                std::optional<double> duration_s);
 
-// Canonical text of the resolved physics of a scene (one "key = value" line per field, doubles
-// with 12 significant digits), without name, paths, source text, thread count. Same text <=> same run.
-std::string CanonicalSceneText(const sim::Scene& scene);
-// SHA-256 over the canonical text, the seed and kEngineVersion.
+// The scene as far as the results of its run are concerned: the scene without what changes no
+// result (its name, the thread count, the checkpoint interval; path, text and locations are not
+// serialised anyway) and with the time step as resolved ("auto" and the same dt given as a number
+// are one run). Every other scene field, present and future, is part of the key.
+sim::Scene CaseKeyScene(const sim::Scene& scene);
+// SHA-256 over sim::SceneToToml(CaseKeyScene(scene)) (the seed is in it) and kEngineVersion.
 std::string CaseHash(const sim::Scene& scene);
 
 // Cost estimate of a case: grains × steps, steps = (settle_max_s + duration_s) / dt (an upper

@@ -47,6 +47,7 @@ struct HopperGeometry {
   // Centre and edges of the outlet.
   double OutletLeft_m() const { return baffle_length_m; }
   double OutletRight_m() const { return baffle_length_m + outlet_m; }
+  bool operator==(const HopperGeometry&) const = default;
 };
 
 struct GrainMaterial {
@@ -57,6 +58,7 @@ struct GrainMaterial {
   double poisson_ratio = 0.3;
   double MinDiameter_m() const { return diameter_m * (1.0 - size_spread); }
   double MaxDiameter_m() const { return diameter_m * (1.0 + size_spread); }
+  bool operator==(const GrainMaterial&) const = default;
 };
 
 struct ContactParams {
@@ -67,6 +69,7 @@ struct ContactParams {
   // Regularisation of the plate friction near v = 0: period of the engine's anchor spring in time
   // steps (sim/solver.hpp PlateFriction::spring_period_steps; docs/model.md "Plate friction").
   double plate_spring_period_steps = 50.0;
+  bool operator==(const ContactParams&) const = default;
 };
 
 struct TimeParams {
@@ -80,6 +83,7 @@ struct TimeParams {
   double trajectory_interval_s = 0.0;  // 0 = no trajectory file
   double stable_bound_s = 0.0;       // the engine's bound StableTimeStep_s (filled by ResolveTimeStep)
   std::string step_where;            // "file:line" of time.step_s, for messages
+  bool operator==(const TimeParams&) const = default;
 };
 
 // How the pile is built with the outlet closed (docs/scene.md "[fill]", filling.hpp):
@@ -105,6 +109,7 @@ struct FillParams {
   std::int64_t grains = 0;     // explicit N (0 = from fill height and packing fraction)
   std::string grains_where;    // "file:line: key" of the key that sets N (fill.grains or
                                // geometry.fill_height_mm), for the messages of the filling
+  bool operator==(const FillParams&) const = default;
 };
 
 // Where a grain that left re-enters (docs/scene.md "[reinject]", observers.hpp Reinjector):
@@ -118,15 +123,18 @@ struct ReinjectParams {
   double below_m = 0.0;             // grains with y < below_m are re-injected
   double speed_m_s = 0.05;          // downward speed given to a re-injected grain
   double interval_s = 1e-3;         // how often the observer looks for grains to re-inject
+  bool operator==(const ReinjectParams&) const = default;
 };
 
 struct ClogParams {
   double no_flow_s = 1.0;  // no crossing for this long while grains sit above the outlet -> clogged
   bool stop_on_clog = true;
+  bool operator==(const ClogParams&) const = default;
 };
 
 struct NeighbourParams {
   double skin_d = 0.2;  // neighbour-list skin as a fraction of the largest d
+  bool operator==(const NeighbourParams&) const = default;
 };
 
 // Coarse-grained fields, outlet profiles and the transition height (docs/coarse_graining.md; [fields] in
@@ -146,6 +154,7 @@ struct FieldsParams {
   double outlet_width_m = 0.002;   // 1D kernel width of the outlet profile
   double transition_cell_m = 0.005;  // square cells of the H_Tr grid (5 mm in the source study)
   double transition_fraction = 0.05;  // H_Tr threshold: dV < fraction * max dV
+  bool operator==(const FieldsParams&) const = default;
 };
 
 // Hexagonal order ψ6 ([order] in the scene, observers.hpp OrderSampler): sampled every
@@ -154,13 +163,16 @@ struct OrderParams {
   double interval_s = 0.01;       // default: time.sample_interval_s
   double neighbour_factor = 1.2;  // neighbours: centre distance < factor (r_i + r_j)
   double ordered_above = 0.8;     // a grain is ordered when |ψ6| > this
+  bool operator==(const OrderParams&) const = default;
 };
 
 struct ExplicitGrain {
   double x_m = 0, y_m = 0, vx_m_s = 0, vy_m_s = 0, omega_rad_s = 0, diameter_m = 0;
+  bool operator==(const ExplicitGrain&) const = default;
 };
 struct WallSegment {
   double x0_m = 0, y0_m = 0, x1_m = 0, y1_m = 0;
+  bool operator==(const WallSegment&) const = default;
 };
 
 struct Scene {
@@ -186,12 +198,28 @@ struct Scene {
   // kind = "grains" only:
   std::vector<ExplicitGrain> explicit_grains;
   std::vector<WallSegment> walls;
+  bool operator==(const Scene&) const = default;
 };
 
 // Parses and validates a scene file (InputError "file:line: key = value violates rule").
 Scene LoadScene(const std::string& path);
 // Same from TOML text; `name` is used in messages.
 Scene ParseScene(const std::string& text, const std::string& name);
+// Same from a ConfigFile the caller keeps (e.g. to list the keys the parser asked for).
+Scene ParseScene(const ConfigFile& file);
+
+// The effective scene as canonical TOML text: every key of docs/scene.md with its value after
+// defaults and derived values, in one fixed order of tables and keys, each number in the shortest
+// text that the parser reads back to the same double (lengths in the file's mm; W_B in the
+// shortest exact one of baffle_length_mm, baffle_length_d and width_mm; g* as
+// inclination_deg where that gives it exactly, else as gravity_m_s2; explicit grains, also those
+// of a grains_file, as [[grain]] tables; [fields] only when enabled). ParseScene of the text gives
+// the same Scene again, bit for bit, but for path, text and the "file:line" locations
+// (tests/sim/scene_toml_test.cpp); only the grains of an HDF5 grains_file (in m, not mm) may
+// come back an ulp off.
+// Same text <=> same scene: the sweep's case key hashes it (sweep/plan.hpp CaseHash).
+//   std::string canonical = hopper::sim::SceneToToml(hopper::sim::LoadScene("data_samples/scenes/quick.toml"));
+std::string SceneToToml(const Scene& scene);
 
 // Time-step rule. The engine refuses dt above its bound StableTimeStep_s (sim/material.hpp):
 // t_c(v)/40, t_c the Hertz contact duration of the two smallest grains meeting at the impact
