@@ -45,12 +45,6 @@ std::string ValueOf(const std::vector<Assignment>& a, const std::string& key) {
 
 json JsonNum(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
-std::string Join(const std::vector<std::string>& words) {
-  std::string s;
-  for (const std::string& w : words) s += (s.empty() ? "" : ";") + w;
-  return s;
-}
-
 std::vector<std::string> UnitComments() {
   return {"units: lengths mm (D outlet, W_B baffle length, W = D + 2 W_B, d grain diameter); Q in grains/s and g/s; "
           "warmup_s and wall_s in s (wall_s: the flow phase of the run)",
@@ -186,18 +180,11 @@ CsvTable SweepCampaignCsv(const SweepPlan& plan, const std::vector<Configuration
   t.comments.push_back("flags: ';'-separated words (<status>_seed_S for a repeat not used, single_repeat, no_valid_repeat, "
                        "se_from_runs)");
   for (const std::string& k : plan.keys) t.columns.push_back(k);
-  for (const char* c : {"D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s", "Q_se_grains_per_s",
-                        "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_g_per_s", "Q_se_g_per_s",
-                        "flags"})
-    t.columns.push_back(c);
+  for (const std::string& c : CampaignColumnNames()) t.columns.push_back(c);
   for (const ConfigurationRow& s : table) {
     std::vector<std::string> row;
     for (const std::string& k : plan.keys) row.push_back(Text(ValueOf(plan.configurations[s.configuration], k)));
-    for (const std::string& c :
-         {Cell(s.outlet_mm), Cell(s.baffle_mm), Cell(s.width_mm), Cell(s.diameter_mm), std::to_string(s.n_repeats),
-          std::to_string(s.n_used), Cell(s.q_grains_s), Cell(s.q_se_grains_s), Cell(s.q_sd_grains_s), Cell(s.q_ci95_low_grains_s),
-          Cell(s.q_ci95_high_grains_s), Cell(s.q_g_s), Cell(s.q_se_g_s), Join(s.flags)})
-      row.push_back(c);
+    for (const std::string& c : CampaignCells(s, MissingCell::kEmpty)) row.push_back(c);
     t.rows.push_back(row);
   }
   return t;
@@ -209,38 +196,15 @@ void WriteH5(const std::string& path, const SweepPlan& plan, const std::vector<C
              const std::vector<ConfigurationRow>& table, const Provenance& provenance) {
   H5File f = H5File::Create(path);
   WriteProvenance(f.id(), provenance);
-  H5EnsureGroup(f.id(), "/campaign");
   H5EnsureGroup(f.id(), "/cases");
-  const hsize_t n = table.size(), m = rows.size();
-  auto column = [&](const std::string& name, const std::string& unit, auto get) {
-    std::vector<double> v;
-    for (const ConfigurationRow& s : table) v.push_back(get(s));
-    if (n) H5WriteDoubles(f.id(), "/campaign/" + name, v, {n}, unit);
-  };
-  column("D_mm", "mm", [](const auto& s) { return s.outlet_mm; });
-  column("W_B_mm", "mm", [](const auto& s) { return s.baffle_mm; });
-  column("W_mm", "mm", [](const auto& s) { return s.width_mm; });
-  column("d_mm", "mm", [](const auto& s) { return s.diameter_mm; });
-  column("Q_grains_per_s", "1/s", [](const auto& s) { return s.q_grains_s; });
-  column("Q_se_grains_per_s", "1/s", [](const auto& s) { return s.q_se_grains_s; });
-  column("Q_sd_grains_per_s", "1/s", [](const auto& s) { return s.q_sd_grains_s; });
-  column("Q_ci95_low_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_low_grains_s; });
-  column("Q_ci95_high_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_high_grains_s; });
-  column("Q_g_per_s", "g/s", [](const auto& s) { return s.q_g_s; });
-  column("Q_se_g_per_s", "g/s", [](const auto& s) { return s.q_se_g_s; });
-  std::vector<std::int64_t> nr, nu;
-  std::vector<std::string> flags;
-  for (const ConfigurationRow& s : table) nr.push_back(s.n_repeats), nu.push_back(s.n_used), flags.push_back(Join(s.flags));
-  if (n) {
-    H5WriteInts(f.id(), "/campaign/n_repeats", nr, {n}, "1");
-    H5WriteInts(f.id(), "/campaign/n_used", nu, {n}, "1");
-    H5WriteStrings(f.id(), "/campaign/flags", flags);
+  const hsize_t m = rows.size();
+  WriteCampaignColumnsH5(f.id(), std::vector<CampaignRow>(table.begin(), table.end()));
+  if (!table.empty())
     for (const std::string& k : plan.keys) {
       std::vector<std::string> v;
       for (const ConfigurationRow& s : table) v.push_back(ValueOf(plan.configurations[s.configuration], k));
       H5WriteStrings(f.id(), "/campaign/" + k, v);
     }
-  }
   auto case_column = [&](const std::string& name, const std::string& unit, auto get) {
     std::vector<double> v;
     for (const CaseRow& r : rows) v.push_back(get(r));

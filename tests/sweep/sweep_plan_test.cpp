@@ -17,6 +17,7 @@
 
 #include "core/error.hpp"
 #include "core/hash.hpp"
+#include "exp/loadcell/campaign.hpp"
 #include "sweep/plan.hpp"
 #include "sweep/tables.hpp"
 #include "../sim/every_key_scenes.hpp"
@@ -267,6 +268,42 @@ TEST(SweepTables, MeanScatterSeRuleAndStudentT) {
   const auto sd = std::find(csv.columns.begin(), csv.columns.end(), "Q_sd_grains_per_s") - csv.columns.begin();
   EXPECT_EQ(csv.rows[2][sd], "") << "no scatter from one repeat: an empty cell";
   EXPECT_EQ(csv.rows[2].back(), "missing_seed_2;failed_seed_3;single_repeat");
+}
+
+// The lab's campaign table (hopper rate) and the sweep's (hopper sweep) have one header after the
+// sweep's varied keys, and the same values give the same cells (but for a missing number: "nan"
+// in the lab's, an empty cell in the sweep's).
+TEST(SweepTables, LabAndSweepCampaignTablesShareTheirColumns) {
+  const SweepPlan plan = Parse("seeds = [1, 2]\n[vary]\n\"geometry.baffle_length_d\" = [5]\n");
+  ConfigurationRow sweep_row;
+  sweep_row.outlet_mm = 10, sweep_row.baffle_mm = 10, sweep_row.width_mm = 30, sweep_row.diameter_mm = 2;
+  sweep_row.n_repeats = 2, sweep_row.n_used = 2;
+  sweep_row.q_grains_s = 250.5, sweep_row.q_se_grains_s = 3.25, sweep_row.q_sd_grains_s = 4.5;
+  sweep_row.q_ci95_low_grains_s = 209.2, sweep_row.q_ci95_high_grains_s = 291.8;
+  sweep_row.q_g_s = 8.125, sweep_row.q_se_g_s = 0.1;
+  sweep_row.flags = {"few_repeats", "se_from_runs"};
+  loadcell::ConfigurationSummary lab_row;
+  lab_row.outlet_m = 0.010, lab_row.baffle_m = 0.010, lab_row.width_m = 0.030, lab_row.grain_diameter_m = 0.002;
+  lab_row.n_repeats = 2, lab_row.n_used = 2;
+  lab_row.q_grains_s = 250.5, lab_row.q_se_grains_s = 3.25, lab_row.q_sd_grains_s = 4.5;
+  lab_row.q_ci95_low_grains_s = 209.2, lab_row.q_ci95_high_grains_s = 291.8;
+  lab_row.q_kg_s = 8.125e-3, lab_row.q_se_kg_s = 0.1e-3;
+  lab_row.flags = {"few_repeats", "se_from_runs"};
+
+  const CsvTable sweep = SweepCampaignCsv(plan, {sweep_row}, Provenance{});
+  const CsvTable lab = loadcell::CampaignCsv({lab_row}, Provenance{});
+  ASSERT_EQ(sweep.columns.size(), lab.columns.size() + 1) << "the sweep's table has its one varied key first";
+  EXPECT_EQ(sweep.columns.front(), "geometry.baffle_length_d");
+  EXPECT_EQ(std::vector<std::string>(sweep.columns.begin() + 1, sweep.columns.end()), lab.columns);
+  EXPECT_EQ(lab.columns, (std::vector<std::string>{"D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s",
+                                                   "Q_se_grains_per_s", "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s",
+                                                   "Q_ci95_high_grains_per_s", "Q_g_per_s", "Q_se_g_per_s", "flags"}))
+      << "the columns of docs/formats.md";
+  ASSERT_EQ(sweep.rows.size(), 1u);
+  ASSERT_EQ(lab.rows.size(), 1u);
+  EXPECT_EQ(std::vector<std::string>(sweep.rows[0].begin() + 1, sweep.rows[0].end()), lab.rows[0]);
+  EXPECT_EQ(lab.rows[0][6], "250.5");
+  EXPECT_EQ(lab.rows[0].back(), "few_repeats;se_from_runs");
 }
 
 }  // namespace

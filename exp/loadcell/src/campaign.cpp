@@ -18,6 +18,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "core/campaign_columns.hpp"
 #include "core/config.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
@@ -571,24 +572,38 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   return j;
 }
 
+namespace {
+
+// A configuration's row of the campaign table (core/campaign_columns.hpp), in its units.
+CampaignRow ToCampaignRow(const ConfigurationSummary& s) {
+  CampaignRow r;
+  r.outlet_mm = MToMm(s.outlet_m);
+  r.baffle_mm = MToMm(s.baffle_m);
+  r.width_mm = MToMm(s.width_m);
+  r.diameter_mm = MToMm(s.grain_diameter_m);
+  r.n_repeats = s.n_repeats;
+  r.n_used = s.n_used;
+  r.q_grains_s = s.q_grains_s;
+  r.q_se_grains_s = s.q_se_grains_s;
+  r.q_sd_grains_s = s.q_sd_grains_s;
+  r.q_ci95_low_grains_s = s.q_ci95_low_grains_s;
+  r.q_ci95_high_grains_s = s.q_ci95_high_grains_s;
+  r.q_g_s = s.q_kg_s * 1e3;
+  r.q_se_g_s = s.q_se_kg_s * 1e3;
+  r.flags = s.flags;
+  return r;
+}
+
+}  // namespace
+
 CsvTable CampaignCsv(const std::vector<ConfigurationSummary>& table, const Provenance& provenance) {
   CsvTable t;
   t.comments = ToCsvComments(provenance);
   t.comments.push_back("hopperflow load-cell campaign: one row per configuration (D, W_B, W, d)");
   t.comments.push_back("units: lengths mm; Q in grains/s and g/s; se = sd/sqrt(n_used); ci95 = mean +- t(0.975, n_used-1) se");
   t.comments.push_back("flags: ';'-separated words (skipped_repeat_R, outlier_repeat_R, pause_repeat_R, single_repeat, few_repeats, no_valid_repeat)");
-  t.columns = {"D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s", "Q_se_grains_per_s",
-               "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_g_per_s", "Q_se_g_per_s",
-               "flags"};
-  for (const ConfigurationSummary& s : table) {
-    std::string flags;
-    for (const std::string& f : s.flags) flags += (flags.empty() ? "" : ";") + f;
-    t.rows.push_back({CsvNumber(MToMm(s.outlet_m)), CsvNumber(MToMm(s.baffle_m)), CsvNumber(MToMm(s.width_m)),
-                      CsvNumber(MToMm(s.grain_diameter_m)), std::to_string(s.n_repeats), std::to_string(s.n_used),
-                      CsvNumber(s.q_grains_s), CsvNumber(s.q_se_grains_s), CsvNumber(s.q_sd_grains_s),
-                      CsvNumber(s.q_ci95_low_grains_s), CsvNumber(s.q_ci95_high_grains_s), CsvNumber(s.q_kg_s * 1e3),
-                      CsvNumber(s.q_se_kg_s * 1e3), flags});
-  }
+  t.columns = CampaignColumnNames();
+  for (const ConfigurationSummary& s : table) t.rows.push_back(CampaignCells(ToCampaignRow(s), MissingCell::kNan));
   return t;
 }
 
@@ -596,37 +611,12 @@ void WriteCampaignH5(const std::string& path, const std::vector<ConfigurationSum
                      const std::vector<RunOutcome>& runs, const Provenance& provenance) {
   H5File f = H5File::Create(path);
   WriteProvenance(f.id(), provenance);
-  H5EnsureGroup(f.id(), "/campaign");
-  const hsize_t n = table.size();
-  auto column = [&](const std::string& name, const std::string& unit, auto get) {
-    std::vector<double> v;
-    for (const ConfigurationSummary& s : table) v.push_back(get(s));
-    H5WriteDoubles(f.id(), "/campaign/" + name, v, {n}, unit);
-  };
-  column("D_mm", "mm", [](const auto& s) { return MToMm(s.outlet_m); });
-  column("W_B_mm", "mm", [](const auto& s) { return MToMm(s.baffle_m); });
-  column("W_mm", "mm", [](const auto& s) { return MToMm(s.width_m); });
-  column("d_mm", "mm", [](const auto& s) { return MToMm(s.grain_diameter_m); });
-  column("grain_mass_g", "g", [](const auto& s) { return s.grain_mass_kg * 1e3; });
-  std::vector<std::int64_t> nr, nu;
-  std::vector<std::string> flags;
-  for (const ConfigurationSummary& s : table) {
-    nr.push_back(s.n_repeats);
-    nu.push_back(s.n_used);
-    std::string fl;
-    for (const std::string& x : s.flags) fl += (fl.empty() ? "" : ";") + x;
-    flags.push_back(fl);
-  }
-  H5WriteInts(f.id(), "/campaign/n_repeats", nr, {n}, "1");
-  H5WriteInts(f.id(), "/campaign/n_used", nu, {n}, "1");
-  column("Q_grains_per_s", "1/s", [](const auto& s) { return s.q_grains_s; });
-  column("Q_se_grains_per_s", "1/s", [](const auto& s) { return s.q_se_grains_s; });
-  column("Q_sd_grains_per_s", "1/s", [](const auto& s) { return s.q_sd_grains_s; });
-  column("Q_ci95_low_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_low_grains_s; });
-  column("Q_ci95_high_grains_per_s", "1/s", [](const auto& s) { return s.q_ci95_high_grains_s; });
-  column("Q_g_per_s", "g/s", [](const auto& s) { return s.q_kg_s * 1e3; });
-  column("Q_se_g_per_s", "g/s", [](const auto& s) { return s.q_se_kg_s * 1e3; });
-  if (n > 0) H5WriteStrings(f.id(), "/campaign/flags", flags);
+  std::vector<CampaignRow> rows;
+  for (const ConfigurationSummary& s : table) rows.push_back(ToCampaignRow(s));
+  WriteCampaignColumnsH5(f.id(), rows);
+  std::vector<double> grain_mass_g;
+  for (const ConfigurationSummary& s : table) grain_mass_g.push_back(s.grain_mass_kg * 1e3);
+  H5WriteDoubles(f.id(), "/campaign/grain_mass_g", grain_mass_g, {table.size()}, "g");
 
   // Per-run results (processed runs only; skipped ones are listed with their message).
   H5EnsureGroup(f.id(), "/runs");

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "core/campaign_columns.hpp"
 #include "core/output.hpp"
 #include "core/provenance.hpp"
 #include "sweep/plan.hpp"
@@ -40,13 +41,9 @@ struct CaseRow {
 // Reads every case's results.json (or exit.json when it did not finish) from CACHE/<hash>/.
 std::vector<CaseRow> ReadCaseRows(const SweepPlan& plan, const std::string& cache_dir);
 
-struct ConfigurationRow {
+// One configuration's row of the campaign table (its columns: core/campaign_columns.hpp).
+struct ConfigurationRow : CampaignRow {
   int configuration = 0;
-  double outlet_mm = 0, baffle_mm = 0, width_mm = 0, diameter_mm = 0;
-  int n_repeats = 0, n_used = 0;
-  double q_grains_s = NAN, q_se_grains_s = NAN, q_sd_grains_s = NAN, q_ci95_low_grains_s = NAN, q_ci95_high_grains_s = NAN;
-  double q_g_s = NAN, q_se_g_s = NAN;
-  std::vector<std::string> flags;
 };
 std::vector<ConfigurationRow> SummariseConfigurations(const SweepPlan& plan, const std::vector<CaseRow>& rows);
 
