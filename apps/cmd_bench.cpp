@@ -30,6 +30,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
 #include "sim/scene/filling.hpp"
@@ -163,13 +164,9 @@ void RunBench(const BenchOptions& o, AppContext& context) {
     }
   }
   if (!o.json.empty()) {
-    Provenance p = MakeProvenance();
-    p.command = CommandLine();
-    if (!cases.empty() && !o.scene_path.empty()) {
-      p.config_text = cases[0].scene.text;
-      p.config_path = cases[0].scene.path;
-      p.seed = cases[0].scene.seed;
-    }
+    const bool from_scene = !cases.empty() && !o.scene_path.empty();
+    const Provenance p = from_scene ? CommandProvenance(cases[0].scene.path, cases[0].scene.text, cases[0].scene.seed)
+                                    : CommandProvenance("", "");
     nlohmann::json out;
     if (rows.size() == 1) {
       out = rows[0];  // one scene, one thread count: the flat object the peer comparison reads

@@ -35,6 +35,7 @@
 #include "core/hash.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "fit/calibration.hpp"
 #include "fit/calibration_target.hpp"
@@ -543,11 +544,7 @@ void RunCalibrate(const CalibrateCommandOptions& c, AppContext& context) {
   const fit::CalibrationResult r = fit::Calibrate(o, sim, &state, save);
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.config_text = file.text();
-  provenance.config_path = file.path();
-  provenance.seed = o.seed;
+  const Provenance provenance = CommandProvenance(file.path(), file.text(), o.seed);
   nlohmann::json truth;
   const std::string summary = Summary(r, o, run, wall_s, &truth);
   nlohmann::json j = fit::ToJson(r, o);

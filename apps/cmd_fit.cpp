@@ -21,6 +21,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
 #include "fit/csv_table.hpp"
@@ -319,10 +320,7 @@ void RunFit(const FitCommandOptions& c, AppContext& context) {
                               {"sigma", gsl->sigma},
                               {"max_relative_difference", gsl_difference}};
     }
-    Provenance p = MakeProvenance();
-    p.command = CommandLine();
-    p.config_path = c.data_path;
-    p.config_text = OptionsText(c, o, loaded);
+    const Provenance p = CommandProvenance(c.data_path, OptionsText(c, o, loaded));
     j["provenance"] = ToJson(p);
     WriteJsonAtomic(c.out, j, c.force);
   }

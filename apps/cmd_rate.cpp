@@ -27,6 +27,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
 #include "exp/loadcell/campaign.hpp"
@@ -222,10 +223,7 @@ void Run(const RateOptions& o, AppContext& context) {
   // Every log's header (columns, units) is checked before any file is analysed.
   loadcell::CheckRunHeaders(manifest);
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.config_text = manifest.text;
-  provenance.config_path = manifest.path;
+  const Provenance provenance = CommandProvenance(manifest.path, manifest.text);
 
   Progress progress("rate", static_cast<double>(manifest.runs.size()), "files", context.quiet);
   const std::vector<loadcell::RunOutcome> runs =

@@ -56,6 +56,7 @@
 #include "core/hash.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
 #include "progress.hpp"
@@ -348,11 +349,7 @@ void RunSim(const SimOptions& o, AppContext& context) {
   const std::string resume_from = PrepareOutputs(o, paths, scene, sha, trajectory);
   CheckOutputLocation(paths, scene, duration_s);
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.config_text = scene.text;
-  provenance.config_path = scene.path;
-  provenance.seed = scene.seed;
+  const Provenance provenance = CommandProvenance(scene.path, scene.text, scene.seed);
 
   sim::RunOptions run;
   run.threads = o.threads;

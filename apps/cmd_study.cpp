@@ -23,6 +23,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "sweep/plan.hpp"
 #include "sweep/runner.hpp"
@@ -126,11 +127,7 @@ void RunSpeedError(const StudyCliOptions& o, AppContext& context) {
   const std::vector<sweep::CaseRow> rows = sweep::ReadCaseRows(plan, cache);
   const std::vector<sweep::CaseTiming> timings = sweep::ReadCaseTimings(plan, cache);
   const sweep::StudyResult result = sweep::AnalyseSpeedError(plan, settings, rows, timings);
-  Provenance prov = MakeProvenance();
-  prov.command = CommandLine();
-  prov.config_text = plan.text;
-  prov.config_path = plan.path;
-  prov.seed = plan.seeds.front();
+  const Provenance prov = CommandProvenance(plan.path, plan.text, plan.seeds.front());
   // A function of study.toml and the cache: rewritten at every run.
   WriteCsvAtomic(o.out + "/speed_error.csv", sweep::SpeedErrorCsv(result, prov), true);
   WriteJsonAtomic(o.out + "/speed_error.json", sweep::SpeedErrorJson(plan, result, rows, timings, prov), true);

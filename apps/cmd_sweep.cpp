@@ -30,6 +30,7 @@
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "sweep/mpi.hpp"
 #include "sweep/plan.hpp"
@@ -97,12 +98,7 @@ class SweepStatusLine {
 };
 
 Provenance SweepProvenance(const sweep::SweepPlan& plan) {
-  Provenance p = MakeProvenance();
-  p.command = CommandLine();
-  p.config_text = plan.text;
-  p.config_path = plan.path;
-  p.seed = plan.seeds.front();
-  return p;
+  return CommandProvenance(plan.path, plan.text, plan.seeds.front());
 }
 
 void DryRun(const sweep::SweepPlan& plan, const std::vector<bool>& cached, int jobs, int threads) {

@@ -21,6 +21,7 @@
 #include "commands.hpp"
 #include "core/error.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
 #include "exp/loadcell/synthetic.hpp"
@@ -85,9 +86,7 @@ void Run(const SynthLoadcellOptions& o) {
   std::string why;
   if (!o.Validate(&why)) throw InputError("hopper synth loadcell: " + why);
   const double grain_kg = SphereMass_kg(MmToM(o.grain_diameter_mm), o.grain_density_kg_m3);
-  Provenance prov = MakeProvenance();
-  prov.command = CommandLine();
-  prov.seed = o.seed;
+  const Provenance prov = CommandProvenance(o.seed);
   if (!o.out.empty()) {
     loadcell::SyntheticLoadcellOptions s;
     s.q_kg_s = o.q_g_s > 0 ? o.q_g_s * kGram_kg : o.q_grains_s * grain_kg;

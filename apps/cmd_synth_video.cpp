@@ -36,6 +36,7 @@
 #include "core/flow_result.hpp"
 #include "core/h5.hpp"
 #include "core/output.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "exp/video/frame_source.hpp"
 #include "exp/video/synthetic.hpp"
@@ -170,9 +171,7 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.seed = o.seed;
+  const Provenance provenance = CommandProvenance(o.seed);
 
   AtomicOutput truth_out(outputs.truth_path, o.force);
   {
@@ -298,9 +297,7 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.seed = o.seed;
+  const Provenance provenance = CommandProvenance(o.seed);
 
   const double x0 = 0.0, x1 = width - 1.0;
   const CrossingLine crossing{line_y_px, x0, x1, /*downstream_below=*/false};  // as hopper track counts

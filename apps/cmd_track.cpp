@@ -22,6 +22,7 @@
 #include "core/flow_result.hpp"
 #include "core/output.hpp"
 #include "cg/profile_io.hpp"
+#include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "exp/video/tracking.hpp"
 #include "progress.hpp"
@@ -56,10 +57,7 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   video::FrameSource source(video);
   const video::TrackOptions options = video::ReadTrackOptions(config, source);
 
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.config_text = config.text();
-  provenance.config_path = config.path();
+  const Provenance provenance = CommandProvenance(config.path(), config.text());
 
   CreateParentDirectories(h5_path);
   AtomicOutput h5(h5_path, cli.force);
