@@ -56,7 +56,8 @@ TEST(Cli, OutputsOpenWithOneProvenancePreamble) {
   ASSERT_EQ(s.status, 0) << s.err;
   const std::vector<std::string> log = Preamble(dir / "log.csv");
   ASSERT_GE(log.size(), 4u);
-  EXPECT_EQ(log[0], std::string("# hopperflow ") + HopperVersion() + " (commit " + HopperGitCommit() + ")");
+  // The commit is the hopper binary's (this test may have been built at another commit).
+  EXPECT_EQ(log[0].rfind(std::string("# hopperflow ") + HopperVersion() + " (commit ", 0), 0u) << log[0];
   EXPECT_EQ(log[1].rfind("# created_utc: 20", 0), 0u) << log[1];
   EXPECT_EQ(log[2], "# command: " + test::HopperExe() + " " + synth);
   EXPECT_EQ(log[3], "# seed: 17") << "no input file, so no config line";
