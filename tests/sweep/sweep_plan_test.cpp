@@ -9,11 +9,18 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
 
 #include "core/error.hpp"
 #include "core/hash.hpp"
+#include "exp/loadcell/campaign.hpp"
 #include "sweep/plan.hpp"
 #include "sweep/tables.hpp"
+#include "../sim/every_key_scenes.hpp"
 #include "test_util.hpp"
 
 namespace hopper::sweep {
@@ -99,8 +106,84 @@ TEST(SweepPlan, HashIsTheResolvedSceneSeedAndEngine) {
   s.name = "renamed";
   s.text = "# other comments";
   EXPECT_EQ(CaseHash(s), d.cases[0].hash);
-  EXPECT_NE(CanonicalSceneText(s).find("geometry.baffle_length_m = 0.01\n"), std::string::npos) << CanonicalSceneText(s);
-  EXPECT_NE(Sha256Hex(CanonicalSceneText(s)), d.cases[0].hash) << "kEngineVersion must enter the key";
+  const std::string canonical = sim::SceneToToml(CaseKeyScene(s));
+  EXPECT_NE(canonical.find("\n[geometry]\noutlet_mm = 10.0\nbaffle_length_d = 5.0\n"), std::string::npos) << canonical;
+  EXPECT_EQ(Sha256Hex(canonical + "engine = " + kEngineVersion + "\n"), d.cases[0].hash);
+  EXPECT_NE(Sha256Hex(canonical), d.cases[0].hash) << "kEngineVersion must enter the key";
+  // "auto" and the same step given as a number are one run.
+  sim::Scene explicit_step = s;
+  explicit_step.time.step_auto = false;
+  EXPECT_EQ(CaseHash(explicit_step), d.cases[0].hash);
+}
+
+// A changed value on any line of the canonical scene text (a small change of a number, the other
+// boolean, another word) must change the case key, except for the keys that change no result
+// (CaseKeyScene): the key holds every scene key, also one added after this test was written.
+// scene.kind is not changed (the other kind is another set of tables).
+std::string ChangedValue(const std::string& key, const std::string& value, int attempt) {
+  if (value == "true") return "false";
+  if (value == "false") return "true";
+  if (value == "\"auto\"") return "2e-6";
+  if (value.front() == '"') {
+    static const std::map<std::string, std::string> other = {{"fill.method", "\"deposit\""}, {"reinject.mode", "\"periodic\""},
+                                                              {"fields.kernel", "\"lucy\""}, {"scene.name", "\"other\""}};
+    return other.count(key) ? other.at(key) : "";
+  }
+  if (value.front() == '[') {  // a wall end [x, y]: shift x
+    const double x = std::stod(value.substr(1));
+    return fmt::format("[{}, {}", x + 0.5, value.substr(value.find(',') + 2));
+  }
+  if (value.find_first_of(".eE") == std::string::npos) return std::to_string(std::stoll(value) + (attempt == 0 ? 1 : -1));
+  const double v = std::stod(value);
+  const double factors[] = {1.01, 0.99};
+  return fmt::format("{}", v == 0 ? (attempt == 0 ? 0.01 : 0.001) : v * factors[attempt % 2]);
+}
+
+TEST(SweepPlan, EveryKeyOfTheSceneIsInTheCaseKey) {
+  const std::set<std::string> not_in_key = {"scene.name", "run.threads", "run.checkpoint_interval_s"};
+  for (const char* scene : {test::kEveryKeyHopperScene, test::kEveryKeyGrainsScene}) {
+    const std::string text = sim::SceneToToml(sim::ParseScene(scene, "every_key.toml"));
+    const std::string hash = CaseHash(sim::ParseScene(text, "canonical"));
+    std::istringstream lines(text);
+    std::vector<std::string> all;
+    for (std::string line; std::getline(lines, line);) all.push_back(line);
+    std::string table;
+    int changed = 0;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const std::string& line = all[i];
+      if (line.empty()) continue;
+      if (line.front() == '[') {
+        table = line.substr(line.find_first_not_of('['), line.find(']') - line.find_first_not_of('['));
+        continue;
+      }
+      const std::string key = table + "." + line.substr(0, line.find(" = "));
+      const std::string value = line.substr(line.find(" = ") + 3);
+      if (key == "scene.kind") continue;
+      bool parsed = false;
+      for (int attempt = 0; attempt < 2 && !parsed; ++attempt) {
+        const std::string v = ChangedValue(key, value, attempt);
+        ASSERT_FALSE(v.empty()) << key << " = " << value << ": no other value known to this test";
+        std::vector<std::string> other = all;
+        other[i] = line.substr(0, line.find(" = ") + 3) + v;
+        std::string changed_text;
+        for (const std::string& l : other) changed_text += l + "\n";
+        try {
+          const std::string other_hash = CaseHash(sim::ParseScene(changed_text, "changed"));
+          parsed = true;
+          if (not_in_key.count(key)) {
+            EXPECT_EQ(other_hash, hash) << key << " = " << v << " changes no result";
+          } else {
+            EXPECT_NE(other_hash, hash) << key << " = " << v << " (was " << value << ") must change the case key";
+          }
+        } catch (const InputError&) {
+          // that value breaks a rule: try the other direction
+        }
+      }
+      EXPECT_TRUE(parsed) << key << " = " << value << ": no valid changed value";
+      ++changed;
+    }
+    EXPECT_GT(changed, 20) << text;
+  }
 }
 
 TEST(SweepPlan, EffectiveSceneAssignsDottedKeys) {
@@ -185,6 +268,42 @@ TEST(SweepTables, MeanScatterSeRuleAndStudentT) {
   const auto sd = std::find(csv.columns.begin(), csv.columns.end(), "Q_sd_grains_per_s") - csv.columns.begin();
   EXPECT_EQ(csv.rows[2][sd], "") << "no scatter from one repeat: an empty cell";
   EXPECT_EQ(csv.rows[2].back(), "missing_seed_2;failed_seed_3;single_repeat");
+}
+
+// The lab's campaign table (hopper rate) and the sweep's (hopper sweep) have one header after the
+// sweep's varied keys, and the same values give the same cells (but for a missing number: "nan"
+// in the lab's, an empty cell in the sweep's).
+TEST(SweepTables, LabAndSweepCampaignTablesShareTheirColumns) {
+  const SweepPlan plan = Parse("seeds = [1, 2]\n[vary]\n\"geometry.baffle_length_d\" = [5]\n");
+  ConfigurationRow sweep_row;
+  sweep_row.outlet_mm = 10, sweep_row.baffle_mm = 10, sweep_row.width_mm = 30, sweep_row.diameter_mm = 2;
+  sweep_row.n_repeats = 2, sweep_row.n_used = 2;
+  sweep_row.q_grains_s = 250.5, sweep_row.q_se_grains_s = 3.25, sweep_row.q_sd_grains_s = 4.5;
+  sweep_row.q_ci95_low_grains_s = 209.2, sweep_row.q_ci95_high_grains_s = 291.8;
+  sweep_row.q_g_s = 8.125, sweep_row.q_se_g_s = 0.1;
+  sweep_row.flags = {"few_repeats", "se_from_runs"};
+  loadcell::ConfigurationSummary lab_row;
+  lab_row.outlet_m = 0.010, lab_row.baffle_m = 0.010, lab_row.width_m = 0.030, lab_row.grain_diameter_m = 0.002;
+  lab_row.n_repeats = 2, lab_row.n_used = 2;
+  lab_row.q_grains_s = 250.5, lab_row.q_se_grains_s = 3.25, lab_row.q_sd_grains_s = 4.5;
+  lab_row.q_ci95_low_grains_s = 209.2, lab_row.q_ci95_high_grains_s = 291.8;
+  lab_row.q_kg_s = 8.125e-3, lab_row.q_se_kg_s = 0.1e-3;
+  lab_row.flags = {"few_repeats", "se_from_runs"};
+
+  const CsvTable sweep = SweepCampaignCsv(plan, {sweep_row}, Provenance{});
+  const CsvTable lab = loadcell::CampaignCsv({lab_row}, Provenance{});
+  ASSERT_EQ(sweep.columns.size(), lab.columns.size() + 1) << "the sweep's table has its one varied key first";
+  EXPECT_EQ(sweep.columns.front(), "geometry.baffle_length_d");
+  EXPECT_EQ(std::vector<std::string>(sweep.columns.begin() + 1, sweep.columns.end()), lab.columns);
+  EXPECT_EQ(lab.columns, (std::vector<std::string>{"D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s",
+                                                   "Q_se_grains_per_s", "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s",
+                                                   "Q_ci95_high_grains_per_s", "Q_g_per_s", "Q_se_g_per_s", "flags"}))
+      << "the columns of docs/formats.md";
+  ASSERT_EQ(sweep.rows.size(), 1u);
+  ASSERT_EQ(lab.rows.size(), 1u);
+  EXPECT_EQ(std::vector<std::string>(sweep.rows[0].begin() + 1, sweep.rows[0].end()), lab.rows[0]);
+  EXPECT_EQ(lab.rows[0][6], "250.5");
+  EXPECT_EQ(lab.rows[0].back(), "few_repeats;se_from_runs");
 }
 
 }  // namespace
