@@ -13,6 +13,7 @@
 #include <numeric>
 
 #include "core/error.hpp"
+#include "fast_filters.hpp"
 
 namespace hopper::video {
 
@@ -82,8 +83,10 @@ void ToFloat(const cv::Mat& frame, cv::Mat* out) {
 }
 
 // Local brightness envelope: maxima over blocks of ~d, dilated 3x3 and smoothed, then
-// interpolated back to full size (cheap and independent of the bead density).
-void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::Mat* scratch) {
+// interpolated back to full size (cheap and independent of the bead density). With
+// floor_in_place, B = max(B, 1e-6) in its own matrix; without, `envelope` is a view into `scratch`
+// and the caller applies the floor.
+void Envelope(const cv::Mat& image, double diameter_px, bool floor_in_place, cv::Mat* envelope, cv::Mat* scratch) {
   const int b = std::max(2, static_cast<int>(std::lround(diameter_px)));
   const int bw = (image.cols + b - 1) / b, bh = (image.rows + b - 1) / b;
   cv::Mat blocks(bh, bw, CV_32F, cv::Scalar(0.0f));
@@ -102,6 +105,11 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::M
   // Resizing to the frame size instead would stretch the blocks by bw b / cols (up to a block
   // off at the far border), which tilts B across isolated beads.
   cv::resize(blocks, *scratch, cv::Size(bw * b, bh * b), 0, 0, cv::INTER_LINEAR);
+  if (!floor_in_place) {  // a view: the back-lit normalisation applies the floor 1e-6 itself
+    *envelope = (*scratch)(cv::Rect(0, 0, image.cols, image.rows));
+    return;
+  }
+  if (envelope->datastart == scratch->datastart) envelope->release();  // was a view (back-lit frame)
   (*scratch)(cv::Rect(0, 0, image.cols, image.rows)).copyTo(*envelope);
   cv::max(*envelope, 1e-6, *envelope);
 }
@@ -674,14 +682,11 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 1. Normalise.
   ToFloat(frame, &ws.image);
-  Envelope(ws.image, d, &ws.envelope, &ws.scratch);
+  Envelope(ws.image, d, !back, &ws.envelope, &ws.scratch);
   if (back) {
     // Optical density D = -ln(I / B): beads ~ -ln(transmission), gaps ~ 0, and overlapping
-    // blurred shadows add (see Profile).
-    cv::divide(ws.image, ws.envelope, ws.normalised);
-    cv::max(ws.normalised, 1e-3, ws.normalised);
-    cv::log(ws.normalised, ws.normalised);
-    ws.normalised *= -1.0;
+    // blurred shadows add (see Profile). Also round(4096 D) for the matched filter below.
+    detail::NormaliseBackLit(ws.image, ws.envelope, &ws.normalised, &ws.fixed);
   } else {
     // (I - box(I, 2 d)) / B: the local mean is removed before dividing by the envelope. (The
     // reverse order, I / B - box(I / B), turns the plate next to a pile into a bright band: where
@@ -698,12 +703,9 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     // Two box passes of width ~0.43 d approximate a Gaussian of sigma ~ d/4 at O(1) cost per pixel,
     // in 16-bit fixed point (steps of 1/4096 in optical density, N <= -ln(1e-3) = 6.9 fits;
     // OpenCV's integer box filter takes half the time of the float one).
-    constexpr double kFixed = 4096.0;
-    const int k = Odd(0.43 * d);
-    ws.normalised.convertTo(ws.fixed, CV_16S, kFixed);
-    cv::blur(ws.fixed, ws.fixed_blurred, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    cv::blur(ws.fixed_blurred, ws.fixed, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    ws.fixed.convertTo(ws.filtered, CV_32F, 1.0 / kFixed);
+    // (Exact integer sums, rounded as cv::blur rounds; fast_filters.hpp.)
+    constexpr float kFixed = 4096.0f;
+    detail::BoxBlurTwice16(ws.fixed, Odd(0.43 * d), 1.0f / kFixed, &ws.filtered);
   } else {
     cv::GaussianBlur(ws.normalised, ws.filtered, cv::Size(0, 0), spot_sigma, spot_sigma, cv::BORDER_REFLECT);
   }
@@ -717,10 +719,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   // Pixels at least as high as their 8 neighbours and above min_signal (vectorised), then the
   // exact test on those few: strict on earlier pixels, non-strict on later ones (one maximum per
   // plateau), the maximum of its (2 half + 1)^2 window.
-  cv::dilate(f, ws.dilated, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
-  cv::compare(f, ws.dilated, ws.peaks, cv::CMP_GE);
-  cv::compare(f, min_signal, ws.scratch8, cv::CMP_GE);
-  cv::bitwise_and(ws.peaks, ws.scratch8, ws.peaks);
+  detail::LocalPeaks(f, static_cast<float>(min_signal), &ws.peaks);
   // With partial beads the border pixels are candidates too (pixels beyond the border count as
   // lower): the centre of a bead cut by the border may lie outside the frame.
   const int border = partial_beads ? 0 : 1;
