@@ -11,6 +11,7 @@
 #include <filesystem>
 
 #include <fnmatch.h>
+#include <tiffio.h>
 
 #include "core/error.hpp"
 
@@ -34,6 +35,50 @@ cv::Mat ToGrey(const cv::Mat& frame, const std::string& where) {
   return grey;
 }
 
+// A grey 8- or 16-bit TIFF (one sample per pixel, unsigned, black = 0, rows top to bottom, in
+// strips) read row by row with libtiff. OpenCV reads every 8-bit TIFF through libtiff's RGBA
+// interface and converts the colour back to grey, which cost more than locating the beads of a
+// sparse frame; the values are the same (the grey of R = G = B = v is v). Returns false, with
+// `frame` untouched, for any other layout (OpenCV reads it then).
+bool ReadGreyTiff(const std::string& file, cv::Mat* frame) {
+  TIFFSetWarningHandler(nullptr);
+  TIFF* tif = TIFFOpen(file.c_str(), "r");
+  if (!tif) return false;
+  struct Close {
+    TIFF* t;
+    ~Close() { TIFFClose(t); }
+  } close{tif};
+  std::uint32_t width = 0, height = 0;
+  std::uint16_t samples = 1, bits = 0, photometric = 0, format = SAMPLEFORMAT_UINT, planar = PLANARCONFIG_CONTIG,
+                orientation = ORIENTATION_TOPLEFT;
+  TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &width);
+  TIFFGetField(tif, TIFFTAG_IMAGELENGTH, &height);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_SAMPLESPERPIXEL, &samples);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_BITSPERSAMPLE, &bits);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_SAMPLEFORMAT, &format);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_PLANARCONFIG, &planar);
+  TIFFGetFieldDefaulted(tif, TIFFTAG_ORIENTATION, &orientation);
+  if (!TIFFGetField(tif, TIFFTAG_PHOTOMETRIC, &photometric)) return false;
+  if (width == 0 || height == 0 || width > 1u << 16 || height > 1u << 16 || samples != 1 || (bits != 8 && bits != 16) ||
+      format != SAMPLEFORMAT_UINT || planar != PLANARCONFIG_CONTIG || orientation != ORIENTATION_TOPLEFT ||
+      photometric != PHOTOMETRIC_MINISBLACK || TIFFIsTiled(tif) || TIFFScanlineSize(tif) != static_cast<tmsize_t>(width * bits / 8))
+    return false;
+  cv::Mat out(static_cast<int>(height), static_cast<int>(width), bits == 8 ? CV_8UC1 : CV_16UC1);
+  for (std::uint32_t y = 0; y < height; ++y)
+    if (TIFFReadScanline(tif, out.ptr(static_cast<int>(y)), y, 0) < 0) return false;
+  *frame = out;
+  return true;
+}
+
+// One image of a sequence, grey, 8 or 16 bit.
+cv::Mat ReadImage(const std::string& file) {
+  std::string ext = fs::path(file).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  cv::Mat f;
+  if ((ext == ".tif" || ext == ".tiff") && ReadGreyTiff(file, &f)) return f;
+  return cv::imread(file, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+}
+
 }  // namespace
 
 FrameSource::FrameSource(const std::string& path) : path_(path) {
@@ -49,7 +94,7 @@ FrameSource::FrameSource(const std::string& path) : path_(path) {
     std::sort(files_.begin(), files_.end());
     if (files_.empty()) throw InputError(fmt::format("{}: the pattern matches no file in {}", path, dir.string()));
     frame_count_ = static_cast<std::int64_t>(files_.size());
-    cv::Mat f = cv::imread(files_[0], cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+    cv::Mat f = ReadImage(files_[0]);
     if (f.empty()) throw InputError(fmt::format("{}: cannot decode image (expected PNG or TIFF, 8 or 16 bit)", files_[0]));
     first_ = f;
   } else if (!fs::exists(path, ec)) {
@@ -64,7 +109,7 @@ FrameSource::FrameSource(const std::string& path) : path_(path) {
     std::sort(files_.begin(), files_.end());
     if (files_.empty()) throw InputError(fmt::format("{}: directory holds no .png/.tif/.tiff images", path));
     frame_count_ = static_cast<std::int64_t>(files_.size());
-    cv::Mat f = cv::imread(files_[0], cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+    cv::Mat f = ReadImage(files_[0]);
     if (f.empty()) throw InputError(fmt::format("{}: cannot decode image (expected PNG or TIFF, 8 or 16 bit)", files_[0]));
     first_ = f;
   } else {
@@ -93,7 +138,7 @@ bool FrameSource::Read(cv::Mat* frame) {
   if (sequence_) {
     if (next_ >= static_cast<std::int64_t>(files_.size())) return false;
     const std::string& file = files_[next_];
-    f = cv::imread(file, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+    f = ReadImage(file);
     if (f.empty()) throw InputError(fmt::format("{}: cannot decode image (expected PNG or TIFF, 8 or 16 bit)", file));
     f = ToGrey(f, file);
   } else {
