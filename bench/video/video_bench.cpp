@@ -9,7 +9,10 @@
 //   build-*/bench/video/bench_video --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 #include <omp.h>
+#include <opencv2/core/utility.hpp>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <map>
@@ -26,6 +29,13 @@ namespace hopper::video {
 namespace {
 
 constexpr int kFrames = 16;
+
+// CPU time of the whole process (every thread) [s].
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
 
 struct Clip {
   std::vector<cv::Mat> frames;
@@ -83,8 +93,10 @@ BENCHMARK(BM_Locate)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-// Locate + link + velocities; frames located `threads` at a time in parallel (OpenMP), linked in
-// order, as RunTracking does.
+// Locate + link + velocities as RunTracking runs them: batches of 2 x threads frames located in
+// parallel (OpenMP), linked in order, the linking of batch k - 1 done by one thread while the
+// others locate batch k (decoding and HDF5 writing excluded). Also reports the CPU time of the
+// process per frame (all threads), which the load of a shared machine changes little.
 void BM_Pipeline(benchmark::State& state) {
   const Look look = state.range(0) == 0 ? Look::kBackLit : Look::kFrontLit;
   const double d = static_cast<double>(state.range(1));
@@ -93,27 +105,44 @@ void BM_Pipeline(benchmark::State& state) {
   LocateOptions o;
   o.look = look;
   o.diameter_px = d;
+  const int batch = 2 * threads;
+  std::vector<LocateWorkspace> workspaces(threads);
+  const int opencv_threads = cv::getNumThreads();
+  cv::setNumThreads(0);
+  const double cpu0 = ProcessCpuSeconds();
   for (auto _ : state) {
     LinkOptions lo;
     lo.search_radius_px = 0.5 * d;
     lo.bounds_px = cv::Rect2d(0, 0, 1279, 799);
     Linker linker(lo);
     VelocityStage stage(PixelScale{1e-4, 0.0, 799.0, 1000.0}, lo.memory_frames);
-    std::vector<Detections> batch(kFrames);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
-    for (int f = 0; f < kFrames; ++f) {
-      thread_local LocateWorkspace ws;
-      batch[f] = Locate(clip.frames[f], o, &ws);
-      batch[f].frame = f;
-    }
+    std::vector<Detections> located(kFrames);
     std::size_t rows = 0;
-    for (int f = 0; f < kFrames; ++f)
-      for (const TrackRows& r : stage.Push(linker.Push(batch[f]))) rows += r.size();
+    auto link = [&](int from, int to) {
+      for (int f = from; f < to; ++f)
+        for (const TrackRows& r : stage.Push(linker.Push(located[f]))) rows += r.size();
+    };
+    for (int b0 = 0; b0 < kFrames + batch; b0 += batch) {
+      const int b1 = std::min(kFrames, b0 + batch);  // empty after the last batch: link only
+#pragma omp parallel num_threads(threads)
+      {
+#pragma omp single nowait
+        link(std::max(0, b0 - batch), std::min(b0, kFrames));
+#pragma omp for schedule(dynamic, 1)
+        for (int f = b0; f < b1; ++f) {
+          located[f] = Locate(clip.frames[f], o, &workspaces[omp_get_thread_num()]);
+          located[f].frame = f;
+        }
+      }
+    }
     for (const TrackRows& r : stage.Flush()) rows += r.size();
     benchmark::DoNotOptimize(rows);
   }
+  const double cpu = ProcessCpuSeconds() - cpu0;
+  cv::setNumThreads(opencv_threads);
   state.SetItemsProcessed(state.iterations() * kFrames);
   state.counters["beads"] = clip.beads;
+  state.counters["cpu_ms_per_frame"] = 1e3 * cpu / static_cast<double>(state.iterations() * kFrames);
 }
 BENCHMARK(BM_Pipeline)
     ->Args({0, 18, 1})

@@ -3,11 +3,14 @@
 
 #include <fmt/format.h>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
+#include <exception>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -269,47 +272,63 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       if (profile) profile->Push(rows);
     }
   };
-  // Frames are decoded in order into a small batch, located in parallel (one workspace per
-  // thread) and then linked in order: memory is bounded by the batch, not the video length.
+  // Frames are decoded in order into batches of 2 x threads frames, located in parallel (one
+  // workspace per thread) and then linked in order: memory is bounded by three batches, not the
+  // video length. The serial work overlaps the parallel one: while the threads locate batch k,
+  // one of them first links (and writes) batch k - 1 and decodes batch k + 1, then joins the
+  // others on batch k (OpenMP dynamic schedule). Frames, not pixels, are the unit of
+  // parallelism, so OpenCV's own threads are switched off meanwhile.
   const int threads = std::max(1, omp_get_max_threads());
   const int batch_size = 2 * threads;
-  std::vector<LocateWorkspace> workspaces(threads);
-  std::vector<cv::Mat> batch(batch_size);
-  std::vector<Detections> located(batch_size);
-  std::vector<std::int64_t> batch_index(batch_size);
-  std::vector<std::string> errors(batch_size);
-  const auto start = std::chrono::steady_clock::now();
-  std::int64_t index = 0;
-  bool more = true;
-  while (more) {
+  struct Batch {
+    std::vector<cv::Mat> frames;
+    std::vector<Detections> located;
+    std::vector<std::int64_t> index;
+    std::vector<std::string> errors;
     int filled = 0;
-    while (filled < batch_size) {
-      if (options.max_frames > 0 && summary.frames + filled >= options.max_frames) {
+  };
+  std::array<Batch, 3> batches;
+  for (Batch& b : batches) {
+    b.frames.resize(batch_size);
+    b.located.resize(batch_size);
+    b.index.resize(batch_size);
+    b.errors.resize(batch_size);
+  }
+  std::vector<LocateWorkspace> workspaces(threads);
+  const int opencv_threads = cv::getNumThreads();
+  cv::setNumThreads(0);
+  struct RestoreThreads {
+    int n;
+    ~RestoreThreads() { cv::setNumThreads(n); }
+  } restore{opencv_threads};
+  const auto start = std::chrono::steady_clock::now();
+  std::int64_t index = 0, taken = 0;
+  bool more = true;
+  auto fill = [&](Batch& b) {
+    b.filled = 0;
+    while (more && b.filled < batch_size) {
+      if (options.max_frames > 0 && taken >= options.max_frames) {
         more = false;
         break;
       }
-      if (!source.Read(&batch[filled])) {
+      if (!source.Read(&b.frames[b.filled])) {
         more = false;
         break;
       }
       const std::int64_t f = index++;
       if (f < options.first_frame) continue;
-      batch[filled] = batch[filled].clone();  // the decoder may reuse its buffer
-      batch_index[filled++] = f;
+      b.frames[b.filled] = b.frames[b.filled].clone();  // the decoder may reuse its buffer
+      b.errors[b.filled].clear();
+      b.index[b.filled++] = f;
+      ++taken;
     }
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-    for (int k = 0; k < filled; ++k) {
-      try {
-        located[k] = Locate(batch[k], options.locate, &workspaces[omp_get_thread_num()]);
-      } catch (const std::exception& e) {
-        errors[k] = e.what();
-      }
-    }
-    for (int k = 0; k < filled; ++k) {
-      if (!errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source.path(), batch_index[k], errors[k]));
-      Detections& d = located[k];
-      const std::int64_t f = batch_index[k];
-      if (summary.frames == 0) CheckFirstFrame(batch[k], d, options.locate, fmt::format("{} frame {}", source.path(), f));
+  };
+  auto link = [&](Batch& b) {
+    for (int k = 0; k < b.filled; ++k) {
+      if (!b.errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source.path(), b.index[k], b.errors[k]));
+      Detections& d = b.located[k];
+      const std::int64_t f = b.index[k];
+      if (summary.frames == 0) CheckFirstFrame(b.frames[k], d, options.locate, fmt::format("{} frame {}", source.path(), f));
       if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
       d.frame = f;
       d.time_s = f / options.scale.fps;
@@ -322,6 +341,36 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       ++summary.frames;
       if (progress) progress(summary.frames);
     }
+    b.filled = 0;
+  };
+  // batches[(i + 2) % 3]: located, to be linked; batches[i % 3]: to be located; batches[(i + 1) % 3]: to be decoded.
+  fill(batches[0]);
+  for (std::int64_t i = 0; batches[i % 3].filled > 0 || batches[(i + 2) % 3].filled > 0; ++i) {
+    Batch& now = batches[i % 3];
+    Batch& next = batches[(i + 1) % 3];
+    Batch& done = batches[(i + 2) % 3];
+    std::exception_ptr serial_error;
+#pragma omp parallel num_threads(threads)
+    {
+#pragma omp single nowait
+      {
+        try {
+          link(done);
+          fill(next);
+        } catch (...) {
+          serial_error = std::current_exception();
+        }
+      }
+#pragma omp for schedule(dynamic, 1)
+      for (int k = 0; k < now.filled; ++k) {
+        try {
+          now.located[k] = Locate(now.frames[k], options.locate, &workspaces[omp_get_thread_num()]);
+        } catch (const std::exception& e) {
+          now.errors[k] = e.what();
+        }
+      }
+    }
+    if (serial_error) std::rethrow_exception(serial_error);
   }
   consume(velocities.Flush());
   if (summary.frames == 0)
