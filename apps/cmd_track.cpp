@@ -6,14 +6,21 @@
 //   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
 //   FILE.json   summary: frames, beads per frame, candidates rejected by the bead model's goodness
 //               of fit, detections of beads cut by the border, tracks, mean track length,
-//               frames/s processed, Q ± se (grains/s), provenance
+//               frames/s processed (the pipeline) and end to end (the whole command's wall time,
+//               start-up included: startup_s, wall_s, cpu_s), Q ± se (grains/s), provenance
 // A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
 // Exit status: 0 ok; 2 bad input (unreadable, truncated or mismatched video, bad key, a mask that
 // keeps nearly nothing, a scale that makes no sense, a bead size that matches nothing in the first
 // frame) with nothing written; existing outputs are kept unless --force.
 #include <fmt/format.h>
 
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 
 #include "commands.hpp"
@@ -29,6 +36,30 @@
 namespace hopper::apps {
 namespace {
 
+// Wall time since this process started [s] (the kernel's start time in /proc/self/stat against
+// /proc/uptime, 1/100 s resolution), so that the start-up before main (loading the shared
+// libraries) counts; -1 where /proc is not available.
+double SecondsSinceProcessStart() {
+  std::ifstream stat("/proc/self/stat"), uptime("/proc/uptime");
+  std::string line;
+  double up = 0.0;
+  if (!std::getline(stat, line) || !(uptime >> up)) return -1.0;
+  const auto paren = line.rfind(')');
+  if (paren == std::string::npos) return -1.0;
+  std::istringstream fields(line.substr(paren + 2));
+  std::string field;
+  for (int i = 3; i <= 22 && fields >> field; ++i)
+    if (i == 22) return up - std::stod(field) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  return -1.0;
+}
+
+// CPU time of this process, all threads (user + system) [s].
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 struct TrackCliOptions {
   std::string video;
   std::string config;
@@ -38,6 +69,8 @@ struct TrackCliOptions {
 
 void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   namespace fs = std::filesystem;
+  const auto entered = std::chrono::steady_clock::now();
+  const double startup_s = SecondsSinceProcessStart();  // before this function: mostly loading the shared libraries
   const ConfigFile config = ConfigFile::Load(cli.config);
   const std::string video = cli.video.empty() ? video::VideoFromConfig(config) : cli.video;
   if (video.empty())
@@ -85,6 +118,12 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   j["gap_links"] = s.link_stats.gap_links;
   j["mean_track_length_frames"] = s.mean_track_length;
   j["frames_per_s_processed"] = s.frames_per_s;
+  // The whole command as a user meets it: start-up, reading the configuration, the pipeline and
+  // the outputs (the JSON's own writing excepted), and the CPU time of all threads.
+  auto wall_now = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - entered).count() + std::max(0.0, startup_s);
+  };
+  j["startup_s"] = startup_s;
   if (s.has_flow) {
     nlohmann::json flow = {{"crossings", s.flow.crossings}, {"duration_s", s.flow.duration_s}, {"block_frames", s.flow.block_frames}};
     AddFlowRateJson(s.flow.Block(), &flow);  // the schema's flow-rate block (docs/formats.md)
@@ -106,6 +145,11 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   j["provenance"] = ToJson(provenance);
   h5.Commit();
   if (s.has_flow) video::WriteOutletProfileCsv(profile_path, s.profile, cli.force);
+  const double wall_s = wall_now(), cpu_s = ProcessCpuSeconds();
+  const double end_to_end = wall_s > 0 ? static_cast<double>(s.frames) / wall_s : 0.0;
+  j["wall_s"] = wall_s;
+  j["cpu_s"] = cpu_s;
+  j["frames_per_s_end_to_end"] = end_to_end;
   WriteJsonAtomic(json_path, j, cli.force);
 
   fmt::print("frames              {}\n", s.frames);
@@ -115,7 +159,9 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   fmt::print("partial             {} detections of beads cut by the frame border\n", s.partial_detections);
   fmt::print("tracks              {}\n", s.tracks);
   fmt::print("mean track length   {:.1f} frames\n", s.mean_track_length);
-  fmt::print("frames/s processed  {:.1f}\n", s.frames_per_s);
+  fmt::print("frames/s processed  {:.1f} (decode, detect, link, write)\n", s.frames_per_s);
+  fmt::print("frames/s end to end {:.1f} (the whole command: {:.2f} s wall, of which {:.2f} s start-up; {:.2f} CPU-s, {:.1f} CPU-ms/frame)\n",
+             end_to_end, wall_s, std::max(0.0, startup_s), cpu_s, 1e3 * cpu_s / static_cast<double>(std::max<std::int64_t>(1, s.frames)));
   if (s.has_flow)
     fmt::print("flow rate Q         {:.1f} +- {:.1f} grains/s ({} crossings in {:.4g} s)\n", s.flow.q_grains_s, s.flow.q_se_grains_s,
                s.flow.crossings, s.flow.duration_s);

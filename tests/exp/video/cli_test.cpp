@@ -42,8 +42,16 @@ TEST_F(TrackCli, TracksTheClipAndRecoversTheFlowRate) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("beads per frame"), std::string::npos);
   EXPECT_NE(r.out.find("frames/s processed"), std::string::npos);
+  EXPECT_NE(r.out.find("frames/s end to end"), std::string::npos);
   const nlohmann::json j = nlohmann::json::parse(Slurp(D("out/tracks.json")));
   EXPECT_EQ(j["frames"], 60);
+  // The end-to-end rate is the frames over the whole command's wall time, start-up included (no
+  // speed is asserted, only that the figures are consistent).
+  const double wall = j["wall_s"], startup = j["startup_s"];
+  EXPECT_GE(startup, 0.0);
+  EXPECT_GT(wall, startup);
+  EXPECT_NEAR(j["frames_per_s_end_to_end"].get<double>(), 60.0 / wall, 1e-9 * 60.0 / wall);
+  EXPECT_GT(j["cpu_s"].get<double>(), 0.0);
   EXPECT_TRUE(j.contains("provenance"));
   // Goodness of fit and partial beads are reported: a clean clip has (almost) nothing rejected,
   // and the beads cut by the border are tracked.
