@@ -11,9 +11,20 @@
 
 #include "core/error.hpp"
 
+// The passes are compiled twice, for the baseline x86-64 (SSE2) and for AVX2, and the loader
+// picks the one the CPU runs (GCC function multiversioning). Only element-wise operations (no
+// sums in another order, no fused multiply-add): both give the same values.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define HOPPER_PIXEL_CLONES __attribute__((target_clones("avx2", "default")))
+#define HOPPER_INLINE __attribute__((always_inline)) inline
+#else
+#define HOPPER_PIXEL_CLONES
+#define HOPPER_INLINE inline
+#endif
+
 namespace hopper::video::detail {
 
-void NormaliseBackLit(const cv::Mat& image, const cv::Mat& envelope, cv::Mat* normalised, cv::Mat* fixed) {
+HOPPER_PIXEL_CLONES void NormaliseBackLit(const cv::Mat& image, const cv::Mat& envelope, cv::Mat* normalised, cv::Mat* fixed) {
   HOPPER_CHECK(image.type() == CV_32FC1 && envelope.type() == CV_32FC1 && image.size() == envelope.size()) << "NormaliseBackLit types";
   normalised->create(image.size(), CV_32F);
   fixed->create(image.size(), CV_16S);
@@ -49,7 +60,7 @@ void NormaliseBackLit(const cv::Mat& image, const cv::Mat& envelope, cv::Mat* no
 namespace {
 
 // Row sums of k consecutive pixels (BORDER_REFLECT), exact in 32 bit.
-void RowSums(const cv::Mat& src, int k, std::vector<int>* index, cv::Mat* sums) {
+HOPPER_INLINE void RowSums(const cv::Mat& src, int k, std::vector<int>* index, cv::Mat* sums) {
   const int cols = src.cols, h = k / 2;
   index->resize(static_cast<std::size_t>(cols + k - 1));
   for (int i = 0; i < cols + k - 1; ++i) (*index)[i] = cv::borderInterpolate(i - h, cols, cv::BORDER_REFLECT);
@@ -72,7 +83,7 @@ void RowSums(const cv::Mat& src, int k, std::vector<int>* index, cv::Mat* sums) 
 // as OpenCV's vectorised box filter does (the sum is exact: the rounding of s / k^2 never sits
 // at a tie, k^2 being odd), saturated to 16 bit, then times out_scale.
 template <typename Out>
-void ColumnMeans(const cv::Mat& sums, int k, float out_scale, std::vector<int>* index, std::vector<int>* acc, cv::Mat* dst) {
+HOPPER_INLINE void ColumnMeans(const cv::Mat& sums, int k, float out_scale, std::vector<int>* index, std::vector<int>* acc, cv::Mat* dst) {
   const int rows = sums.rows, cols = sums.cols, h = k / 2;
   index->resize(static_cast<std::size_t>(rows + k - 1));
   for (int i = 0; i < rows + k - 1; ++i) (*index)[i] = cv::borderInterpolate(i - h, rows, cv::BORDER_REFLECT);
@@ -104,7 +115,7 @@ void ColumnMeans(const cv::Mat& sums, int k, float out_scale, std::vector<int>* 
 
 }  // namespace
 
-void BoxBlurTwice16(const cv::Mat& src, int k, float scale, cv::Mat* dst) {
+HOPPER_PIXEL_CLONES void BoxBlurTwice16(const cv::Mat& src, int k, float scale, cv::Mat* dst) {
   HOPPER_CHECK(src.type() == CV_16SC1 && k >= 1 && k % 2 == 1) << "BoxBlurTwice16 input";
   thread_local cv::Mat sums, once;
   thread_local std::vector<int> index, acc;
@@ -116,7 +127,7 @@ void BoxBlurTwice16(const cv::Mat& src, int k, float scale, cv::Mat* dst) {
   ColumnMeans<float>(sums, k, scale, &index, &acc, dst);
 }
 
-void LocalPeaks(const cv::Mat& values, float min_signal, cv::Mat* peaks) {
+HOPPER_PIXEL_CLONES void LocalPeaks(const cv::Mat& values, float min_signal, cv::Mat* peaks) {
   HOPPER_CHECK(values.type() == CV_32FC1) << "LocalPeaks input";
   peaks->create(values.size(), CV_8U);
   const int rows = values.rows, cols = values.cols;

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 
@@ -95,7 +96,10 @@ void Envelope(const cv::Mat& image, double diameter_px, bool floor_in_place, cv:
     float* brow = blocks.ptr<float>(y / b);
     for (int bx = 0; bx < bw; ++bx) {
       const int x0 = bx * b, x1 = std::min(image.cols, x0 + b);
-      brow[bx] = std::max(brow[bx], *std::max_element(row + x0, row + x1));
+      float m = brow[bx];
+#pragma omp simd reduction(max : m)
+      for (int x = x0; x < x1; ++x) m = std::max(m, row[x]);
+      brow[bx] = m;
     }
   }
   cv::dilate(blocks, blocks, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
@@ -729,8 +733,18 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     const float* down = f.ptr<float>(std::min(f.rows - 1, y + 1));
     const std::uint8_t* peak = ws.peaks.ptr<std::uint8_t>(y);
     const bool edge_row = y == 0 || y == f.rows - 1;
-    for (int x = std::max(area.x, border); x < std::min(area.x + area.width, f.cols - border); ++x) {
-      if (!peak[x]) continue;
+    const int x_end = std::min(area.x + area.width, f.cols - border);
+    for (int x = std::max(area.x, border); x < x_end; ++x) {
+      if (!peak[x]) {
+        // Most pixels are not peaks: skip them 8 at a time.
+        while (x + 8 <= x_end) {
+          std::uint64_t eight;
+          std::memcpy(&eight, peak + x, 8);
+          if (eight != 0) break;
+          x += 8;
+        }
+        if (x >= x_end || !peak[x]) continue;
+      }
       const float v = row[x];
       const bool on_border = edge_row || x == 0 || x == f.cols - 1;
       if (on_border) {
