@@ -9,10 +9,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 
 #include "core/error.hpp"
+#include "fast_filters.hpp"
 
 namespace hopper::video {
 
@@ -82,8 +84,10 @@ void ToFloat(const cv::Mat& frame, cv::Mat* out) {
 }
 
 // Local brightness envelope: maxima over blocks of ~d, dilated 3x3 and smoothed, then
-// interpolated back to full size (cheap and independent of the bead density).
-void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::Mat* scratch) {
+// interpolated back to full size (cheap and independent of the bead density). With
+// floor_in_place, B = max(B, 1e-6) in its own matrix; without, `envelope` is a view into `scratch`
+// and the caller applies the floor.
+void Envelope(const cv::Mat& image, double diameter_px, bool floor_in_place, cv::Mat* envelope, cv::Mat* scratch) {
   const int b = std::max(2, static_cast<int>(std::lround(diameter_px)));
   const int bw = (image.cols + b - 1) / b, bh = (image.rows + b - 1) / b;
   cv::Mat blocks(bh, bw, CV_32F, cv::Scalar(0.0f));
@@ -92,7 +96,10 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::M
     float* brow = blocks.ptr<float>(y / b);
     for (int bx = 0; bx < bw; ++bx) {
       const int x0 = bx * b, x1 = std::min(image.cols, x0 + b);
-      brow[bx] = std::max(brow[bx], *std::max_element(row + x0, row + x1));
+      float m = brow[bx];
+#pragma omp simd reduction(max : m)
+      for (int x = x0; x < x1; ++x) m = std::max(m, row[x]);
+      brow[bx] = m;
     }
   }
   cv::dilate(blocks, blocks, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
@@ -102,6 +109,11 @@ void Envelope(const cv::Mat& image, double diameter_px, cv::Mat* envelope, cv::M
   // Resizing to the frame size instead would stretch the blocks by bw b / cols (up to a block
   // off at the far border), which tilts B across isolated beads.
   cv::resize(blocks, *scratch, cv::Size(bw * b, bh * b), 0, 0, cv::INTER_LINEAR);
+  if (!floor_in_place) {  // a view: the back-lit normalisation applies the floor 1e-6 itself
+    *envelope = (*scratch)(cv::Rect(0, 0, image.cols, image.rows));
+    return;
+  }
+  if (envelope->datastart == scratch->datastart) envelope->release();  // was a view (back-lit frame)
   (*scratch)(cv::Rect(0, 0, image.cols, image.rows)).copyTo(*envelope);
   cv::max(*envelope, 1e-6, *envelope);
 }
@@ -674,14 +686,11 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
 
   // 1. Normalise.
   ToFloat(frame, &ws.image);
-  Envelope(ws.image, d, &ws.envelope, &ws.scratch);
+  Envelope(ws.image, d, !back, &ws.envelope, &ws.scratch);
   if (back) {
     // Optical density D = -ln(I / B): beads ~ -ln(transmission), gaps ~ 0, and overlapping
-    // blurred shadows add (see Profile).
-    cv::divide(ws.image, ws.envelope, ws.normalised);
-    cv::max(ws.normalised, 1e-3, ws.normalised);
-    cv::log(ws.normalised, ws.normalised);
-    ws.normalised *= -1.0;
+    // blurred shadows add (see Profile). Also round(4096 D) for the matched filter below.
+    detail::NormaliseBackLit(ws.image, ws.envelope, &ws.normalised, &ws.fixed);
   } else {
     // (I - box(I, 2 d)) / B: the local mean is removed before dividing by the envelope. (The
     // reverse order, I / B - box(I / B), turns the plate next to a pile into a bright band: where
@@ -698,12 +707,9 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     // Two box passes of width ~0.43 d approximate a Gaussian of sigma ~ d/4 at O(1) cost per pixel,
     // in 16-bit fixed point (steps of 1/4096 in optical density, N <= -ln(1e-3) = 6.9 fits;
     // OpenCV's integer box filter takes half the time of the float one).
-    constexpr double kFixed = 4096.0;
-    const int k = Odd(0.43 * d);
-    ws.normalised.convertTo(ws.fixed, CV_16S, kFixed);
-    cv::blur(ws.fixed, ws.fixed_blurred, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    cv::blur(ws.fixed_blurred, ws.fixed, cv::Size(k, k), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    ws.fixed.convertTo(ws.filtered, CV_32F, 1.0 / kFixed);
+    // (Exact integer sums, rounded as cv::blur rounds; fast_filters.hpp.)
+    constexpr float kFixed = 4096.0f;
+    detail::BoxBlurTwice16(ws.fixed, Odd(0.43 * d), 1.0f / kFixed, &ws.filtered);
   } else {
     cv::GaussianBlur(ws.normalised, ws.filtered, cv::Size(0, 0), spot_sigma, spot_sigma, cv::BORDER_REFLECT);
   }
@@ -717,10 +723,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
   // Pixels at least as high as their 8 neighbours and above min_signal (vectorised), then the
   // exact test on those few: strict on earlier pixels, non-strict on later ones (one maximum per
   // plateau), the maximum of its (2 half + 1)^2 window.
-  cv::dilate(f, ws.dilated, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
-  cv::compare(f, ws.dilated, ws.peaks, cv::CMP_GE);
-  cv::compare(f, min_signal, ws.scratch8, cv::CMP_GE);
-  cv::bitwise_and(ws.peaks, ws.scratch8, ws.peaks);
+  detail::LocalPeaks(f, static_cast<float>(min_signal), &ws.peaks);
   // With partial beads the border pixels are candidates too (pixels beyond the border count as
   // lower): the centre of a bead cut by the border may lie outside the frame.
   const int border = partial_beads ? 0 : 1;
@@ -730,8 +733,18 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     const float* down = f.ptr<float>(std::min(f.rows - 1, y + 1));
     const std::uint8_t* peak = ws.peaks.ptr<std::uint8_t>(y);
     const bool edge_row = y == 0 || y == f.rows - 1;
-    for (int x = std::max(area.x, border); x < std::min(area.x + area.width, f.cols - border); ++x) {
-      if (!peak[x]) continue;
+    const int x_end = std::min(area.x + area.width, f.cols - border);
+    for (int x = std::max(area.x, border); x < x_end; ++x) {
+      if (!peak[x]) {
+        // Most pixels are not peaks: skip them 8 at a time.
+        while (x + 8 <= x_end) {
+          std::uint64_t eight;
+          std::memcpy(&eight, peak + x, 8);
+          if (eight != 0) break;
+          x += 8;
+        }
+        if (x >= x_end || !peak[x]) continue;
+      }
       const float v = row[x];
       const bool on_border = edge_row || x == 0 || x == f.cols - 1;
       if (on_border) {
