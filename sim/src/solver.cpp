@@ -208,10 +208,16 @@ struct Solver::Impl {
   std::vector<std::uint8_t> moved;          // grains re-injected since the last rebuild
   bool need_rebuild = true;
 
-  // Threads: chunk boundaries [chunk[t], chunk[t+1]) and spill ranges [chunk[t+1], spill_end[t]).
+  // Blocks of kBlockGrains grains, b = [b·kBlockGrains, (b+1)·kBlockGrains), the same for every
+  // thread count. Block b's forces on partners beyond it, grains [end of b, spill_end[b]), go to
+  // its spill at spill[spill_offset[b]] (fx, fy, torque: three arrays of that length), added to
+  // those grains in block order; first_reach[c] is the lowest block whose spill reaches block c.
+  std::vector<std::size_t> spill_end, spill_offset, first_reach;
+  std::vector<double> spill;
+  // Threads own whole blocks: grains [chunk[t], chunk[t+1]); those below kick_from[t] are reached
+  // by lower threads' spills (added after a barrier).
   int threads = 1;
-  std::vector<std::size_t> chunk, spill_end;
-  std::vector<std::vector<double>> spill;   // per thread: 3 values (fx, fy, torque) per spilled grain
+  std::vector<std::size_t> chunk, kick_from;
   // Per thread, the pass-A results of one block of grains (L1-resident): for each of its pairs the
   // force on i (x, y), F_t and the overlap r_i + r_j − |x_i − x_j| (negative: apart).
   std::vector<std::vector<double>> block_pairs;
@@ -541,35 +547,54 @@ void Solver::Rebuild() {
 }
 
 void Solver::PartitionThreads() {
-  // 6. Thread chunks balanced by work (pairs + walls + one per grain), and their spill ranges.
+  // 6. Blocks of kBlockGrains grains (the same for every thread count) with their spill ranges,
+  //    then thread chunks of whole blocks balanced by work (pairs + walls + one per grain).
   Impl& m = *impl_;
   const std::size_t n = particles_.size();
+  const std::size_t blocks = (n + kBlockGrains - 1) / kBlockGrains;
+  m.spill_end.assign(blocks, 0);
+  m.spill_offset.assign(blocks + 1, 0);
+  m.first_reach.resize(blocks);
+  m.block_capacity = 0;
+  for (std::size_t b = 0; b < blocks; ++b) {
+    const std::size_t g0 = b * kBlockGrains, g1 = std::min(n, g0 + kBlockGrains);
+    std::size_t end = g1;
+    for (std::uint32_t k = m.pair_start[g0]; k < m.pair_start[g1]; ++k) end = std::max<std::size_t>(end, m.pair_j[k] + 1);
+    m.spill_end[b] = end;
+    // three arrays of end − g1 values, padded to whole cache lines (8 doubles)
+    m.spill_offset[b + 1] = m.spill_offset[b] + (3 * (end - g1) + 7) / 8 * 8;
+    m.block_capacity = std::max<std::size_t>(m.block_capacity, m.pair_start[g1] - m.pair_start[g0]);
+    m.first_reach[b] = b;
+  }
+  for (std::size_t b = 0; b < blocks; ++b)
+    for (std::size_t c = b + 1; c < blocks && c * kBlockGrains < m.spill_end[b]; ++c)
+      m.first_reach[c] = std::min(m.first_reach[c], b);
+  m.spill.assign(m.spill_offset[blocks], 0.0);  // AddSpills leaves it zero again after reading
+
   const int t_count = m.threads;
   m.chunk.assign(t_count + 1, n);
   m.chunk[0] = 0;
-  const double total = static_cast<double>(m.pair_j.size() + m.wall_index.size() + n);
-  {
-    int t = 1;
-    for (std::size_t i = 0; i < n && t < t_count; ++i) {
-      const double done = static_cast<double>(m.pair_start[i] + m.wall_start[i] + i);
-      while (t < t_count && done >= total * t / t_count) m.chunk[t++] = i;
-    }
+  const auto work_before = [&](std::size_t b) {  // work of the grains before block b
+    const std::size_t g = std::min(n, b * kBlockGrains);
+    return static_cast<double>(m.pair_start[g] + m.wall_start[g] + g);
+  };
+  const double total = work_before(blocks);
+  std::size_t b = 0;
+  for (int t = 1; t < t_count; ++t) {  // the block boundary nearest to a t / T share of the work
+    const double target = total * t / t_count;
+    while (b < blocks && work_before(b) < target) ++b;
+    if (b > 0 && m.chunk[t - 1] < (b - 1) * kBlockGrains && target - work_before(b - 1) < work_before(b) - target) --b;
+    m.chunk[t] = std::min(n, b * kBlockGrains);
   }
-  m.spill_end.assign(t_count, 0);
-  m.spill.resize(t_count);
+  // Grains [chunk[t], kick_from[t]) receive spills of lower threads' blocks (added after a barrier).
+  m.kick_from.assign(t_count, 0);
   for (int t = 0; t < t_count; ++t) {
-    std::size_t end = m.chunk[t + 1];
-    for (std::size_t i = m.chunk[t]; i < m.chunk[t + 1]; ++i)
-      for (std::uint32_t k = m.pair_start[i]; k < m.pair_start[i + 1]; ++k) end = std::max<std::size_t>(end, m.pair_j[k] + 1);
-    m.spill_end[t] = end;
-    m.spill[t].assign(3 * (end - m.chunk[t + 1]), 0.0);
+    const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
+    std::size_t kick_from = begin;
+    for (std::size_t lower = 0; lower * kBlockGrains < begin; ++lower)
+      kick_from = std::max(kick_from, std::min(m.spill_end[lower], end));
+    m.kick_from[t] = kick_from;
   }
-  m.block_capacity = 0;
-  for (int t = 0; t < t_count; ++t)
-    for (std::size_t g0 = m.chunk[t]; g0 < m.chunk[t + 1]; g0 += kBlockGrains) {
-      const std::size_t g1 = std::min(m.chunk[t + 1], g0 + kBlockGrains);
-      m.block_capacity = std::max<std::size_t>(m.block_capacity, m.pair_start[g1] - m.pair_start[g0]);
-    }
   m.block_pairs.resize(t_count);
   for (int t = 0; t < t_count; ++t) m.block_pairs[t].assign(4 * m.block_capacity, 0.0);
   m.records.resize(t_count);
@@ -632,221 +657,353 @@ void HalfKick(std::size_t count, double dt, double gx, double gy, bool rotation,
     for (std::size_t i = 0; i < count; ++i) om[i] += half * tq[i] * ii[i];
 }
 
+// What one thread's force evaluation reads and writes: pointers into the solver's arrays and the
+// constants of the run, taken once per evaluation. The phases below copy what they use into
+// local restrict pointers (the arrays do not alias), so that their loops stay as tight as one
+// function's.
+struct ForceArrays {
+  std::size_t n = 0;
+  const double *x = nullptr, *y = nullptr, *rad = nullptr, *mass = nullptr, *inv_mass = nullptr,
+               *inv_inertia = nullptr, *inv_rad = nullptr;
+  double *vx = nullptr, *vy = nullptr, *om = nullptr;  // read by the law, written by the half kick
+  double *fx = nullptr, *fy = nullptr, *tq = nullptr;
+  const std::uint32_t *pstart = nullptr, *pi = nullptr, *pj = nullptr;
+  double* pair_spring = nullptr;
+  const Wall* walls = nullptr;
+  const std::uint32_t *wstart = nullptr, *widx = nullptr;
+  double* wall_spring = nullptr;
+  double *anchor_x = nullptr, *anchor_y = nullptr;
+  // Block b's spill: fx, fy, torque on grains [BlockEnd(b), spill_end[b]), three arrays of that
+  // length from spill + spill_offset[b].
+  double* spill = nullptr;
+  const std::size_t *spill_end = nullptr, *spill_offset = nullptr, *first_reach = nullptr;
+  double* block_buffer = nullptr;  // this thread's pass-A results, 4 arrays of block_capacity
+  std::size_t block_capacity = 0;
+  HertzMindlinParams gg, gw;
+  double dt = 0.0, gx = 0.0, gy = 0.0, overlap_limit = 0.0;
+  double mono_r_star = 0.0, mono_m_star = 0.0, plate_omega = 0.0, plate_mu_g = 0.0;
+  bool simd_pairs = false, rotation = false;
+};
+
+inline std::size_t BlockEnd(const ForceArrays& a, std::size_t b) { return std::min(a.n, (b + 1) * kBlockGrains); }
+
+// Largest overlap and overlap fraction of one thread's blocks so far, and the first grain beyond
+// the limit (in block order).
+struct OverlapStats {
+  double max_overlap = 0.0, max_fraction = 0.0;
+  Problem problem;
+};
+
+// Phase 1 (pass A) of block [g0, g1): the law on each of its pairs into the block buffer; the
+// block's largest overlap and fraction; the first grain of the block with a pair beyond the limit.
+template <typename Law, bool kMono>
+void PairPhase(const ForceArrays& a, std::size_t g0, std::size_t g1, OverlapStats* stats) {
+  const std::uint32_t* __restrict pstart = a.pstart;
+  const std::uint32_t* __restrict pj = a.pj;
+  const double* __restrict inv_rad = a.inv_rad;
+  const std::size_t cap = a.block_capacity;
+  double* bfx = a.block_buffer;
+  const double* __restrict bov = bfx + 3 * cap;
+  const std::size_t kb = pstart[g0], k1 = pstart[g1];  // the pairs of the block
+  const PairPassData pass{a.x,  a.y,   a.vx,       a.vy,       a.om,       a.rad, a.mass,        a.pi,
+                          a.pj, a.pair_spring, bfx, bfx + cap, bfx + 2 * cap, bfx + 3 * cap, kb, a.mono_r_star,
+                          a.mono_m_star};
+  std::size_t k = kb;
+  if (a.simd_pairs) k = PairForces<SimdPairs, Law, kMono>(a.gg, a.dt, pass, k, k1);
+  PairForces<double, Law, kMono>(a.gg, a.dt, pass, k, k1);
+  const double block_overlap = RangeMax(bov, 0, k1 - kb);
+  stats->max_overlap = block_overlap > stats->max_overlap ? block_overlap : stats->max_overlap;
+  const double block_fraction = kMono ? block_overlap * inv_rad[0] : RangeMaxFraction(bov, a.pi, pj, inv_rad, kb, k1);
+  stats->max_fraction = block_fraction > stats->max_fraction ? block_fraction : stats->max_fraction;
+  if (block_fraction > a.overlap_limit && stats->problem.index > a.n) {
+    // Rare: the first grain of this block with a pair beyond the limit.
+    for (std::size_t i = g0; i < g1 && stats->problem.index > a.n; ++i)
+      for (std::uint32_t q = pstart[i]; q < pstart[i + 1]; ++q) {
+        const double frac = bov[q - kb] * std::max(inv_rad[i], inv_rad[pj[q]]);
+        if (frac > a.overlap_limit) {
+          stats->problem = {i, frac};
+          break;
+        }
+      }
+  }
+}
+
+// Force and torque on one grain, summed in a fixed order: its pairs, its walls, the plate.
+struct GrainSum {
+  double fx = 0.0, fy = 0.0, tq = 0.0;
+};
+
+// Phase 2a: the pairs of grain i (of the block ending at g1, first pair kb) from the block buffer:
+// the force on i into *sum, the opposite on j directly when j is in the block, else into the
+// block's spill sx/sy/st (index j − g1), in pair order.
+template <bool kTangential, bool kMono, bool kRecord>
+inline void ScatterPairs(const ForceArrays& a, std::size_t i, std::size_t g1, std::size_t kb, double* __restrict sx,
+                         double* __restrict sy, double* __restrict st, GrainSum* sum,
+                         std::vector<ContactRecord>* rec) {
+  double* __restrict fx = a.fx;
+  double* __restrict fy = a.fy;
+  double* __restrict tq = a.tq;
+  const double* __restrict rad = a.rad;
+  const std::uint32_t* __restrict pj = a.pj;
+  const std::size_t cap = a.block_capacity;
+  const double* __restrict bfx = a.block_buffer;
+  const double* __restrict bfy = bfx + cap;
+  const double* __restrict bft = bfx + 2 * cap;
+  const double* __restrict bov = bfx + 3 * cap;
+  const double ri = rad[i];
+  double fxi = 0.0, fyi = 0.0, tqi = 0.0;
+  for (std::uint32_t k = a.pstart[i]; k < a.pstart[i + 1]; ++k) {
+    const std::uint32_t j = pj[k];
+    const double cfx = bfx[k - kb], cfy = bfy[k - kb];
+    fxi += cfx;
+    fyi += cfy;
+    if (j < g1) {
+      fx[j] -= cfx;
+      fy[j] -= cfy;
+    } else {
+      sx[j - g1] -= cfx;
+      sy[j - g1] -= cfy;
+    }
+    if constexpr (kTangential) {
+      const double ft = bft[k - kb];
+      const double rj = kMono ? ri : rad[j];
+      tqi -= ri * ft;
+      if (j < g1)
+        tq[j] -= rj * ft;
+      else
+        st[j - g1] -= rj * ft;
+    }
+    if constexpr (kRecord) {
+      const double d = bov[k - kb];
+      const double dx = a.x[i] - a.x[j], dy = a.y[i] - a.y[j];
+      const double r = std::sqrt(dx * dx + dy * dy);
+      if (d > 0.0) {
+        ContactRecord c;
+        c.i = static_cast<std::uint32_t>(i);
+        c.j = static_cast<std::int32_t>(j);
+        c.nx = dx / r;
+        c.ny = dy / r;
+        const double arm = ri - 0.5 * d;  // middle of the overlap
+        c.x_m = a.x[i] - arm * c.nx;
+        c.y_m = a.y[i] - arm * c.ny;
+        c.fx_N = cfx;
+        c.fy_N = cfy;
+        c.overlap_m = d;
+        rec->push_back(c);
+      }
+    }
+  }
+  sum->fx = fxi;
+  sum->fy = fyi;
+  sum->tq = tqi;
+}
+
+// Phase 2b: grain–wall contacts of grain i (wall: infinite mass and radius, R* = r_i, m* = m_i)
+// into *sum, with the overlap statistics.
+template <typename Law, bool kRecord>
+inline void WallForces(const ForceArrays& a, std::size_t i, GrainSum* sum, OverlapStats* stats,
+                       std::vector<ContactRecord>* rec) {
+  constexpr bool kTangential = Law::kTangential;
+  double* __restrict wspring = a.wall_spring;
+  const double xi = a.x[i], yi = a.y[i], vxi = a.vx[i], vyi = a.vy[i], ri = a.rad[i];
+  const double wi = kTangential ? a.om[i] : 0.0;
+  for (std::uint32_t k = a.wstart[i]; k < a.wstart[i + 1]; ++k) {
+    double cx, cy;
+    ClosestPointOnWall(a.walls[a.widx[k]], xi, yi, &cx, &cy);
+    const double dx = xi - cx, dy = yi - cy;
+    const double r2 = dx * dx + dy * dy;
+    if (r2 >= ri * ri) {
+      if constexpr (kTangential) wspring[k] = 0.0;
+      continue;
+    }
+    const double r = std::sqrt(r2);
+    const double inv_r = 1.0 / r;
+    const double nx = dx * inv_r, ny = dy * inv_r;
+    PairGeometry g;
+    g.overlap_m = ri - r;
+    g.v_n_m_s = -(vxi * nx + vyi * ny);
+    g.v_t_m_s = kTangential ? -vxi * ny + vyi * nx - ri * wi : 0.0;
+    g.r_star_m = ri;
+    g.m_star_kg = a.mass[i];
+    const ContactForce f = Law::Evaluate(a.gw, g, a.dt, &wspring[k]);
+    const double cfx = f.f_n_N * nx - f.f_t_N * ny;
+    const double cfy = f.f_n_N * ny + f.f_t_N * nx;
+    sum->fx += cfx;
+    sum->fy += cfy;
+    if constexpr (kTangential) sum->tq -= ri * f.f_t_N;
+    const double fraction = g.overlap_m / ri;
+    if (g.overlap_m > stats->max_overlap) stats->max_overlap = g.overlap_m;
+    if (fraction > stats->max_fraction) stats->max_fraction = fraction;
+    if (fraction > a.overlap_limit && stats->problem.index > a.n) stats->problem = {i, fraction};
+    if constexpr (kRecord) {
+      ContactRecord c;
+      c.i = static_cast<std::uint32_t>(i);
+      c.j = -1 - static_cast<std::int32_t>(a.widx[k]);
+      c.x_m = cx;  // on the wall surface
+      c.y_m = cy;
+      c.fx_N = cfx;
+      c.fy_N = cfy;
+      c.nx = nx;
+      c.ny = ny;
+      c.overlap_m = g.overlap_m;
+      rec->push_back(c);
+    }
+  }
+}
+
+// Phase 2 (pass B) of block b = [g0, g1): per grain its pairs, walls and plate friction, added to
+// what lower grains of the block gave it.
+template <typename Law, bool kMono, bool kPlate, bool kRecord>
+void GrainPhase(const ForceArrays& a, std::size_t b, std::size_t g0, std::size_t g1, OverlapStats* stats,
+                std::vector<ContactRecord>* rec) {
+  constexpr bool kTangential = Law::kTangential;
+  double* __restrict fx = a.fx;
+  double* __restrict fy = a.fy;
+  double* __restrict tq = a.tq;
+  const std::size_t kb = a.pstart[g0];
+  const std::size_t spill_n = a.spill_end[b] - g1;
+  double* sx = a.spill + a.spill_offset[b];
+  for (std::size_t i = g0; i < g1; ++i) {
+    GrainSum sum;
+    ScatterPairs<kTangential, kMono, kRecord>(a, i, g1, kb, sx, sx + spill_n, sx + 2 * spill_n, &sum, rec);
+    WallForces<Law, kRecord>(a, i, &sum, stats, rec);
+    if constexpr (kPlate) {
+      const PlateAccel acc =
+          PlateFrictionAccel(a.plate_mu_g, a.plate_omega, a.vx[i], a.vy[i], a.dt, &a.anchor_x[i], &a.anchor_y[i]);
+      sum.fx += a.mass[i] * acc.ax_m_s2;
+      sum.fy += a.mass[i] * acc.ay_m_s2;
+    }
+    fx[i] += sum.fx;
+    fy[i] += sum.fy;
+    if constexpr (kTangential) tq[i] += sum.tq;
+  }
+}
+
+// Phase 3: adds the spills of the lower blocks that reach grains [lo, hi) of block c, in block
+// order (the fixed summation order: block c's own sums, then block first_reach[c], …, c − 1),
+// and zeroes what it read for the next evaluation.
+void AddSpills(const ForceArrays& a, std::size_t c, std::size_t lo, std::size_t hi) {
+  double* __restrict fx = a.fx;
+  double* __restrict fy = a.fy;
+  double* __restrict tq = a.tq;
+  for (std::size_t b = a.first_reach[c]; b < c; ++b) {
+    const std::size_t s0 = BlockEnd(a, b), s_n = a.spill_end[b] - s0;
+    const std::size_t i0 = std::max(lo, s0), i1 = std::min(hi, a.spill_end[b]);
+    if (i0 >= i1) continue;
+    double* __restrict sx = a.spill + a.spill_offset[b] - s0;  // indexed by grain
+    double* __restrict sy = sx + s_n;
+    double* __restrict st = sy + s_n;
+    for (std::size_t i = i0; i < i1; ++i) {
+      fx[i] += sx[i];
+      fy[i] += sy[i];
+      sx[i] = 0.0;
+      sy[i] = 0.0;
+    }
+    if (a.rotation)
+      for (std::size_t i = i0; i < i1; ++i) {
+        tq[i] += st[i];
+        st[i] = 0.0;
+      }
+  }
+}
+
+// Phase 3 and the second half kick for grains [lo, hi) of the blocks from lo on.
+void CompleteGrains(const ForceArrays& a, std::size_t lo, std::size_t hi, bool half_kick) {
+  for (std::size_t g = lo; g < hi;) {
+    const std::size_t c = g / kBlockGrains, g1 = std::min(hi, BlockEnd(a, c));
+    AddSpills(a, c, g, g1);
+    g = g1;
+  }
+  if (half_kick && hi > lo)
+    HalfKick(hi - lo, a.dt, a.gx, a.gy, a.rotation, a.vx + lo, a.vy + lo, a.om + lo, a.fx + lo, a.fy + lo, a.tq + lo,
+             a.inv_mass + lo, a.inv_inertia + lo);
+}
+
+// Phases 1 and 2 on the blocks of grains [begin, end); then, while the block is in L1, phase 3
+// and the half kick of its grains from kick_from on, which no lower thread's block reaches.
+template <typename Law, bool kMono, bool kPlate, bool kRecord>
+void OwnBlocks(const ForceArrays& a, std::size_t begin, std::size_t end, std::size_t kick_from, bool half_kick,
+               OverlapStats* stats, std::vector<ContactRecord>* rec) {
+  for (std::size_t g0 = begin; g0 < end; g0 += kBlockGrains) {
+    const std::size_t b = g0 / kBlockGrains, g1 = BlockEnd(a, b);
+    PairPhase<Law, kMono>(a, g0, g1, stats);
+    GrainPhase<Law, kMono, kPlate, kRecord>(a, b, g0, g1, stats, rec);
+    if (g1 > kick_from) CompleteGrains(a, std::max(g0, kick_from), g1, half_kick);
+  }
+}
+
 }  // namespace
 
 void Solver::ForcesOnChunk(int t, bool half_kick, bool record) {
+  // Every grain's force and torque are summed in an order fixed by the blocks alone, not by the
+  // threads: within its block (pairs of lower grains of the block as they come, then its own
+  // pairs, walls and plate), then the spills of lower blocks in block order. A thread owns whole
+  // blocks: the result is bit-identical for every thread count.
   Impl& m = *impl_;
   Particles& p = particles_;
-  const std::size_t n = p.size();
-  const double dt = options_.time_step_s;
-  const double overlap_limit = options_.max_overlap_fraction;
-  const std::vector<Wall>& walls = walls_;
+  ForceArrays a;
+  a.n = p.size();
+  a.x = p.x_m.data();
+  a.y = p.y_m.data();
+  a.rad = p.radius_m.data();
+  a.mass = p.mass_kg.data();
+  a.inv_mass = p.inv_mass.data();
+  a.inv_inertia = p.inv_inertia.data();
+  a.inv_rad = m.inv_radius.data();
+  a.vx = p.vx_m_s.data();
+  a.vy = p.vy_m_s.data();
+  a.om = p.omega_rad_s.data();
+  a.fx = p.fx_N.data();
+  a.fy = p.fy_N.data();
+  a.tq = p.torque_N_m.data();
+  a.pstart = m.pair_start.data();
+  a.pi = m.pair_i.data();
+  a.pj = m.pair_j.data();
+  a.pair_spring = m.pair_spring.data();
+  a.walls = walls_.data();
+  a.wstart = m.wall_start.data();
+  a.widx = m.wall_index.data();
+  a.wall_spring = m.wall_spring.data();
+  a.anchor_x = m.anchor_x.data();
+  a.anchor_y = m.anchor_y.data();
+  a.spill = m.spill.data();
+  a.spill_end = m.spill_end.data();
+  a.spill_offset = m.spill_offset.data();
+  a.first_reach = m.first_reach.data();
+  a.block_buffer = m.block_pairs[t].data();
+  a.block_capacity = m.block_capacity;
+  a.gg = m.grain_grain;
+  a.gw = m.grain_wall;
+  a.dt = options_.time_step_s;
+  a.gx = options_.gravity_x_m_s2;
+  a.gy = options_.gravity_y_m_s2;
+  a.overlap_limit = options_.max_overlap_fraction;
+  a.mono_r_star = m.mono_r_star;
+  a.mono_m_star = m.mono_m_star;
+  a.plate_omega = m.plate_omega;
+  a.plate_mu_g = m.plate_mu_g;
+  a.simd_pairs = m.simd_pairs;
+  a.rotation = m.tangential;
 
+  const std::size_t begin = m.chunk[t], end = m.chunk[t + 1], kick_from = m.kick_from[t];
+  std::fill(a.fx + begin, a.fx + end, 0.0);
+  std::fill(a.fy + begin, a.fy + end, 0.0);
+  std::fill(a.tq + begin, a.tq + end, 0.0);
+  std::vector<ContactRecord>& rec = m.records[t];
+  if (record) rec.clear();
+  OverlapStats stats;
   auto run = [&](auto law, auto mono_flag, auto plate_flag, auto record_flag) {
-    using Law = decltype(law);
-    constexpr bool kMono = decltype(mono_flag)::value;
-    constexpr bool kPlate = decltype(plate_flag)::value;
-    constexpr bool kRecord = decltype(record_flag)::value;
-    constexpr bool kTangential = Law::kTangential;
-    const HertzMindlinParams gg = m.grain_grain, gw = m.grain_wall;
-    const double plate_omega = m.plate_omega, plate_mu_g = m.plate_mu_g;
-    double* __restrict fx = p.fx_N.data();
-    double* __restrict fy = p.fy_N.data();
-    double* __restrict tq = p.torque_N_m.data();
-    const double* __restrict x = p.x_m.data();
-    const double* __restrict y = p.y_m.data();
-    const double* vx = p.vx_m_s.data();  // no __restrict: the half kick below writes them
-    const double* vy = p.vy_m_s.data();
-    const double* om = p.omega_rad_s.data();
-    const double* __restrict rad = p.radius_m.data();
-    const double* __restrict mass = p.mass_kg.data();
-    const std::uint32_t* __restrict pstart = m.pair_start.data();
-    const std::uint32_t* __restrict pi = m.pair_i.data();
-    const std::uint32_t* __restrict pj = m.pair_j.data();
-    // this thread's block buffers: pair k of the block at k − (first pair of the block)
-    const std::size_t cap = m.block_capacity;
-    double* __restrict bfx = m.block_pairs[t].data();
-    double* __restrict bfy = bfx + cap;
-    double* __restrict bft = bfy + cap;
-    double* __restrict bov = bft + cap;
-    const double* __restrict inv_rad = m.inv_radius.data();
-    const std::uint32_t* __restrict wstart = m.wall_start.data();
-    const std::uint32_t* __restrict widx = m.wall_index.data();
-    double* __restrict wspring = m.wall_spring.data();
-
-    const std::size_t begin = m.chunk[t], end = m.chunk[t + 1];
-    // Grains [begin, kick_from) receive forces from lower threads' spills (after the barrier).
-    std::size_t kick_from = begin;
-    for (int s = 0; s < t; ++s) kick_from = std::max(kick_from, std::min(m.spill_end[s], end));
-    double max_overlap = 0.0, max_fraction = 0.0;
-    Problem overlap_problem;
-    double* __restrict sp = m.spill[t].data();
-    const std::size_t spill_n = m.spill[t].size();
-    std::fill(sp, sp + spill_n, 0.0);
-    std::fill(fx + begin, fx + end, 0.0);
-    std::fill(fy + begin, fy + end, 0.0);
-    std::fill(tq + begin, tq + end, 0.0);
-    std::vector<ContactRecord>& rec = m.records[t];
-    if constexpr (kRecord) rec.clear();
-
-    for (std::size_t g0 = begin; g0 < end; g0 += kBlockGrains) {
-      const std::size_t g1 = std::min(end, g0 + kBlockGrains);
-      // Pass A on the pairs of this block.
-      const std::size_t kb = pstart[g0];  // first pair of the block
-      const PairPassData pass{x, y, vx, vy, om, rad, mass, pi, pj, m.pair_spring.data(), bfx, bfy, bft, bov, kb,
-                              m.mono_r_star, m.mono_m_star};
-      std::size_t k = kb;
-      if (m.simd_pairs) k = PairForces<SimdPairs, Law, kMono>(gg, dt, pass, k, pstart[g1]);
-      PairForces<double, Law, kMono>(gg, dt, pass, k, pstart[g1]);
-      const double block_overlap = RangeMax(bov, 0, pstart[g1] - kb);
-      max_overlap = block_overlap > max_overlap ? block_overlap : max_overlap;
-      const double block_fraction =
-          kMono ? block_overlap * inv_rad[0] : RangeMaxFraction(bov, pi, pj, inv_rad, kb, pstart[g1]);
-      max_fraction = block_fraction > max_fraction ? block_fraction : max_fraction;
-      if (block_fraction > overlap_limit && overlap_problem.index > n) {
-        // Rare: the first grain of this block with a pair beyond the limit.
-        for (std::size_t i = g0; i < g1 && overlap_problem.index > n; ++i)
-          for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
-            const double frac = bov[k - kb] * std::max(inv_rad[i], inv_rad[pj[k]]);
-            if (frac > overlap_limit) {
-              overlap_problem = {i, frac};
-              break;
-            }
-          }
-      }
-
-      // Pass B: accumulate per grain (Newton's third law), walls and plate friction.
-      for (std::size_t i = g0; i < g1; ++i) {
-        const double xi = x[i], yi = y[i], vxi = vx[i], vyi = vy[i], ri = rad[i];
-        const double wi = kTangential ? om[i] : 0.0;
-        double fxi = 0.0, fyi = 0.0, tqi = 0.0;
-        for (std::uint32_t k = pstart[i]; k < pstart[i + 1]; ++k) {
-          const std::uint32_t j = pj[k];
-          const double cfx = bfx[k - kb], cfy = bfy[k - kb];
-          fxi += cfx;
-          fyi += cfy;
-          if (j < end) {
-            fx[j] -= cfx;
-            fy[j] -= cfy;
-          } else {
-            sp[3 * (j - end)] -= cfx;
-            sp[3 * (j - end) + 1] -= cfy;
-          }
-          if constexpr (kTangential) {
-            const double ft = bft[k - kb];
-            const double rj = kMono ? ri : rad[j];
-            tqi -= ri * ft;
-            if (j < end)
-              tq[j] -= rj * ft;
-            else
-              sp[3 * (j - end) + 2] -= rj * ft;
-          }
-          if constexpr (kRecord) {
-            const double d = bov[k - kb];
-            const double dx = xi - x[j], dy = yi - y[j];
-            const double r = std::sqrt(dx * dx + dy * dy);
-            if (d > 0.0) {
-              ContactRecord c;
-              c.i = static_cast<std::uint32_t>(i);
-              c.j = static_cast<std::int32_t>(j);
-              c.nx = dx / r;
-              c.ny = dy / r;
-              const double arm = ri - 0.5 * d;  // middle of the overlap
-              c.x_m = xi - arm * c.nx;
-              c.y_m = yi - arm * c.ny;
-              c.fx_N = cfx;
-              c.fy_N = cfy;
-              c.overlap_m = d;
-              rec.push_back(c);
-            }
-          }
-        }
-        // Grain–wall contacts (wall: infinite mass and radius, R* = r_i, m* = m_i).
-        for (std::uint32_t k = wstart[i]; k < wstart[i + 1]; ++k) {
-          double cx, cy;
-          ClosestPointOnWall(walls[widx[k]], xi, yi, &cx, &cy);
-          const double dx = xi - cx, dy = yi - cy;
-          const double r2 = dx * dx + dy * dy;
-          if (r2 >= ri * ri) {
-            if constexpr (kTangential) wspring[k] = 0.0;
-            continue;
-          }
-          const double r = std::sqrt(r2);
-          const double inv_r = 1.0 / r;
-          const double nx = dx * inv_r, ny = dy * inv_r;
-          PairGeometry g;
-          g.overlap_m = ri - r;
-          g.v_n_m_s = -(vxi * nx + vyi * ny);
-          g.v_t_m_s = kTangential ? -vxi * ny + vyi * nx - ri * wi : 0.0;
-          g.r_star_m = ri;
-          g.m_star_kg = mass[i];
-          const ContactForce f = Law::Evaluate(gw, g, dt, &wspring[k]);
-          const double cfx = f.f_n_N * nx - f.f_t_N * ny;
-          const double cfy = f.f_n_N * ny + f.f_t_N * nx;
-          fxi += cfx;
-          fyi += cfy;
-          if constexpr (kTangential) tqi -= ri * f.f_t_N;
-          const double fraction = g.overlap_m / ri;
-          if (g.overlap_m > max_overlap) max_overlap = g.overlap_m;
-          if (fraction > max_fraction) max_fraction = fraction;
-          if (fraction > overlap_limit && overlap_problem.index > n) overlap_problem = {i, fraction};
-          if constexpr (kRecord) {
-            ContactRecord c;
-            c.i = static_cast<std::uint32_t>(i);
-            c.j = -1 - static_cast<std::int32_t>(widx[k]);
-            c.x_m = cx;  // on the wall surface
-            c.y_m = cy;
-            c.fx_N = cfx;
-            c.fy_N = cfy;
-            c.nx = nx;
-            c.ny = ny;
-            c.overlap_m = g.overlap_m;
-            rec.push_back(c);
-          }
-        }
-        if constexpr (kPlate) {
-          const PlateAccel a =
-              PlateFrictionAccel(plate_mu_g, plate_omega, vxi, vyi, dt, &m.anchor_x[i], &m.anchor_y[i]);
-          fxi += mass[i] * a.ax_m_s2;
-          fyi += mass[i] * a.ay_m_s2;
-        }
-        fx[i] += fxi;
-        fy[i] += fyi;
-        if constexpr (kTangential) tq[i] += tqi;
-      }
-      // Grains of the block past the spill ranges of lower threads have their forces complete now
-      // (partners j > i only): their second half kick while they are in L1. Lower threads never
-      // read them (they read only their own spill ranges).
-      if (half_kick && g1 > kick_from) {
-        const std::size_t k0 = std::max(g0, kick_from);
-        HalfKick(g1 - k0, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential, p.vx_m_s.data() + k0,
-                 p.vy_m_s.data() + k0, p.omega_rad_s.data() + k0, fx + k0, fy + k0, tq + k0, p.inv_mass.data() + k0,
-                 p.inv_inertia.data() + k0);
-      }
-    }
-    m.thread_max_overlap[t] = max_overlap;
-    m.thread_max_fraction[t] = max_fraction;
-    m.thread_overlap_problem[t] = overlap_problem;
-
-    Barrier(t);
-    // Add the spills of lower threads into this chunk, in thread order (fixed summation order).
-    for (int s = 0; s < t; ++s) {
-      const std::size_t s_begin = m.chunk[s + 1], s_end = m.spill_end[s];
-      const std::size_t lo = std::max(s_begin, begin), hi = std::min(s_end, end);
-      const double* ss = m.spill[s].data();
-      for (std::size_t i = lo; i < hi; ++i) {
-        fx[i] += ss[3 * (i - s_begin)];
-        fy[i] += ss[3 * (i - s_begin) + 1];
-        tq[i] += ss[3 * (i - s_begin) + 2];
-      }
-    }
-    // Second half kick of velocity Verlet on the rest of this chunk, whose forces are now complete.
-    if (half_kick && kick_from > begin)
-      HalfKick(kick_from - begin, dt, options_.gravity_x_m_s2, options_.gravity_y_m_s2, kTangential,
-               p.vx_m_s.data() + begin, p.vy_m_s.data() + begin, p.omega_rad_s.data() + begin, fx + begin,
-               fy + begin, tq + begin, p.inv_mass.data() + begin, p.inv_inertia.data() + begin);
+    OwnBlocks<decltype(law), decltype(mono_flag)::value, decltype(plate_flag)::value, decltype(record_flag)::value>(
+        a, begin, end, kick_from, half_kick, &stats, &rec);
   };
   std::visit(run, m.law, ToFlag(m.mono), ToFlag(options_.plate.enabled), ToFlag(record));
+  m.thread_max_overlap[t] = stats.max_overlap;
+  m.thread_max_fraction[t] = stats.max_fraction;
+  m.thread_overlap_problem[t] = stats.problem;
+
+  Barrier(t);
+  // The grains that lower threads' blocks reach: their spills, then the half kick.
+  CompleteGrains(a, begin, kick_from, half_kick);
 }
 
 void Solver::FinishForces(bool record) {

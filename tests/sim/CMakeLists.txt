@@ -9,3 +9,4 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/scene_tests.cmake)  # the scene layer's test
 hopper_add_test(sim_pair_kernel_test SOURCES pair_kernel_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_add_test(sim_time_step_test SOURCES time_step_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_test_needs_hopper(sim_time_step_test)
+hopper_add_test(sim_thread_count_test SOURCES thread_count_test.cpp LIBS hopperflow::sim LABELS unit)
