@@ -10,3 +10,4 @@ hopper_add_test(sim_pair_kernel_test SOURCES pair_kernel_test.cpp LIBS hopperflo
 hopper_add_test(sim_time_step_test SOURCES time_step_test.cpp LIBS hopperflow::sim LABELS unit)
 hopper_test_needs_hopper(sim_time_step_test)
 hopper_add_test(sim_thread_count_test SOURCES thread_count_test.cpp LIBS hopperflow::sim LABELS unit)
+hopper_add_test(sim_thread_count_hopper_test SOURCES thread_count_hopper_test.cpp LIBS hopperflow::sim LABELS slow)

@@ -2,19 +2,14 @@
 // bit-identical positions, velocities, spins, forces, torques, tangential springs (grain and
 // wall), plate anchors, contact records and overlap maxima (the engine sums every grain's force in
 // an order fixed by blocks of grains, not by threads: docs/model.md "Neighbour search and
-// threads"), and, through the scene layer, the same hopper run (filling, flow with friction and
-// re-injection onto the pile) gives the same flow-rate series, crossings and final grains.
+// threads"). The hopper run through the scene layer: thread_count_hopper_test.cpp.
 #include <gtest/gtest.h>
 
 #include <cstring>
-#include <fstream>
 #include <random>
-#include <string>
 #include <utility>
 #include <vector>
 
-#include "sim/scene/run.hpp"
-#include "sim/scene/scene.hpp"
 #include "sim/solver.hpp"
 #include "test_util.hpp"
 
@@ -52,12 +47,12 @@ std::vector<std::uint64_t> Fingerprint(const Solver& s) {
   return v;
 }
 
-// A dense, polydisperse, frictional pile of n grains in a box (four walls), jittered and moving.
-World Pile(int n, std::uint64_t seed) {
+// A dense, polydisperse, frictional pile of n grains in `cols` columns in a box (four walls),
+// jittered and moving.
+World Pile(int n, int cols, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   World w;
-  const int cols = 25;
   const double d = 2e-3 - 2e-6;
   for (int k = 0; k < n; ++k) {
     const int row = k / cols, col = k % cols;
@@ -69,7 +64,7 @@ World Pile(int n, std::uint64_t seed) {
   return w;
 }
 
-// Every 25 steps moves a random grain (by id) to a random free-ish place near the top with a
+// Every 25 steps moves a random grain (by id) to a random place above the pile with a
 // random velocity, as re-injection does; asks for the contacts at step 120.
 class Shaker : public Observer {
  public:
@@ -79,7 +74,7 @@ class Shaker : public Observer {
     std::uniform_int_distribution<std::uint32_t> pick(0, static_cast<std::uint32_t>(s.particles().size() - 1));
     std::uniform_real_distribution<double> u(0.0, 1.0);
     const std::size_t i = s.IndexOfId(pick(rng_));
-    s.MoveGrain(i, 2e-3 + 0.04 * u(rng_), 0.062 + 0.004 * u(rng_), 0.1 * (u(rng_) - 0.5), -0.2 * u(rng_));
+    s.MoveGrain(i, 2e-3 + 0.55 * u(rng_), 0.0075 + 0.0005 * u(rng_), 0.1 * (u(rng_) - 0.5), -0.2 * u(rng_));
   }
 
  private:
@@ -87,8 +82,10 @@ class Shaker : public Observer {
 };
 
 TEST(ThreadCount, EngineIsBitIdenticalOnOneTwoAndThreeThreads) {
-  // 700 grains: three blocks of 256 grains and a partial one, so that each of three threads owns
-  // at least one block and lower threads' blocks reach into higher threads' grains.
+  // 900 grains: three blocks of 256 grains and a partial one, so that each of three threads owns
+  // at least one block. The pile is 300 grains wide and 3 high, so that a grain's partners in the
+  // next cell row are up to ~400 grains further on: a block's forces reach the next two blocks,
+  // and many grains receive those of two lower blocks (whose order then matters).
   std::vector<std::vector<std::uint64_t>> prints;
   for (int threads : {1, 2, 3}) {
     SolverOptions o;
@@ -103,86 +100,15 @@ TEST(ThreadCount, EngineIsBitIdenticalOnOneTwoAndThreeThreads) {
     o.plate.mu_p = 0.1;
     o.plate.normal_accel_m_s2 = 9.47;
     o.skin_m = 5e-6;  // rebuilds (and re-sorts) every few steps
-    Solver s(Pile(700, 11), o);
+    Solver s(Pile(900, 300, 11), o);
     Shaker shaker;
     s.AddObserver(&shaker);
     const StepStatus st = s.Steps(150);
     ASSERT_TRUE(st.ok()) << st.message;
     EXPECT_GT(s.rebuild_count(), 5);
     EXPECT_EQ(s.contacts_step(), 120);
-    EXPECT_GT(s.contacts().size(), 1000u);
+    EXPECT_GT(s.contacts().size(), 500u);
     prints.push_back(Fingerprint(s));
-  }
-  EXPECT_TRUE(prints[0] == prints[1]) << "1 and 2 threads differ";
-  EXPECT_TRUE(prints[0] == prints[2]) << "1 and 3 threads differ";
-}
-
-// A small, soft, frictional hopper (about 500 grains, two blocks) whose grains leave through the
-// outlet and are re-injected onto the pile within 0.06 s of flow.
-constexpr char kHopperScene[] = R"(
-[scene]
-name = "threads"
-kind = "hopper"
-[geometry]
-outlet_mm = 10.0
-baffle_length_d = 5.0
-height_mm = 100.0
-baffle_height_mm = 25.0
-fill_height_mm = 95.0
-[grains]
-diameter_mm = 2.0
-density_kg_m3 = 7800.0
-youngs_modulus_Pa = 1.0e7
-poisson_ratio = 0.3
-[contact]
-friction = 0.5
-wall_friction = 0.5
-restitution = 0.9
-[gravity]
-inclination_deg = 15.0
-[time]
-step_s = "auto"
-duration_s = 0.06
-warmup_min_s = 0.01
-sample_interval_s = 0.005
-[fill]
-method = "lattice"
-settle_max_s = 0.02
-[reinject]
-mode = "pile_surface"
-below_mm = 22.0
-[run]
-seed = 3
-)";
-
-TEST(ThreadCount, HopperRunIsBitIdenticalOnOneTwoAndThreeThreads) {
-  test::ScratchDir dir("thread_count_hopper");
-  const std::string path = dir / "threads.toml";
-  std::ofstream(path) << kHopperScene;
-  const Scene scene = LoadScene(path);
-  std::vector<std::vector<std::uint64_t>> prints;
-  for (int threads : {1, 2, 3}) {
-    RunOptions options;
-    options.threads = threads;
-    const RunResult r = RunScene(scene, options);
-    ASSERT_NE(r.status, ResultStatus::kFailed) << r.message;
-    EXPECT_EQ(r.threads, threads);
-    EXPECT_GT(r.grains, 300);
-    EXPECT_GT(r.reinjected, 0) << "the scene must exercise re-injection";
-    std::vector<std::uint64_t> v;
-    for (const TimeSample& t : r.samples)
-      for (double q : {t.time_s, t.cumulative, t.kinetic_energy_J, t.max_overlap_m}) v.push_back(Bits(q));
-    for (const Crossing& c : r.crossings) {
-      v.push_back(Bits(c.time_s));
-      v.push_back(static_cast<std::uint64_t>(c.sign));
-    }
-    const Particles& p = r.final_particles;
-    for (const auto* a : {&p.x_m, &p.y_m, &p.vx_m_s, &p.vy_m_s, &p.omega_rad_s}) Append(&v, *a);
-    for (std::uint32_t id : p.id) v.push_back(id);
-    for (double q : {r.fill.pile_height_m, r.fill.max_overlap_d, r.max_overlap_m, r.kinetic_energy_J,
-                     static_cast<double>(r.reinjected), static_cast<double>(r.steps)})
-      v.push_back(Bits(q));
-    prints.push_back(std::move(v));
   }
   EXPECT_TRUE(prints[0] == prints[1]) << "1 and 2 threads differ";
   EXPECT_TRUE(prints[0] == prints[2]) << "1 and 3 threads differ";
