@@ -5,16 +5,17 @@
 //     every j > i, with pair_i the i of each pair and the tangential spring in pair_spring at the
 //     same position;
 //   - wall candidates per grain in CSR form (wall_start, wall_index, wall_spring);
-//   - the grains are split into `threads` contiguous chunks balanced by pair count. A thread
-//     accumulates forces on grains of its own chunk directly into Particles::fx_N/fy_N/torque_N_m;
-//     forces on partners j beyond its chunk go to its private spill buffer, which the owning thread
-//     adds after a barrier in thread order. The summation order is fixed: bit-identical results
-//     for the same inputs and thread count.
+//   - blocks of kBlockGrains grains (fixed by the grain order, not by the threads); a block's
+//     forces on partners inside it are written directly, those on partners beyond it into the
+//     block's spill, added to those grains in block order. Every grain's force is so summed in
+//     an order fixed by the blocks: bit-identical results on any number of threads;
+//   - threads own contiguous runs of whole blocks (chunks balanced by work).
 // A step on each thread: kick + drift of the own chunk | barrier | rebuild by thread 0 if needed
 // (two more barriers) | per block of 256 grains: pass A (the branch-free law on every listed pair,
 // sim/src/pair_forces.hpp, into the thread's L1-resident block buffers) and pass B (scatter,
-// walls, plate; then the second half kick of the block's grains that no lower thread's spill
-// reaches) | barrier | spills of lower threads + the remaining half kicks (ForcesOnChunk). Steps(n) runs n such steps in
+// walls, plate; then the spills of lower blocks and the second half kick of the block's grains
+// that no lower thread's block reaches) | barrier | spills into the remaining grains + their half
+// kicks (ForcesOnChunk and its phases). Steps(n) runs n such steps in
 // one OpenMP parallel region; after each, thread 0 alone checks the results and runs the
 // observers between two barriers (StepBarrier: a spinning barrier, see there why).
 // A pair spring is a scalar along t = (−n_y, n_x), n from j to i. Swapping the roles of i and j

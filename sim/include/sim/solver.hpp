@@ -11,9 +11,9 @@
 // built from a cell list, rebuilt when a grain has moved more than skin/2 since the last build;
 // at each rebuild grains are sorted by cell for cache locality. Tangential springs are keyed by
 // the grain ids (min id, max id), so they survive rebuilds and sorting, and are zeroed when a
-// contact opens. Forces use Newton's third law; with several threads each thread accumulates into
-// its own buffer and the buffers are summed in thread order: results are bit-identical for the
-// same inputs and thread count. Steps(n) runs n steps in one OpenMP parallel region, the phases
+// contact opens. Forces use Newton's third law, summed per grain in an order fixed by blocks of
+// 256 grains (not by threads): results are bit-identical for the same inputs on any number of
+// threads. Steps(n) runs n steps in one OpenMP parallel region, the phases
 // separated by a spinning barrier that yields the core after a few microseconds.
 //
 // "Model only what a scene needs": the contact model (registry keyword), friction on/off, plate
@@ -148,8 +148,8 @@ struct ContactRecord {
 
 // The dynamic state of a solver between steps, for checkpoints of long runs
 // (sim/scene/checkpoint.hpp). A solver built with the same options and walls from
-// `particles`, given this state by LoadState, continues bit-identically for the same thread
-// count: the neighbour list of the last rebuild is carried as it is (not rebuilt), so the pairs,
+// `particles`, given this state by LoadState, continues bit-identically (on any thread count):
+// the neighbour list of the last rebuild is carried as it is (not rebuilt), so the pairs,
 // their order and the summation order are those of the uninterrupted run.
 struct SolverState {
   std::int64_t step = 0, rebuild_count = 0, contacts_step = -1;

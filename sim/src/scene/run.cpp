@@ -149,9 +149,9 @@ World StartWorld(const Scene& scene, const SolverOptions& solver_options, const 
       throw InputError(fmt::format("{}: the checkpoint was run with dt = {:.6g} s, the scene now gives {:.6g} s",
                                    options.resume_from, resume_info->dt_s, r->dt_s));
     if (resume_info->threads != r->threads)
-      LogWarning("{}: the checkpoint was run with {} threads, this run has {}: the continuation is not bit-identical "
-                 "to an uninterrupted run (the summation order of the forces depends on the thread count)",
-                 options.resume_from, resume_info->threads, r->threads);
+      LogInfo("{}: the checkpoint was run with {} threads, this run has {} (the results do not depend on the "
+              "thread count)",
+              options.resume_from, resume_info->threads, r->threads);
     if (resume_info->total_steps != steps)
       LogInfo("{}: the run was started for {} steps and now runs {} (duration changed)", options.resume_from,
               resume_info->total_steps, steps);

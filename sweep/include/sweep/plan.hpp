@@ -37,8 +37,11 @@ namespace hopper::sweep {
 // Version of the DEM engine's physics as far as results are concerned. Bump it whenever a change
 // to sim/ changes the results of a run with the same scene and seed (contact law, integrator,
 // filling, flow counting, Q ± σ_Q): every cached case is then recomputed. Not the git commit,
-// which changes with every commit, physics or not.
-inline constexpr char kEngineVersion[] = "hopperflow-dem-1";
+// which changes with every commit, physics or not. History: dem-2 (2026-12-17) sums each grain's
+// force in an order fixed by blocks of grains instead of threads, so results no longer depend
+// on the thread count (which is, rightly, not part of the case hash) and differ from dem-1 in
+// the last bits, hence in the realisation of a run.
+inline constexpr char kEngineVersion[] = "hopperflow-dem-2";
 
 // One assignment of a scene key: "geometry.baffle_length_d" = 5 (value as TOML text).
 struct Assignment {
