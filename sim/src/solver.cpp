@@ -891,19 +891,19 @@ void AddSpills(const ForceArrays& a, std::size_t c, std::size_t lo, std::size_t 
     const std::size_t s0 = BlockEnd(a, b), s_n = a.spill_end[b] - s0;
     const std::size_t i0 = std::max(lo, s0), i1 = std::min(hi, a.spill_end[b]);
     if (i0 >= i1) continue;
-    double* __restrict sx = a.spill + a.spill_offset[b] - s0;  // indexed by grain
+    double* __restrict sx = a.spill + a.spill_offset[b];  // grain i at sx[i - s0]
     double* __restrict sy = sx + s_n;
     double* __restrict st = sy + s_n;
     for (std::size_t i = i0; i < i1; ++i) {
-      fx[i] += sx[i];
-      fy[i] += sy[i];
-      sx[i] = 0.0;
-      sy[i] = 0.0;
+      fx[i] += sx[i - s0];
+      fy[i] += sy[i - s0];
+      sx[i - s0] = 0.0;
+      sy[i - s0] = 0.0;
     }
     if (a.rotation)
       for (std::size_t i = i0; i < i1; ++i) {
-        tq[i] += st[i];
-        st[i] = 0.0;
+        tq[i] += st[i - s0];
+        st[i - s0] = 0.0;
       }
   }
 }
