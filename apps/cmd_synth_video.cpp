@@ -38,6 +38,7 @@
 #include "core/output.hpp"
 #include "core/provenance.hpp"
 #include "exp/video/frame_source.hpp"
+#include "exp/video/populations.hpp"
 #include "exp/video/synthetic.hpp"
 #include "exp/video/trajectory_source.hpp"
 #include "exp/video/track_io.hpp"
@@ -67,6 +68,7 @@ struct SynthVideoOptions {
   int bit_depth = 8;
   std::uint64_t seed = 1;
   bool force = false;
+  std::vector<std::string> populations;  // NAME:DIAMETER_PX:LOOK:FRACTION (a bidisperse flow)
   // --trajectory mode.
   std::string trajectory;
   double origin_x_m = 0.0, origin_y_m = 0.0, line_y_m = 0.0;
@@ -130,9 +132,12 @@ struct ClipOutputs {
   mutable bool committed = false;
 };
 
+void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context);
+
 void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   namespace fs = std::filesystem;
   if (!o.trajectory.empty()) return RunSynthVideoTrajectory(o, context);
+  if (!o.populations.empty()) return RunSynthVideoPopulations(o, context);
   video::Look look;
   if (!video::ParseLook(o.look, &look)) throw InputError(fmt::format("--look = \"{}\" is not one of backlit, frontlit", o.look));
   if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
@@ -223,6 +228,154 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   truth_out.Commit();
   fmt::print("wrote {} ({} frames, {}x{} px, {}), {} and {}\n", outputs.clip, o.frames, o.width_px, o.height_px, video::ToString(look), outputs.truth_path,
              outputs.toml_path);
+}
+
+// --population NAME:DIAMETER_PX:LOOK:FRACTION, e.g. "large:12:opaque:0.6".
+struct SynthPopulation {
+  std::string name;
+  double diameter_px = 0.0, fraction = 0.0;
+  video::BeadLook look = video::BeadLook::kOpaque;
+};
+SynthPopulation ParseSynthPopulation(const std::string& text) {
+  std::vector<std::string> part;
+  std::size_t start = 0;
+  for (std::size_t k = 0; k <= text.size(); ++k)
+    if (k == text.size() || text[k] == ':') {
+      part.push_back(text.substr(start, k - start));
+      start = k + 1;
+    }
+  SynthPopulation p;
+  auto bad = [&](const std::string& why) {
+    return InputError(fmt::format("--population \"{}\": {}; expected NAME:DIAMETER_PX:LOOK:FRACTION, e.g. large:12:opaque:0.6", text, why));
+  };
+  if (part.size() != 4) throw bad(fmt::format("{} fields", part.size()));
+  p.name = part[0];
+  try {
+    p.diameter_px = std::stod(part[1]);
+    p.fraction = std::stod(part[3]);
+  } catch (const std::exception&) {
+    throw bad("DIAMETER_PX and FRACTION must be numbers");
+  }
+  if (!video::ParseBeadLook(part[2], &p.look)) throw bad(fmt::format("LOOK = \"{}\" is not one of opaque, glass", part[2]));
+  video::Population check;
+  check.name = p.name;
+  check.diameter_px = p.diameter_px;
+  std::string why;
+  if (!check.Validate(&why)) throw bad(why);
+  if (!(p.fraction > 0 && p.fraction <= 1)) throw bad(fmt::format("FRACTION = {} violates 0 < fraction <= 1", p.fraction));
+  return p;
+}
+
+// A bidisperse (or polydisperse) back-lit clip: the chains of the kinematic flow with beads of
+// several populations (exp/video/populations.hpp MixedFlow); glass beads in the lens look.
+void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context) {
+  namespace fs = std::filesystem;
+  if (o.look != "backlit") throw InputError("--population needs --look backlit (the glass lens look is back-lit)");
+  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
+    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
+  if (o.frames < 2 || o.frames > 100000) throw InputError(fmt::format("--frames = {} violates 2 <= frames <= 100000", o.frames));
+  if (!(o.mm_per_px > 0 && o.fps > 0)) throw InputError(fmt::format("--mm-per-px = {} and --fps = {} must be > 0", o.mm_per_px, o.fps));
+  if (o.exposure_given || o.exposure_s_given) throw InputError("--population: motion blur (--exposure, --exposure-s) is not drawn for populations");
+  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
+  std::vector<SynthPopulation> pops;
+  video::MixedFlowOptions m;
+  std::vector<std::uint8_t> glass;
+  for (const std::string& text : o.populations) {
+    pops.push_back(ParseSynthPopulation(text));
+    for (std::size_t j = 0; j + 1 < pops.size(); ++j)
+      if (pops[j].name == pops.back().name) throw InputError(fmt::format("--population: two populations are named \"{}\"", pops.back().name));
+    m.diameters_px.push_back(pops.back().diameter_px);
+    m.fractions.push_back(pops.back().fraction);
+    glass.push_back(pops.back().look == video::BeadLook::kGlass);
+  }
+  m.kinematic.width_px = o.width_px;
+  m.kinematic.height_px = o.height_px;
+  m.kinematic.diameter_px = *std::max_element(m.diameters_px.begin(), m.diameters_px.end());
+  m.kinematic.gap = o.gap;
+  const double px_frame_per_m_s = 1e3 / o.mm_per_px / o.fps;
+  m.kinematic.v_outlet_px_frame = o.v_outlet_m_s * px_frame_per_m_s;
+  m.kinematic.v_far_px_frame = o.v_far_m_s * px_frame_per_m_s;
+  video::RenderOptions r;
+  r.bit_depth = o.bit_depth;
+  r.read_noise = o.noise;
+  r.psf_sigma_px = o.psf_sigma_px;
+  r.illumination_gradient = o.illumination_gradient;
+  AddDarkLines(o, &r);
+  std::string why;
+  if (!r.Validate(&why)) throw InputError(why);
+  const video::MixedFlow flow(m, o.seed);  // InputError if invalid
+  const ClipOutputs outputs(o.out, o.codec, o.force);
+  Provenance provenance = MakeProvenance();
+  provenance.command = CommandLine();
+  provenance.seed = o.seed;
+  const cv::Size size(o.width_px, o.height_px);
+  AtomicOutput truth_out(outputs.truth_path, o.force);
+  {
+    H5File h5 = H5File::Create(truth_out.temp_path());
+    WriteProvenance(h5.id(), provenance);
+    video::TruthWriter truth(h5.id());
+    video::ColumnAppender population(h5.id(), "/truth/population", "", true);
+    video::FrameSink sink(outputs.clip_temp, o.codec, size, o.fps);
+    std::mt19937_64 rng(o.seed + 1);
+    Progress progress("synth video", o.frames, "frames", context.quiet);
+    for (int f = 0; f < o.frames; ++f) {
+      const video::MixedTruth t = flow.At(f);
+      sink.Write(video::RenderMixed(t, glass, size, r, rng));
+      truth.Write(t.beads);
+      population.Append(std::vector<std::int64_t>(t.population.begin(), t.population.end()));
+      progress.Update(f + 1);
+    }
+    progress.Finish();
+    sink.Close();
+    const video::KinematicOptions& k = flow.options().kinematic;
+    const double x0 = k.outlet_centre_px - 0.5 * k.outlet_half_width_px, x1 = k.outlet_centre_px + 0.5 * k.outlet_half_width_px;
+    const std::vector<double> q = flow.FlowRatePerFrame(x0, x1);
+    double q_all = 0.0;
+    std::string names, toml_pops;
+    for (std::size_t p = 0; p < pops.size(); ++p) {
+      q_all += q[p];
+      names += (p ? "," : "") + pops[p].name;
+      toml_pops += fmt::format("[[population]]\nname = \"{}\"\ndiameter_px = {}\nlook = \"{}\"\n\n", pops[p].name, pops[p].diameter_px,
+                               video::ToString(pops[p].look));
+      const std::string group = "/populations/" + pops[p].name;
+      H5EnsureGroup(h5.id(), group);
+      H5SetAttribute(h5.id(), group, "index", static_cast<std::int64_t>(p));
+      H5SetAttribute(h5.id(), group, "diameter_px", pops[p].diameter_px);
+      H5SetAttribute(h5.id(), group, "look", std::string(video::ToString(pops[p].look)));
+      H5SetAttribute(h5.id(), group, "fraction", pops[p].fraction);
+      H5SetAttribute(h5.id(), group, "flow_rate_grains_per_s", q[p] * o.fps);
+    }
+    H5SetAttribute(h5.id(), "/truth/population", "names", names);
+    H5SetAttribute(h5.id(), "/", "look", std::string("backlit"));
+    H5SetAttribute(h5.id(), "/", "diameter_px", k.diameter_px);  // the largest (synth compare: margin, pairing distance)
+    H5SetAttribute(h5.id(), "/", "mm_per_px", o.mm_per_px);
+    H5SetAttribute(h5.id(), "/", "fps", o.fps);
+    H5SetAttribute(h5.id(), "/", "width_px", static_cast<std::int64_t>(o.width_px));
+    H5SetAttribute(h5.id(), "/", "height_px", static_cast<std::int64_t>(o.height_px));
+    H5SetAttribute(h5.id(), "/", "frames", static_cast<std::int64_t>(o.frames));
+    H5SetAttribute(h5.id(), "/", "outlet_x0_px", x0);
+    H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
+    H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", q_all);
+    H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_all * o.fps);
+    H5SetAttribute(h5.id(), "/", "codec", o.codec);
+    const std::string toml = fmt::format(
+        "# Tracks {clip} (written by hopper synth video; truth in truth.h5)\n"
+        "[video]\nfps = {fps}\n\n"
+        "[scale]\nmm_per_px = {mm}\n\n"
+        "[detect]\nlook = \"backlit\"\n\n{pops}"
+        "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
+        "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
+        "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
+        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
+        fmt::arg("pops", toml_pops), fmt::arg("sr", 0.5 * *std::min_element(m.diameters_px.begin(), m.diameters_px.end())),
+        fmt::arg("oy", 0.75 * (o.height_px - 1)), fmt::arg("x0", x0), fmt::arg("x1", x1), fmt::arg("cell", 2.0 * k.diameter_px * o.mm_per_px),
+        fmt::arg("cw", 2.0 * k.diameter_px * o.mm_per_px));
+    WriteTextAtomic(outputs.toml_path, toml, o.force);
+  }
+  outputs.CommitClip();
+  truth_out.Commit();
+  fmt::print("wrote {} ({} frames, {}x{} px, {} populations), {} and {}\n", outputs.clip, o.frames, o.width_px, o.height_px, pops.size(),
+             outputs.truth_path, outputs.toml_path);
 }
 
 // Renders the grains of an H5MD trajectory (see the file comment).
@@ -414,7 +567,8 @@ struct SynthCompareOptions {
 };
 
 // Per-frame points of a truth (/truth) or tracks (/tracks) group.
-std::map<std::int64_t, video::TruthFrame> PointsByFrame(const H5File& file, const std::string& group) {
+// population >= 0: only the rows of that population (column `group`/population).
+std::map<std::int64_t, video::TruthFrame> PointsByFrame(const H5File& file, const std::string& group, int population = -1) {
   for (const char* column : {"/frame", "/x_px", "/y_px"})
     if (!H5Exists(file.id(), group + column))
       throw InputError(fmt::format("{}: dataset {}{} is missing (expected the {} of hopper {})", file.path(), group, column,
@@ -424,15 +578,53 @@ std::map<std::int64_t, video::TruthFrame> PointsByFrame(const H5File& file, cons
   if (x.size() != frame.size() || y.size() != frame.size())
     throw InputError(fmt::format("{}: {}/frame, x_px and y_px have {}, {} and {} rows; expected equal lengths", file.path(), group,
                                  frame.size(), x.size(), y.size()));
+  std::vector<std::int64_t> label;
+  if (population >= 0) label = H5ReadInts(file.id(), group + "/population");
   std::map<std::int64_t, video::TruthFrame> by_frame;
   for (std::size_t i = 0; i < frame.size(); ++i) {
     video::TruthFrame& f = by_frame[frame[i]];
+    f.frame = frame[i];
+    if (population >= 0 && (i >= label.size() || label[i] != population)) continue;
     f.frame = frame[i];
     f.id.push_back(static_cast<std::int64_t>(i));
     f.x_px.push_back(x[i]);
     f.y_px.push_back(y[i]);
   }
   return by_frame;
+}
+
+// Per population, when both files label their rows (/truth/population, /tracks/population with
+// the same names): a true bead counts as found only by a detection of its own population.
+void ComparePopulations(const H5File& truth_file, const H5File& tracks_file, cv::Size size, double margin_px) {
+  if (!H5Exists(truth_file.id(), "/truth/population") || !H5Exists(tracks_file.id(), "/tracks/population") ||
+      !H5HasAttribute(tracks_file.id(), "/tracks/population", "names"))
+    return;
+  const std::string names = H5GetStringAttribute(truth_file.id(), "/truth/population", "names");
+  if (names != H5GetStringAttribute(tracks_file.id(), "/tracks/population", "names"))
+    throw InputError(fmt::format("{}: populations \"{}\" but {} has \"{}\"", truth_file.path(), names, tracks_file.path(),
+                                 H5GetStringAttribute(tracks_file.id(), "/tracks/population", "names")));
+  std::size_t start = 0;
+  for (int p = 0; start <= names.size(); ++p) {
+    const std::size_t comma = std::min(names.find(',', start), names.size());
+    const std::string name = names.substr(start, comma - start);
+    start = comma + 1;
+    const double d = H5GetDoubleAttribute(truth_file.id(), "/populations/" + name, "diameter_px");
+    const auto truth = PointsByFrame(truth_file, "/truth", p);
+    const auto tracks = PointsByFrame(tracks_file, "/tracks", p);
+    video::TruthMatch total;
+    const video::TruthFrame none;
+    for (const auto& [frame, t] : truth) {
+      const auto it = tracks.find(frame);
+      if (it == tracks.end() && !tracks.empty() && frame > tracks.rbegin()->first) break;
+      const video::TruthFrame& det = it == tracks.end() ? none : it->second;
+      total.Add(video::MatchToTruth(t, det.x_px, det.y_px, size, margin_px, 0.25 * d));
+    }
+    const double recall = total.truth > 0 ? 100.0 * total.matched / static_cast<double>(total.truth) : 0.0;
+    const double precision =
+        total.detections > 0 ? 100.0 * (total.detections - total.unmatched_detections) / static_cast<double>(total.detections) : 0.0;
+    fmt::print("population {:<8} true {}, found {} ({:.2f} %), detections {} of which false {} (precision {:.2f} %), RMS {:.4f} px\n", name,
+               total.truth, total.matched, recall, total.detections, total.unmatched_detections, precision, total.rms_px());
+  }
 }
 
 void RunSynthCompare(const SynthCompareOptions& o) {
@@ -475,6 +667,7 @@ void RunSynthCompare(const SynthCompareOptions& o) {
   const double n = static_cast<double>(std::max<std::int64_t>(total.matched, 1));
   fmt::print("RMS error           {:.4f} px ({:.4f} mm); mean offset ({:+.4f}, {:+.4f}) px\n", total.rms_px(), total.rms_px() * mm_per_px,
              total.sum_dx_px / n, total.sum_dy_px / n);
+  ComparePopulations(truth_file, tracks_file, size, margin_px);
   if (H5Exists(tracks_file.id(), "/flow_rate")) {
     const double tracked = H5GetDoubleAttribute(tracks_file.id(), "/flow_rate", "crossings");
     const FlowRate flow = ReadFlowRateH5(tracks_file.id(), "/flow_rate", tracks_file.path());
@@ -519,6 +712,10 @@ void RegisterSynthVideo(CLI::App& synth, AppContext& context) {
                   "draw a horizontal dark line (not a bead: a water line, a plate edge) at this y [px], as dark as a bead; repeatable");
   cmd->add_option("--dark-line-width-px", o->dark_line_width_px, "width of the dark lines [px]")->capture_default_str();
   cmd->add_option("--dark-edge-px", o->dark_edge_px, "darken a strip of this width [px] along the left border (a dark frame edge)");
+  cmd->add_option("--population", o->populations,
+                  "NAME:DIAMETER_PX:LOOK:FRACTION, repeatable: a flow of several bead populations (LOOK opaque or glass, the lens "
+                  "look; FRACTION the number fraction), e.g. --population large:12:opaque:0.6 --population small:8:glass:0.4; "
+                  "back-lit, no motion blur; --diameter-px is then not used");
   cmd->add_option("--seed", o->seed, "random seed (column phases, noise)")->capture_default_str();
   cmd->add_flag("--force", o->force, "overwrite existing outputs");
   cmd->add_option("--trajectory", o->trajectory,

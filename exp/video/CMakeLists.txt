@@ -9,7 +9,9 @@ add_library(hopperflow_exp_video STATIC
   src/frame_source.cpp
   src/track_io.cpp
   src/tracking.cpp
-  src/trajectory_source.cpp)
+  src/trajectory_source.cpp
+  src/bead_model.cpp
+  src/populations.cpp)
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
 target_include_directories(hopperflow_exp_video PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   ${OpenCV_INCLUDE_DIRS})

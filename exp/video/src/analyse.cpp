@@ -69,10 +69,12 @@ TrackRows VelocityStage::Complete(std::size_t k) const {
   rows.confidence = f.confidence;
   rows.misfit = f.misfit;
   rows.partial = f.partial;
+  rows.population = f.population;
   rows.rejected_misfit = f.rejected_misfit;
   // Detections built by hand (tests, other stages) may leave these columns empty.
   rows.misfit.resize(n, std::numeric_limits<double>::quiet_NaN());
   rows.partial.resize(n, 0);
+  rows.population.resize(n, 0);
   rows.x_m.resize(n);
   rows.y_m.resize(n);
   rows.vx_m_s.assign(n, std::numeric_limits<double>::quiet_NaN());

@@ -62,6 +62,7 @@ TrackWriter::TrackWriter(hid_t file)
       confidence_(file, "/tracks/confidence", "1", false),
       misfit_(file, "/tracks/misfit", "1", false),
       partial_(file, "/tracks/partial", "", true),
+      population_(file, "/tracks/population", "", true),
       frames_frame_(file, "/frames/frame", "", true),
       frames_time_(file, "/frames/time_s", "s", false),
       frames_count_(file, "/frames/detections", "", true),
@@ -81,6 +82,10 @@ void TrackWriter::Write(const TrackRows& rows) {
   confidence_.Append(rows.confidence);
   misfit_.Append(rows.misfit);
   partial_.Append(std::vector<std::int64_t>(rows.partial.begin(), rows.partial.end()));
+  // Rows built by hand may leave the population column empty: population 0.
+  std::vector<std::int64_t> population(n, 0);
+  for (std::size_t i = 0; i < std::min(n, rows.population.size()); ++i) population[i] = rows.population[i];
+  population_.Append(population);
   frames_frame_.Append(std::vector<std::int64_t>{rows.frame});
   frames_time_.Append(std::vector<double>{rows.time_s});
   frames_count_.Append(std::vector<std::int64_t>{static_cast<std::int64_t>(n)});

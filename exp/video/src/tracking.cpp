@@ -13,6 +13,7 @@
 #include <filesystem>
 
 #include "core/error.hpp"
+#include "core/flow_result.hpp"
 #include "core/h5.hpp"
 #include "core/log.hpp"
 #include "core/units.hpp"
@@ -60,6 +61,58 @@ void ReadMask(const ConfigFile& config, const ConfigTable& detect, const FrameSo
                                  key == "mask_keep" ? "mask_exclude" : "mask_keep", key == "mask_keep" ? "ignored" : "searched"));
 }
 
+// [[population]] tables: name, diameter_px (required), look = "opaque" | "glass", diameter_mm
+// (default diameter_px x scale; checked against it within 25 %), min_signal, ring_transmission,
+// centre_transmission, centre_fraction (glass). Empty without tables.
+std::vector<Population> ReadPopulations(const ConfigTable& root, const ConfigTable& detect) {
+  std::vector<Population> out;
+  const std::vector<ConfigTable> tables = root.TableArray("population");
+  if (tables.empty()) return out;
+  if (detect.Has("diameter_px"))
+    throw InputError(fmt::format("{}: detect.diameter_px and [[population]] tables: give each population's diameter_px in its table",
+                                 detect.Where("diameter_px")));
+  for (const ConfigTable& t : tables) {
+    Population p;
+    p.name = t.String("name");
+    p.diameter_px = t.Double("diameter_px");
+    t.Check("diameter_px", p.diameter_px >= 3 && p.diameter_px <= 200, "3 <= diameter_px <= 200");
+    ParseBeadLook(t.Choice("look", "opaque", {"opaque", "glass"}), &p.look);
+    p.min_signal = t.Double("min_signal", 0.0);
+    t.Check("min_signal", p.min_signal >= 0 && p.min_signal < 5, "0 <= min_signal < 5 (0: default 0.3)");
+    p.ring_transmission = t.Double("ring_transmission", p.ring_transmission);
+    p.centre_transmission = t.Double("centre_transmission", p.centre_transmission);
+    t.Check("centre_transmission", p.ring_transmission >= 0 && p.ring_transmission < p.centre_transmission && p.centre_transmission <= 1,
+            "0 <= ring_transmission < centre_transmission <= 1");
+    p.centre_fraction = t.Double("centre_fraction", p.centre_fraction);
+    t.Check("centre_fraction", p.centre_fraction > 0 && p.centre_fraction < 1, "0 < centre_fraction < 1");
+    if (p.look == BeadLook::kOpaque)
+      for (const char* key : {"ring_transmission", "centre_transmission", "centre_fraction"})
+        if (t.Has(key)) throw InputError(fmt::format("{}: {} is a key of look = \"glass\" populations", t.Where(key), t.Name(key)));
+    t.Check("name", !p.name.empty() && p.name.find_first_of("/ ,") == std::string::npos, "a non-empty name without '/', ',' or spaces");
+    for (const Population& q : out)
+      if (q.name == p.name) throw InputError(fmt::format("{}: two populations are named \"{}\"", t.Where("name"), p.name));
+    p.diameter_m = t.Has("diameter_mm") ? MmToM(t.Double("diameter_mm")) : 0.0;  // checked with the scale
+    t.Check("diameter_mm", !t.Has("diameter_mm") || (p.diameter_m > 0 && p.diameter_m < 0.1), "0 < diameter_mm < 100");
+    out.push_back(p);
+  }
+  return out;
+}
+
+// With populations: each population's diameter_mm (when given) must agree with its diameter_px at
+// the scale within 25 %; diameter_m defaults to diameter_px x scale.
+void CheckPopulationScale(const ConfigTable& root, double m_per_px, std::vector<Population>* pops) {
+  const std::vector<ConfigTable> tables = root.TableArray("population");
+  for (std::size_t i = 0; i < pops->size(); ++i) {
+    Population& p = (*pops)[i];
+    const double from_scale = p.diameter_px * m_per_px;
+    if (p.diameter_m > 0 && std::abs(from_scale / p.diameter_m - 1.0) > 0.25)
+      throw InputError(fmt::format("{}: the scale makes no sense for population \"{}\": diameter_px = {} px at {:.5g} mm/px is {:.4g} mm, but "
+                                   "diameter_mm = {} (expected within 25 %)",
+                                   tables[i].Where("diameter_mm"), p.name, p.diameter_px, m_per_px * 1e3, from_scale * 1e3, p.diameter_m * 1e3));
+    if (!(p.diameter_m > 0)) p.diameter_m = from_scale;
+  }
+}
+
 }  // namespace
 
 std::string VideoFromConfig(const ConfigFile& config) {
@@ -105,7 +158,12 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   Look look = Look::kBackLit;
   ParseLook(detect.Choice("look", "backlit", {"backlit", "frontlit"}), &look);
   o.locate.look = look;
-  o.locate.diameter_px = detect.Double("diameter_px");
+  o.locate.populations = ReadPopulations(root, detect);
+  if (!o.locate.populations.empty() && look != Look::kBackLit)
+    throw InputError(fmt::format("{}: [[population]] tables need detect.look = \"backlit\"", detect.Where("look")));
+  double largest = 0.0;
+  for (const Population& p : o.locate.populations) largest = std::max(largest, p.diameter_px);
+  o.locate.diameter_px = o.locate.populations.empty() ? detect.Double("diameter_px") : largest;
   detect.Check("diameter_px", o.locate.diameter_px >= 3 && o.locate.diameter_px <= 200, "3 <= diameter_px <= 200");
   o.locate.min_signal = detect.Double("min_signal", 0.0);
   detect.Check("min_signal", o.locate.min_signal >= 0 && o.locate.min_signal < 1, "0 <= min_signal < 1 (0: default)");
@@ -157,7 +215,14 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
     o.scale.m_per_px = MmToM(dist_mm / dist_px);
   }
   const double bead_from_scale_m = o.locate.diameter_px * o.scale.m_per_px;
-  if (std::abs(bead_from_scale_m / o.bead_diameter_m - 1.0) > 0.25)
+  CheckPopulationScale(root, o.scale.m_per_px, &o.locate.populations);
+  if (!o.locate.populations.empty()) {
+    if (scale.Has("bead_diameter_mm"))
+      throw InputError(fmt::format("{}: with [[population]] tables give each population's diameter_mm in its table", scale.Where("bead_diameter_mm")));
+    // The largest population's diameter: the outlet profile's band and bins.
+    for (const Population& p : o.locate.populations)
+      if (p.diameter_px == o.locate.diameter_px) o.bead_diameter_m = p.diameter_m;
+  } else if (std::abs(bead_from_scale_m / o.bead_diameter_m - 1.0) > 0.25)
     throw InputError(fmt::format("{}: the scale makes no sense: detect.diameter_px = {} px at {:.5g} mm/px is a bead of {:.4g} mm, "
                                  "but scale.bead_diameter_mm = {} (expected within 25 %)",
                                  config.path(), o.locate.diameter_px, o.scale.m_per_px * 1e3, bead_from_scale_m * 1e3,
@@ -244,6 +309,39 @@ void CheckFirstFrame(const cv::Mat& frame, const Detections& d, const LocateOpti
                                where, found, locate.diameter_px, ToString(locate.look), d.rejected_misfit, seen));
 }
 
+// /populations/<name>: attributes index, look, diameter_px, diameter_m, detections, tracks,
+// partial_detections; with an [outlet] the flow-rate block of the population (as /flow_rate);
+// with [fields] its fields (cg layout) under /populations/<name>/fields.
+void WritePopulations(hid_t file, const TrackOptions& options, const std::vector<std::unique_ptr<OutletCounter>>& counters,
+                      const std::vector<std::unique_ptr<cg::TimeAveragedFields>>& fields, const PopulationLinker& linker,
+                      TrackSummary* summary) {
+  const std::vector<Population>& pops = options.locate.populations;
+  if (pops.empty()) return;
+  std::string names;
+  for (const Population& p : pops) names += (names.empty() ? "" : ",") + p.name;
+  H5SetAttribute(file, "/tracks/population", "names", names);
+  for (std::size_t i = 0; i < pops.size(); ++i) {
+    PopulationSummary& s = summary->populations[i];
+    s.tracks = linker.stats(i).tracks_started;
+    const std::string group = "/populations/" + pops[i].name;
+    H5EnsureGroup(file, group);
+    H5SetAttribute(file, group, "index", static_cast<std::int64_t>(i));
+    H5SetAttribute(file, group, "look", std::string(ToString(pops[i].look)));
+    H5SetAttribute(file, group, "diameter_px", pops[i].diameter_px);
+    H5SetAttribute(file, group, "diameter_m", pops[i].diameter_m);
+    H5SetAttribute(file, group, "detections", s.detections);
+    H5SetAttribute(file, group, "tracks", s.tracks);
+    H5SetAttribute(file, group, "partial_detections", s.partial_detections);
+    if (options.has_outlet) {
+      s.flow = counters[i]->Result();
+      H5EnsureGroup(file, group + "/flow_rate");
+      WriteFlowRateH5(file, group + "/flow_rate", s.flow.Block());
+      H5SetAttribute(file, group + "/flow_rate", "crossings", static_cast<std::int64_t>(s.flow.crossings));
+    }
+    if (!fields.empty()) cg::WriteFields(file, group + "/fields", fields[i]->Result());
+  }
+}
+
 }  // namespace
 
 TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path, const Provenance& provenance,
@@ -254,18 +352,32 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   H5File file = H5File::Create(h5_path);
   WriteProvenance(file.id(), provenance);
   TrackWriter writer(file.id());
-  Linker linker(options.link);
+  // One linker per population (a track never changes population); one without populations.
+  const std::vector<Population>& pops = options.locate.populations;
+  PopulationLinker linker(options.link, std::max<std::size_t>(1, pops.size()));
   VelocityStage velocities(options.scale, options.link.memory_frames);
   OutletCounter counter(options.outlet, options.scale.fps, options.link.memory_frames);
   std::unique_ptr<cg::TimeAveragedFields> fields;
   if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
+  // Per population: outlet counter and fields; the fields of all beads use each one's diameter.
+  std::vector<std::unique_ptr<OutletCounter>> pop_counters;
+  std::vector<std::unique_ptr<cg::TimeAveragedFields>> pop_fields;
+  std::vector<double> pop_diameters_m;
+  for (const Population& p : pops) {
+    pop_counters.push_back(std::make_unique<OutletCounter>(options.outlet, options.scale.fps, options.link.memory_frames));
+    if (options.has_fields) pop_fields.push_back(std::make_unique<cg::TimeAveragedFields>(options.fields));
+    pop_diameters_m.push_back(p.diameter_m);
+  }
   std::unique_ptr<OutletProfileAccumulator> profile;
   if (options.has_outlet) profile = std::make_unique<OutletProfileAccumulator>(options.profile);
   TrackSummary summary;
+  for (const Population& p : pops) summary.populations.push_back({p.name});
   auto consume = [&](const std::vector<TrackRows>& done) {
     for (const TrackRows& rows : done) {
       writer.Write(rows);
-      if (fields) AddToFields(rows, options.bead_diameter_m, fields.get());
+      if (fields && pops.empty()) AddToFields(rows, options.bead_diameter_m, fields.get());
+      if (fields && !pops.empty()) AddPopulationsToFields(rows, pop_diameters_m, -1, fields.get());
+      for (std::size_t p = 0; p < pop_fields.size(); ++p) AddPopulationsToFields(rows, pop_diameters_m, static_cast<int>(p), pop_fields[p].get());
       if (profile) profile->Push(rows);
     }
   };
@@ -315,6 +427,14 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       d.time_s = f / options.scale.fps;
       const Detections linked = linker.Push(d);
       if (options.has_outlet) counter.Push(linked);
+      if (options.has_outlet)
+        for (std::size_t p = 0; p < pops.size(); ++p) pop_counters[p]->Push(OfPopulation(linked, static_cast<std::uint8_t>(p)));
+      if (!pops.empty()) {
+        for (std::size_t i = 0; i < d.size(); ++i) {
+          ++summary.populations[d.population[i]].detections;
+          summary.populations[d.population[i]].partial_detections += d.partial[i];
+        }
+      }
       consume(velocities.Push(linked));
       summary.detections += static_cast<std::int64_t>(d.size());
       summary.rejected_misfit += d.rejected_misfit;
@@ -353,6 +473,7 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
     WriteOutletProfileH5(file.id(), "/outlet_profile", summary.profile);
   }
   if (fields) cg::WriteFields(file.id(), "/fields", fields->Result());
+  WritePopulations(file.id(), options, pop_counters, pop_fields, linker, &summary);
   H5SetAttribute(file.id(), "/", "frames", summary.frames);
   H5SetAttribute(file.id(), "/", "tracks", summary.tracks);
   H5SetAttribute(file.id(), "/", "beads_per_frame", summary.beads_per_frame);

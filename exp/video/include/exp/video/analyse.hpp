@@ -54,6 +54,7 @@ struct TrackRows {
   std::vector<double> x_px, y_px, x_m, y_m, vx_m_s, vy_m_s, confidence;
   std::vector<double> misfit;           // Detections::misfit
   std::vector<std::uint8_t> partial;    // Detections::partial
+  std::vector<std::uint8_t> population;  // Detections::population
   std::int64_t rejected_misfit = 0;     // Detections::rejected_misfit of the frame
   std::size_t size() const { return track_id.size(); }
 };

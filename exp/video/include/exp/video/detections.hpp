@@ -25,6 +25,7 @@ struct Detections {
   // sum (N - model)^2 / sum (A P)^2 over the bead's support (locate.hpp); NaN front-lit.
   std::vector<double> misfit;
   std::vector<std::uint8_t> partial;   // 1: the bead's disc is cut by the frame border
+  std::vector<std::uint8_t> population;  // index into LocateOptions::populations (0 with none)
   // Per frame: candidates rejected because the bead model did not fit them (misfit above
   // LocateOptions::max_misfit: dark lines, plate edges, shadows, scratches).
   std::int64_t rejected_misfit = 0;
@@ -38,6 +39,7 @@ struct Detections {
     track_id.reserve(n);
     misfit.reserve(n);
     partial.reserve(n);
+    population.reserve(n);
   }
   void Add(double x, double y, double s, double c, std::int64_t id = -1) {
     x_px.push_back(x);
@@ -47,6 +49,7 @@ struct Detections {
     track_id.push_back(id);
     misfit.push_back(std::numeric_limits<double>::quiet_NaN());
     partial.push_back(0);
+    population.push_back(0);
   }
 };
 

@@ -62,6 +62,7 @@
 #include <vector>
 
 #include "exp/video/detections.hpp"
+#include "exp/video/population.hpp"
 
 namespace hopper::video {
 
@@ -94,6 +95,10 @@ struct LocateOptions {
   int fit_sweeps = 1;              // back-lit Gauss-Newton sweeps over all beads (2: ~30 % smaller error, ~40 % slower)
   cv::Rect roi;                    // empty: whole frame
   cv::Mat mask;                    // optional CV_8UC1 of frame size: 0 = ignore
+  // Back-lit: several bead populations, each with its own model (exp/video/populations.hpp);
+  // Detections::population labels each bead. Empty: one population of diameter_px. With
+  // populations, diameter_px only sets the brightness envelope's block (the largest diameter).
+  std::vector<Population> populations;
   // "detect.diameter_px = -3 violates diameter_px >= 3" style messages.
   bool Validate(std::string* why) const;
 };

@@ -6,7 +6,9 @@
 //   /tracks/vx_m_s, /tracks/vy_m_s [n] (unit m/s; NaN for single-point tracks),
 //   /tracks/confidence [n] (unit 1),
 //   /tracks/misfit [n] (unit 1; back-lit goodness of fit, NaN front-lit; exp/video/locate.hpp),
-//   /tracks/partial [n] int64 (1: the bead's disc is cut by the frame border)
+//   /tracks/partial [n] int64 (1: the bead's disc is cut by the frame border),
+//   /tracks/population [n] int64 (index of the bead's [[population]]; 0 without populations;
+//       attribute `names`: the populations' names, comma-separated, in index order)
 //       one row per detection, every detection belongs to a track (possibly of length 1);
 //   /frames/frame, /frames/time_s, /frames/detections, /frames/rejected_misfit (candidates the
 //                    bead model did not fit)      one row per frame;
@@ -59,7 +61,7 @@ class TrackWriter {
   std::int64_t rows() const { return static_cast<std::int64_t>(frame_.rows()); }
 
  private:
-  ColumnAppender frame_, time_, id_, x_px_, y_px_, x_m_, y_m_, vx_, vy_, confidence_, misfit_, partial_;
+  ColumnAppender frame_, time_, id_, x_px_, y_px_, x_m_, y_m_, vx_, vy_, confidence_, misfit_, partial_, population_;
   ColumnAppender frames_frame_, frames_time_, frames_count_, frames_rejected_;
 };
 

@@ -20,6 +20,10 @@
 //   [profile] band_mm = bead_diameter_mm, bin_mm = bead_diameter_mm, x0_px, x1_px (default:
 //             the [outlet] line's) — the outlet profile from the tracks (exp/video/outlet_profile.hpp),
 //             made whenever there is an [outlet]; the table only changes its defaults
+//   [[population]] name, diameter_px, look = "opaque" | "glass", diameter_mm (default
+//             diameter_px x scale), min_signal, ring_transmission / centre_transmission /
+//             centre_fraction (glass): several bead populations (exp/video/populations.hpp),
+//             instead of detect.diameter_px and scale.bead_diameter_mm; back-lit only
 //   [fields]  cell_mm = 2.0, kernel = "lucy" | "gauss", width_mm = 4.0, block_frames = 50
 //             (optional table: the cg grid covers the frame)
 //
@@ -41,6 +45,7 @@
 #include "exp/video/link.hpp"
 #include "exp/video/locate.hpp"
 #include "exp/video/outlet_profile.hpp"
+#include "exp/video/populations.hpp"
 
 namespace hopper::video {
 
@@ -66,6 +71,13 @@ std::string VideoFromConfig(const ConfigFile& config);
 // InputError names file:line, key, value and rule.
 TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source);
 
+// Per [[population]]: detections, tracks, the outlet flow rate and (with [fields]) the fields.
+struct PopulationSummary {
+  std::string name;
+  std::int64_t detections = 0, tracks = 0, partial_detections = 0;
+  FlowRateResult flow;  // with an [outlet]
+};
+
 struct TrackSummary {
   std::int64_t frames = 0, detections = 0, tracks = 0, links = 0;
   std::int64_t rejected_misfit = 0;     // candidates the bead model did not fit (LocateOptions::max_misfit)
@@ -77,6 +89,7 @@ struct TrackSummary {
   FlowRateResult flow;
   VideoOutletProfile profile;  // with the flow rate (has_flow)
   LinkStats link_stats;
+  std::vector<PopulationSummary> populations;  // empty without [[population]] tables
 };
 
 // Processes the frames of `source` and writes `h5_path` (a temporary name; the caller commits).
