@@ -1,5 +1,5 @@
 // Back-lit bead models of any radial profile, their Gauss-Newton fit with the neighbours
-// modelled, and the dark-line-tolerant refit (see bead_model.hpp).
+// modelled (see bead_model.hpp).
 #include "bead_model.hpp"
 
 #include <algorithm>
@@ -128,26 +128,21 @@ void Splat(cv::Mat& model, const ModelBead& bead, double sign) {
              [&](int x, int y, double q) { model.at<float>(y, x) += static_cast<float>(a * bead.profile->Value(q)); });
 }
 
-BeadFit Evaluate(const cv::Mat& values, const cv::Mat& model, const ModelBead& bead, double dark_tolerance) {
-  double ss = 0.0, p2 = 0.0, excluded = 0.0;
+BeadFit Evaluate(const cv::Mat& values, const cv::Mat& model, const ModelBead& bead) {
+  double ss = 0.0, p2 = 0.0;
   ForSupport(values.size(), bead.x, bead.y, bead.profile->outer, [&](int x, int y, double q) {
     const double p = bead.profile->Value(q);
     const double r = values.at<float>(y, x) - model.at<float>(y, x) - bead.baseline;
     p2 += p * p;
-    if (dark_tolerance > 0 && r > dark_tolerance) {
-      excluded += p * p;
-      return;
-    }
     ss += r * r;
   });
   BeadFit fit;
   fit.ok = p2 > 0;
   fit.misfit = ss / std::max(1e-12, bead.amplitude * bead.amplitude * p2);
-  fit.excluded_fraction = p2 > 0 ? excluded / p2 : 1.0;
   return fit;
 }
 
-BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int steps, double max_move, double dark_tolerance) {
+BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int steps, double max_move) {
   bool ok = true;
   for (int step = 0; step < steps; ++step) {
     const double cx = bead->x, cy = bead->y, a = bead->amplitude, b = bead->baseline;
@@ -157,7 +152,6 @@ BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int step
       double slope;
       const double p = bead->profile->ValueSlope(q, &slope);
       const double r = values.at<float>(y, x) - model.at<float>(y, x) - b;  // model holds A P already
-      if (dark_tolerance > 0 && r > dark_tolerance) return;
       const double j[4] = {-2.0 * a * slope * (x - cx), -2.0 * a * slope * (y - cy), p, 1.0};
       for (int u = 0; u < 4; ++u) {
         g[u] += j[u] * r;
@@ -186,68 +180,9 @@ BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int step
     Splat(model, *bead, 1.0);
     if (cap * len < 1e-3) break;
   }
-  BeadFit fit = Evaluate(values, model, *bead, dark_tolerance);
+  BeadFit fit = Evaluate(values, model, *bead);
   fit.ok = fit.ok && ok;
   return fit;
-}
-
-double ResidualNoise(const cv::Mat& values, const cv::Mat& model) {
-  std::vector<float> r;
-  r.reserve(values.total() / 3 + 1);
-  for (int y = 0; y < values.rows; ++y) {
-    const float* v = values.ptr<float>(y);
-    const float* m = model.ptr<float>(y);
-    for (int x = y % 3; x < values.cols; x += 3) r.push_back(v[x] - m[x]);
-  }
-  if (r.empty()) return 0.0;
-  std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
-  const float median = r[r.size() / 2];
-  for (float& v : r) v = std::abs(v - median);
-  std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
-  return 1.4826 * r[r.size() / 2];
-}
-
-std::vector<char> RescueCrossedBeads(const cv::Mat& values, cv::Mat& model, const std::vector<double>& cut, const std::vector<double>& typical,
-                                     const std::vector<char>& rejected, std::vector<ModelBead>* beads, std::vector<double>* misfit) {
-  const std::size_t n = beads->size();
-  std::vector<char> kept(n, 0);
-  std::vector<std::size_t> todo;
-  for (std::size_t i = 0; i < n; ++i)
-    if (rejected[i]) todo.push_back(i);
-  if (todo.empty()) return kept;
-  const double noise = ResidualNoise(values, model);
-  constexpr double kMaxExcluded = 0.5;
-  auto judge = [&](std::size_t i, ModelBead* b, BeadFit* fit) {
-    *b = (*beads)[i];
-    b->x = b->start_x;
-    b->y = b->start_y;
-    b->baseline = 0.0;
-    b->amplitude = std::max(b->amplitude, typical[i]);
-    const double tolerance = std::max(4.0 * noise, 0.1 * typical[i]);
-    Splat(model, *b, 1.0);
-    *fit = FitBead(values, model, b, 8, 0.5 * b->profile->radius, tolerance);
-    Splat(model, *b, -1.0);
-    return fit->ok && fit->misfit <= cut[i] && fit->excluded_fraction <= kMaxExcluded && b->amplitude >= 0.5 * typical[i];
-  };
-  // Best first: a bead crossed by a line is judged before the false candidates on the line next to it.
-  std::vector<double> score(n, std::numeric_limits<double>::infinity());
-  for (const std::size_t i : todo) {
-    ModelBead b;
-    BeadFit fit;
-    if (judge(i, &b, &fit)) score[i] = fit.misfit;
-  }
-  std::sort(todo.begin(), todo.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
-  for (const std::size_t i : todo) {
-    if (!std::isfinite(score[i])) break;
-    ModelBead b;
-    BeadFit fit;
-    if (!judge(i, &b, &fit)) continue;  // judged again against the beads kept before it
-    (*beads)[i] = b;
-    (*misfit)[i] = fit.misfit;
-    Splat(model, b, 1.0);
-    kept[i] = 1;
-  }
-  return kept;
 }
 
 }  // namespace hopper::video::detail

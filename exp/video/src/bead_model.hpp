@@ -1,17 +1,12 @@
 // Internal to exp/video: a back-lit bead model of any radial profile (the opaque disc and the
 // glass lens of population.hpp), fitted by Gauss-Newton with all its neighbours in one model
-// image, and the dark-line-tolerant refit that keeps beads crossed by a dark line.
+// image.
 //
 // Model of the optical density N (locate.hpp): each bead is A P(|p - c|^2) + b over its support
 // |p - c| < r + 2.5 edge_sigma, P tabulated in q = rho^2 from 0 (no plateau short cut: a lens
 // has a bright centre), b a local baseline; the shadows add in N, so the frame's model is the sum
 // of the beads'. Misfit (as locate.hpp): sum (N - model - b)^2 / (A^2 sum P^2) over the support.
 //
-// Dark-line tolerance: a dark thing in front of a bead (a scratch, a water line, a thin shadow)
-// can only ADD optical density. With dark_tolerance t > 0, pixels whose residual N - model - b
-// exceeds t are left out of the fit and of the misfit (the fraction of the model's energy they
-// carry is reported); pixels darker in the model than in the frame always count, so a disc
-// fitted to a dark band (its caps bright in the frame) keeps its large misfit.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -51,27 +46,14 @@ void Splat(cv::Mat& model, const ModelBead& bead, double sign);
 struct BeadFit {
   bool ok = false;               // false: singular normal equations or ran off (bead unchanged)
   double misfit = 0.0;           // after the steps
-  double excluded_fraction = 0.0;  // of sum P^2, in pixels left out by the dark tolerance
 };
 
 // `steps` Gauss-Newton steps for (c_x, c_y, A, b) of `bead`, which is in `model` (and stays
 // there, updated). Steps capped at 1 px; a fit that would move further than max_move from the
-// start keeps the last estimate. dark_tolerance <= 0: every pixel counts.
-BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int steps, double max_move, double dark_tolerance);
+// start keeps the last estimate.
+BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int steps, double max_move);
 
 // Misfit of `bead` (in `model`) as it is.
-BeadFit Evaluate(const cv::Mat& values, const cv::Mat& model, const ModelBead& bead, double dark_tolerance);
-
-// 1.4826 x the median absolute deviation of N - model over the frame (every 3rd pixel).
-double ResidualNoise(const cv::Mat& values, const cv::Mat& model);
-
-// Second look at candidates rejected by the misfit cut: each is refitted with the dark tolerance
-// max(4 noise, 0.1 typical[i]) (typical[i] the typical amplitude of bead i's kind) against the model of the kept beads (which must not contain
-// the rejected) and kept when its misfit is below cut[i], at most half its model's energy is left
-// out, and its amplitude is at least half typical[i]. Best first, each kept bead added to the
-// model before the next is judged. Returns the kept (1) among `rejected`; updates their beads and
-// misfits.
-std::vector<char> RescueCrossedBeads(const cv::Mat& values, cv::Mat& model, const std::vector<double>& cut, const std::vector<double>& typical,
-                                     const std::vector<char>& rejected, std::vector<ModelBead>* beads, std::vector<double>* misfit);
+BeadFit Evaluate(const cv::Mat& values, const cv::Mat& model, const ModelBead& bead);
 
 }  // namespace hopper::video::detail

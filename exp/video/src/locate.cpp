@@ -12,7 +12,6 @@
 #include <limits>
 #include <numeric>
 
-#include "bead_model.hpp"
 #include "core/error.hpp"
 #include "exp/video/populations.hpp"
 
@@ -549,26 +548,6 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
   return removed;
 }
 
-// Beads crossed by a dark line are rejected by the misfit cut (the line adds to their shadow):
-// a second look at the rejected, fitted with the pixels darker than the model left out
-// (bead_model.hpp RescueCrossedBeads), keeps those whose disc fits elsewhere.
-void KeepCrossedBeads(const cv::Mat& values, cv::Mat& model, double r, double edge_sigma, double typical, double max_misfit,
-                      const std::vector<cv::Point2d>& starts, std::vector<Bead>* beads, std::vector<double>* misfit,
-                      std::vector<char>* rejected) {
-  if (std::find(rejected->begin(), rejected->end(), 1) == rejected->end()) return;
-  const std::size_t n = beads->size();
-  const detail::RadialProfile disc = detail::RadialProfile::Opaque(r, edge_sigma, 1.0 - std::exp(-typical));
-  std::vector<detail::ModelBead> m(n);
-  for (std::size_t i = 0; i < n; ++i) m[i] = {(*beads)[i].x, (*beads)[i].y, (*beads)[i].amplitude, 0.0, starts[i].x, starts[i].y, &disc};
-  const std::vector<char> kept = detail::RescueCrossedBeads(values, model, std::vector<double>(n, max_misfit), std::vector<double>(n, typical),
-                                                            *rejected, &m, misfit);
-  for (std::size_t i = 0; i < n; ++i)
-    if (kept[i]) {
-      (*rejected)[i] = 0;
-      (*beads)[i] = {m[i].x, m[i].y, m[i].amplitude};
-    }
-}
-
 // A refined candidate before the final selection.
 struct Selected {
   double x, y, signal, misfit;
@@ -874,7 +853,6 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
         std::vector<cv::Point2d> starts(n);
         for (std::size_t i = 0; i < n; ++i) starts[i] = {candidates[i].x, candidates[i].y};
         misfit_rejected = RejectMisfits(ws.normalised, ws.model, profile, starts, 0.5 * r, options.max_misfit, options.misfit_factor, &beads, &misfit);
-        KeepCrossedBeads(ws.normalised, ws.model, r, s_e, typical, options.max_misfit, starts, &beads, &misfit, &misfit_rejected);
       }
       for (std::size_t i = 0; i < n; ++i) {
         candidates[i].x = beads[i].x;

@@ -170,7 +170,7 @@ struct Frame {
   std::vector<char> at_border;
   void Fit(std::size_t i, int steps) {
     const double move = at_border[i] ? beads[i].profile->radius : 0.5 * beads[i].profile->radius;
-    misfit[i] = detail::FitBead(n, model, &beads[i], at_border[i] ? 6 : steps, move, 0.0).misfit;
+    misfit[i] = detail::FitBead(n, model, &beads[i], at_border[i] ? 6 : steps, move).misfit;
   }
   void Sweep() {
     for (std::size_t i = 0; i < beads.size(); ++i)
@@ -382,19 +382,11 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
     fr.Sweep();
   }
   for (int sweep = 1; sweep < o.fit_sweeps; ++sweep) fr.Sweep();
-  // 4. Goodness of fit, and a second look at the beads crossed by a dark line.
+  // 4. Goodness of fit.
   std::vector<char> rejected(c.size(), 0);
   if (o.max_misfit > 0) {
     std::vector<double> cut;
     rejected = RejectPerPopulation(fr, pop_of, pops.size(), o.max_misfit, o.misfit_factor, &cut);
-    std::vector<double> typical_of(c.size());
-    for (std::size_t i = 0; i < c.size(); ++i) typical_of[i] = typical[c[i].pop];
-    const std::vector<char> kept = detail::RescueCrossedBeads(n, fr.model, cut, typical_of, rejected, &fr.beads, &fr.misfit);
-    for (std::size_t i = 0; i < c.size(); ++i)
-      if (kept[i]) {
-        rejected[i] = 0;
-        fr.active[i] = 1;
-      }
   }
   return Select(fr, c, rejected, o, area);
 }

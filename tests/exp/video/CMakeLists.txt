@@ -16,3 +16,4 @@ hopper_add_test(video_synth_compare_test SOURCES synth_compare_test.cpp LIBS hop
 hopper_add_test(video_track_config_test SOURCES track_config_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_reject_test SOURCES reject_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_render_test SOURCES render_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_population_test SOURCES population_test.cpp LIBS hopperflow::exp_video LABELS unit)

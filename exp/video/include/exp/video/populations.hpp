@@ -16,9 +16,7 @@
 //      beads and the one leaving the smallest sum of squared residuals over the group's pixels is
 //      kept (one bead, one label), twice, with a fit sweep after each;
 //   4. the goodness-of-fit cut of locate.hpp per population (max_misfit, misfit_factor times the
-//      population's median), in rounds; then the beads crossed by a dark line are given a second
-//      look (a dark line only adds optical density: pixels darker than the model are left out;
-//      exp/video/src/bead_model.hpp) and kept when the rest of the bead fits;
+//      population's median), in rounds (dark lines, edges and shadows are not beads);
 //   5. mask, ROI, margins and partial beads as locate.hpp; Detections::population the index of
 //      the population, confidence relative to the population's median signal.
 //
