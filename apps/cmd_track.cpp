@@ -6,7 +6,8 @@
 //   FILE.h5     tracks, per-frame counts, fields, flow rate, provenance (exp/video/track_io.hpp)
 //   FILE.json   summary: frames, beads per frame, candidates rejected by the bead model's goodness
 //               of fit, detections of beads cut by the border, tracks, mean track length,
-//               frames/s processed, Q ± se (grains/s), provenance
+//               frames/s processed, Q ± se (grains/s), provenance; with [[population]] tables
+//               `populations`: per population name, look, diameter, detections, tracks, Q ± se
 // A summary is also printed on stdout. Configuration keys: exp/video/tracking.hpp, docs/video.md.
 // Exit status: 0 ok; 2 bad input (unreadable, truncated or mismatched video, bad key, a mask that
 // keeps nearly nothing, a scale that makes no sense, a bead size that matches nothing in the first
@@ -90,6 +91,25 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
     AddFlowRateJson(s.flow.Block(), &flow);  // the schema's flow-rate block (docs/formats.md)
     j["flow_rate"] = flow;
   }
+  // Per [[population]]: detections, tracks, partial detections and, with an [outlet], its flow rate.
+  for (std::size_t i = 0; i < s.populations.size(); ++i) {
+    const video::PopulationSummary& p = s.populations[i];
+    const video::Population& config = options.locate.populations[i];
+    nlohmann::json pj = {{"name", p.name},
+                         {"look", video::ToString(config.look)},
+                         {"diameter_px", config.diameter_px},
+                         {"diameter_mm", config.diameter_m * 1e3},
+                         {"detections", p.detections},
+                         {"beads_per_frame", static_cast<double>(p.detections) / s.frames},
+                         {"tracks", p.tracks},
+                         {"partial_detections", p.partial_detections}};
+    if (s.has_flow) {
+      nlohmann::json flow = {{"crossings", p.flow.crossings}};
+      AddFlowRateJson(p.flow.Block(), &flow);
+      pj["flow_rate"] = flow;
+    }
+    j["populations"].push_back(pj);
+  }
   j["outputs"] = {{"h5", h5_path}};
   if (s.has_flow) {
     const cg::OutletProfile& p = s.profile.profile;
@@ -113,6 +133,10 @@ void RunTrack(const TrackCliOptions& cli, const AppContext& context) {
   fmt::print("rejected (misfit)   {} candidates the bead model did not fit (detect.max_misfit = {})\n", s.rejected_misfit,
              options.locate.max_misfit);
   fmt::print("partial             {} detections of beads cut by the frame border\n", s.partial_detections);
+  for (const video::PopulationSummary& p : s.populations)
+    fmt::print("population {:<8} {:.1f} beads per frame, {} tracks{}\n", p.name, static_cast<double>(p.detections) / s.frames, p.tracks,
+               s.has_flow ? fmt::format(", Q = {:.1f} +- {:.1f} grains/s ({} crossings)", p.flow.q_grains_s, p.flow.q_se_grains_s, p.flow.crossings)
+                          : std::string());
   fmt::print("tracks              {}\n", s.tracks);
   fmt::print("mean track length   {:.1f} frames\n", s.mean_track_length);
   fmt::print("frames/s processed  {:.1f}\n", s.frames_per_s);
@@ -137,7 +161,7 @@ void RegisterTrack(CLI::App& app, AppContext& context) {
   cmd->add_option("video", cli->video,
                   "video file (anything OpenCV's FFmpeg backend reads), a directory of PNG/TIFF frames or a file pattern \"dir/*.tif\" "
                   "(default: [video] frames of the config)");
-  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [link], [outlet], [profile] band_mm/bin_mm (outlet profile), [fields]; docs/video.md")
+  cmd->add_option("-c,--config", cli->config, "track.toml: [video] fps, [scale] mm_per_px, [detect] look/diameter_px, [[population]] name/diameter_px/look, [link], [outlet], [profile] band_mm/bin_mm (outlet profile), [fields]; docs/video.md")
       ->required();
   cmd->add_option("-o,--out", cli->out, "output HDF5 file (default <video name>_tracks.h5); the JSON summary goes beside it");
   cmd->add_flag("--force", cli->force, "overwrite existing outputs");

@@ -17,3 +17,5 @@ hopper_add_test(video_track_config_test SOURCES track_config_test.cpp LIBS hoppe
 hopper_add_test(video_reject_test SOURCES reject_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_render_test SOURCES render_test.cpp LIBS hopperflow::exp_video LABELS unit)
 hopper_add_test(video_population_test SOURCES population_test.cpp LIBS hopperflow::exp_video LABELS unit)
+hopper_add_test(video_population_cli_test SOURCES population_cli_test.cpp LIBS hopperflow::exp_video)
+hopper_test_needs_hopper(video_population_cli_test)
