@@ -624,6 +624,12 @@ void ComparePopulations(const H5File& truth_file, const H5File& tracks_file, cv:
         total.detections > 0 ? 100.0 * (total.detections - total.unmatched_detections) / static_cast<double>(total.detections) : 0.0;
     fmt::print("population {:<8} true {}, found {} ({:.2f} %), detections {} of which false {} (precision {:.2f} %), RMS {:.4f} px\n", name,
                total.truth, total.matched, recall, total.detections, total.unmatched_detections, precision, total.rms_px());
+    const std::string flow = "/populations/" + name + "/flow_rate";
+    if (H5Exists(tracks_file.id(), flow) && H5HasAttribute(truth_file.id(), "/populations/" + name, "flow_rate_grains_per_s")) {
+      const FlowRate q = ReadFlowRateH5(tracks_file.id(), flow, tracks_file.path());
+      fmt::print("population {:<8} Q tracked {:.4g} +- {:.2g} grains/s, true {:.4g} grains/s\n", name, q.q_grains_s, q.se_grains_s,
+                 H5GetDoubleAttribute(truth_file.id(), "/populations/" + name, "flow_rate_grains_per_s"));
+    }
   }
 }
 
