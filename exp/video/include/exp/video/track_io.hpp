@@ -17,12 +17,17 @@
 //                    attributes status, Q_se_method) and attributes crossings, duration_s,
 //                    block_frames, line_y_px, x0_px, x1_px; dataset crossings_per_frame [frames];
 //   /outlet_profile  outlet profile from the tracks (exp/video/outlet_profile.hpp layout);
+//   /populations/<name>  with [[population]] tables (tracking.cpp WritePopulations): attributes
+//                    index, look, diameter_px, diameter_m, detections, tracks, partial_detections;
+//                    flow_rate (the population's flow-rate block, attribute crossings); fields/...;
 //   root attributes: provenance (core/h5.hpp WriteProvenance) and the summary numbers.
 //
 // The truth file of a synthetic clip (`hopper synth video`) holds /truth/frame, /truth/id,
 // /truth/x_px, /truth/y_px, /truth/vx_px_frame, /truth/vy_px_frame (one row per bead per frame)
 // and root attributes look, diameter_px, mm_per_px, fps, width_px, height_px, flow_rate_per_frame
-// (true grains per frame through the outlet band [outlet_x0_px, outlet_x1_px]).
+// (true grains per frame through the outlet band [outlet_x0_px, outlet_x1_px]). A clip of several
+// populations (--population) adds /truth/population (attribute names) and /populations/<name>
+// (index, diameter_px, look, fraction, flow_rate_grains_per_s); diameter_px is the largest.
 #pragma once
 
 #include <hdf5.h>
