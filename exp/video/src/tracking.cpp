@@ -161,6 +161,17 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   o.locate.populations = ReadPopulations(root, detect);
   if (!o.locate.populations.empty() && look != Look::kBackLit)
     throw InputError(fmt::format("{}: [[population]] tables need detect.look = \"backlit\"", detect.Where("look")));
+  if (o.locate.populations.empty() && detect.Has("diameter_px")) {
+    std::vector<double> list;  // a list of diameters: several populations
+    try {
+      list = detect.DoubleArray("diameter_px");
+    } catch (const InputError&) {
+    }
+    if (!list.empty())
+      throw InputError(fmt::format("{}: detect.diameter_px = {} is a list: give one [[population]] table per bead size (name, diameter_px, "
+                                   "look = \"opaque\" | \"glass\"; docs/video.md)",
+                                   detect.Where("diameter_px"), detect.ValueText("diameter_px")));
+  }
   double largest = 0.0;
   for (const Population& p : o.locate.populations) largest = std::max(largest, p.diameter_px);
   o.locate.diameter_px = o.locate.populations.empty() ? detect.Double("diameter_px") : largest;
