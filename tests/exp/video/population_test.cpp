@@ -234,7 +234,7 @@ TEST_F(PopulationConfig, ErrorsNameFileLineAndKey) {
   ExpectError("[[population]]\nname = \"a\"\ndiameter_px = 12\ndiameter_mm = 4\n",
               {"t.toml:10", "population \"a\"", "diameter_mm = 4", "within 25 %"});
   ExpectError("[[population]]\nname = \"a\"\ndiameter_px = 12\nwidth = 3\n", {"t.toml:10", "population[0].width"});
-  ExpectError("", {"t.toml:7", "detect.diameter_px = [12, 8] is a list", "[[population]]"}, "diameter_px = [12, 8]\n");
+  ExpectError("", {"t.toml:7", "detect.diameter_px = [ 12, 8 ] is a list", "[[population]]"}, "diameter_px = [12, 8]\n");
 }
 
 }  // namespace
