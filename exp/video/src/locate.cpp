@@ -14,6 +14,7 @@
 #include <numeric>
 
 #include "core/error.hpp"
+#include "exp/video/populations.hpp"
 #include "fast_filters.hpp"
 
 namespace hopper::video {
@@ -55,6 +56,12 @@ bool LocateOptions::Validate(std::string* why) const {
     return fail(fmt::format("detect.misfit_factor = {} violates 1 <= misfit_factor <= 100", misfit_factor));
   if (!(min_visible > 0.0 && min_visible <= 1.0)) return fail(fmt::format("detect.min_visible = {} violates 0 < min_visible <= 1", min_visible));
   if (!mask.empty() && mask.type() != CV_8UC1) return fail("detect.mask must be an 8-bit single-channel image");
+  for (std::size_t i = 0; i < populations.size(); ++i) {
+    if (look != Look::kBackLit) return fail("populations need detect.look = \"backlit\"");
+    if (!populations[i].Validate(why)) return false;
+    for (std::size_t j = 0; j < i; ++j)
+      if (populations[j].name == populations[i].name) return fail(fmt::format("two populations are named \"{}\"", populations[i].name));
+  }
   return true;
 }
 
@@ -701,6 +708,7 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
     cv::subtract(ws.image, ws.scratch, ws.normalised);
     cv::divide(ws.normalised, ws.envelope, ws.normalised);
   }
+  if (!options.populations.empty()) return LocatePopulations(ws.normalised, options);
 
   // 2. Matched filter and local maxima.
   if (back) {
