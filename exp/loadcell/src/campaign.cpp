@@ -557,6 +557,9 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   j["rate_change_g_per_s"] = r.rate_change_kg_s * 1e3;
   j["rate_change_z"] = r.rate_change_z;
   j["rate_change_in_interval"] = r.trend_allowance;
+  j["wander_g2_per_s"] = r.wander_kg2_per_s * 1e6;
+  j["wander_se_g_per_s"] = r.wander_se_kg_s * 1e3;
+  j["wander_in_error"] = r.wander_in_error;
   j["reading_resolution_g"] = r.reading_quantum_kg * 1e3;
   j["ci_t_quantile"] = r.ci_t_quantile;
   j["tare_g"] = num(r.tare_kg * 1e3);

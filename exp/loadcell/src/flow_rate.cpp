@@ -268,6 +268,86 @@ RateTrend FitRateTrend(const std::vector<double>& x, const std::vector<double>& 
   return trend;
 }
 
+// Slow wander of the reading (a random walk, the slow end of 1/f noise, a container settling):
+// the part of the slope's error that batches of a second do not see. Model: the residuals hold a
+// random walk W of diffusion s_w^2 [kg^2/s] besides noise correlated over less than a batch.
+// Within run k the slope's error from W is q_W = sum_j a_j W(t_j) = int A(u) dW(u), with
+// A(u) = sum_{t_j >= u} a_j the tail sum of the slope weights, so
+//   Var(q_W) = s_w^2 K,  K = sum_k int A_k(u)^2 du   (K = 6 / (5 T) for one run of length T).
+// s_w^2 is read off the variogram of the residual scores, D(tau) = mean (psi_j - psi_i)^2 over
+// pairs of one run tau apart: E D = 2 s^2 + s_w^2 g(tau), where for a pair (i, j)
+//   g_ij = tau_ij - 2 tau_ij int_{t_i}^{t_j} A du + tau_ij^2 K
+// (the fitted line takes part of the wander away: for one run g = tau (1 - 0.8 tau / T)), and the
+// short-correlated noise gives the constant 2 s^2 at lags beyond its correlation time. A least-
+// squares line of D against g over the lags 1, 2, 3, ... batches (up to half the longest run)
+// gives s_w^2 as its slope; a negative slope means no wander (0).
+struct Wander {
+  double diffusion_kg2_s = 0.0;  // s_w^2
+  double slope_variance = 0.0;   // s_w^2 K [kg^2/s^2]
+  double k_per_s = 0.0;          // K
+  int lags = 0;                  // lags of the variogram fit
+};
+Wander EstimateWander(const std::vector<double>& x, const std::vector<double>& a, const std::vector<double>& psi,
+                      const std::vector<int>& seg_of, double batch_s) {
+  const std::size_t nu = x.size();
+  Wander w;
+  if (nu < 4) return w;
+  // Tail sums A after each sample and their running integral CA(t_r) = int_{t_first}^{t_r} A du.
+  std::vector<double> tail(nu, 0.0), cum(nu, 0.0);
+  double longest = 0.0;
+  for (std::size_t r_end = nu; r_end > 0;) {
+    std::size_t r_begin = r_end - 1;
+    while (r_begin > 0 && seg_of[r_begin - 1] == seg_of[r_end - 1]) --r_begin;
+    double s = 0.0;
+    for (std::size_t r = r_end; r-- > r_begin;) {
+      tail[r] = s;  // A on (t_r, t_{r+1}]: the weights of the later samples
+      s += a[r];
+    }
+    for (std::size_t r = r_begin + 1; r < r_end; ++r) {
+      const double dt = x[r] - x[r - 1];
+      cum[r] = cum[r - 1] + tail[r - 1] * dt;
+      w.k_per_s += tail[r - 1] * tail[r - 1] * dt;
+    }
+    longest = std::max(longest, x[r_end - 1] - x[r_begin]);
+    r_end = r_begin;
+  }
+  std::vector<double> gs, ds;
+  for (int lag = 1; lag * batch_s <= 0.5 * longest; ++lag) {
+    const double tau = lag * batch_s;
+    double d_sum = 0.0, g_sum = 0.0;
+    std::size_t pairs = 0, j = 0;
+    for (std::size_t i = 0; i < nu; ++i) {
+      if (j < i) j = i;
+      while (j + 1 < nu && seg_of[j + 1] == seg_of[i] && x[j] - x[i] < tau - 1e-9) ++j;
+      if (seg_of[j] != seg_of[i] || x[j] - x[i] < tau - 1e-9) continue;
+      const double t = x[j] - x[i];
+      if (t > 1.5 * tau) continue;  // a gap
+      d_sum += (psi[j] - psi[i]) * (psi[j] - psi[i]);
+      g_sum += t - 2.0 * t * (cum[j] - cum[i]) + t * t * w.k_per_s;
+      ++pairs;
+    }
+    if (pairs < 10) break;
+    gs.push_back(g_sum / static_cast<double>(pairs));
+    ds.push_back(d_sum / static_cast<double>(pairs));
+  }
+  w.lags = static_cast<int>(gs.size());
+  if (gs.size() < 2) return w;
+  double gm = 0.0, dm = 0.0;
+  for (std::size_t k = 0; k < gs.size(); ++k) {
+    gm += gs[k] / static_cast<double>(gs.size());
+    dm += ds[k] / static_cast<double>(gs.size());
+  }
+  double sgd = 0.0, sgg = 0.0;
+  for (std::size_t k = 0; k < gs.size(); ++k) {
+    sgd += (gs[k] - gm) * (ds[k] - dm);
+    sgg += (gs[k] - gm) * (gs[k] - gm);
+  }
+  if (!(sgg > 0.0)) return w;
+  w.diffusion_kg2_s = std::max(0.0, sgd / sgg);
+  w.slope_variance = w.diffusion_kg2_s * w.k_per_s;
+  return w;
+}
+
 }  // namespace
 
 bool FlowRateOptions::Validate(std::string* why) const {
@@ -824,6 +904,31 @@ FlowRateResult EstimateFlowRate(const LoadcellLog& log, const FlowRateOptions& o
       LogInfo("{}: the local rate changes by {:.3g} g/s ({:.2g} standard errors) across the steady part{}", log.source,
               trend.change_kg_s * 1e3, trend.z, res.trend_allowance ? "; the interval allows for that change" : "");
       res.flags.push_back("rate_trend");
+    }
+  }
+  {
+    std::vector<double> a(nu);
+    for (std::size_t r = 0; r < nu; ++r) a[r] = (x[r] - tbar[seg_of[r]]) / a00;
+    const Wander wander = EstimateWander(x, a, resid, seg_of, options.error_batch_s);
+    res.wander_kg2_per_s = wander.diffusion_kg2_s;
+    res.wander_se_kg_s = std::sqrt(wander.slope_variance);
+    // The wander's share of the slope's error, added to the 1 s batch variance (which holds the
+    // short-correlated noise; it sees little of the wander, so the sum counts it about once),
+    // with the 1 s batches' degrees of freedom. Used when wider than the interval above.
+    if (std::isfinite(var_short) && batches_short > 1 && wander.slope_variance > 0.0) {
+      const double v = var_short + wander.slope_variance;
+      const double t1 = gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, batches_short - 1.0);
+      const double t_now = g > 1 ? gsl_cdf_tdist_Pinv(0.5 + 0.5 * options.confidence, g - 1.0) : kNaN;
+      if (!(t1 * std::sqrt(v) <= t_now * std::sqrt(var_q))) {
+        var_q = v;
+        batches = batches_short;
+        g = static_cast<double>(batches);
+        res.error_batch_used_s = options.error_batch_s;
+        res.wander_in_error = true;
+        res.trend_allowance = false;  // the interval is now this one
+        if (std::find(res.flags.begin(), res.flags.end(), "error_widened") == res.flags.end())
+          res.flags.push_back("error_widened");
+      }
     }
   }
   // Diagnostic only: the order of the residual scores' autoregression (the error is the batches').

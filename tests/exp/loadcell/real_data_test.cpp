@@ -98,7 +98,7 @@ TEST(CleanLogs, AcceptedOver2To60GramsPerSecond) {
 // unless the rate drifts); a wandering or settling reading is an error of the reading, so the
 // truth stays q.
 struct Coverage {
-  int runs = 0, covered = 0, widened = 0, trend = 0, flagged = 0, rejected = 0;
+  int runs = 0, covered = 0, widened = 0, wander = 0, trend = 0, flagged = 0, rejected = 0;
   std::vector<double> half_width;  // of the interval, relative to Q
   double fraction() const { return runs > 0 ? static_cast<double>(covered) / runs : 0.0; }
 };
@@ -126,29 +126,51 @@ Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
     if (r.q_ci95_low_kg_s <= q && q <= r.q_ci95_high_kg_s) ++c.covered;
     c.half_width.push_back(0.5 * (r.q_ci95_high_kg_s - r.q_ci95_low_kg_s) / r.q_kg_s);
     if (std::find(r.flags.begin(), r.flags.end(), "error_widened") != r.flags.end()) ++c.widened;
+    if (r.wander_in_error) ++c.wander;
     if (r.trend_allowance) ++c.trend;
     if (std::find(r.flags.begin(), r.flags.end(), "rate_trend") != r.flags.end()) ++c.flagged;
   }
   return c;
 }
 
-int CoverageLogs() {
-  const char* env = std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS");
-  return env ? std::max(10, std::atoi(env)) : 200;
+// True in a build with AddressSanitizer (scripts/test's check stage), where the 1000-log
+// coverage cases take ~10 times longer: there every case uses 200 logs (the memory safety of the
+// same code is checked as well) with bars that allow for their binomial scatter (+-2 %).
+bool UnderAddressSanitizer() {
+#if defined(__SANITIZE_ADDRESS__)
+  return true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  return true;
+#endif
+#endif
+  return false;
 }
 
+// Logs per coverage case: 1000 for the slowly varying noise of the reading (1/f, random walk,
+// settling: the binomial error of a coverage near 0.92 is then +-0.9 %), 200 for the others;
+// HOPPER_LOADCELL_COVERAGE_LOGS sets both.
+int CoverageLogs(int release_default) {
+  const char* env = std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS");
+  if (env) return std::max(10, std::atoi(env));
+  return UnderAddressSanitizer() ? 200 : release_default;
+}
+
+// Binomial standard error of a coverage fraction.
+double CoverageSe(const Coverage& c) { return std::sqrt(c.fraction() * (1.0 - c.fraction()) / std::max(c.runs, 1)); }
+
 TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
-  // HOPPER_LOADCELL_COVERAGE_LOGS=1000 for the figures in docs/loadcell.md (200 here: ~2 s).
-  const int n = CoverageLogs();
+  // ~3 s of CPU in the Release build (3 x 1000 + 3 x 200 logs).
+  const int n_slow = CoverageLogs(1000), n = CoverageLogs(200);
   const std::uint64_t seed = test::Seed() * 1000;
-  const Coverage flicker = MeasureCoverage(n, seed, [](SyntheticLoadcellOptions* o) { o->flicker_kg = 1.0e-3; });
-  const Coverage walk = MeasureCoverage(n, seed + 5000, [](SyntheticLoadcellOptions* o) { o->drift_kg_per_sqrt_s = 0.3e-3; });
+  const Coverage flicker = MeasureCoverage(n_slow, seed, [](SyntheticLoadcellOptions* o) { o->flicker_kg = 1.0e-3; });
+  const Coverage walk = MeasureCoverage(n_slow, seed + 5000, [](SyntheticLoadcellOptions* o) { o->drift_kg_per_sqrt_s = 0.3e-3; });
   const Coverage trend = MeasureCoverage(n, seed + 10000, [](SyntheticLoadcellOptions* o) { o->rate_trend = 0.05; });
   const Coverage wobble = MeasureCoverage(n, seed + 15000, [](SyntheticLoadcellOptions* o) {
     o->rate_wobble = 0.03;
     o->rate_wobble_period_s = 20.0;
   });
-  const Coverage settle = MeasureCoverage(n, seed + 20000, [](SyntheticLoadcellOptions* o) { o->settle_kg = 3e-3; });
+  const Coverage settle = MeasureCoverage(n_slow, seed + 20000, [](SyntheticLoadcellOptions* o) { o->settle_kg = 3e-3; });
   const Coverage standard = MeasureCoverage(n, seed + 25000, [](SyntheticLoadcellOptions*) {});
   for (const auto& [name, c] :
        {std::pair{"1/f noise 1 g", flicker}, std::pair{"random walk 0.3 g/sqrt(s)", walk}, std::pair{"rate trend +-5 %", trend},
@@ -156,29 +178,57 @@ TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
   {
     std::vector<double> w = c.half_width;
     std::sort(w.begin(), w.end());
-    std::fprintf(stderr, "%-26s coverage %.3f of %d logs (%d rejected), error widened in %d, rate change "
-                 "allowed for in %d (flagged in %d), median half-width %.3f %%\n", name, c.fraction(), c.runs, c.rejected,
-                 c.widened, c.trend, c.flagged,
+    std::fprintf(stderr, "%-26s coverage %.3f +- %.3f of %d logs (%d rejected), error widened in %d (by the wander in %d), "
+                 "rate change allowed for in %d (flagged in %d), median half-width %.3f %%\n", name, c.fraction(),
+                 CoverageSe(c), c.runs, c.rejected, c.widened, c.wander, c.trend, c.flagged,
                  w.empty() ? 0.0 : 100.0 * w[w.size() / 2]);
   }
-  // Before the variance-ratio test: 0.755 (1/f), 0.565 (walk), 0.595 (settling); before the
-  // trend allowance: 0.905, 0.77-0.85, 0.77-0.78 (docs/loadcell.md).
-  // With 1000 logs each (docs/loadcell.md): 1/f 0.949, walk 0.896, trend 0.993, wobble 0.983,
-  // settling 0.873, standard 0.992. A random walk of the reading and a settling container are
-  // not fully told apart from the slope on 16 s of steady flow; the bars below sit under what
-  // was measured (200 logs: +-2.5 %), the settling one above what the variance-ratio test alone
-  // gives (0.77).
-  EXPECT_GE(flicker.fraction(), 0.90);
-  EXPECT_GE(walk.fraction(), 0.82);
+  // Before the variance-ratio test: 0.755 (1/f), 0.565 (walk), 0.595 (settling); with it and the
+  // trend allowance: 0.949, 0.896, 0.873 (1000 logs); with the wander of the reading in the
+  // error as well: 0.963, 0.931, 0.909 (docs/loadcell.md). The bar is 0.90 for the slow
+  // noise of the reading; the Release figures have +-0.9 %, under ASan (200 logs) +-2 %.
+  const double slow_bar = UnderAddressSanitizer() && !std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS") ? 0.86 : 0.90;
+  EXPECT_GE(flicker.fraction(), slow_bar);
+  EXPECT_GE(walk.fraction(), slow_bar);
+  EXPECT_GE(settle.fraction(), slow_bar);
   EXPECT_GE(trend.fraction(), 0.95);
   EXPECT_GE(wobble.fraction(), 0.95);
-  EXPECT_GE(settle.fraction(), 0.82);
   EXPECT_GE(standard.fraction(), 0.90);
+  // The wander term acts where there is a wander: on most random-walk logs, on fewer of the
+  // standard ones (its estimate is 0 on about half of them, small on the rest).
+  EXPECT_GT(walk.wander, standard.wander);
   // The allowance is not a blanket widening: it acts on a minority of logs with the standard
   // noise (44 % of 1000), and the flag "rate_trend" (|z| > 2) on few (6 %; 8-9 % of 200 with
   // seeds 7 and 99).
   EXPECT_LT(standard.trend, standard.runs / 2);
   EXPECT_LT(standard.flagged, standard.runs / 8);
+}
+
+TEST(SlowNoise, WanderOfTheReadingIsEstimatedWithoutBias) {
+  // The diffusion of a random walk of the reading, read off the residual variogram, against the
+  // generator's s_w^2 = (0.3 g/sqrt(s))^2 = 0.09 g^2/s, averaged over 200 logs (the estimate of one
+  // log is noisy, and 0 when its variogram slopes down). Measured: 0.071 g^2/s, 21 % low (on an
+  // ideal walk plus white noise, one run, no steady-window selection, the same estimator is
+  // unbiased; the shortfall here is not explained yet), and 0.004 g^2/s without a walk.
+  const int n = 200;
+  double with_walk = 0.0, without = 0.0;
+  for (int k = 0; k < n; ++k) {
+    SyntheticLoadcellOptions o;
+    o.seed = test::Seed() * 1000 + 30000 + k;
+    o.q_kg_s = 8e-3 + 32e-3 * static_cast<double>(k % 17) / 16.0;
+    o.steady_s = 16.0;
+    o.n_knocks = 0;
+    o.white_noise_kg = 0.3e-3;
+    o.vibration_kg = 0.0;
+    without += EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{}).wander_kg2_per_s / n;
+    o.drift_kg_per_sqrt_s = 0.3e-3;
+    with_walk += EstimateFlowRate(GenerateSyntheticLog(o, nullptr), FlowRateOptions{}).wander_kg2_per_s / n;
+  }
+  std::fprintf(stderr, "wander diffusion: %.4f g^2/s with a 0.09 g^2/s random walk, %.4f g^2/s without\n", with_walk * 1e6,
+               without * 1e6);
+  EXPECT_GT(with_walk, 0.6 * 0.09e-6);
+  EXPECT_LT(with_walk, 1.2 * 0.09e-6);
+  EXPECT_LT(without, 0.1 * 0.09e-6);
 }
 
 

@@ -43,6 +43,11 @@
 //      error): the rate changes by dr = 2 b T across the longest run; when |b / se(b)| > 1 the
 //      interval's half-width is at least sqrt((t SE_1s)^2 + dr^2); beyond 2 it is flagged
 //      "rate_trend". For a drifting rate the slope estimates the mean rate over the fitted runs.
+//      A slow wander of the reading (random walk, settling) tilts the line without showing in
+//      1 s batches: its diffusion s_w^2 is the slope of the residual variogram against its
+//      expectation under a random walk, and s_w^2 K (K = int A(u)^2 du, A the tail sums of the
+//      slope weights; 6 / (5 T) for one run) is added to the 1 s batch variance when that gives a
+//      wider interval (flag "error_widened", wander_in_error).
 // Tare: median of the samples before the flow starts (with an error from their scatter and
 // lag-1 correlation); the discharged mass is the median after the flow ends minus the tare.
 //
@@ -121,6 +126,9 @@ struct FlowRateResult {
   double rate_change_kg_s = 0.0;   // change of the local rate across the longest fitted run (curvature)
   double rate_change_z = 0.0;      // that change in its standard errors
   bool trend_allowance = false;    // the interval was widened by that change (|z| > 1)
+  double wander_kg2_per_s = 0.0;   // diffusion s_w^2 of a slow wander of the reading, from the residual variogram
+  double wander_se_kg_s = 0.0;     // the slope's error from that wander, sqrt(s_w^2 K)
+  bool wander_in_error = false;    // the error is the 1 s batches' plus the wander's (wider than the rest)
   double ci_t_quantile = 0.0;      // Student t quantile (G - 1 degrees of freedom) of the interval
   int noise_ar_order = 0;          // order of an AIC autoregression of the residuals (diagnostic)
   double tare_kg = 0.0, tare_se_kg = 0.0;                    // NaN if there is no record before the flow
