@@ -59,4 +59,4 @@ cp "$work/dem_runs.csv" "$out/dem_runs.csv"
 "$hopper" --quiet rate --manifest "$out/manifest.toml" --out "$out" --force > "$out/summary.txt"
 cat "$out/summary.txt"
 # The width law of the campaign, the lab target of twin_width_fit.toml.
-(cd "$here" && "$hopper" --quiet fit width --data twin_lab/campaign.csv --out twin_lab/fit_width.json --force > /dev/null)
+(cd "$here" && "$hopper" --quiet fit width --data twin_lab/campaign.csv --sigma-model pooled --out twin_lab/fit_width.json --force > /dev/null)
