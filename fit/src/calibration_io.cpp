@@ -153,6 +153,7 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                                                           r.surrogate.trend().data() + r.surrogate.trend().size()))},
                     {"training_runs", r.surrogate.size()},
                     {"negative_log_likelihood", Number(r.surrogate.negative_log_likelihood())},
+                    {"leave_one_out_z2", Number(r.surrogate.loo_z2())},
                     {"surrogate_to_lab_variance_at_max", Number(r.surrogate_ratio)},
                     {"Q_at_max_grains_per_s", Numbers(r.surrogate_mean_q)},
                     {"Q_sd_at_max_grains_per_s", Numbers(r.surrogate_sd_q)}};

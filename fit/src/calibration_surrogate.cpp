@@ -13,7 +13,14 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // Bounds of the hyperparameters (scaled inputs in [0, 1]; y = ln Q).
-constexpr double kMinLength = 0.05, kMaxLength = 20.0;
+// The length scales stop at the range of the scaled inputs (1): a longer one makes the GP part
+// constant over the whole domain, so the surrogate becomes its polynomial trend and its error
+// only that of the trend's coefficients. With 2 % simulation noise the likelihood chose such
+// lengths for μ_p (ℓ = 20, the old bound, in most of the analytic repetitions) although
+// ln(1 − 1.8 μ_p) is not quadratic: the surrogate's error at θ* was then 1.2 times its stated sd
+// and μ_p overconfident (RMS z 1.39 over 40 repetitions; 1.08 with the bound at 1,
+// docs/calibration.md).
+constexpr double kMinLength = 0.05, kMaxLength = 1.0;
 constexpr double kMinSignal = 1e-4, kMaxSignal = 10.0;
 constexpr double kMinExtra = 1e-5, kMaxExtra = 1.0;
 
@@ -127,6 +134,17 @@ bool GpSurrogate::Condition(const Eigen::MatrixXd& x, const Eigen::VectorXd& y, 
   }
   beta_ = a_llt_.solve(kinv_h_.transpose() * y_);
   alpha_ = k_llt_.solve(y_ - h * beta_);
+  // Leave-one-out check of the predictive variance (closed form for universal kriging): with
+  // P = K⁻¹ − K⁻¹H A⁻¹ HᵀK⁻¹, the prediction of run i from the others misses it by α_i / P_ii
+  // with variance 1 / P_ii, so z_i = α_i / √P_ii; their mean square should be about 1 (reported;
+  // it cannot see an error of the surrogate much smaller than the runs' noise).
+  {
+    const Eigen::MatrixXd kinv = k_llt_.solve(Eigen::MatrixXd::Identity(n, n));
+    const Eigen::MatrixXd p = kinv - kinv_h_ * a_llt_.solve(kinv_h_.transpose());
+    double z2 = 0.0;
+    for (int i = 0; i < n; ++i) z2 += p(i, i) > 0.0 ? alpha_(i) * alpha_(i) / p(i, i) : 0.0;
+    loo_z2_ = z2 / n;
+  }
   nll_ = NegativeLogLikelihood(hyper_);
   return std::isfinite(nll_);
 }
@@ -148,7 +166,7 @@ bool GpSurrogate::Fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y, const 
   gsl_multimin_function f{&NllForSimplex, static_cast<size_t>(m + 2), &context};
   GpHyperparameters best;
   double best_nll = kInf;
-  for (double start_length : {0.5, 2.0}) {  // two starts: a rough and a smooth surface
+  for (double start_length : {0.3, 0.8}) {  // two starts inside the bounds: a rough and a smooth surface
     GpHyperparameters h;
     h.length.assign(m, start_length);
     h.signal_sd = std::clamp(sd, 2 * kMinSignal, 0.5 * kMaxSignal);

@@ -191,7 +191,7 @@ bool UnderAddressSanitizer() {
 TEST_F(Calibration, NinetyFivePercentIntervalsCoverTheTruthOverRepetitions) {
   if (UnderAddressSanitizer()) GTEST_SKIP() << "40 repeated calibrations: a statistical test, run in the Release build";
   int covered[2] = {0, 0};
-  double z2[2] = {0, 0};
+  double z2[2] = {0, 0}, z4[2] = {0, 0}, sur_z2 = 0.0;
   const int reps = 40;
   for (int rep = 0; rep < reps; ++rep) {
     AnalyticSimulator sim(Separable, 0.02, test::Seed() + 100 * rep);
@@ -200,21 +200,35 @@ TEST_F(Calibration, NinetyFivePercentIntervalsCoverTheTruthOverRepetitions) {
     o.mcmc_samples = 1500;
     CalibrationState state;
     const CalibrationResult r = Calibrate(o, sim, &state);
+    // The surrogate's error at θ* against the known function, in its own standard deviations.
+    const std::vector<double> star{r.parameters[0].value, r.parameters[1].value};
+    for (size_t k = 0; k < kWidths.size(); ++k)
+      sur_z2 += std::pow((Separable(star, kWidths[k]) - r.surrogate_mean_q[k]) / r.surrogate_sd_q[k], 2) /
+                static_cast<double>(kWidths.size() * reps);
     for (int j = 0; j < 2; ++j) {
       const FitParameter& p = r.parameters[j];
       if (p.ci95_low <= kTruth[j] && kTruth[j] <= p.ci95_high) ++covered[j];
       z2[j] += std::pow((p.value - kTruth[j]) / p.sigma, 2);
+      z4[j] += std::pow((p.value - kTruth[j]) / p.sigma, 4);
     }
   }
   for (int j = 0; j < 2; ++j) {
-    // Binomial(40, 0.95): P(X < 34) ≈ 1 %; RMS of z near 1 (not over- or under-confident).
+    // Binomial(40, 0.95): P(X < 34) ≈ 1 %; RMS of z near 1 (not over- or under-confident). Its
+    // standard error from the repetitions: sd(z²) / (2 RMS z √reps), about 0.1 here.
     EXPECT_GE(covered[j], 34) << "parameter " << j;
-    const double rms_z = std::sqrt(z2[j] / reps);
-    std::printf("parameter %d: 95 %% interval covers the truth in %d of %d repetitions, RMS z = %.3f\n", j, covered[j],
-                reps, rms_z);
+    const double mean_z2 = z2[j] / reps, rms_z = std::sqrt(mean_z2);
+    const double se_rms = std::sqrt(std::max(0.0, z4[j] / reps - mean_z2 * mean_z2) / reps) / (2.0 * rms_z);
+    std::printf("parameter %d: 95 %% interval covers the truth in %d of %d repetitions, RMS z = %.3f +- %.3f\n", j,
+                covered[j], reps, rms_z, se_rms);
+    // Before the length scales were bounded by the range of the inputs: 1.39 and 1.16 (μ_p
+    // overconfident); now 1.08 and 0.82 (docs/calibration.md).
     EXPECT_GT(rms_z, 0.6) << "parameter " << j;
-    EXPECT_LT(rms_z, 1.4) << "parameter " << j;
+    EXPECT_LT(rms_z, 1.25) << "parameter " << j;
   }
+  // The cause of that overconfidence: the surrogate's error at θ*, in its own sd, had a mean
+  // square of 1.41 (its variance understated by 40 %); now about 1.05.
+  std::printf("surrogate at θ*: mean square of (Q_true - Q_surrogate) / sd = %.3f\n", sur_z2);
+  EXPECT_LT(sur_z2, 1.3);
 }
 
 TEST_F(Calibration, RidgeIsFlaggedAndTheCombinationReported) {

@@ -10,7 +10,7 @@
 //
 // The hyperparameters (ℓ_1..ℓ_m, s_f, s_n) maximise the restricted marginal likelihood
 //   −ln L = ½ rᵀK⁻¹r + ½ ln|K| + ½ ln|HᵀK⁻¹H|,  r = y − Hβ̂,  β̂ = (HᵀK⁻¹H)⁻¹HᵀK⁻¹y
-// (GSL Nelder–Mead simplex in log space, bounded). The prediction at points X* has mean
+// (GSL Nelder–Mead simplex in log space, bounded; ℓ_j ≤ 1, the range of the inputs). The prediction at points X* has mean
 // H*β̂ + K*ᵀK⁻¹r and the full covariance K** − K*ᵀK⁻¹K* + RᵀA⁻¹R with R = H*ᵀ − HᵀK⁻¹K*,
 // A = HᵀK⁻¹H: the surrogate's own error, including that of the trend, correlated across W_B.
 //
@@ -55,6 +55,7 @@ class GpSurrogate {
   const Eigen::MatrixXd& inputs() const { return x_; }
   double negative_log_likelihood() const { return nll_; }
   int size() const { return static_cast<int>(x_.rows()); }
+  double loo_z2() const { return loo_z2_; }  // mean square of the runs' leave-one-out z (about 1)
 
  private:
   Eigen::MatrixXd Kernel(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const GpHyperparameters& h) const;
@@ -68,6 +69,7 @@ class GpSurrogate {
   Eigen::MatrixXd kinv_h_;             // K⁻¹ H
   Eigen::VectorXd beta_, alpha_;
   double nll_ = 0.0;
+  double loo_z2_ = 1.0;
   int quadratic_inputs_ = 0;
 };
 
