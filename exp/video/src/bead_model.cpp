@@ -9,12 +9,7 @@
 
 namespace hopper::video::detail {
 
-namespace {
-
-double Edge(double rho, double radius, double sigma) { return 0.5 * std::erfc((rho - radius) / (std::sqrt(2.0) * sigma)); }
-
-// Solves the symmetric positive 4 x 4 system h delta = g (Cholesky); false when singular.
-bool Solve4(const double h[4][4], const double g[4], double delta[4]) {
+bool CholeskySolve4(const double h[4][4], const double g[4], double delta[4]) {
   double l[4][4] = {};
   for (int i = 0; i < 4; ++i)
     for (int j = 0; j <= i; ++j) {
@@ -38,7 +33,18 @@ bool Solve4(const double h[4][4], const double g[4], double delta[4]) {
     for (int k = i + 1; k < 4; ++k) sum -= l[k][i] * delta[k];
     delta[i] = sum / l[i][i];
   }
-  return std::isfinite(delta[0]) && std::isfinite(delta[1]) && std::isfinite(delta[2]) && std::isfinite(delta[3]);
+  return true;
+}
+
+namespace {
+
+double Edge(double rho, double radius, double sigma) { return 0.5 * std::erfc((rho - radius) / (std::sqrt(2.0) * sigma)); }
+
+// Solves the symmetric positive 4 x 4 system h delta = g (Cholesky); false when singular or the
+// solution is not finite.
+bool Solve4(const double h[4][4], const double g[4], double delta[4]) {
+  return CholeskySolve4(h, g, delta) && std::isfinite(delta[0]) && std::isfinite(delta[1]) && std::isfinite(delta[2]) &&
+         std::isfinite(delta[3]);
 }
 
 // Calls f(x, y, q) for the pixels of the frame within the support of a bead at (cx, cy).

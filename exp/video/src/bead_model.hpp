@@ -17,6 +17,11 @@
 
 namespace hopper::video::detail {
 
+// Solves the symmetric 4 x 4 system h delta = g by Cholesky (the Gauss-Newton step of a bead fit:
+// x, y, amplitude, background); false when h is not positive definite (a pivot below 1e-9 (1 +
+// h_ii)). delta is not checked for finiteness.
+bool CholeskySolve4(const double h[4][4], const double g[4], double delta[4]);
+
 class RadialProfile {
  public:
   // Opaque disc absorbing the fraction `absorbed` of the light: P = -ln(1 - a e) / -ln(1 - a).

@@ -15,6 +15,7 @@
 
 #include "core/error.hpp"
 #include "exp/video/populations.hpp"
+#include "bead_model.hpp"
 #include "fast_filters.hpp"
 
 namespace hopper::video {
@@ -428,33 +429,11 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     if (misfit) *misfit = std::max(0.0, ss) / std::max(1e-12, amplitude * amplitude * model_p2);
   };
   report(ss0, bead->amplitude);
-  // Cholesky solve of the symmetric 4 x 4 system.
   const double a[4][4] = {{h[0], h[1], h[2], h[3]}, {h[1], h[4], h[5], h[6]}, {h[2], h[5], h[7], h[8]}, {h[3], h[6], h[8], h[9]}};
-  double l[4][4] = {};
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j <= i; ++j) {
-      double sum = a[i][j];
-      for (int k = 0; k < j; ++k) sum -= l[i][k] * l[j][k];
-      if (i == j) {
-        if (!(sum > 1e-9 * (1.0 + a[i][i]))) {
-          if (misfit) *misfit = std::numeric_limits<double>::infinity();
-          return false;
-        }
-        l[i][i] = std::sqrt(sum);
-      } else {
-        l[i][j] = sum / l[j][j];
-      }
-    }
-  double z[4], delta[4];
-  for (int i = 0; i < 4; ++i) {
-    double sum = g[i];
-    for (int k = 0; k < i; ++k) sum -= l[i][k] * z[k];
-    z[i] = sum / l[i][i];
-  }
-  for (int i = 3; i >= 0; --i) {
-    double sum = z[i];
-    for (int k = i + 1; k < 4; ++k) sum -= l[k][i] * delta[k];
-    delta[i] = sum / l[i][i];
+  double delta[4];
+  if (!detail::CholeskySolve4(a, g, delta)) {
+    if (misfit) *misfit = std::numeric_limits<double>::infinity();
+    return false;
   }
   const double step = std::hypot(delta[0], delta[1]);
   if (!std::isfinite(step) || !std::isfinite(delta[2])) return false;

@@ -385,7 +385,11 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
   std::unique_ptr<OutletProfileAccumulator> profile;
   if (options.has_outlet) profile = std::make_unique<OutletProfileAccumulator>(options.profile);
   TrackSummary summary;
-  for (const Population& p : pops) summary.populations.push_back({p.name});
+  for (const Population& p : pops) {
+    PopulationSummary ps;
+    ps.name = p.name;
+    summary.populations.push_back(ps);
+  }
   auto consume = [&](const std::vector<TrackRows>& done) {
     for (const TrackRows& rows : done) {
       writer.Write(rows);

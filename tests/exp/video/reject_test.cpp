@@ -155,7 +155,9 @@ TEST(PartialBeads, FoundFlaggedAndWithBoundedError) {
     sum2 += e * e;
     // The disc of radius d/2 crosses the border [-0.5, size - 0.5] exactly when flagged.
     const double inside = std::min({t.x_px[j] + 0.5, t.y_px[j] + 0.5, size.width - 0.5 - t.x_px[j], size.height - 0.5 - t.y_px[j]});
-    if (std::abs(inside - 0.5 * kD) > 0.5) EXPECT_EQ(d.partial[i], inside < 0.5 * kD ? 1 : 0) << "bead at " << t.x_px[j] << ", " << t.y_px[j];
+    if (std::abs(inside - 0.5 * kD) > 0.5) {
+      EXPECT_EQ(d.partial[i], inside < 0.5 * kD ? 1 : 0) << "bead at " << t.x_px[j] << ", " << t.y_px[j];
+    }
     cut += d.partial[i];
   }
   RecordProperty("rms_px", std::to_string(std::sqrt(sum2 / d.size())));
