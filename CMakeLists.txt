@@ -44,6 +44,7 @@ endif()
 # Dependencies (minimum versions are those of Debian 12); docs/dependencies.md says why each is here.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4.5 REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(TIFF REQUIRED)  # grey TIFF frames read directly (exp/video/src/frame_source.cpp)
 find_package(GSL 2.7 REQUIRED)
 find_package(HDF5 1.10 REQUIRED COMPONENTS C)
 find_package(Ceres 2.1 REQUIRED)

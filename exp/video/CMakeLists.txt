@@ -16,5 +16,4 @@ add_library(hopperflow_exp_video STATIC
 add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
 target_include_directories(hopperflow_exp_video PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   ${OpenCV_INCLUDE_DIRS})
-find_package(TIFF REQUIRED)  # grey TIFF frames read directly (frame_source.cpp)
 target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS} PRIVATE OpenMP::OpenMP_CXX TIFF::TIFF)
