@@ -13,14 +13,11 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // Bounds of the hyperparameters (scaled inputs in [0, 1]; y = ln Q).
-// The length scales stop at the range of the scaled inputs (1): a longer one makes the GP part
-// constant over the whole domain, so the surrogate becomes its polynomial trend and its error
-// only that of the trend's coefficients. With 2 % simulation noise the likelihood chose such
-// lengths for μ_p (ℓ = 20, the old bound, in most of the analytic repetitions) although
-// ln(1 − 1.8 μ_p) is not quadratic: the surrogate's error at θ* was then 1.2 times its stated sd
-// and μ_p overconfident (RMS z 1.39 over 40 repetitions; 1.08 with the bound at 1,
-// docs/calibration.md).
-constexpr double kMinLength = 0.05, kMaxLength = 1.0;
+// Tried and not adopted: bounding the length scales by the range of the scaled inputs (ℓ ≤ 1)
+// makes μ_p's stated error honest on the analytic twin (RMS z 1.39 → 1.08 over 40 repetitions)
+// but costs the accuracy of near-noiseless and width-law targets (tests/fit/calibration_test.cpp
+// IdentityCheck… and WidthFitTarget… fail with it; docs/calibration.md).
+constexpr double kMinLength = 0.05, kMaxLength = 20.0;
 constexpr double kMinSignal = 1e-4, kMaxSignal = 10.0;
 constexpr double kMinExtra = 1e-5, kMaxExtra = 1.0;
 
@@ -166,7 +163,7 @@ bool GpSurrogate::Fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y, const 
   gsl_multimin_function f{&NllForSimplex, static_cast<size_t>(m + 2), &context};
   GpHyperparameters best;
   double best_nll = kInf;
-  for (double start_length : {0.3, 0.8}) {  // two starts inside the bounds: a rough and a smooth surface
+  for (double start_length : {0.5, 2.0}) {  // two starts: a rough and a smooth surface
     GpHyperparameters h;
     h.length.assign(m, start_length);
     h.signal_sd = std::clamp(sd, 2 * kMinSignal, 0.5 * kMaxSignal);
