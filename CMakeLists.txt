@@ -84,19 +84,6 @@ include(cmake/HopperInstall.cmake)  # libraries + headers + find_package(hopperf
 if(HOPPER_BUILD_APPS)
   add_subdirectory(apps)
 endif()
-# The sanitizer build looks for memory and undefined-behaviour errors, not speed: code that does
-# no heavy computing in the tests (core, cg, sweep, video, the hopper command) is compiled at -O0
-# there, half the compile time of -O1; the DEM engine, the fits and the load-cell analysis, whose
-# tests run long computations (thousands of synthetic logs), keep the build's -O1
-# (docs/performance.md "Build and test time"). The test programs' own code is handled in
-# cmake/HopperAddTest.cmake.
-if(HOPPER_SANITIZE)
-  foreach(t hopperflow_core hopperflow_cg hopperflow_sweep hopperflow_exp_video hopper)
-    if(TARGET ${t})
-      target_compile_options(${t} PRIVATE -O0)
-    endif()
-  endforeach()
-endif()
 if(HOPPER_BUILD_TESTS)
   add_subdirectory(tests)
 endif()

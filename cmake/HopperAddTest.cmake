@@ -8,14 +8,6 @@ function(hopper_add_test name)
   cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE hopper_test_main ${T_LIBS} GTest::gtest GTest::gmock)
-  # The test programs' own code (assertions, set-up) is compiled lighter than the libraries it
-  # tests, which keep the build's flags: -O1 in Release (a quarter less compile time than -O3),
-  # -O0 in the sanitizer build (docs/performance.md "Build and test time").
-  if(HOPPER_SANITIZE)
-    target_compile_options(${name} PRIVATE -O0)
-  else()
-    target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:-O1>)
-  endif()
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES
     WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
