@@ -438,7 +438,7 @@ std::unique_ptr<CeresRun> SolveFrom(const FitData& data, const FitOptions& optio
   return run;
 }
 
-std::array<double, 3> Clamp(const std::array<double, 3>& p, const Bounds& bounds, const LawInfo& info) {
+std::array<double, 3> ClampStartToBounds(const std::array<double, 3>& p, const Bounds& bounds, const LawInfo& info) {
   std::array<double, 3> q = p;
   for (int j = 0; j < 3; ++j) {
     q[j] = std::clamp(p[j], bounds.lower[j], bounds.upper[j]);
@@ -462,78 +462,90 @@ Eigen::MatrixXd DenseJacobian(ceres::Problem& problem, const std::vector<double*
   return jacobian;
 }
 
-}  // namespace
+// The steps of FitLaw, in order; docs/fitting.md ("Method", "Uncertainties", "Identifiability
+// rule") describes each.
 
-FitReport FitLaw(const FitData& data, const FitOptions& options) {
-  std::string why;
-  if (!options.Validate(&why)) throw InputError(why);
-  CheckFitData(data, options, "fit data");
+// The y0 of a saturating law when it is fixed to the wide-hopper mean (WideMean), with its σ.
+struct FixedY0 {
+  std::optional<double> value;
+  double sigma = kNaN;
+};
+
+// The report's description of the fit (law, weights, loss, free parameters, dof = n - free) and,
+// with --q0 wide-mean, y0 = the (weighted) mean of the points with x >= wide_min_mm.
+FixedY0 DescribeFit(const FitData& data, const FitOptions& options, const std::array<bool, 3>& fixed,
+                    FitReport* report) {
   const LawInfo& info = GetLawInfo(options.law);
-  const int n = data.size();
-
-  FitReport report;
-  report.law = options.law;
-  report.equation = info.equation;
-  report.y_unit = options.y_unit.empty() ? info.default_y_unit : options.y_unit;
-  report.weighted = data.weighted();
-  report.sigma_source = data.weighted() ? "measured standard errors" : "residual scatter";
-  report.n_points = n;
-  report.loss = options.loss == LossKind::kNone ? "none"
+  report->law = options.law;
+  report->equation = info.equation;
+  report->y_unit = options.y_unit.empty() ? info.default_y_unit : options.y_unit;
+  report->weighted = data.weighted();
+  report->sigma_source = data.weighted() ? "measured standard errors" : "residual scatter";
+  report->n_points = data.size();
+  report->loss = options.loss == LossKind::kNone ? "none"
                                                  : fmt::format("{}({:g})", ToString(options.loss), options.loss_scale);
-
-  const std::array<bool, 3> fixed = FixedMask(options);
-  std::optional<double> fixed_y0;
-  double y0_sigma = kNaN;
+  FixedY0 y0;
   if (fixed[0]) {
-    fixed_y0 = WideMean(data, options.wide_min_mm, &y0_sigma, &report.n_wide);
-    report.y0_mode = "wide_mean";
-    report.wide_min_mm = options.wide_min_mm;
+    y0.value = WideMean(data, options.wide_min_mm, &y0.sigma, &report->n_wide);
+    report->y0_mode = "wide_mean";
+    report->wide_min_mm = options.wide_min_mm;
   }
   for (int j = 0; j < 3; ++j) {
     if (fixed[j]) continue;
-    report.free_names.push_back(info.parameter_names[j]);
+    report->free_names.push_back(info.parameter_names[j]);
   }
-  report.n_free = static_cast<int>(report.free_names.size());
-  report.dof = n - report.n_free;
-  const Bounds bounds = LawBounds(data, options);
+  report->n_free = static_cast<int>(report->free_names.size());
+  report->dof = data.size() - report->n_free;
+  return y0;
+}
 
-  // Solve from the automatic start; when the user gave starting values, solve from those too and
-  // keep the lower cost (a bad guess may end in a worse local minimum, which is logged).
+// Starting values: solve from the automatic start (StartingValues, moved inside the bounds);
+// when the user gave starting values, solve from those too and keep the lower cost (a bad guess
+// may end in a worse local minimum, which is logged). Sets start_source and the solver summary.
+std::unique_ptr<CeresRun> SolveFromBestStart(const FitData& data, const FitOptions& options,
+                                             const std::array<bool, 3>& fixed, const Bounds& bounds,
+                                             const FixedY0& y0, FitReport* report) {
+  const LawInfo& info = GetLawInfo(options.law);
   FitOptions automatic_options = options;
   automatic_options.start = {};
-  std::unique_ptr<CeresRun> run =
-      SolveFrom(data, options, fixed, bounds, Clamp(StartingValues(data, automatic_options, fixed_y0), bounds, info));
-  report.start_source = "automatic";
+  std::unique_ptr<CeresRun> run = SolveFrom(
+      data, options, fixed, bounds, ClampStartToBounds(StartingValues(data, automatic_options, y0.value), bounds, info));
+  report->start_source = "automatic";
   const bool user_start = options.start[0] || options.start[1] || options.start[2];
   if (user_start) {
     std::unique_ptr<CeresRun> user =
-        SolveFrom(data, options, fixed, bounds, Clamp(StartingValues(data, options, fixed_y0), bounds, info));
+        SolveFrom(data, options, fixed, bounds, ClampStartToBounds(StartingValues(data, options, y0.value), bounds, info));
     const bool user_usable = user->summary.termination_type == ceres::CONVERGENCE;
     const bool automatic_usable = run->summary.termination_type == ceres::CONVERGENCE;
     if ((user_usable && (!automatic_usable || user->summary.final_cost <= run->summary.final_cost * (1 + 1e-9))) ||
         (!user_usable && !automatic_usable)) {
       run = std::move(user);
-      report.start_source = "user";
+      report->start_source = "user";
     } else {
       LogWarning("fit {}: the given starting values end at cost {:.6g} ({}), the automatic ones at {:.6g}; keeping "
                  "the automatic result",
                  ToString(options.law), user->summary.final_cost,
                  ceres::TerminationTypeToString(user->summary.termination_type), run->summary.final_cost);
-      report.start_source = "automatic (the given start reached a higher cost)";
+      report->start_source = "automatic (the given start reached a higher cost)";
     }
   }
-  std::array<double, 3>& p = run->p;
-  ceres::Problem& problem = *run->problem;
   const ceres::Solver::Summary& summary = run->summary;
+  report->termination = ceres::TerminationTypeToString(summary.termination_type);
+  report->message = summary.message;
+  report->iterations = static_cast<int>(summary.iterations.size()) - 1;
+  report->cost = summary.final_cost;
+  return run;
+}
 
-  report.termination = ceres::TerminationTypeToString(summary.termination_type);
-  report.message = summary.message;
-  report.iterations = static_cast<int>(summary.iterations.size()) - 1;
-  report.cost = summary.final_cost;
-
-  // Residuals and goodness of fit, evaluated directly from the law.
+// Goodness of fit, from the law itself (without the loss): residuals r_i = y_i - model_i, z_i =
+// r_i / σ_i, χ² = Σ z_i², χ²/dof and p = P(χ²_dof >= χ²), R² = 1 - χ² / Σ w (y - ȳ_w)², AIC =
+// χ² + 2k (weighted) or n ln(SSR/n) + 2k, AICc = AIC + 2k(k+1)/(n-k-1). Returns whether the
+// cost, the parameters and every model value are finite; sets converged.
+bool EvaluateGoodnessOfFit(const FitData& data, const FitOptions& options, const CeresRun& run, FitReport* report) {
+  const int n = data.size();
+  const std::array<double, 3>& p = run.p;
   double sw = 0, swy = 0, ssr = 0;
-  bool finite = std::isfinite(summary.final_cost);
+  bool finite = std::isfinite(run.summary.final_cost);
   for (int j = 0; j < 3; ++j) finite = finite && std::isfinite(p[j]);
   for (int i = 0; i < n; ++i) {
     FitResidualPoint r;
@@ -547,207 +559,268 @@ FitReport FitLaw(const FitData& data, const FitOptions& options) {
     }
     r.residual = r.y - r.model;
     r.normalized = r.residual / r.sigma;
-    report.chi2 += r.normalized * r.normalized;
+    report->chi2 += r.normalized * r.normalized;
     ssr += r.residual * r.residual;
     sw += Weight(data, i);
     swy += Weight(data, i) * r.y;
-    report.residuals.push_back(r);
+    report->residuals.push_back(r);
   }
   const double y_mean = swy / sw;
   double ss_tot = 0;
   for (int i = 0; i < n; ++i) ss_tot += Weight(data, i) * std::pow(data.y[i] - y_mean, 2);
-  report.chi2_per_dof = report.chi2 / report.dof;
-  report.chi2_p_value = gsl_cdf_chisq_Q(report.chi2, report.dof);
-  report.errors_underestimated = data.weighted() && report.chi2_p_value < 0.01;
-  report.r2 = ss_tot > 0 ? 1.0 - report.chi2 / ss_tot : kNaN;
-  const int k = report.n_free;
-  report.aic = data.weighted() ? report.chi2 + 2.0 * k : n * std::log(ssr / n) + 2.0 * k;
-  report.aicc = n - k - 1 > 0 ? report.aic + 2.0 * k * (k + 1) / (n - k - 1) : kNaN;
-  report.converged = (summary.termination_type == ceres::CONVERGENCE) && finite;
-  if (summary.termination_type == ceres::CONVERGENCE && !finite)
-    report.message += " (but the parameters or the model are not finite)";
-  // No step taken: Ceres' gradient and parameter tolerances are absolute, so with large numbers
-  // (y ~ 1e20) it may stop at the starting values and call that convergence. Only a start where
-  // the scale-free gradient |p_j dcost/dp_j| / cost vanishes is an optimum.
-  if (report.converged && report.iterations == 0) {
-    std::vector<double*> free_blocks;
-    for (int j = 0; j < 3; ++j)
-      if (!fixed[j]) free_blocks.push_back(&p[j]);
-    ceres::Problem::EvaluateOptions eval;
-    eval.parameter_blocks = free_blocks;
-    double cost = 0.0;
-    std::vector<double> gradient;
-    if (!free_blocks.empty() && problem.Evaluate(eval, &cost, nullptr, &gradient, nullptr)) {
-      double relative = 0.0;
-      for (std::size_t a = 0; a < free_blocks.size(); ++a)
-        relative = std::max(relative, std::abs(*free_blocks[a] * gradient[a]) / std::max(cost, 1e-300));
-      if (!(relative <= kNoProgressRelativeGradient)) {
-        report.converged = false;
-        report.termination = "NO_PROGRESS";
-        report.message = fmt::format(
-            "the solver stopped at its starting values without a step although the relative gradient there is {:.3g} "
-            "(not an optimum); its tolerances do not suit numbers of this size: give the data in another unit",
-            relative);
-      }
-    }
-  }
+  report->chi2_per_dof = report->chi2 / report->dof;
+  report->chi2_p_value = gsl_cdf_chisq_Q(report->chi2, report->dof);
+  report->errors_underestimated = data.weighted() && report->chi2_p_value < 0.01;
+  report->r2 = ss_tot > 0 ? 1.0 - report->chi2 / ss_tot : kNaN;
+  const int k = report->n_free;
+  report->aic = data.weighted() ? report->chi2 + 2.0 * k : n * std::log(ssr / n) + 2.0 * k;
+  report->aicc = n - k - 1 > 0 ? report->aic + 2.0 * k * (k + 1) / (n - k - 1) : kNaN;
+  const bool converged = run.summary.termination_type == ceres::CONVERGENCE;
+  report->converged = converged && finite;
+  if (converged && !finite) report->message += " (but the parameters or the model are not finite)";
+  return finite;
+}
 
-  // Parameters at a bound are flagged (rule 1) but stay in the covariance, which is the
-  // unconstrained linearisation: a parameter degenerate with one at a bound then shows a large σ.
-  std::array<bool, 3> at_bound{false, false, false};
-  std::vector<int> active;  // law indices of the free parameters
-  for (int j = 0; j < 3; ++j) {
-    if (fixed[j]) continue;
-    const double lo = bounds.lower[j], hi = bounds.upper[j];
-    at_bound[j] = (std::isfinite(lo) && std::abs(p[j] - lo) <= kAtBoundTolerance * std::max(1.0, std::abs(lo))) ||
-                  (std::isfinite(hi) && std::abs(p[j] - hi) <= kAtBoundTolerance * std::max(1.0, std::abs(hi)));
-    active.push_back(j);
-  }
+// No step taken: Ceres' gradient and parameter tolerances are absolute, so with large numbers
+// (y ~ 1e20) it may stop at the starting values and call that convergence. Only a start where
+// the scale-free gradient max_j |p_j dcost/dp_j| / cost is at most kNoProgressRelativeGradient is
+// an optimum; otherwise the fit is reported as not converged (NO_PROGRESS).
+void CheckSolverMoved(CeresRun& run, const std::array<bool, 3>& fixed, FitReport* report) {
+  if (!(report->converged && report->iterations == 0)) return;
+  std::vector<double*> free_blocks;
+  for (int j = 0; j < 3; ++j)
+    if (!fixed[j]) free_blocks.push_back(&run.p[j]);
+  ceres::Problem::EvaluateOptions eval;
+  eval.parameter_blocks = free_blocks;
+  double cost = 0.0;
+  std::vector<double> gradient;
+  if (free_blocks.empty() || !run.problem->Evaluate(eval, &cost, nullptr, &gradient, nullptr)) return;
+  double relative = 0.0;
+  for (std::size_t a = 0; a < free_blocks.size(); ++a)
+    relative = std::max(relative, std::abs(*free_blocks[a] * gradient[a]) / std::max(cost, 1e-300));
+  if (relative <= kNoProgressRelativeGradient) return;
+  report->converged = false;
+  report->termination = "NO_PROGRESS";
+  report->message = fmt::format(
+      "the solver stopped at its starting values without a step although the relative gradient there is {:.3g} "
+      "(not an optimum); its tolerances do not suit numbers of this size: give the data in another unit",
+      relative);
+}
 
-  // Covariance of the free parameters. The weighted Jacobian's singular values decide first
-  // (rule 1): a well-conditioned JᵀJ goes to Ceres' covariance (dense SVD); a rank-deficient one
-  // marks the parameters in its near-null directions and gives the others their σ from the
-  // pseudo-inverse.
-  const double scale = data.weighted() ? 1.0 : report.chi2_per_dof;  // s² for unit weights
-  const int m = static_cast<int>(active.size());
-  Eigen::MatrixXd covariance = Eigen::MatrixXd::Constant(m, m, kNaN);
+// Identifiability rule (1): a free parameter within kAtBoundTolerance · max(1, |bound|) of a bound.
+bool ParameterAtBound(double value, double lo, double hi) {
+  return (std::isfinite(lo) && std::abs(value - lo) <= kAtBoundTolerance * std::max(1.0, std::abs(lo))) ||
+         (std::isfinite(hi) && std::abs(value - hi) <= kAtBoundTolerance * std::max(1.0, std::abs(hi)));
+}
+
+// The covariance of the free parameters (law indices `active`), NaN where not computed, and
+// which parameters lie in the near-null space of the Jacobian (rule 2).
+struct FreeCovariance {
+  std::vector<int> active;
+  Eigen::MatrixXd matrix;
   std::array<bool, 3> in_null_space{false, false, false};
-  std::vector<double*> active_blocks;
-  for (int j : active) active_blocks.push_back(&p[j]);
-  if (finite && m > 0) {
-    const Eigen::MatrixXd jacobian = DenseJacobian(problem, active_blocks);
-    if (jacobian.rows() == n && jacobian.cols() == m) {
-      // Columns scaled by |p_j|: singular vectors in relative parameter changes, so that a
-      // degeneracy between Q0 ~ 500 and beta1 ~ 0.3 is seen in both (and rcond is unit-free).
-      Eigen::VectorXd scale_p(m);
-      for (int a = 0; a < m; ++a) scale_p(a) = std::max(std::abs(p[active[a]]), 1e-12);
-      Eigen::JacobiSVD<Eigen::MatrixXd> svd(jacobian * scale_p.asDiagonal(), Eigen::ComputeFullV);
-      const Eigen::VectorXd s = svd.singularValues();
-      const double s_max = s.size() > 0 ? s(0) : 0.0;
-      const double s_min = s.size() == m ? s(m - 1) : 0.0;
-      report.reciprocal_condition_number = s_max > 0 ? (s_min / s_max) * (s_min / s_max) : 0.0;
-      // Ceres tests the unscaled JᵀJ against the same limit (and logs an error when it fails),
-      // so it is asked only when both forms are well conditioned.
-      const Eigen::VectorXd s_raw = Eigen::JacobiSVD<Eigen::MatrixXd>(jacobian).singularValues();
-      const double rcond_raw =
-          s_raw.size() == m && s_raw(0) > 0 ? std::pow(s_raw(m - 1) / s_raw(0), 2) : 0.0;
-      if (report.reciprocal_condition_number >= kMinReciprocalCondition && rcond_raw >= kMinReciprocalCondition) {
-        ceres::Covariance::Options cov_options;
-        cov_options.algorithm_type = ceres::DENSE_SVD;
-        cov_options.null_space_rank = 0;
-        cov_options.min_reciprocal_condition_number = kMinReciprocalCondition;
-        cov_options.num_threads = 1;
-        ceres::Covariance ceres_covariance(cov_options);
-        std::vector<std::pair<const double*, const double*>> pairs;
-        for (int a = 0; a < m; ++a)
-          for (int b = a; b < m; ++b) pairs.emplace_back(active_blocks[a], active_blocks[b]);
-        report.covariance_ok = ceres_covariance.Compute(pairs, &problem);
-        if (report.covariance_ok) {
-          for (int a = 0; a < m; ++a) {
-            for (int b = a; b < m; ++b) {
-              double c = 0;
-              ceres_covariance.GetCovarianceBlock(active_blocks[a], active_blocks[b], &c);
-              covariance(a, b) = covariance(b, a) = c * scale;
-            }
-          }
-        }
-      }
-      if (!report.covariance_ok) {
-        Eigen::MatrixXd pseudo = Eigen::MatrixXd::Zero(m, m);
-        for (int c = 0; c < m; ++c) {
-          const double sc = c < s.size() ? s(c) : 0.0;
-          const Eigen::VectorXd v = svd.matrixV().col(c);
-          if (sc > kNullSingularRatio * s_max && sc > 0.0) {
-            pseudo += v * v.transpose() / (sc * sc);
-            continue;
-          }
-          for (int a = 0; a < m; ++a)
-            if (std::abs(v(a)) > kNullComponent) in_null_space[active[a]] = true;
-        }
-        covariance = scale_p.asDiagonal() * pseudo * scale_p.asDiagonal() * scale;
-      }
-      // y0 fixed to the wide-hopper mean: its σ is propagated into the fitted parameters,
-      // Cov += S S^T σ_y0² with S = dp/dy0 = -(JᵀJ)⁻¹ Jᵀ j0 and j0_i = dr_i/dy0 = model_i/(y0 σ_i)
-      // (the correlation between the mean and the fit through the shared wide points is neglected).
-      if (fixed[0] && std::isfinite(y0_sigma) && p[0] != 0.0) {
-        Eigen::VectorXd j0(n);
-        for (int i = 0; i < n; ++i) j0(i) = report.residuals[i].model / (p[0] * Sigma(data, i));
-        const Eigen::VectorXd sensitivity = -(covariance / scale) * (jacobian.transpose() * j0);
-        if (sensitivity.allFinite()) {
-          covariance += sensitivity * sensitivity.transpose() * (y0_sigma * y0_sigma);
-          report.y0_sigma_propagated = true;
-        }
-      }
-    }
+  int Column(int law_index) const {
+    return static_cast<int>(std::find(active.begin(), active.end(), law_index) - active.begin());
   }
-  // Correlations among all free parameters (NaN where a parameter has no covariance).
-  report.correlation = Eigen::MatrixXd::Constant(k, k, kNaN);
-  {
-    std::vector<int> free_law_index;
-    for (int j = 0; j < 3; ++j)
-      if (!fixed[j]) free_law_index.push_back(j);
-    for (int a = 0; a < k; ++a) {
-      for (int b = 0; b < k; ++b) {
-        const auto ia = std::find(active.begin(), active.end(), free_law_index[a]);
-        const auto ib = std::find(active.begin(), active.end(), free_law_index[b]);
-        if (ia == active.end() || ib == active.end()) continue;
-        const int ca = static_cast<int>(ia - active.begin()), cb = static_cast<int>(ib - active.begin());
-        if (in_null_space[free_law_index[a]] || in_null_space[free_law_index[b]]) continue;
-        report.correlation(a, b) = covariance(ca, cb) / std::sqrt(covariance(ca, ca) * covariance(cb, cb));
-      }
-    }
-  }
+};
 
+// Ceres' covariance (dense SVD) of the active blocks, times `scale` (s² for unit weights);
+// false when Ceres declines (rank-deficient JᵀJ).
+bool CeresCovarianceOf(ceres::Problem& problem, const std::vector<double*>& blocks, double scale,
+                       Eigen::MatrixXd* covariance) {
+  const int m = static_cast<int>(blocks.size());
+  ceres::Covariance::Options cov_options;
+  cov_options.algorithm_type = ceres::DENSE_SVD;
+  cov_options.null_space_rank = 0;
+  cov_options.min_reciprocal_condition_number = kMinReciprocalCondition;
+  cov_options.num_threads = 1;
+  ceres::Covariance ceres_covariance(cov_options);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (int a = 0; a < m; ++a)
+    for (int b = a; b < m; ++b) pairs.emplace_back(blocks[a], blocks[b]);
+  if (!ceres_covariance.Compute(pairs, &problem)) return false;
+  for (int a = 0; a < m; ++a) {
+    for (int b = a; b < m; ++b) {
+      double c = 0;
+      ceres_covariance.GetCovarianceBlock(blocks[a], blocks[b], &c);
+      (*covariance)(a, b) = (*covariance)(b, a) = c * scale;
+    }
+  }
+  return true;
+}
+
+// Rank-deficient JᵀJ (rule 2): the pseudo-inverse over the singular values above
+// kNullSingularRatio of the largest, Cov = D V S⁻² Vᵀ D · scale (D = diag |p_j|, the SVD of the
+// column-scaled Jacobian J D); a parameter with a component > kNullComponent in a singular vector
+// below that ratio is marked in the null space.
+Eigen::MatrixXd PseudoInverseCovariance(const Eigen::JacobiSVD<Eigen::MatrixXd>& svd, const Eigen::VectorXd& scale_p,
+                                        double scale, FreeCovariance* cov) {
+  const int m = static_cast<int>(cov->active.size());
+  const Eigen::VectorXd s = svd.singularValues();
+  const double s_max = s.size() > 0 ? s(0) : 0.0;
+  Eigen::MatrixXd pseudo = Eigen::MatrixXd::Zero(m, m);
+  for (int c = 0; c < m; ++c) {
+    const double sc = c < s.size() ? s(c) : 0.0;
+    const Eigen::VectorXd v = svd.matrixV().col(c);
+    if (sc > kNullSingularRatio * s_max && sc > 0.0) {
+      pseudo += v * v.transpose() / (sc * sc);
+      continue;
+    }
+    for (int a = 0; a < m; ++a)
+      if (std::abs(v(a)) > kNullComponent) cov->in_null_space[cov->active[a]] = true;
+  }
+  return scale_p.asDiagonal() * pseudo * scale_p.asDiagonal() * scale;
+}
+
+// y0 fixed to the wide-hopper mean: its σ is propagated into the fitted parameters,
+// Cov += S Sᵀ σ_y0² with S = dp/dy0 = -(JᵀJ)⁻¹ Jᵀ j0 and j0_i = dr_i/dy0 = model_i/(y0 σ_i)
+// (the correlation between the mean and the fit through the shared wide points is neglected).
+void PropagateY0Sigma(const FitData& data, const Eigen::MatrixXd& jacobian, double y0, double y0_sigma, double scale,
+                      Eigen::MatrixXd* covariance, FitReport* report) {
+  const int n = data.size();
+  Eigen::VectorXd j0(n);
+  for (int i = 0; i < n; ++i) j0(i) = report->residuals[i].model / (y0 * Sigma(data, i));
+  const Eigen::VectorXd sensitivity = -(*covariance / scale) * (jacobian.transpose() * j0);
+  if (sensitivity.allFinite()) {
+    *covariance += sensitivity * sensitivity.transpose() * (y0_sigma * y0_sigma);
+    report->y0_sigma_propagated = true;
+  }
+}
+
+// Covariance of the free parameters. The weighted Jacobian's singular values decide first
+// (rule 2): a well-conditioned JᵀJ goes to Ceres' covariance (dense SVD), times s² = χ²/dof for
+// unit weights; a rank-deficient one marks the parameters in its near-null directions and gives
+// the others their σ from the pseudo-inverse. Parameters at a bound stay in it (the
+// unconstrained linearisation: a parameter degenerate with one at a bound then shows a large σ).
+FreeCovariance ComputeCovariance(const FitData& data, const std::array<bool, 3>& fixed, const FixedY0& y0,
+                                 bool finite, CeresRun& run, FitReport* report) {
+  std::array<double, 3>& p = run.p;
+  FreeCovariance cov;
+  for (int j = 0; j < 3; ++j)
+    if (!fixed[j]) cov.active.push_back(j);
+  const double scale = data.weighted() ? 1.0 : report->chi2_per_dof;  // s² for unit weights
+  const int m = static_cast<int>(cov.active.size());
+  cov.matrix = Eigen::MatrixXd::Constant(m, m, kNaN);
+  std::vector<double*> active_blocks;
+  for (int j : cov.active) active_blocks.push_back(&p[j]);
+  if (!finite || m == 0) return cov;
+  const Eigen::MatrixXd jacobian = DenseJacobian(*run.problem, active_blocks);
+  if (jacobian.rows() != data.size() || jacobian.cols() != m) return cov;
+  // Columns scaled by |p_j|: singular vectors in relative parameter changes, so that a
+  // degeneracy between Q0 ~ 500 and beta1 ~ 0.3 is seen in both (and rcond is unit-free).
+  Eigen::VectorXd scale_p(m);
+  for (int a = 0; a < m; ++a) scale_p(a) = std::max(std::abs(p[cov.active[a]]), 1e-12);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(jacobian * scale_p.asDiagonal(), Eigen::ComputeFullV);
+  const Eigen::VectorXd s = svd.singularValues();
+  const double s_max = s.size() > 0 ? s(0) : 0.0;
+  const double s_min = s.size() == m ? s(m - 1) : 0.0;
+  report->reciprocal_condition_number = s_max > 0 ? (s_min / s_max) * (s_min / s_max) : 0.0;
+  // Ceres tests the unscaled JᵀJ against the same limit (and logs an error when it fails),
+  // so it is asked only when both forms are well conditioned.
+  const Eigen::VectorXd s_raw = Eigen::JacobiSVD<Eigen::MatrixXd>(jacobian).singularValues();
+  const double rcond_raw = s_raw.size() == m && s_raw(0) > 0 ? std::pow(s_raw(m - 1) / s_raw(0), 2) : 0.0;
+  if (report->reciprocal_condition_number >= kMinReciprocalCondition && rcond_raw >= kMinReciprocalCondition)
+    report->covariance_ok = CeresCovarianceOf(*run.problem, active_blocks, scale, &cov.matrix);
+  if (!report->covariance_ok) cov.matrix = PseudoInverseCovariance(svd, scale_p, scale, &cov);
+  if (fixed[0] && std::isfinite(y0.sigma) && p[0] != 0.0)
+    PropagateY0Sigma(data, jacobian, p[0], y0.sigma, scale, &cov.matrix, report);
+  return cov;
+}
+
+// Correlations among all free parameters, ρ_ab = C_ab / sqrt(C_aa C_bb) (NaN where a parameter
+// has no covariance or lies in the null space).
+Eigen::MatrixXd FreeCorrelation(const std::array<bool, 3>& fixed, const FreeCovariance& cov, int k) {
+  Eigen::MatrixXd correlation = Eigen::MatrixXd::Constant(k, k, kNaN);
+  std::vector<int> free_law_index;
+  for (int j = 0; j < 3; ++j)
+    if (!fixed[j]) free_law_index.push_back(j);
+  const int m = static_cast<int>(cov.active.size());
+  for (int a = 0; a < k; ++a) {
+    for (int b = 0; b < k; ++b) {
+      const int ca = cov.Column(free_law_index[a]), cb = cov.Column(free_law_index[b]);
+      if (ca == m || cb == m) continue;
+      if (cov.in_null_space[free_law_index[a]] || cov.in_null_space[free_law_index[b]]) continue;
+      correlation(a, b) = cov.matrix(ca, cb) / std::sqrt(cov.matrix(ca, ca) * cov.matrix(cb, cb));
+    }
+  }
+  return correlation;
+}
+
+// One parameter of the report: value, σ (from the covariance, or why it has none), σ_scaled =
+// σ · sqrt(χ²/dof) for weighted data, the 95 % interval value ± quantile · σ, and the
+// identifiability rules (1)-(3).
+FitParameter ReportParameter(int j, const FitData& data, const FitOptions& options, const CeresRun& run,
+                             const std::array<bool, 3>& fixed, const Bounds& bounds, const FixedY0& y0, bool finite,
+                             const FreeCovariance& cov, const FitReport& report) {
+  const LawInfo& info = GetLawInfo(options.law);
+  const std::array<double, 3>& p = run.p;
   const double quantile = data.weighted() ? gsl_cdf_ugaussian_Pinv(0.975) : gsl_cdf_tdist_Pinv(0.975, report.dof);
   const double inflation = data.weighted() ? std::sqrt(report.chi2_per_dof) : 1.0;
-  for (int j = 0; j < 3; ++j) {
-    FitParameter fp;
-    fp.name = info.parameter_names[j];
-    fp.unit = std::string(info.parameter_units[j]) == "y" ? report.y_unit : info.parameter_units[j];
-    if (options.law == Law::kBeverloo && j == 0) fp.unit = fmt::format("grains s^-1 (m s^-2)^-1/2 mm^-{:g}", p[2]);
-    fp.value = p[j];
-    fp.fixed = fixed[j];
-    fp.at_bound = at_bound[j];
-    if (fixed[j]) {
-      if (j == 0) {
-        fp.sigma = fp.sigma_scaled = y0_sigma;
-        fp.note = fmt::format("fixed to the {}mean of the {} points with {} >= {:g} mm; its sigma is {}propagated "
-                              "into the other parameters",
-                              data.weighted() ? "weighted " : "", report.n_wide, info.x_name, options.wide_min_mm,
-                              report.y0_sigma_propagated ? "" : "not ");
-      } else {
-        fp.sigma = fp.sigma_scaled = 0.0;
-        fp.note = "held constant";
-      }
-    } else if (!finite) {
-      fp.sigma = fp.sigma_scaled = kNaN;
-      fp.identifiable = false;
-      fp.note = "fit failed";
-    } else if (at_bound[j]) {
-      const double lo = bounds.lower[j], hi = bounds.upper[j];
-      fp.sigma = fp.sigma_scaled = kNaN;
-      fp.identifiable = false;
-      fp.note = fmt::format("at its bound {:g}; not determined by the data",
-                            std::abs(p[j] - lo) < std::abs(p[j] - hi) ? lo : hi);
-    } else if (in_null_space[j]) {
-      fp.sigma = fp.sigma_scaled = kNaN;
-      fp.identifiable = false;
-      fp.note = "in the null space of the Jacobian: not determined by the data";
+  const double lo = bounds.lower[j], hi = bounds.upper[j];
+  FitParameter fp;
+  fp.name = info.parameter_names[j];
+  fp.unit = std::string(info.parameter_units[j]) == "y" ? report.y_unit : info.parameter_units[j];
+  if (options.law == Law::kBeverloo && j == 0) fp.unit = fmt::format("grains s^-1 (m s^-2)^-1/2 mm^-{:g}", p[2]);
+  fp.value = p[j];
+  fp.fixed = fixed[j];
+  fp.at_bound = !fixed[j] && ParameterAtBound(p[j], lo, hi);
+  if (fixed[j]) {
+    if (j == 0) {
+      fp.sigma = fp.sigma_scaled = y0.sigma;
+      fp.note = fmt::format("fixed to the {}mean of the {} points with {} >= {:g} mm; its sigma is {}propagated "
+                            "into the other parameters",
+                            data.weighted() ? "weighted " : "", report.n_wide, info.x_name, options.wide_min_mm,
+                            report.y0_sigma_propagated ? "" : "not ");
     } else {
-      const int c = static_cast<int>(std::find(active.begin(), active.end(), j) - active.begin());
-      fp.sigma = c < m ? std::sqrt(covariance(c, c)) : kNaN;
-      fp.sigma_scaled = fp.sigma * inflation;
-      if (!report.covariance_ok) fp.note = "sigma from the pseudo-inverse (other parameters not determined)";
-      if (!(fp.sigma <= options.max_relative_sigma * std::abs(fp.value))) {
-        fp.identifiable = false;
-        fp.note = fmt::format("sigma/|value| = {:.3g} > {:g}: not determined by the data",
-                              fp.sigma / std::abs(fp.value), options.max_relative_sigma);
-      }
+      fp.sigma = fp.sigma_scaled = 0.0;
+      fp.note = "held constant";
     }
-    fp.ci95_low = fp.value - quantile * fp.sigma;
-    fp.ci95_high = fp.value + quantile * fp.sigma;
-    report.parameters.push_back(fp);
+  } else if (!finite) {
+    fp.sigma = fp.sigma_scaled = kNaN;
+    fp.identifiable = false;
+    fp.note = "fit failed";
+  } else if (fp.at_bound) {
+    fp.sigma = fp.sigma_scaled = kNaN;
+    fp.identifiable = false;
+    fp.note = fmt::format("at its bound {:g}; not determined by the data", std::abs(p[j] - lo) < std::abs(p[j] - hi) ? lo : hi);
+  } else if (cov.in_null_space[j]) {
+    fp.sigma = fp.sigma_scaled = kNaN;
+    fp.identifiable = false;
+    fp.note = "in the null space of the Jacobian: not determined by the data";
+  } else {
+    const int c = cov.Column(j);
+    fp.sigma = c < static_cast<int>(cov.active.size()) ? std::sqrt(cov.matrix(c, c)) : kNaN;
+    fp.sigma_scaled = fp.sigma * inflation;
+    if (!report.covariance_ok) fp.note = "sigma from the pseudo-inverse (other parameters not determined)";
+    if (!(fp.sigma <= options.max_relative_sigma * std::abs(fp.value))) {
+      fp.identifiable = false;
+      fp.note = fmt::format("sigma/|value| = {:.3g} > {:g}: not determined by the data", fp.sigma / std::abs(fp.value),
+                            options.max_relative_sigma);
+    }
   }
+  fp.ci95_low = fp.value - quantile * fp.sigma;
+  fp.ci95_high = fp.value + quantile * fp.sigma;
+  return fp;
+}
+
+}  // namespace
+
+FitReport FitLaw(const FitData& data, const FitOptions& options) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError(why);
+  CheckFitData(data, options, "fit data");
+
+  FitReport report;
+  const std::array<bool, 3> fixed = FixedMask(options);
+  const FixedY0 y0 = DescribeFit(data, options, fixed, &report);
+  const Bounds bounds = LawBounds(data, options);
+  std::unique_ptr<CeresRun> run = SolveFromBestStart(data, options, fixed, bounds, y0, &report);
+  const bool finite = EvaluateGoodnessOfFit(data, options, *run, &report);
+  CheckSolverMoved(*run, fixed, &report);
+  const FreeCovariance cov = ComputeCovariance(data, fixed, y0, finite, *run, &report);
+  report.correlation = FreeCorrelation(fixed, cov, report.n_free);
+  for (int j = 0; j < 3; ++j)
+    report.parameters.push_back(ReportParameter(j, data, options, *run, fixed, bounds, y0, finite, cov, report));
   // Rule (4): the amplitude of a decay whose length is not identified (Janda a1, saturating b1)
   // is an extrapolation to R = 0 or W_B = 0 and is not identified either.
   if (options.law != Law::kBeverloo && !report.parameters[2].identifiable && !report.parameters[2].fixed &&
