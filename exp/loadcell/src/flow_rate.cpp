@@ -416,7 +416,7 @@ double LongRunVariance(const std::vector<double>& u, const std::vector<char>& br
   // Levinson-Durbin recursion for AR(1..pmax); order by AIC (n ln sigma_e^2 + 2 k); S(0) = sigma_e^2 / (1 - sum phi)^2.
   std::vector<double> phi, next;
   double err = gamma[0];
-  double best_bic = static_cast<double>(n) * std::log(err);
+  double best_aic = static_cast<double>(n) * std::log(err);
   double best_s = gamma[0];
   int best_order = 0;
   for (std::size_t k = 1; k <= pmax; ++k) {
@@ -429,12 +429,12 @@ double LongRunVariance(const std::vector<double>& u, const std::vector<char>& br
     phi.swap(next);
     err *= (1.0 - kappa * kappa);
     if (!(err > 0.0)) break;
-    const double bic = static_cast<double>(n) * std::log(err) + 2.0 * static_cast<double>(k);
-    if (bic < best_bic) {
+    const double aic = static_cast<double>(n) * std::log(err) + 2.0 * static_cast<double>(k);
+    if (aic < best_aic) {
       double sum = 0.0;
       for (double f : phi) sum += f;
       const double denom = std::max(1.0 - sum, kMinArDenominator);
-      best_bic = bic;
+      best_aic = aic;
       best_s = err / (denom * denom);
       best_order = static_cast<int>(k);
     }

@@ -10,7 +10,7 @@
 //      is doubled (up to 4 times the nominal one) while the tolerance below exceeds Q_ref / 4;
 //      if it still does, the log is rejected (give a window by hand) rather than mis-windowed.
 //   3. Plateau rate Q_ref = median of the rates near the upper end of their distribution,
-//      refined twice; a block is "steady" when |rate - Q_ref| <= max(rate_tolerance Q_ref,
+//      refined three times; a block is "steady" when |rate - Q_ref| <= max(rate_tolerance Q_ref,
 //      4 sigma_rate); sigma_rate is the smaller of the rates' MAD and the noise from second
 //      differences of the block medians, never below the quantisation floor q / (T sqrt 6) of a
 //      reading with resolution q (on a clean 1 g log the rates are whole g/s and their MAD is 0). Runs of steady blocks are cut by edge_margin_s on both sides (the start
@@ -22,7 +22,7 @@
 //      still detected and excluded.
 //   4. Fit m_i = Q (t_i - t_ref) + c_k (one intercept per kept run, so a pause never enters the
 //      slope) by iteratively reweighted least squares with the Huber weight (k = 1.345, scale =
-//      MAD of the residuals re-estimated every iteration) — the estimator of GSL's
+//      MAD of the residuals, re-estimated for the first 5 iterations, then fixed) — the estimator of GSL's
 //      gsl_multifit_robust with gsl_multifit_robust_huber, written out for this design so that
 //      each iteration is O(n) (GSL's general SVD path took 2 s on 10^6 samples); the test suite
 //      checks it against gsl_multifit_robust.
