@@ -27,7 +27,7 @@ constexpr double kMaxAmplitude = 1e3;        // saturating b1 upper bound (Q(0)/
 constexpr double kBeverlooMinExponent = 0.5;
 constexpr double kBeverlooMaxExponent = 5.0;
 constexpr double kKMarginFraction = 1e-9;    // k <= (1 - this) min D/d
-// Identifiability rule (1), fit_report.hpp.
+// Identifiability rule (2), fit_report.hpp: the near-null directions of the scaled Jacobian.
 constexpr double kNullSingularRatio = 1e-7;
 constexpr double kNullComponent = 0.1;
 // Below this reciprocal condition number of JᵀJ the covariance is not computed (Ceres' default).
