@@ -1,6 +1,6 @@
 # The hopper command. One file per subcommand; each area lists its own files on its own line.
 set(HOPPER_APP_SOURCES_CORE main.cpp progress.cpp)
-set(HOPPER_APP_SOURCES_SIM cmd_sim.cpp cmd_bench.cpp)
+set(HOPPER_APP_SOURCES_SIM cmd_sim.cpp cmd_bench.cpp throughput.cpp)
 set(HOPPER_APP_SOURCES_SWEEP cmd_sweep.cpp cmd_study.cpp speed_error_note.cpp)
 set(HOPPER_APP_SOURCES_LOADCELL cmd_rate.cpp cmd_synth_loadcell.cpp)
 set(HOPPER_APP_SOURCES_FIT cmd_fit.cpp)

@@ -1,7 +1,7 @@
 // hopper bench: throughput of the DEM solver in particle-steps per second (grains × steps / wall
 // time) for hopper scenes, on 1 and 2 threads, with the memory used.
 //
-// Workload: the scene's hopper filled on a touching hexagonal lattice (spacing d, no jitter,
+// Workload (throughput.hpp): the scene's hopper filled on a touching hexagonal lattice (spacing d, no jitter,
 // no settling: settling a 10⁵-grain pile would dominate the benchmark), outlet open, the flow
 // observers of a real run attached (outlet counter and re-injection), `--warmup-steps` steps
 // untimed so the pile closes its gaps and starts to discharge, then `--steps` timed steps.
@@ -15,9 +15,7 @@
 //        "rss_MB", "peak_rss_MB", "scene", "warmup_steps", "provenance"} (a list for the standard set).
 // docs/performance.md has the figures of this machine.
 #include <fmt/format.h>
-#include <sys/resource.h>
 
-#include <chrono>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -33,11 +31,8 @@
 #include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
-#include "sim/scene/filling.hpp"
-#include "sim/scene/observers.hpp"
-#include "sim/scene/run.hpp"
 #include "sim/scene/scene.hpp"
-#include "sim/solver.hpp"
+#include "throughput.hpp"
 
 namespace hopper::apps {
 namespace {
@@ -61,59 +56,27 @@ double ProcStatusMB(const std::string& key) {
   return 0.0;
 }
 
-// User + system CPU time of the whole process (all threads), s.
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
 struct BenchCase {
   std::string name;
   sim::Scene scene;
 };
 
 nlohmann::json RunCase(const BenchCase& c, int threads, const BenchOptions& o) {
-  sim::Scene scene = c.scene;
-  // Touching hexagonal lattice (φ = 0.907): every grain has up to six contacts as soon as
-  // gravity compresses the pile, i.e. at least as many as in the dense flow.
-  scene.fill.lattice_gap = 0.0;
-  scene.fill.jitter = 0.0;
-  sim::CheckTimeStep(scene, false);
-  const sim::SolverOptions options = sim::MakeSolverOptions(scene, threads, false);
-  sim::FillReport fill;
-  sim::World world = sim::FillHopper(scene, options, &fill, /*skip_settling=*/true);
-  const std::int64_t n = static_cast<std::int64_t>(world.particles.size());
-  sim::Solver solver(std::move(world), options);
-  sim::FlowCounter counter(scene, options.time_step_s);
-  sim::Reinjector reinjector(scene, options.time_step_s);
-  solver.AddObserver(&counter);
-  solver.AddObserver(&reinjector);
-  sim::StepStatus status = solver.Run(o.warmup_steps);
-  if (!status.ok()) throw NumericalError(fmt::format("bench {}: warm-up: {}", c.name, status.message));
-  const auto start = std::chrono::steady_clock::now();
-  const double cpu_start = ProcessCpuSeconds();
-  status = solver.Run(o.steps);
-  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const double cpu_s = ProcessCpuSeconds() - cpu_start;
-  if (!status.ok()) throw NumericalError(fmt::format("bench {}: {}", c.name, status.message));
-  const std::vector<int> contacts = solver.ContactsPerGrain();
-  double sum = 0;
-  for (int k : contacts) sum += k;
+  const Throughput t = MeasureThroughput(c.scene, threads, o.warmup_steps, o.steps, "bench " + c.name);
   nlohmann::json j;
   j["scene"] = c.name;
-  j["grains"] = n;
+  j["grains"] = t.grains;
   j["threads"] = threads;
   j["steps"] = o.steps;
   j["warmup_steps"] = o.warmup_steps;
-  j["dt_s"] = options.time_step_s;
-  j["wall_s"] = wall_s;
-  j["particle_steps_per_s"] = static_cast<double>(n) * static_cast<double>(o.steps) / wall_s;
+  j["dt_s"] = t.dt_s;
+  j["wall_s"] = t.wall_s;
+  j["particle_steps_per_s"] = t.particle_steps_per_s;
   // CPU time of all threads: on a shared machine far less sensitive to other processes than wall time.
-  j["cpu_s"] = cpu_s;
-  j["particle_steps_per_cpu_s"] = cpu_s > 0 ? static_cast<double>(n) * static_cast<double>(o.steps) / cpu_s : 0.0;
-  j["contacts_per_grain"] = contacts.empty() ? 0.0 : sum / static_cast<double>(contacts.size());
-  j["neighbour_rebuilds"] = solver.rebuild_count();
+  j["cpu_s"] = t.cpu_s;
+  j["particle_steps_per_cpu_s"] = t.particle_steps_per_cpu_s;
+  j["contacts_per_grain"] = t.contacts_per_grain;
+  j["neighbour_rebuilds"] = t.neighbour_rebuilds;
   j["rss_MB"] = ProcStatusMB("VmRSS:");
   j["peak_rss_MB"] = ProcStatusMB("VmHWM:");
   return j;

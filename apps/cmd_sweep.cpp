@@ -17,6 +17,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -36,15 +37,12 @@
 #include "sweep/plan.hpp"
 #include "sweep/runner.hpp"
 #include "sweep/tables.hpp"
+#include "throughput.hpp"
 
 namespace hopper::apps {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Throughput used to turn grains x steps into seconds: one thread of the default (native) build
-// on the 2-core development machine, docs/performance.md "Summary" (1 rank / 1 thread).
-constexpr double kParticleStepsPerThreadSecond = 4.7e7;
 
 struct SweepOptions {
   std::string sweep_path;
@@ -101,7 +99,48 @@ Provenance SweepProvenance(const sweep::SweepPlan& plan) {
   return CommandProvenance(plan.path, plan.text, plan.seeds.front());
 }
 
-void DryRun(const sweep::SweepPlan& plan, const std::vector<bool>& cached, int jobs, int threads) {
+// Grain-steps per CPU-second with which the dry run turns the cost estimate into time, and where
+// the figure comes from. Finished cases of this sweep in the cache are the best guide: the
+// estimated grain-steps of each over the CPU time it took (exit.json: filling, flow, start-up
+// and output, on this machine), median over the cases. Without any, the largest case still to run
+// is measured now on one thread (throughput.hpp: flow steps only, so the time is a lower bound).
+struct DryRunRate {
+  double grain_steps_per_cpu_s = 0.0;
+  std::string source;
+};
+
+DryRunRate EstimateDryRunRate(const sweep::SweepPlan& plan, const std::vector<bool>& cached, const std::string& cache) {
+  std::vector<double> rates;
+  for (const sweep::SweepCase& c : plan.cases) {
+    if (!cached[c.index]) continue;
+    std::ifstream in(sweep::CaseDir(cache, c.hash) + "/exit.json");
+    const nlohmann::json j = in ? nlohmann::json::parse(in, nullptr, false) : nlohmann::json();
+    const double cpu_s = j.is_object() && j.contains("cpu_s") && j["cpu_s"].is_number() ? j["cpu_s"].get<double>() : 0.0;
+    if (cpu_s > 0) rates.push_back(sweep::EstimateCost(c.scene).particle_steps / cpu_s);
+  }
+  DryRunRate r;
+  if (!rates.empty()) {
+    std::sort(rates.begin(), rates.end());
+    const std::size_t n = rates.size();
+    r.grain_steps_per_cpu_s = n % 2 ? rates[n / 2] : 0.5 * (rates[n / 2 - 1] + rates[n / 2]);
+    r.source = fmt::format("median of the {} finished case(s) in the cache: estimated grain-steps per CPU-s of the whole run", n);
+    return r;
+  }
+  const sweep::SweepCase* largest = nullptr;
+  for (const sweep::SweepCase& c : plan.cases)
+    if (!cached[c.index] && c.scene.kind == sim::SceneKind::kHopper &&
+        (!largest || sweep::EstimateCost(c.scene).grains > sweep::EstimateCost(largest->scene).grains))
+      largest = &c;
+  if (!largest) return r;
+  constexpr std::int64_t kWarmupSteps = 200, kTimedSteps = 300;
+  const Throughput t = MeasureThroughput(largest->scene, 1, kWarmupSteps, kTimedSteps, fmt::format("case {}", largest->index));
+  r.grain_steps_per_cpu_s = t.particle_steps_per_cpu_s;
+  r.source = fmt::format("measured now: {} steps of case {} ({} grains) on 1 thread; flow only, without filling and start-up",
+                         kTimedSteps, largest->index, t.grains);
+  return r;
+}
+
+void DryRun(const sweep::SweepPlan& plan, const std::vector<bool>& cached, const std::string& cache, int jobs, int threads) {
   std::printf("sweep %s: %zu cases (%zu configurations x %zu seeds) of %s\n", plan.name.c_str(), plan.cases.size(),
               plan.configurations.size(), plan.seeds.size(), plan.scene_path.c_str());
   std::printf("%5s  %-12s  %6s  %-7s  %7s  %9s  %s\n", "index", "hash", "seed", "state", "grains", "steps", "keys");
@@ -115,14 +154,20 @@ void DryRun(const sweep::SweepPlan& plan, const std::vector<bool>& cached, int j
                 static_cast<unsigned long long>(c.seed), cached[c.index] ? "cached" : "to run", static_cast<long long>(cost.grains),
                 static_cast<long long>(cost.steps), Keys(c).c_str());
   }
-  const double cpu_s = to_run / kParticleStepsPerThreadSecond;
   const int parallel = std::max(1, std::min(jobs, n_run));
   std::printf("to run: %d of %zu cases, %.3g grain-steps (of %.3g in all; steps = (settle_max_s + duration_s) / dt, an upper "
               "bound)\n",
               n_run, plan.cases.size(), to_run, total);
-  std::printf("estimated: %.0f CPU-s at %.2g grain-steps/s per thread (docs/performance.md, 1 thread, native build); "
-              "about %s wall with %d job(s) x %d thread(s)\n",
-              cpu_s, kParticleStepsPerThreadSecond, Duration(cpu_s / (parallel * std::max(1, threads))).c_str(), parallel, threads);
+  if (n_run == 0) return;
+  const DryRunRate rate = EstimateDryRunRate(plan, cached, cache);
+  if (!(rate.grain_steps_per_cpu_s > 0)) {
+    std::printf("estimated: no time estimate (no finished case to learn from and no hopper case to measure)\n");
+    return;
+  }
+  const double cpu_s = to_run / rate.grain_steps_per_cpu_s;
+  std::printf("estimated: %.0f CPU-s at %.2g grain-steps per CPU-s (%s); about %s wall with %d job(s) x %d thread(s)\n", cpu_s,
+              rate.grain_steps_per_cpu_s, rate.source.c_str(), Duration(cpu_s / (parallel * std::max(1, threads))).c_str(),
+              parallel, threads);
 }
 
 void EmitSlurm(const sweep::SweepPlan& plan, const std::vector<bool>& cached, const std::string& out, const std::string& cache,
@@ -207,7 +252,7 @@ void RunSweep(const SweepOptions& o, AppContext& context) {
     if (!cached[c.index]) to_run.push_back(c.index);
   }
   const int n_cached = static_cast<int>(plan.cases.size() - to_run.size());
-  if (o.dry_run) return DryRun(plan, cached, run.jobs, run.threads);
+  if (o.dry_run) return DryRun(plan, cached, cache, run.jobs, run.threads);
   if (o.emit == "slurm") return EmitSlurm(plan, cached, out, cache, default_cache, run.threads);
   if (o.collect) {
     context.exit_status = Tables(plan, out, cache, n_cached, 0);

@@ -154,9 +154,28 @@ TEST_F(SweepCli, SecondRunTakesEverythingFromTheCache) {
   EXPECT_NE(dry.out.find("to run: 0 of 4 cases"), std::string::npos) << dry.out;
 }
 
+TEST_F(SweepCli, DryRunOnAnEmptyCacheTimesTheLargestCaseHere) {
+  const test::CommandResult dry = test::RunHopper("sweep " + Dir("cli.toml") + " --out " + Dir("dry") + " --dry-run");
+  ASSERT_EQ(dry.status, 0) << dry.err;
+  EXPECT_NE(dry.out.find("to run: 4 of 4 cases"), std::string::npos) << dry.out;
+  // The largest of the four is the widest hopper, the last case.
+  EXPECT_NE(dry.out.find("measured now: 300 steps of case 3"), std::string::npos) << dry.out;
+  const std::size_t at = dry.out.find("estimated: ");
+  ASSERT_NE(at, std::string::npos) << dry.out;
+  EXPECT_GT(std::stod(dry.out.substr(at + 11)), 0.0) << dry.out;
+  EXPECT_FALSE(fs::exists(Dir("dry") + "/cases")) << "a dry run runs no case";
+}
+
 TEST_F(SweepCli, ChangedKeyRunsOnlyTheChangedCase) {
   Write(Dir("changed.toml"), SweepText("1, 3.5, 7.5, 12"));
   const auto before = Starts(Ref() + "/cases");
+  // The dry run learns the time per grain-step from the three finished cases it shares.
+  const test::CommandResult dry =
+      test::RunHopper("sweep " + Dir("changed.toml") + " --out " + Dir("changed") + " --cache " + Ref() + "/cases --dry-run");
+  ASSERT_EQ(dry.status, 0) << dry.err;
+  EXPECT_NE(dry.out.find("to run: 1 of 4 cases"), std::string::npos) << dry.out;
+  EXPECT_NE(dry.out.find("median of the 3 finished case(s) in the cache"), std::string::npos) << dry.out;
+  EXPECT_EQ(Starts(Ref() + "/cases"), before) << "the dry run started a case";
   const test::CommandResult r =
       test::RunHopper("sweep " + Dir("changed.toml") + " --out " + Dir("changed") + " --cache " + Ref() + "/cases");
   ASSERT_EQ(r.status, 0) << r.err;
