@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
 #include "core/output.hpp"
@@ -85,22 +86,6 @@ struct RateOptions {
   }
 };
 
-char DelimiterFromWord(const std::string& w) {
-  if (w.empty() || w == "auto") return 0;
-  if (w == "," || w == "comma") return ',';
-  if (w == ";" || w == "semicolon") return ';';
-  if (w == "tab" || w == "\t") return '\t';
-  if (w == "space" || w == " ") return ' ';
-  throw InputError(fmt::format("--delimiter \"{}\" is not one of: auto, comma, semicolon, tab, space", w));
-}
-
-char DecimalFromWord(const std::string& w) {
-  if (w.empty() || w == "auto") return 0;
-  if (w == "." || w == "point") return '.';
-  if (w == "," || w == "comma") return ',';
-  throw InputError(fmt::format("--decimal \"{}\" is not one of: auto, point, comma", w));
-}
-
 std::pair<double, double> ParseWindow(const std::string& text) {
   const std::size_t colon = text.find(':');
   double a = 0, b = 0;
@@ -159,8 +144,8 @@ void Run(const RateOptions& o, AppContext& context) {
   read.has_header = !o.no_header;
   read.time_column = o.time_col;
   read.mass_column = o.mass_col;
-  read.delimiter = DelimiterFromWord(o.delimiter);
-  read.decimal = DecimalFromWord(o.decimal);
+  read.delimiter = CsvDelimiterFromWord(o.delimiter, "--delimiter");
+  read.decimal = CsvDecimalFromWord(o.decimal, "--decimal");
   read.time_unit = o.time_unit;
   read.mass_unit = o.mass_unit;
   read.gravity_m_s2 = o.gravity_m_s2;

@@ -3,6 +3,7 @@
 add_library(hopperflow_core
   src/block_error.cpp
   src/config.cpp
+  src/csv_read.cpp
   src/flow_result.cpp
   src/h5.cpp
   src/hash.cpp

@@ -4,7 +4,6 @@ add_library(hopperflow_fit STATIC
   src/fit_law.cpp
   src/fit_report.cpp
   src/gsl_fit.cpp
-  src/csv_table.cpp
   src/calibration.cpp
   src/calibration_surrogate.cpp
   src/calibration_posterior.cpp

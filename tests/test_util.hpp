@@ -1,5 +1,6 @@
 // Helpers shared by the test suites: the seed, paths to the source tree and a scratch
-// directory, a log capture, and running the hopper binary.
+// directory, a log capture, running the hopper binary, the message of an InputError, the bits
+// of doubles for exact comparisons, and whether the build has AddressSanitizer.
 #pragma once
 
 #include <sys/wait.h>
@@ -7,10 +8,13 @@
 
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
+#include "core/error.hpp"
 #include "core/log.hpp"
 
 namespace hopper::test {
@@ -105,6 +109,40 @@ inline CommandResult RunHopper(const std::string& args) { return RunCommand(Hopp
 // messages stay those of `text`).
 inline std::string WithHopperKind(const std::string& text) {
   return text.find("[scene]") == std::string::npos ? text + "\n[scene]\nkind = \"hopper\"\n" : text;
+}
+
+// The message of the InputError that `f` throws, or "(no error)".
+inline std::string InputErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+// The bits of a double, so that a comparison is exact (and -0 differs from +0, NaN equals itself).
+inline std::uint64_t DoubleBits(double v) {
+  std::uint64_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b;
+}
+inline void AppendBits(std::vector<std::uint64_t>* out, const std::vector<double>& v) {
+  for (double x : v) out->push_back(DoubleBits(x));
+}
+
+// True in a build with AddressSanitizer (scripts/test's check stage), where the long statistical
+// tests (many repeated calibrations or logs) take ~10 times longer: they run fewer repetitions
+// there, or are skipped, and the Release build runs them in full.
+inline bool UnderAddressSanitizer() {
+#if defined(__SANITIZE_ADDRESS__)
+  return true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  return true;
+#endif
+#endif
+  return false;
 }
 
 }  // namespace hopper::test

@@ -4,3 +4,4 @@ hopper_add_test(core_output_test SOURCES output_test.cpp LIBS hopperflow::core L
 hopper_add_test(core_hash_test SOURCES hash_test.cpp LIBS hopperflow::core LABELS unit)
 hopper_add_test(core_block_error_test SOURCES block_error_test.cpp LIBS hopperflow::core LABELS unit)
 hopper_add_test(core_crossing_line_test SOURCES crossing_line_test.cpp LIBS hopperflow::core LABELS unit)
+hopper_add_test(core_csv_read_test SOURCES csv_read_test.cpp LIBS hopperflow::core LABELS unit)

@@ -14,15 +14,6 @@
 namespace hopper {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 TEST(Config, ReadsValuesAndDefaults) {
   ConfigFile file = ConfigFile::FromString("[geometry]\noutlet_mm = 18\nwidth_mm = 78.5\nname = \"paper\"\n", "s.toml");
   ConfigTable g = file.Root().Table("geometry");
@@ -37,7 +28,7 @@ TEST(Config, UnknownKeyNamesFileLineAndValidKeys) {
   ConfigFile file = ConfigFile::FromString("[geometry]\noutlet_mm = 18\noutlet_mn = 20\n", "s.toml");
   ConfigTable g = file.Root().Table("geometry");
   g.Double("outlet_mm", 18.0);
-  const std::string msg = ErrorOf([&] { file.RejectUnknownKeys(); });
+  const std::string msg = test::InputErrorOf([&] { file.RejectUnknownKeys(); });
   EXPECT_NE(msg.find("s.toml:3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("geometry.outlet_mn"), std::string::npos) << msg;
   EXPECT_NE(msg.find("outlet_mm"), std::string::npos) << msg;  // lists the valid keys
@@ -46,14 +37,14 @@ TEST(Config, UnknownKeyNamesFileLineAndValidKeys) {
 TEST(Config, UnknownTableIsRejected) {
   ConfigFile file = ConfigFile::FromString("[geometry]\noutlet_mm = 18\n[geometri]\nx = 1\n", "s.toml");
   file.Root().Table("geometry").Double("outlet_mm", 1.0);
-  const std::string msg = ErrorOf([&] { file.RejectUnknownKeys(); });
+  const std::string msg = test::InputErrorOf([&] { file.RejectUnknownKeys(); });
   EXPECT_NE(msg.find("s.toml:3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("geometri"), std::string::npos) << msg;
 }
 
 TEST(Config, WrongTypeNamesKeyValueAndExpectation) {
   ConfigFile file = ConfigFile::FromString("[geometry]\n\noutlet_mm = \"18\"\n", "s.toml");
-  const std::string msg = ErrorOf([&] { file.Root().Table("geometry").Double("outlet_mm", 1.0); });
+  const std::string msg = test::InputErrorOf([&] { file.Root().Table("geometry").Double("outlet_mm", 1.0); });
   EXPECT_NE(msg.find("s.toml:3"), std::string::npos) << msg;
   EXPECT_NE(msg.find("geometry.outlet_mm = \"18\""), std::string::npos) << msg;
   EXPECT_NE(msg.find("expected a number"), std::string::npos) << msg;
@@ -63,18 +54,18 @@ TEST(Config, OutOfRangeValueStatesTheRule) {
   ConfigFile file = ConfigFile::FromString("[contact]\nrestitution = 1.3\n", "s.toml");
   ConfigTable c = file.Root().Table("contact");
   const double e = c.Double("restitution", 0.9);
-  const std::string msg = ErrorOf([&] { c.Check("restitution", e > 0 && e <= 1, "0 < e <= 1"); });
+  const std::string msg = test::InputErrorOf([&] { c.Check("restitution", e > 0 && e <= 1, "0 < e <= 1"); });
   EXPECT_EQ(msg, "s.toml:2: contact.restitution = 1.3 violates 0 < e <= 1");
 }
 
 TEST(Config, BrokenTomlGivesLineAndColumn) {
-  const std::string msg = ErrorOf([] { ConfigFile::FromString("[geometry]\noutlet_mm = = 3\n", "s.toml"); });
+  const std::string msg = test::InputErrorOf([] { ConfigFile::FromString("[geometry]\noutlet_mm = = 3\n", "s.toml"); });
   EXPECT_NE(msg.find("s.toml:2:"), std::string::npos) << msg;
   EXPECT_NE(msg.find("invalid TOML"), std::string::npos) << msg;
 }
 
 TEST(Config, MissingFileIsNamed) {
-  const std::string msg = ErrorOf([] { ConfigFile::Load("/nonexistent/scene.toml"); });
+  const std::string msg = test::InputErrorOf([] { ConfigFile::Load("/nonexistent/scene.toml"); });
   EXPECT_NE(msg.find("/nonexistent/scene.toml"), std::string::npos) << msg;
   EXPECT_NE(msg.find("cannot open"), std::string::npos) << msg;
 }
@@ -90,7 +81,7 @@ TEST(Config, LoadKeepsTheTextForProvenance) {
 
 TEST(Config, ChoiceListsValidSpellings) {
   ConfigFile file = ConfigFile::FromString("model = \"herts\"\n", "s.toml");
-  const std::string msg = ErrorOf([&] { file.Root().Choice("model", "hertz", {"hertz", "hooke"}); });
+  const std::string msg = test::InputErrorOf([&] { file.Root().Choice("model", "hertz", {"hertz", "hooke"}); });
   EXPECT_NE(msg.find("hertz, hooke"), std::string::npos) << msg;
   EXPECT_NE(msg.find("s.toml:1"), std::string::npos) << msg;
 }
@@ -106,7 +97,7 @@ TEST(Config, DoubleOrWordAcceptsAuto) {
 TEST(Config, ArrayOfTablesKeysAreChecked) {
   ConfigFile file = ConfigFile::FromString("[[grain]]\nx_mm = 1\n[[grain]]\nx_mm = 2\ny_mn = 3\n", "s.toml");
   for (const ConfigTable& g : file.Root().TableArray("grain")) g.Double("x_mm");
-  const std::string msg = ErrorOf([&] { file.RejectUnknownKeys(); });
+  const std::string msg = test::InputErrorOf([&] { file.RejectUnknownKeys(); });
   EXPECT_NE(msg.find("s.toml:5"), std::string::npos) << msg;
   EXPECT_NE(msg.find("y_mn"), std::string::npos) << msg;
 }

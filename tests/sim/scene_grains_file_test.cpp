@@ -153,6 +153,34 @@ std::string ErrorOf(const std::string& dir_path, const std::string& file, const 
   return "(no error)";
 }
 
+// The grains CSV is read by the project's CSV reader (core/csv_read.hpp): every bad file names
+// the file, the line, the column and the value.
+TEST(SceneGrainsFile, BadCsvFilesNameFileLineColumnAndValue) {
+  test::ScratchDir dir("scene_grains_file_bad_csv");
+  const std::string d = dir.path().string();
+  const auto error_of = [&](const std::string& text) {
+    WriteText(dir / "g.csv", text);
+    return ErrorOf(d, "g.csv");
+  };
+  EXPECT_NE(error_of("# grains\nx_mm,y_mm\n0,0\n1,2,3\n").find("g.csv:4: 3 cells, expected 2 as in the header (x_mm, y_mm)"),
+            std::string::npos);
+  EXPECT_NE(error_of("x_mm,y_mm,z_mm\n0,0,0\n").find("g.csv:1: unknown column \"z_mm\"; expected x_mm, y_mm"), std::string::npos);
+  EXPECT_NE(error_of("\n# grains\nx_mm,diameter_mm\n0,2\n").find("g.csv:3: columns x_mm and y_mm are required"), std::string::npos);
+  EXPECT_NE(error_of("x_mm,y_mm,diameter_mm\n0,0,2\n3,0,-1\n").find("g.csv:3: column \"diameter_mm\": -1 violates diameter_mm > 0"),
+            std::string::npos);
+  EXPECT_NE(error_of("x_mm,y_mm\n0,\"1,5\"\n").find("g.csv:2: column \"y_mm\": \"1,5\" is not a finite number (decimal point is '.')"),
+            std::string::npos);
+  EXPECT_NE(error_of("x_mm,y_mm\n0,\"1\n").find("g.csv:2: unterminated double quote"), std::string::npos);
+  EXPECT_NE(error_of("# only comments\n").find("g.csv: no header row"), std::string::npos);
+  EXPECT_NE(ErrorOf(d, "absent.csv").find("absent.csv: cannot open grains file"), std::string::npos);
+  // Comments, blank lines, CRLF line ends, blanks and quotes around cells are read.
+  EXPECT_EQ(error_of("# grains\r\n\r\n \"x_mm\" , y_mm\r\n0, 0\r\n# between\r\n3.5,\"1\"\r\n"), "(no error)");
+  const Scene scene = LoadScene(dir / "s.toml");
+  ASSERT_EQ(scene.explicit_grains.size(), 2u);
+  EXPECT_EQ(scene.explicit_grains[1].x_m, MmToM(3.5));
+  EXPECT_EQ(scene.explicit_grains[1].y_m, MmToM(1.0));
+}
+
 TEST(SceneGrainsFile, BadHdf5FilesNameFileDatasetAndValue) {
   test::ScratchDir dir("scene_grains_file_bad");
   const std::string d = dir.path().string();

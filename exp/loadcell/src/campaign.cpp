@@ -20,6 +20,7 @@
 
 #include "core/campaign_columns.hpp"
 #include "core/config.hpp"
+#include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
 #include "core/log.hpp"
@@ -31,33 +32,10 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (the source study's)
 
-std::string Trimmed(const std::string& s) {
-  std::size_t a = 0, b = s.size();
-  while (a < b && (s[a] == ' ' || s[a] == '\t' || s[a] == '\r')) ++a;
-  while (b > a && (s[b - 1] == ' ' || s[b - 1] == '\t' || s[b - 1] == '\r')) --b;
-  return s.substr(a, b - a);
-}
-
 std::string ResolvePath(const std::string& manifest_path, const std::string& file) {
   std::filesystem::path p(file);
   if (p.is_absolute()) return p.string();
   return (std::filesystem::path(manifest_path).parent_path() / p).lexically_normal().string();
-}
-
-char ParseDelimiterWord(const std::string& word, const std::string& where) {
-  if (word == "," || word == "comma") return ',';
-  if (word == ";" || word == "semicolon") return ';';
-  if (word == "\t" || word == "tab") return '\t';
-  if (word == " " || word == "space" || word == "blank") return ' ';
-  if (word == "auto" || word.empty()) return 0;
-  throw InputError(fmt::format("{}: delimiter = \"{}\" is not one of: auto, comma, semicolon, tab, space", where, word));
-}
-
-char ParseDecimalWord(const std::string& word, const std::string& where) {
-  if (word == "." || word == "point") return '.';
-  if (word == "," || word == "comma") return ',';
-  if (word == "auto" || word.empty()) return 0;
-  throw InputError(fmt::format("{}: decimal = \"{}\" is not one of: auto, point ('.'), comma (',')", where, word));
 }
 
 // One manifest entry (a TOML [[run]] table with its [defaults], or a CSV row) as the two forms
@@ -129,8 +107,8 @@ Manifest ReadTomlManifest(const std::string& path, const ReadOptions& base) {
   m.read.has_header = read.Bool("has_header", m.read.has_header);
   m.read.time_column = read.String("time_column", m.read.time_column);
   m.read.mass_column = read.String("mass_column", m.read.mass_column);
-  if (read.Has("delimiter")) m.read.delimiter = ParseDelimiterWord(read.String("delimiter"), read.Where("delimiter"));
-  if (read.Has("decimal")) m.read.decimal = ParseDecimalWord(read.String("decimal"), read.Where("decimal"));
+  if (read.Has("delimiter")) m.read.delimiter = CsvDelimiterFromWord(read.String("delimiter"), read.Where("delimiter") + ": delimiter");
+  if (read.Has("decimal")) m.read.decimal = CsvDecimalFromWord(read.String("decimal"), read.Where("decimal") + ": decimal");
   m.read.time_unit = read.String("time_unit", m.read.time_unit);
   m.read.mass_unit = read.String("mass_unit", m.read.mass_unit);
   m.read.gravity_m_s2 = read.Double("gravity_m_s2", m.read.gravity_m_s2);
@@ -198,19 +176,11 @@ Manifest ReadCsvManifest(const std::string& path, const ReadOptions& base) {
   const std::set<std::string> known = {"file", "outlet_mm", "baffle_mm", "width_mm", "repeat", "grain_diameter_mm",
                                        "grain_density_kg_m3", "grain_mass_g", "window_start_s", "window_end_s",
                                        "time_unit", "mass_unit"};
-  auto split = [](const std::string& l) {
-    std::vector<std::string> f;
-    std::string cell;
-    std::istringstream s(l);
-    while (std::getline(s, cell, ',')) f.push_back(Trimmed(cell));
-    if (!l.empty() && l.back() == ',') f.push_back("");
-    return f;
-  };
   while (std::getline(lines, line)) {
     ++line_number;
-    const std::string t = Trimmed(line);
+    const std::string_view t = TrimBlanks(line);
     if (t.empty() || t[0] == '#') continue;
-    std::vector<std::string> f = split(t);
+    std::vector<std::string> f = SplitCsvLine(t, fmt::format("{}:{}", path, line_number));
     if (header.empty()) {
       header = f;
       for (const std::string& h : header)

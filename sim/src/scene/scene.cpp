@@ -10,9 +10,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
+#include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
 #include "core/units.hpp"
@@ -49,62 +48,29 @@ void ResolveTimeStep(Scene* scene) {
 
 namespace {
 
-// Splits one CSV line at commas (no quoting: grain tables are plain numbers).
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::string cell;
-  std::istringstream ss(line);
-  while (std::getline(ss, cell, ',')) {
-    const auto b = cell.find_first_not_of(" \t\r");
-    const auto e = cell.find_last_not_of(" \t\r");
-    cells.push_back(b == std::string::npos ? "" : cell.substr(b, e - b + 1));
-  }
-  return cells;
-}
-
-// Reads explicit grains from CSV with header x_mm,y_mm[,vx_m_s,vy_m_s,omega_rad_s],diameter_mm.
+// Reads explicit grains from CSV with header x_mm,y_mm[,vx_m_s,vy_m_s,omega_rad_s],diameter_mm
+// (the project's CSV reader, core/csv_read.hpp: '#' comments, quoted cells, file:line errors).
 std::vector<ExplicitGrain> ReadGrainsCsv(const std::string& path, double default_diameter_m) {
-  std::ifstream in(path);
-  if (!in) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
-  std::string line;
-  int line_no = 0;
-  std::vector<std::string> header;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#') continue;
-    header = SplitCsv(line);
-    break;
-  }
-  if (header.empty()) throw InputError(fmt::format("{}: no header line found (expected x_mm,y_mm,...)", path));
+  if (!std::filesystem::exists(path)) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
+  const CsvInput table = ReadCsvInput(path);
   const std::vector<std::string> known = {"x_mm", "y_mm", "vx_m_s", "vy_m_s", "omega_rad_s", "diameter_mm"};
   std::vector<int> column(known.size(), -1);
-  for (std::size_t c = 0; c < header.size(); ++c) {
-    bool found = false;
-    for (std::size_t k = 0; k < known.size(); ++k)
-      if (header[c] == known[k]) column[k] = static_cast<int>(c), found = true;
-    if (!found)
+  for (std::size_t c = 0; c < table.columns.size(); ++c) {
+    const auto k = std::find(known.begin(), known.end(), table.columns[c]);
+    if (k == known.end())
       throw InputError(fmt::format("{}:{}: unknown column \"{}\"; expected x_mm, y_mm, vx_m_s, vy_m_s, omega_rad_s, diameter_mm",
-                                   path, line_no, header[c]));
+                                   path, table.header_line, table.columns[c]));
+    column[k - known.begin()] = static_cast<int>(c);
   }
-  if (column[0] < 0 || column[1] < 0) throw InputError(fmt::format("{}:{}: columns x_mm and y_mm are required", path, line_no));
+  if (column[0] < 0 || column[1] < 0)
+    throw InputError(fmt::format("{}:{}: columns x_mm and y_mm are required", path, table.header_line));
   std::vector<ExplicitGrain> grains;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::vector<std::string> cells = SplitCsv(line);
-    if (cells.size() != header.size())
-      throw InputError(fmt::format("{}:{}: {} cells, expected {} (as in the header)", path, line_no, cells.size(), header.size()));
+  for (int row = 0; row < static_cast<int>(table.rows.size()); ++row) {
     double v[6] = {0, 0, 0, 0, 0, default_diameter_m * 1e3};
-    for (std::size_t k = 0; k < known.size(); ++k) {
-      if (column[k] < 0) continue;
-      const std::string& text = cells[column[k]];
-      char* end = nullptr;
-      v[k] = std::strtod(text.c_str(), &end);
-      if (text.empty() || *end != '\0' || !std::isfinite(v[k]))
-        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", path, line_no, known[k], text));
-    }
+    for (std::size_t k = 0; k < known.size(); ++k)
+      if (column[k] >= 0) v[k] = table.Number(row, column[k]);
     if (!(v[5] > 0))
-      throw InputError(fmt::format("{}:{}: column \"diameter_mm\": {} violates diameter_mm > 0", path, line_no, v[5]));
+      throw InputError(fmt::format("{}:{}: column \"diameter_mm\": {} violates diameter_mm > 0", path, table.lines[row], v[5]));
     grains.push_back({MmToM(v[0]), MmToM(v[1]), v[2], v[3], v[4], MmToM(v[5])});
   }
   return grains;

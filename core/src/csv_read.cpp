@@ -1,30 +1,30 @@
-// CSV reading for `hopper fit` (see fit/csv_table.hpp for the format and the error texts).
-#include "fit/csv_table.hpp"
+// The CSV reader, its splitter and the delimiter/decimal words (format and error texts in
+// core/csv_read.hpp).
+#include "core/csv_read.hpp"
 
 #include <fmt/format.h>
 
 #include <cerrno>
 #include <cmath>
-#include <cstring>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
 #include "core/error.hpp"
 
-namespace hopper::fit {
-
+namespace hopper {
 namespace {
 
-std::string Trim(const std::string& s) {
-  const auto begin = s.find_first_not_of(" \t\r\n");
-  if (begin == std::string::npos) return "";
-  const auto end = s.find_last_not_of(" \t\r\n");
-  return s.substr(begin, end - begin + 1);
+std::string JoinCsvColumnNames(const std::vector<std::string>& columns) {
+  std::string s;
+  for (const auto& c : columns) s += (s.empty() ? "" : ", ") + c;
+  return s;
 }
 
-// Splits one line at commas outside double quotes; "" inside quotes is a literal quote.
-std::vector<std::string> SplitCsvLine(const std::string& line, const std::string& name, int line_number) {
+}  // namespace
+
+std::vector<std::string> SplitCsvLine(std::string_view line, std::string_view where, char delimiter) {
   std::vector<std::string> cells;
   std::string cell;
   bool quoted = false;
@@ -41,28 +41,20 @@ std::vector<std::string> SplitCsvLine(const std::string& line, const std::string
       }
     } else if (c == '"') {
       quoted = true;
-    } else if (c == ',') {
-      cells.push_back(Trim(cell));
+    } else if (c == delimiter) {
+      cells.emplace_back(TrimBlanks(cell));
       cell.clear();
     } else {
       cell += c;
     }
   }
-  if (quoted) throw InputError(fmt::format("{}:{}: unterminated double quote", name, line_number));
-  cells.push_back(Trim(cell));
+  if (quoted) throw InputError(fmt::format("{}: unterminated double quote", where));
+  cells.emplace_back(TrimBlanks(cell));
   return cells;
 }
 
-std::string JoinColumns(const std::vector<std::string>& columns) {
-  std::string s;
-  for (const auto& c : columns) s += (s.empty() ? "" : ", ") + c;
-  return s;
-}
-
-}  // namespace
-
-CsvTable ParseCsvTable(const std::string& text, const std::string& name) {
-  CsvTable table;
+CsvInput ParseCsvInput(const std::string& text, const std::string& name) {
+  CsvInput table;
   table.path = name;
   std::istringstream in(text);
   std::string line;
@@ -70,13 +62,13 @@ CsvTable ParseCsvTable(const std::string& text, const std::string& name) {
   bool have_header = false;
   while (std::getline(in, line)) {
     ++line_number;
-    const std::string trimmed = Trim(line);
+    const std::string_view trimmed = TrimBlanks(line);
     if (trimmed.empty()) continue;
     if (trimmed[0] == '#') {
-      if (!have_header) table.comments.push_back(Trim(trimmed.substr(1)));
+      if (!have_header) table.comments.emplace_back(TrimBlanks(trimmed.substr(1)));
       continue;
     }
-    std::vector<std::string> cells = SplitCsvLine(trimmed, name, line_number);
+    std::vector<std::string> cells = SplitCsvLine(trimmed, fmt::format("{}:{}", name, line_number));
     if (!have_header) {
       table.columns = std::move(cells);
       for (std::size_t i = 0; i < table.columns.size(); ++i) {
@@ -84,12 +76,13 @@ CsvTable ParseCsvTable(const std::string& text, const std::string& name) {
           throw InputError(fmt::format("{}:{}: header cell {} is empty (expected a column name)", name, line_number,
                                        i + 1));
       }
+      table.header_line = line_number;
       have_header = true;
       continue;
     }
     if (cells.size() != table.columns.size())
       throw InputError(fmt::format("{}:{}: {} cells, expected {} as in the header ({})", name, line_number,
-                                   cells.size(), table.columns.size(), JoinColumns(table.columns)));
+                                   cells.size(), table.columns.size(), JoinCsvColumnNames(table.columns)));
     table.rows.push_back(std::move(cells));
     table.lines.push_back(line_number);
   }
@@ -97,33 +90,33 @@ CsvTable ParseCsvTable(const std::string& text, const std::string& name) {
   return table;
 }
 
-CsvTable ReadCsvTable(const std::string& path) {
+CsvInput ReadCsvInput(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(fmt::format("{}: cannot open for reading ({})", path, std::strerror(errno)));
   std::ostringstream text;
   text << in.rdbuf();
   if (in.bad()) throw InputError(fmt::format("{}: read error", path));
-  return ParseCsvTable(text.str(), path);
+  return ParseCsvInput(text.str(), path);
 }
 
-bool CsvTable::HasColumn(const std::string& name) const {
+bool CsvInput::HasColumn(const std::string& name) const {
   for (const auto& c : columns)
     if (c == name) return true;
   return false;
 }
 
-int CsvTable::Column(const std::string& name) const {
+int CsvInput::Column(const std::string& name) const {
   for (std::size_t i = 0; i < columns.size(); ++i)
     if (columns[i] == name) return static_cast<int>(i);
-  throw InputError(fmt::format("{}: no column \"{}\" (columns are: {})", path, name, JoinColumns(columns)));
+  throw InputError(fmt::format("{}: no column \"{}\" (columns are: {})", path, name, JoinCsvColumnNames(columns)));
 }
 
-bool CsvTable::IsEmpty(int row, int column) const {
+bool CsvInput::IsEmpty(int row, int column) const {
   const std::string& s = rows.at(row).at(column);
   return s.empty() || s == "nan" || s == "NaN" || s == "NA";
 }
 
-double CsvTable::Number(int row, int column) const {
+double CsvInput::Number(int row, int column) const {
   const std::string& s = rows.at(row).at(column);
   char* end = nullptr;
   errno = 0;
@@ -136,4 +129,28 @@ double CsvTable::Number(int row, int column) const {
   return value;
 }
 
-}  // namespace hopper::fit
+char CsvDelimiterFromWord(const std::string& word, const std::string& where) {
+  if (word == "auto" || word.empty()) return 0;
+  if (word == "," || word == "comma") return ',';
+  if (word == ";" || word == "semicolon") return ';';
+  if (word == "\t" || word == "tab") return '\t';
+  if (word == " " || word == "space" || word == "blank") return ' ';
+  throw InputError(fmt::format("{} = \"{}\" is not one of: auto, comma, semicolon, tab, space", where, word));
+}
+
+char CsvDecimalFromWord(const std::string& word, const std::string& where) {
+  if (word == "auto" || word.empty()) return 0;
+  if (word == "." || word == "point") return '.';
+  if (word == "," || word == "comma") return ',';
+  throw InputError(fmt::format("{} = \"{}\" is not one of: auto, point ('.'), comma (',')", where, word));
+}
+
+std::string CsvDelimiterName(char delimiter) {
+  switch (delimiter) {
+    case '\t': return "tab";
+    case ' ': return "blanks";
+    default: return std::string("'") + delimiter + "'";
+  }
+}
+
+}  // namespace hopper
