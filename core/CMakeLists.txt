@@ -6,6 +6,7 @@ add_library(hopperflow_core
   src/csv_read.cpp
   src/flow_result.cpp
   src/h5.cpp
+  src/h5md.cpp
   src/hash.cpp
   src/log.cpp
   src/machine.cpp

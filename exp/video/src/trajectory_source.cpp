@@ -10,12 +10,10 @@
 #include <cmath>
 
 #include "core/error.hpp"
+#include "core/h5md.hpp"
 
 namespace hopper::video {
 namespace {
-
-constexpr const char* kPosition = "/particles/all/position/value";
-constexpr const char* kVelocity = "/particles/all/velocity/value";
 
 // Shape of a dataset (InputError naming file and dataset if it cannot be opened).
 std::vector<hsize_t> Shape(const H5File& file, const std::string& dataset) {
@@ -33,33 +31,41 @@ std::vector<hsize_t> Shape(const H5File& file, const std::string& dataset) {
 }  // namespace
 
 TrajectorySource::TrajectorySource(const std::string& path) : file_(H5File::OpenRead(path)) {
-  if (!H5Exists(file_.id(), "/h5md"))
-    throw InputError(fmt::format("{}: not an H5MD trajectory (no /h5md group; expected the output of hopper sim)", path));
-  for (const char* name : {kPosition, "/particles/all/position/time", "/particles/all/radius"})
-    if (!H5Exists(file_.id(), name)) throw InputError(fmt::format("{}: H5MD dataset {} is missing", path, name));
-  const std::vector<hsize_t> shape = Shape(file_, kPosition);
+  const hid_t f = file_.id();
+  if (!H5Exists(f, h5md::kRoot))
+    throw InputError(fmt::format("{}: not an H5MD trajectory (no {} group; expected the output of hopper sim)", path, h5md::kRoot));
+  for (const char* name : {h5md::kPositionValue, h5md::kPositionTime, h5md::kRadius})
+    if (!H5Exists(f, name)) throw InputError(fmt::format("{}: H5MD dataset {} is missing", path, name));
+  h5md::CheckUnit(f, path, h5md::kPositionValue, h5md::kLengthUnits);
+  h5md::CheckUnit(f, path, h5md::kPositionTime, h5md::kTimeUnits);
+  h5md::CheckUnit(f, path, h5md::kRadius, h5md::kLengthUnits);
+  const std::vector<hsize_t> shape = Shape(file_, h5md::kPositionValue);
   if (shape.size() != 3 || (shape[2] != 2 && shape[2] != 3))
-    throw InputError(fmt::format("{}: {} has shape ({}); expected (frames, grains, 2 or 3)", path, kPosition, fmt::join(shape, ", ")));
+    throw InputError(fmt::format("{}: {} has shape ({}); expected (frames, grains, 2 or 3)", path, h5md::kPositionValue, fmt::join(shape, ", ")));
   components_ = shape[2];
-  time_s_ = H5ReadDoubles(file_.id(), "/particles/all/position/time");
-  radius_m_ = H5ReadDoubles(file_.id(), "/particles/all/radius");
+  time_s_ = H5ReadDoubles(f, h5md::kPositionTime);
+  radius_m_ = H5ReadDoubles(f, h5md::kRadius);
   if (time_s_.size() != shape[0])
-    throw InputError(fmt::format("{}: /particles/all/position/time has {} values but {} has {} frames", path, time_s_.size(), kPosition,
+    throw InputError(fmt::format("{}: {} has {} values but {} has {} frames", path, h5md::kPositionTime, time_s_.size(), h5md::kPositionValue,
                                  shape[0]));
   if (radius_m_.size() != shape[1])
-    throw InputError(fmt::format("{}: /particles/all/radius has {} values but {} has {} grains", path, radius_m_.size(), kPosition,
+    throw InputError(fmt::format("{}: {} has {} values but {} has {} grains", path, h5md::kRadius, radius_m_.size(), h5md::kPositionValue,
                                  shape[1]));
-  if (shape[0] == 0) throw InputError(fmt::format("{}: {} holds no frame", path, kPosition));
+  if (shape[0] == 0) throw InputError(fmt::format("{}: {} holds no frame", path, h5md::kPositionValue));
   for (std::size_t i = 0; i < radius_m_.size(); ++i)
     if (!(radius_m_[i] > 0.0 && std::isfinite(radius_m_[i])))
-      throw InputError(fmt::format("{}: /particles/all/radius[{}] = {} m violates radius > 0", path, i, radius_m_[i]));
+      throw InputError(fmt::format("{}: {}[{}] = {} m violates radius > 0", path, h5md::kRadius, i, radius_m_[i]));
   for (std::size_t k = 1; k < time_s_.size(); ++k)
     if (!(time_s_[k] > time_s_[k - 1]))
-      throw InputError(fmt::format("{}: /particles/all/position/time[{}] = {} s is not after [{}] = {} s", path, k, time_s_[k], k - 1,
+      throw InputError(fmt::format("{}: {}[{}] = {} s is not after [{}] = {} s", path, h5md::kPositionTime, k, time_s_[k], k - 1,
                                    time_s_[k - 1]));
-  if (H5Exists(file_.id(), "/particles/all/box/edges")) box_m_ = H5ReadDoubles(file_.id(), "/particles/all/box/edges");
-  if (H5Exists(file_.id(), kVelocity)) {
-    const std::vector<hsize_t> v = Shape(file_, kVelocity);
+  if (H5Exists(f, h5md::kBoxEdges)) {
+    h5md::CheckUnit(f, path, h5md::kBoxEdges, h5md::kLengthUnits);
+    box_m_ = H5ReadDoubles(f, h5md::kBoxEdges);
+  }
+  if (H5Exists(f, h5md::kVelocityValue)) {
+    h5md::CheckUnit(f, path, h5md::kVelocityValue, h5md::kVelocityUnits);
+    const std::vector<hsize_t> v = Shape(file_, h5md::kVelocityValue);
     has_velocity_ = v.size() == 3 && v[0] == shape[0] && v[1] == shape[1] && v[2] == shape[2];
   }
 }
@@ -99,9 +105,9 @@ TrajectoryFrame TrajectorySource::Read(std::int64_t k) const {
   TrajectoryFrame f;
   f.index = k;
   f.time_s = time_s_[k];
-  ReadSlab(kPosition, k, &f.x_m, &f.y_m);
+  ReadSlab(h5md::kPositionValue, k, &f.x_m, &f.y_m);
   if (has_velocity_) {
-    ReadSlab(kVelocity, k, &f.vx_m_s, &f.vy_m_s);
+    ReadSlab(h5md::kVelocityValue, k, &f.vx_m_s, &f.vy_m_s);
   } else {
     f.vx_m_s.assign(grains(), 0.0);
     f.vy_m_s.assign(grains(), 0.0);

@@ -1,4 +1,5 @@
-// H5MD trajectory writer and its XDMF side file; layout in sim/include/sim/scene/h5md_writer.hpp.
+// H5MD trajectory writer and its XDMF side file; layout in sim/include/sim/scene/h5md_writer.hpp,
+// its paths and units defined once in core/h5md.hpp (shared with the readers).
 // core/h5.hpp has no integer-array or string-array attributes (H5MD needs version = [1, 1] and
 // boundary = ["none", "none"]), so the two small helpers below use the HDF5 C API directly.
 #include "sim/scene/h5md_writer.hpp"
@@ -6,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "core/error.hpp"
+#include "core/h5md.hpp"
 
 namespace hopper::sim {
 namespace {
@@ -52,29 +54,29 @@ H5mdWriter::H5mdWriter(const std::string& write_path, const std::string& final_n
   file_ = std::make_unique<H5File>(H5File::Create(write_path));
   const hid_t f = file_->id();
   WriteProvenance(f, provenance);
-  H5EnsureGroup(f, "/h5md/author");
-  H5EnsureGroup(f, "/h5md/creator");
-  SetIntArrayAttribute(f, "/h5md", "version", {1, 1});
-  H5SetAttribute(f, "/h5md/author", "name", std::string("hopperflow user"));
-  H5SetAttribute(f, "/h5md/creator", "name", std::string("hopperflow"));
-  H5SetAttribute(f, "/h5md/creator", "version", std::string(provenance.version));
-  H5EnsureGroup(f, "/particles/all/box");
-  H5SetAttribute(f, "/particles/all/box", "dimension", std::int64_t{2});
-  SetStringArrayAttribute(f, "/particles/all/box", "boundary", {"none", "none"});
-  H5WriteDoubles(f, "/particles/all/box/edges", box_edges_m, {2}, "m");
-  H5WriteDoubles(f, "/particles/all/radius", radius_m, {n_}, "m");
+  H5EnsureGroup(f, h5md::kAuthor);
+  H5EnsureGroup(f, h5md::kCreator);
+  SetIntArrayAttribute(f, h5md::kRoot, "version", {1, 1});
+  H5SetAttribute(f, h5md::kAuthor, "name", std::string("hopperflow user"));
+  H5SetAttribute(f, h5md::kCreator, "name", std::string("hopperflow"));
+  H5SetAttribute(f, h5md::kCreator, "version", std::string(provenance.version));
+  H5EnsureGroup(f, h5md::kBox);
+  H5SetAttribute(f, h5md::kBox, "dimension", std::int64_t{2});
+  SetStringArrayAttribute(f, h5md::kBox, "boundary", {"none", "none"});
+  H5WriteDoubles(f, h5md::kBoxEdges, box_edges_m, {2}, h5md::kLengthUnit);
+  H5WriteDoubles(f, h5md::kRadius, radius_m, {n_}, h5md::kLengthUnit);
   std::vector<std::int64_t> species(n_, 0), ids(n_);
   for (std::size_t i = 0; i < n_; ++i) ids[i] = static_cast<std::int64_t>(i);
-  H5WriteInts(f, "/particles/all/species", species, {n_});
-  H5WriteInts(f, "/particles/all/id", ids, {n_});
-  H5EnsureGroup(f, "/particles/all/position");
-  H5EnsureGroup(f, "/particles/all/velocity");
-  pos_step_ = std::make_unique<H5Appendable>(f, "/particles/all/position/step", std::vector<hsize_t>{}, "", true);
-  pos_time_ = std::make_unique<H5Appendable>(f, "/particles/all/position/time", std::vector<hsize_t>{}, "s");
-  pos_value_ = std::make_unique<H5Appendable>(f, "/particles/all/position/value", std::vector<hsize_t>{n_, 2}, "m", false, 1);
-  vel_step_ = std::make_unique<H5Appendable>(f, "/particles/all/velocity/step", std::vector<hsize_t>{}, "", true);
-  vel_time_ = std::make_unique<H5Appendable>(f, "/particles/all/velocity/time", std::vector<hsize_t>{}, "s");
-  vel_value_ = std::make_unique<H5Appendable>(f, "/particles/all/velocity/value", std::vector<hsize_t>{n_, 2}, "m s-1", false, 1);
+  H5WriteInts(f, h5md::kSpecies, species, {n_});
+  H5WriteInts(f, h5md::kId, ids, {n_});
+  H5EnsureGroup(f, h5md::kPosition);
+  H5EnsureGroup(f, h5md::kVelocity);
+  pos_step_ = std::make_unique<H5Appendable>(f, h5md::kPositionStep, std::vector<hsize_t>{}, "", true);
+  pos_time_ = std::make_unique<H5Appendable>(f, h5md::kPositionTime, std::vector<hsize_t>{}, h5md::kTimeUnit);
+  pos_value_ = std::make_unique<H5Appendable>(f, h5md::kPositionValue, std::vector<hsize_t>{n_, 2}, h5md::kLengthUnit, false, 1);
+  vel_step_ = std::make_unique<H5Appendable>(f, h5md::kVelocityStep, std::vector<hsize_t>{}, "", true);
+  vel_time_ = std::make_unique<H5Appendable>(f, h5md::kVelocityTime, std::vector<hsize_t>{}, h5md::kTimeUnit);
+  vel_value_ = std::make_unique<H5Appendable>(f, h5md::kVelocityValue, std::vector<hsize_t>{n_, 2}, h5md::kVelocityUnit, false, 1);
   buffer_.resize(2 * n_);
 }
 
@@ -105,10 +107,10 @@ void H5mdWriter::WriteFrame(std::int64_t step, double time_s, const std::vector<
   if (!spin_value_) {
     HOPPER_CHECK(times_.empty()) << "every frame of a trajectory has the spins, or none";
     const hid_t f = file_->id();
-    H5EnsureGroup(f, "/particles/all/angular_velocity");
-    spin_step_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/step", std::vector<hsize_t>{}, "", true);
-    spin_time_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/time", std::vector<hsize_t>{}, "s");
-    spin_value_ = std::make_unique<H5Appendable>(f, "/particles/all/angular_velocity/value", std::vector<hsize_t>{n_}, "rad s-1",
+    H5EnsureGroup(f, h5md::kSpin);
+    spin_step_ = std::make_unique<H5Appendable>(f, h5md::kSpinStep, std::vector<hsize_t>{}, "", true);
+    spin_time_ = std::make_unique<H5Appendable>(f, h5md::kSpinTime, std::vector<hsize_t>{}, h5md::kTimeUnit);
+    spin_value_ = std::make_unique<H5Appendable>(f, h5md::kSpinValue, std::vector<hsize_t>{n_}, h5md::kSpinUnit,
                                                  false, 1);
   }
   spin_step_->Append(&step);
@@ -146,16 +148,16 @@ std::string H5mdWriter::XdmfText() const {
   for (std::size_t k = 0; k < t; ++k) {
     x += fmt::format("   <Grid Name=\"frame{}\" GridType=\"Uniform\">\n    <Time Value=\"{:.9g}\"/>\n", k, times_[k]);
     x += fmt::format("    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\"/>\n", n_);
-    x += "    <Geometry GeometryType=\"XY\">\n" + slab(k, "/particles/all/position/value", 0, 2) + "    </Geometry>\n";
+    x += "    <Geometry GeometryType=\"XY\">\n" + slab(k, h5md::kPositionValue, 0, 2) + "    </Geometry>\n";
     x += "    <Attribute Name=\"vx_m_s\" AttributeType=\"Scalar\" Center=\"Node\">\n" +
-         slab(k, "/particles/all/velocity/value", 0, 1) + "    </Attribute>\n";
+         slab(k, h5md::kVelocityValue, 0, 1) + "    </Attribute>\n";
     x += "    <Attribute Name=\"vy_m_s\" AttributeType=\"Scalar\" Center=\"Node\">\n" +
-         slab(k, "/particles/all/velocity/value", 1, 1) + "    </Attribute>\n";
+         slab(k, h5md::kVelocityValue, 1, 1) + "    </Attribute>\n";
     x += fmt::format(
         "    <Attribute Name=\"radius_m\" AttributeType=\"Scalar\" Center=\"Node\">\n"
-        "     <DataItem Dimensions=\"{}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:/particles/all/radius</DataItem>\n"
+        "     <DataItem Dimensions=\"{}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">{}:{}</DataItem>\n"
         "    </Attribute>\n   </Grid>\n",
-        n_, final_name_);
+        n_, final_name_, h5md::kRadius);
   }
   x += "  </Grid>\n </Domain>\n</Xdmf>\n";
   return x;

@@ -14,6 +14,7 @@
 #include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
+#include "core/h5md.hpp"
 #include "core/units.hpp"
 #include "sim/contact/model_registry.hpp"
 #include "sim/material.hpp"
@@ -76,16 +77,6 @@ std::vector<ExplicitGrain> ReadGrainsCsv(const std::string& path, double default
   return grains;
 }
 
-// Unit attribute of an HDF5 dataset: one of `accepted`, else InputError naming file, dataset and value.
-void CheckUnit(hid_t f, const std::string& path, const std::string& dataset, const std::vector<std::string>& accepted) {
-  const std::string expected = fmt::format("\"{}\"", fmt::join(accepted, "\" or \""));
-  if (!H5HasAttribute(f, dataset, "unit"))
-    throw InputError(fmt::format("{}: dataset {} has no \"unit\" attribute; expected {} (SI)", path, dataset, expected));
-  const std::string unit = H5GetStringAttribute(f, dataset, "unit");
-  if (std::find(accepted.begin(), accepted.end(), unit) == accepted.end())
-    throw InputError(fmt::format("{}: dataset {} has unit = \"{}\"; expected {} (SI)", path, dataset, unit, expected));
-}
-
 // Reads explicit grains from one frame of an H5MD trajectory (the layout `hopper sim` writes,
 // h5md_writer.hpp): /particles/all/position/value (t, N, 2) in m (required),
 // /particles/all/velocity/value (t, N, 2) in m/s, /particles/all/angular_velocity/value (t, N)
@@ -96,12 +87,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
   if (!std::filesystem::exists(path)) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
   const H5File file = H5File::OpenRead(path);
   const hid_t f = file.id();
-  const std::string pos_path = "/particles/all/position/value";
+  const std::string pos_path = h5md::kPositionValue;
   if (!H5Exists(f, pos_path))
     throw InputError(fmt::format("{}: dataset {} is missing (expected an H5MD trajectory as written by hopper sim: positions "
                                  "(frames, N, 2) in m)",
                                  path, pos_path));
-  CheckUnit(f, path, pos_path, {"m"});
+  h5md::CheckUnit(f, path, pos_path, h5md::kLengthUnits);
   std::vector<hsize_t> dims;
   const std::vector<double> pos = H5ReadDoubles(f, pos_path, &dims);
   if (dims.size() != 3 || dims[2] != 2 || dims[0] < 1 || dims[1] < 1)
@@ -116,7 +107,7 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
   const auto frame_of = [&](const std::string& dataset, std::size_t components, const std::vector<std::string>& units,
                             std::vector<double>* out) {
     if (!H5Exists(f, dataset)) return false;
-    CheckUnit(f, path, dataset, units);
+    h5md::CheckUnit(f, path, dataset, units);
     std::vector<hsize_t> d;
     const std::vector<double> all = H5ReadDoubles(f, dataset, &d);
     const bool shape_ok = components == 1 ? (d.size() == 2) : (d.size() == 3 && d[2] == components);
@@ -128,12 +119,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
     return true;
   };
   std::vector<double> vel, spin, radius;
-  const bool has_vel = frame_of("/particles/all/velocity/value", 2, {"m s-1", "m/s"}, &vel);
-  const bool has_spin = frame_of("/particles/all/angular_velocity/value", 1, {"rad s-1", "rad/s", "s-1", "1/s"}, &spin);
-  const std::string radius_path = "/particles/all/radius";
+  const bool has_vel = frame_of(h5md::kVelocityValue, 2, h5md::kVelocityUnits, &vel);
+  const bool has_spin = frame_of(h5md::kSpinValue, 1, h5md::kSpinUnits, &spin);
+  const std::string radius_path = h5md::kRadius;
   const bool has_radius = H5Exists(f, radius_path);
   if (has_radius) {
-    CheckUnit(f, path, radius_path, {"m"});
+    h5md::CheckUnit(f, path, radius_path, h5md::kLengthUnits);
     std::vector<hsize_t> d;
     radius = H5ReadDoubles(f, radius_path, &d);
     if (d.size() != 1 || d[0] != n)
@@ -153,12 +144,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
     finite(pos_path, i, "y_m", g.y_m);
     if (has_vel) {
       g.vx_m_s = vel[2 * i], g.vy_m_s = vel[2 * i + 1];
-      finite("/particles/all/velocity/value", i, "vx_m_s", g.vx_m_s);
-      finite("/particles/all/velocity/value", i, "vy_m_s", g.vy_m_s);
+      finite(h5md::kVelocityValue, i, "vx_m_s", g.vx_m_s);
+      finite(h5md::kVelocityValue, i, "vy_m_s", g.vy_m_s);
     }
     if (has_spin) {
       g.omega_rad_s = spin[i];
-      finite("/particles/all/angular_velocity/value", i, "omega_rad_s", g.omega_rad_s);
+      finite(h5md::kSpinValue, i, "omega_rad_s", g.omega_rad_s);
     }
     g.diameter_m = has_radius ? 2.0 * radius[i] : default_diameter_m;
     if (!(g.diameter_m > 0) || !std::isfinite(g.diameter_m))

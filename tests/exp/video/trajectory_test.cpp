@@ -172,6 +172,23 @@ TEST(TrajectorySource, BadFilesNameTheFileAndDataset) {
     H5WriteDoubles(f.id(), "/particles/all/radius", {1e-3, 1e-3, 1e-3}, {3}, "m");
   }
   expect_error(dir / "time.h5", "/particles/all/position/time[1] = 0.1 s is not after");
+  // Units are checked as for a scene's grains_file (core/h5md.hpp): a length in mm, a velocity
+  // without its unit attribute.
+  const auto write_units = [&](const std::string& name, const std::string& position_unit, const std::string& velocity_unit) {
+    H5File f = H5File::Create(dir / name);
+    H5EnsureGroup(f.id(), "/h5md");
+    H5WriteDoubles(f.id(), "/particles/all/position/value", std::vector<double>(2 * 3 * 2, 0.0), {2, 3, 2}, position_unit);
+    H5WriteDoubles(f.id(), "/particles/all/velocity/value", std::vector<double>(2 * 3 * 2, 0.0), {2, 3, 2}, velocity_unit);
+    H5WriteDoubles(f.id(), "/particles/all/position/time", {0.0, 0.1}, {2}, "s");
+    H5WriteDoubles(f.id(), "/particles/all/radius", {1e-3, 1e-3, 1e-3}, {3}, "m");
+  };
+  write_units("mm.h5", "mm", "m s-1");
+  expect_error(dir / "mm.h5", "mm.h5: dataset /particles/all/position/value has unit = \"mm\"; expected \"m\" (SI)");
+  write_units("nounit.h5", "m", "");
+  expect_error(dir / "nounit.h5",
+               "nounit.h5: dataset /particles/all/velocity/value has no \"unit\" attribute; expected \"m s-1\" or \"m/s\" (SI)");
+  write_units("good.h5", "m", "m/s");
+  EXPECT_NO_THROW(TrajectorySource t(dir / "good.h5"));
 }
 
 }  // namespace

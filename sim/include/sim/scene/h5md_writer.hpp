@@ -2,7 +2,7 @@
 // 1546; https://www.nongnu.org/h5md/h5md.html), readable by h5py and MDAnalysis, plus an XDMF
 // side file so that ParaView opens the frames as a time series of points.
 //
-// Layout written (units SI, in `unit` attributes):
+// Layout written (units SI, in `unit` attributes; paths and units defined in core/h5md.hpp):
 //   /h5md                          attribute version = [1, 1]
 //   /h5md/author                   attribute name
 //   /h5md/creator                  attributes name = "hopperflow", version

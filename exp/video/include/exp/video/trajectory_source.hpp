@@ -5,7 +5,9 @@
 // Datasets read: /particles/all/position/value (t, N, 2 or 3) m (only x, y are used; z is the
 // plate normal of a quasi-2D cell), /particles/all/position/time (t) s, /particles/all/radius (N) m,
 // optionally /particles/all/velocity/value (t, N, 2 or 3) m/s and /particles/all/box/edges (2) m.
-// The file must carry the /h5md group. Only one frame is held in memory (HDF5 hyperslab reads).
+// The file must carry the /h5md group, and every dataset read its SI `unit` attribute (the
+// layout and the unit check of core/h5md.hpp, as for a scene's grains_file). Only one frame is
+// held in memory (HDF5 hyperslab reads).
 //
 // Metres -> pixels (pixel conventions of exp/video/locate.hpp: the centre of the top-left pixel
 // is (0, 0), x right, y DOWN); with s = mm_per_px / 1000 m/px and (x_0, y_0) the point in metres
