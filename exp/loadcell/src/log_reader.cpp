@@ -16,20 +16,22 @@
 #include <string_view>
 #include <thread>
 
+#include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
 
 namespace hopper::loadcell {
 namespace {
 
-std::string Lower(std::string s) {
+std::string LowerLogText(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
 }
 
-std::string_view Trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+// A field or header cell without blanks at either end and without one pair of enclosing quotes
+// ("12.5" or '12.5').
+std::string_view UnquoteLogField(std::string_view s) {
+  s = TrimBlanks(s);
   if (s.size() >= 2 && ((s.front() == '"' && s.back() == '"') || (s.front() == '\'' && s.back() == '\''))) {
     s.remove_prefix(1);
     s.remove_suffix(1);
@@ -37,16 +39,8 @@ std::string_view Trim(std::string_view s) {
   return s;
 }
 
-std::string DelimiterName(char d) {
-  switch (d) {
-    case '\t': return "tab";
-    case ' ': return "blanks";
-    default: return std::string("'") + d + "'";
-  }
-}
-
 // Splits one line into fields (views into `line`).
-void SplitFields(std::string_view line, char delimiter, std::vector<std::string_view>* fields) {
+void SplitLogFields(std::string_view line, char delimiter, std::vector<std::string_view>* fields) {
   fields->clear();
   if (delimiter == ' ') {
     std::size_t i = 0;
@@ -55,7 +49,7 @@ void SplitFields(std::string_view line, char delimiter, std::vector<std::string_
       if (i >= line.size()) break;
       std::size_t j = i;
       while (j < line.size() && line[j] != ' ' && line[j] != '\t') ++j;
-      fields->push_back(Trim(line.substr(i, j - i)));
+      fields->push_back(UnquoteLogField(line.substr(i, j - i)));
       i = j;
     }
     return;
@@ -64,20 +58,20 @@ void SplitFields(std::string_view line, char delimiter, std::vector<std::string_
   while (true) {
     const std::size_t pos = line.find(delimiter, start);
     if (pos == std::string_view::npos) {
-      fields->push_back(Trim(line.substr(start)));
+      fields->push_back(UnquoteLogField(line.substr(start)));
       return;
     }
-    fields->push_back(Trim(line.substr(start, pos - start)));
+    fields->push_back(UnquoteLogField(line.substr(start, pos - start)));
     start = pos + 1;
   }
 }
 
-bool IsCommentOrBlank(std::string_view line) {
-  std::string_view t = Trim(line);
+bool IsLogCommentOrBlank(std::string_view line) {
+  std::string_view t = UnquoteLogField(line);
   return t.empty() || t.front() == '#';
 }
 
-char DetectDelimiter(std::string_view first_row) {
+char DetectLogDelimiter(std::string_view first_row) {
   if (first_row.find('\t') != std::string_view::npos) return '\t';
   if (first_row.find(';') != std::string_view::npos) return ';';
   if (first_row.find(',') != std::string_view::npos) return ',';
@@ -86,7 +80,7 @@ char DetectDelimiter(std::string_view first_row) {
 
 // Parses a number; `decimal` ',' is accepted by mapping it to '.'. Returns false if the whole
 // field is not a number.
-bool ParseNumber(std::string_view field, char decimal, double* value) {
+bool ParseLogNumber(std::string_view field, char decimal, double* value) {
   char buffer[64];
   if (field.size() >= sizeof buffer) return false;
   std::size_t n = 0;
@@ -102,23 +96,23 @@ bool ParseNumber(std::string_view field, char decimal, double* value) {
   return ec == std::errc() && ptr == end;
 }
 
-bool LooksNonFinite(std::string_view field) {
-  const std::string f = Lower(std::string(field));
+bool LooksNonFiniteLogValue(std::string_view field) {
+  const std::string f = LowerLogText(std::string(field));
   return f == "nan" || f == "-nan" || f == "+nan" || f == "inf" || f == "-inf" || f == "+inf" || f == "infinity" ||
          f == "-infinity" || f == "na" || f == "n/a" || f == "null";
 }
 
-struct Column {
+struct LogColumn {
   std::size_t index = 0;  // 0-based
   std::string name;       // as in the header, or "column N"
   std::string unit;       // from the header or the option
 };
 
 // Resolves a column given by name or number; `kind` is "time" or "mass" for messages.
-Column ResolveColumn(const std::string& source, std::int64_t header_line, const std::vector<std::string>& header,
+LogColumn ResolveLogColumn(const std::string& source, std::int64_t header_line, const std::vector<std::string>& header,
                      const std::string& requested, const std::vector<std::string>& default_names, bool has_header,
                      std::size_t default_number, const char* kind, const char* option) {
-  Column c;
+  LogColumn c;
   auto list_columns = [&] {
     std::string s;
     for (std::size_t i = 0; i < header.size(); ++i) s += (i ? ", " : "") + fmt::format("\"{}\"", header[i]);
@@ -146,9 +140,9 @@ Column ResolveColumn(const std::string& source, std::int64_t header_line, const 
     for (std::size_t i = 0; i < header.size() && !found; ++i) {
       std::string base, unit;
       SplitNameAndUnit(header[i], &base, &unit);
-      const std::string lb = Lower(base);
+      const std::string lb = LowerLogText(base);
       if (!requested.empty()) {
-        found = Lower(header[i]) == Lower(requested) || lb == Lower(requested);
+        found = LowerLogText(header[i]) == LowerLogText(requested) || lb == LowerLogText(requested);
       } else {
         found = std::find(default_names.begin(), default_names.end(), lb) != default_names.end();
       }
@@ -173,7 +167,7 @@ Column ResolveColumn(const std::string& source, std::int64_t header_line, const 
 }  // namespace
 
 bool TimeUnitToSeconds(const std::string& unit, double* seconds) {
-  const std::string u = Lower(unit);
+  const std::string u = LowerLogText(unit);
   if (u == "s" || u == "sec" || u == "secs" || u == "second" || u == "seconds") *seconds = 1.0;
   else if (u == "ms" || u == "msec" || u == "millisecond" || u == "milliseconds") *seconds = 1e-3;
   else if (u == "us" || u == "\xC2\xB5s" || u == "\xCE\xBCs" || u == "microsecond" || u == "microseconds") *seconds = 1e-6;
@@ -183,7 +177,7 @@ bool TimeUnitToSeconds(const std::string& unit, double* seconds) {
 }
 
 bool MassUnitToKilograms(const std::string& unit, double gravity_m_s2, double* kilograms) {
-  const std::string u = Lower(unit);
+  const std::string u = LowerLogText(unit);
   if (u == "g" || u == "gram" || u == "grams") *kilograms = 1e-3;
   else if (u == "kg" || u == "kilogram" || u == "kilograms") *kilograms = 1.0;
   else if (u == "mg" || u == "milligram" || u == "milligrams") *kilograms = 1e-6;
@@ -194,7 +188,7 @@ bool MassUnitToKilograms(const std::string& unit, double gravity_m_s2, double* k
 }
 
 void SplitNameAndUnit(const std::string& name, std::string* base, std::string* unit) {
-  const std::string n(Trim(name));
+  const std::string n(UnquoteLogField(name));
   auto known = [](const std::string& u) {
     double f;
     return TimeUnitToSeconds(u, &f) || MassUnitToKilograms(u, kStandardGravity_m_s2, &f);
@@ -202,15 +196,15 @@ void SplitNameAndUnit(const std::string& name, std::string* base, std::string* u
   for (const auto& [open, close] : {std::pair{'[', ']'}, std::pair{'(', ')'}}) {
     const std::size_t a = n.rfind(open);
     if (a != std::string::npos && !n.empty() && n.back() == close) {
-      *base = std::string(Trim(std::string_view(n).substr(0, a)));
-      *unit = std::string(Trim(std::string_view(n).substr(a + 1, n.size() - a - 2)));
+      *base = std::string(UnquoteLogField(std::string_view(n).substr(0, a)));
+      *unit = std::string(UnquoteLogField(std::string_view(n).substr(a + 1, n.size() - a - 2)));
       return;
     }
   }
   const std::size_t slash = n.rfind('/');
   if (slash != std::string::npos && slash + 1 < n.size()) {
-    *base = std::string(Trim(std::string_view(n).substr(0, slash)));
-    *unit = std::string(Trim(std::string_view(n).substr(slash + 1)));
+    *base = std::string(UnquoteLogField(std::string_view(n).substr(0, slash)));
+    *unit = std::string(UnquoteLogField(std::string_view(n).substr(slash + 1)));
     return;
   }
   const std::size_t underscore = n.rfind('_');
@@ -342,218 +336,246 @@ LoadcellLog ReadLoadcellLog(const std::string& path, const ReadOptions& options)
   return ParseLoadcellLog(ss.str(), path, options);
 }
 
+namespace {
+
+// The steps of ParseLoadcellLog, in their order.
+
+// Removes a UTF-8 byte-order mark, and a last line without a line end: that line was cut while
+// the logger wrote it (it stopped, or is still writing), so it is not read, even when what is
+// there parses ("12.340,1" may be the start of "12.340,153"). A complete log ends every row with
+// a line end. Returns the number of the line dropped, 0 if none.
+std::int64_t StripLogBomAndCutLine(std::string_view* all, const std::string& source) {
+  if (all->size() >= 3 && static_cast<unsigned char>((*all)[0]) == 0xEF && static_cast<unsigned char>((*all)[1]) == 0xBB &&
+      static_cast<unsigned char>((*all)[2]) == 0xBF)
+    all->remove_prefix(3);
+  const std::size_t last_nl = all->rfind('\n');
+  if (last_nl == std::string_view::npos || last_nl + 1 >= all->size() || IsLogCommentOrBlank(all->substr(last_nl + 1))) return 0;
+  const std::int64_t incomplete_line = 1 + static_cast<std::int64_t>(std::count(all->begin(), all->begin() + last_nl + 1, '\n'));
+  LogWarning("{}:{}: the last line has no line end (the logger stopped, or is still writing, in the middle of "
+             "it): \"{}\" is not read; the log is read up to line {}",
+             source, incomplete_line, all->substr(last_nl + 1, 40), incomplete_line - 1);
+  *all = all->substr(0, last_nl + 1);
+  return incomplete_line;
+}
+
+// Iterates over the content lines (not comments, not blank) with their 1-based numbers.
+struct LogLineCursor {
+  std::string_view all;
+  std::size_t pos = 0;
+  std::int64_t number = 0;
+  bool Next(std::string_view* line) {
+    while (pos < all.size()) {
+      std::size_t end = all.find('\n', pos);
+      if (end == std::string_view::npos) end = all.size();
+      std::string_view l = all.substr(pos, end - pos);
+      if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
+      ++number;
+      pos = end + 1;
+      if (!IsLogCommentOrBlank(l)) {
+        *line = l;
+        return true;
+      }
+    }
+    return false;
+  }
+};
+
+// Pass 1: the delimiter from the first content row, the decimal separator from the first 20
+// data rows (',' in a field of a file not delimited by ',') — unless the options give them.
+void DetectLogSeparators(std::string_view all, const ReadOptions& options, char* delimiter, char* decimal) {
+  *delimiter = options.delimiter;
+  *decimal = options.decimal;
+  LogLineCursor cursor{all};
+  std::string_view line;
+  std::vector<std::string_view> fields;
+  int data_rows = 0;
+  bool first = true;
+  bool saw_comma = false;
+  while (cursor.Next(&line)) {
+    if (*delimiter == 0) *delimiter = DetectLogDelimiter(line);
+    if (first && options.has_header) {
+      first = false;
+      continue;
+    }
+    first = false;
+    SplitLogFields(line, *delimiter, &fields);
+    for (std::string_view f : fields)
+      if (f.find(',') != std::string_view::npos) saw_comma = true;
+    if (++data_rows >= 20) break;
+  }
+  if (*delimiter == 0) *delimiter = ',';
+  if (*decimal == 0) *decimal = (*delimiter != ',' && saw_comma) ? ',' : '.';
+}
+
+// The time and mass columns of a log and the factors to seconds and kilograms.
+struct LogColumns {
+  LogColumn time, mass;
+  double time_factor = 0.0, mass_factor = 0.0;
+};
+
+// A unit option may supply a unit the header does not declare (or spells in a way not
+// understood), never contradict one it declares.
+void ApplyLogUnitOption(const std::string& source, std::int64_t header_line, const ReadOptions& options, LogColumn* col,
+                        const std::string& option_unit, const char* option, bool is_time) {
+  if (option_unit.empty()) return;
+  if (!col->unit.empty()) {
+    double header_factor = 0.0, option_factor = 0.0;
+    const bool header_known = is_time ? TimeUnitToSeconds(col->unit, &header_factor)
+                                      : MassUnitToKilograms(col->unit, options.gravity_m_s2, &header_factor);
+    const bool option_known = is_time ? TimeUnitToSeconds(option_unit, &option_factor)
+                                      : MassUnitToKilograms(option_unit, options.gravity_m_s2, &option_factor);
+    if (header_known && option_known && std::abs(header_factor - option_factor) > 1e-12 * header_factor)
+      throw InputError(fmt::format("{}:{}: {} {} contradicts the unit \"{}\" that column \"{}\" declares in the "
+                                   "header (drop the option, or correct the header)",
+                                   source, header_line, option, option_unit, col->unit, col->name));
+    if (!header_known)
+      LogWarning("{}:{}: column \"{}\": header unit \"{}\" is not understood; using {} {}", source, header_line, col->name,
+                 col->unit, option, option_unit);
+  }
+  col->unit = option_unit;
+}
+
+// The time and mass columns from the header (or the options), with their units and factors.
+LogColumns ResolveLogColumns(const std::string& source, std::int64_t header_line, const std::vector<std::string>& header,
+                             const ReadOptions& options) {
+  const std::vector<std::string> time_names = {"time", "t", "timestamp", "elapsed", "elapsed_time"};
+  const std::vector<std::string> mass_names = {"mass", "weight", "m", "load", "force", "f", "reading"};
+  LogColumns c;
+  c.time = ResolveLogColumn(source, header_line, header, options.time_column, time_names, options.has_header, 1, "time",
+                            "--time-col");
+  c.mass = ResolveLogColumn(source, header_line, header, options.mass_column, mass_names, options.has_header, 2, "mass",
+                            "--mass-col");
+  if (c.time.index == c.mass.index)
+    throw InputError(fmt::format("{}:{}: the time and mass columns are the same column ({})", source, header_line, c.time.name));
+  ApplyLogUnitOption(source, header_line, options, &c.time, options.time_unit, "--time-unit", true);
+  ApplyLogUnitOption(source, header_line, options, &c.mass, options.mass_unit, "--mass-unit", false);
+  if (c.time.unit.empty())
+    throw InputError(fmt::format("{}:{}: time column \"{}\" declares no unit (expected e.g. time_s, \"t [ms]\" or --time-unit s|ms|min)",
+                                 source, header_line, c.time.name));
+  if (c.mass.unit.empty())
+    throw InputError(fmt::format("{}:{}: mass column \"{}\" declares no unit (expected e.g. mass_g, \"mass [kg]\", force_N or --mass-unit g|kg|mg|N)",
+                                 source, header_line, c.mass.name));
+  if (!TimeUnitToSeconds(c.time.unit, &c.time_factor))
+    throw InputError(fmt::format("{}:{}: time column \"{}\": unit \"{}\" is not one of s, ms, us, min", source, header_line,
+                                 c.time.name, c.time.unit));
+  if (!MassUnitToKilograms(c.mass.unit, options.gravity_m_s2, &c.mass_factor))
+    throw InputError(fmt::format("{}:{}: mass column \"{}\": unit \"{}\" is not one of g, kg, mg, N, mN", source, header_line,
+                                 c.mass.name, c.mass.unit));
+  return c;
+}
+
+// Pass 2, per data row: the two fields, converted to SI, checked (a number, finite, time
+// increasing strictly) and appended to the log.
+class LogRowReader {
+ public:
+  LogRowReader(const std::string& source, char delimiter, char decimal, const LogColumns& columns, LoadcellLog* log)
+      : source_(source), delimiter_(delimiter), decimal_(decimal), c_(columns), log_(log),
+        need_(std::max(columns.time.index, columns.mass.index) + 1) {}
+
+  void Add(std::string_view row, std::int64_t ln) {
+    SplitLogFields(row, delimiter_, &fields_);
+    if (fields_.size() < need_) {
+      const LogColumn& missing = fields_.size() <= c_.time.index ? c_.time : c_.mass;
+      throw InputError(fmt::format("{}:{}: {} field(s), but column \"{}\" is number {} (delimiter {})", source_, ln,
+                                   fields_.size(), missing.name, missing.index + 1, CsvDelimiterName(delimiter_)));
+    }
+    const double t = Number(fields_[c_.time.index], c_.time, ln) * c_.time_factor;
+    const double m = Number(fields_[c_.mass.index], c_.mass, ln) * c_.mass_factor;
+    if (!log_->time_s.empty()) {
+      const double previous = log_->time_s.back();
+      if (t == previous)
+        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} repeats line {} (time must increase strictly)",
+                                     source_, ln, c_.time.name, fields_[c_.time.index], log_->line.back()));
+      if (t < previous)
+        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} is earlier than line {} (time must increase strictly)",
+                                     source_, ln, c_.time.name, fields_[c_.time.index], log_->line.back()));
+    }
+    log_->time_s.push_back(t);
+    log_->mass_kg.push_back(m);
+    log_->line.push_back(ln);
+  }
+
+ private:
+  double Number(std::string_view field, const LogColumn& col, std::int64_t ln) const {
+    if (field.empty())
+      throw InputError(fmt::format("{}:{}: column \"{}\": empty value (expected a number)", source_, ln, col.name));
+    double v;
+    if (!ParseLogNumber(field, decimal_, &v)) {
+      if (LooksNonFiniteLogValue(field))
+        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source_, ln, col.name, field));
+      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a number (decimal point is '{}', delimiter {})",
+                                   source_, ln, col.name, field, decimal_, CsvDelimiterName(delimiter_)));
+    }
+    if (!std::isfinite(v))
+      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source_, ln, col.name, field));
+    return v;
+  }
+
+  const std::string& source_;
+  const char delimiter_, decimal_;
+  const LogColumns& c_;
+  LoadcellLog* log_;
+  const std::size_t need_;
+  std::vector<std::string_view> fields_;
+};
+
+// Gaps: intervals longer than 1.5 median intervals (dropped samples); needs >= 2 samples.
+void CountLogGaps(LoadcellLog* log) {
+  std::vector<double> dt(log->size() - 1);
+  for (std::size_t i = 1; i < log->size(); ++i) dt[i - 1] = log->time_s[i] - log->time_s[i - 1];
+  std::vector<double> sorted = dt;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  log->median_interval_s = sorted[sorted.size() / 2];
+  for (double d : dt) {
+    if (d > 1.5 * log->median_interval_s) {
+      ++log->n_gaps;
+      log->n_dropped_samples += std::max<std::int64_t>(1, std::llround(d / log->median_interval_s) - 1);
+      log->longest_gap_s = std::max(log->longest_gap_s, d);
+    }
+  }
+}
+
+}  // namespace
+
 LoadcellLog ParseLoadcellLog(const std::string& text, const std::string& source, const ReadOptions& options) {
   std::string why;
   if (!options.Validate(&why)) throw InputError(fmt::format("{}: {}", source, why));
-
   std::string_view all(text);
-  if (all.size() >= 3 && static_cast<unsigned char>(all[0]) == 0xEF && static_cast<unsigned char>(all[1]) == 0xBB &&
-      static_cast<unsigned char>(all[2]) == 0xBF)
-    all.remove_prefix(3);
-
-  // A last line without a line end was cut while the logger wrote it (it stopped, or is still
-  // writing): it is not read, even when what is there parses ("12.340,1" may be the start of
-  // "12.340,153"). A complete log ends every row with a line end.
-  std::int64_t incomplete_line = 0;
-  {
-    const std::size_t last_nl = all.rfind('\n');
-    if (last_nl != std::string_view::npos && last_nl + 1 < all.size() && !IsCommentOrBlank(all.substr(last_nl + 1))) {
-      incomplete_line = 1 + static_cast<std::int64_t>(std::count(all.begin(), all.begin() + last_nl + 1, '\n'));
-      LogWarning("{}:{}: the last line has no line end (the logger stopped, or is still writing, in the middle of "
-                 "it): \"{}\" is not read; the log is read up to line {}",
-                 source, incomplete_line, all.substr(last_nl + 1, 40), incomplete_line - 1);
-      all = all.substr(0, last_nl + 1);
-    }
-  }
-
   LoadcellLog log;
   log.source = source;
-  log.incomplete_last_line = incomplete_line;
+  log.incomplete_last_line = StripLogBomAndCutLine(&all, source);
   // Pre-size: one sample per ~12 bytes is typical.
   log.time_s.reserve(all.size() / 12 + 1);
   log.mass_kg.reserve(all.size() / 12 + 1);
   log.line.reserve(all.size() / 12 + 1);
-
-  char delimiter = options.delimiter;
-  char decimal = options.decimal;
-  std::int64_t header_line = 0;
-  std::vector<std::string> header;
-  Column time_col, mass_col;
-  double time_factor = 0.0, mass_factor = 0.0;
-  std::vector<std::string_view> fields;
-  auto setup_columns = [&] {
-    const std::vector<std::string> time_names = {"time", "t", "timestamp", "elapsed", "elapsed_time"};
-    const std::vector<std::string> mass_names = {"mass", "weight", "m", "load", "force", "f", "reading"};
-    time_col = ResolveColumn(source, header_line, header, options.time_column, time_names, options.has_header, 1,
-                             "time", "--time-col");
-    mass_col = ResolveColumn(source, header_line, header, options.mass_column, mass_names, options.has_header, 2,
-                             "mass", "--mass-col");
-    if (time_col.index == mass_col.index)
-      throw InputError(fmt::format("{}:{}: the time and mass columns are the same column ({})", source, header_line,
-                                   time_col.name));
-    // A unit option may supply a unit the header does not declare (or spells in a way not
-    // understood), never contradict one it declares.
-    auto apply_option = [&](Column* col, const std::string& option_unit, const char* option, bool is_time) {
-      if (option_unit.empty()) return;
-      if (!col->unit.empty()) {
-        double header_factor = 0.0, option_factor = 0.0;
-        const bool header_known = is_time ? TimeUnitToSeconds(col->unit, &header_factor)
-                                          : MassUnitToKilograms(col->unit, options.gravity_m_s2, &header_factor);
-        const bool option_known = is_time ? TimeUnitToSeconds(option_unit, &option_factor)
-                                          : MassUnitToKilograms(option_unit, options.gravity_m_s2, &option_factor);
-        if (header_known && option_known && std::abs(header_factor - option_factor) > 1e-12 * header_factor)
-          throw InputError(fmt::format("{}:{}: {} {} contradicts the unit \"{}\" that column \"{}\" declares in the "
-                                       "header (drop the option, or correct the header)",
-                                       source, header_line, option, option_unit, col->unit, col->name));
-        if (!header_known)
-          LogWarning("{}:{}: column \"{}\": header unit \"{}\" is not understood; using {} {}", source, header_line,
-                     col->name, col->unit, option, option_unit);
-      }
-      col->unit = option_unit;
-    };
-    apply_option(&time_col, options.time_unit, "--time-unit", true);
-    apply_option(&mass_col, options.mass_unit, "--mass-unit", false);
-    if (time_col.unit.empty())
-      throw InputError(fmt::format("{}:{}: time column \"{}\" declares no unit (expected e.g. time_s, \"t [ms]\" or --time-unit s|ms|min)",
-                                   source, header_line, time_col.name));
-    if (mass_col.unit.empty())
-      throw InputError(fmt::format("{}:{}: mass column \"{}\" declares no unit (expected e.g. mass_g, \"mass [kg]\", force_N or --mass-unit g|kg|mg|N)",
-                                   source, header_line, mass_col.name));
-    if (!TimeUnitToSeconds(time_col.unit, &time_factor))
-      throw InputError(fmt::format("{}:{}: time column \"{}\": unit \"{}\" is not one of s, ms, us, min", source,
-                                   header_line, time_col.name, time_col.unit));
-    if (!MassUnitToKilograms(mass_col.unit, options.gravity_m_s2, &mass_factor))
-      throw InputError(fmt::format("{}:{}: mass column \"{}\": unit \"{}\" is not one of g, kg, mg, N, mN", source,
-                                   header_line, mass_col.name, mass_col.unit));
-    log.time_column = time_col.name;
-    log.mass_column = mass_col.name;
-    log.time_unit = time_col.unit;
-    log.mass_unit = mass_col.unit;
-  };
-
-  auto parse_field = [&](std::string_view field, const Column& col, std::int64_t ln) {
-    if (field.empty())
-      throw InputError(fmt::format("{}:{}: column \"{}\": empty value (expected a number)", source, ln, col.name));
-    double v;
-    if (!ParseNumber(field, decimal, &v)) {
-      if (LooksNonFinite(field))
-        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source, ln, col.name, field));
-      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a number (decimal point is '{}', delimiter {})",
-                                   source, ln, col.name, field, decimal, DelimiterName(delimiter)));
-    }
-    if (!std::isfinite(v))
-      throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", source, ln, col.name, field));
-    return v;
-  };
-
-  auto add_row = [&](std::string_view row, std::int64_t ln) {
-    SplitFields(row, delimiter, &fields);
-    const std::size_t need = std::max(time_col.index, mass_col.index) + 1;
-    if (fields.size() < need) {
-      const Column& missing = fields.size() <= time_col.index ? time_col : mass_col;
-      throw InputError(fmt::format("{}:{}: {} field(s), but column \"{}\" is number {} (delimiter {})", source, ln,
-                                   fields.size(), missing.name, missing.index + 1, DelimiterName(delimiter)));
-    }
-    const double t = parse_field(fields[time_col.index], time_col, ln) * time_factor;
-    const double m = parse_field(fields[mass_col.index], mass_col, ln) * mass_factor;
-    if (!log.time_s.empty()) {
-      const double previous = log.time_s.back();
-      if (t == previous)
-        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} repeats line {} (time must increase strictly)",
-                                     source, ln, time_col.name, fields[time_col.index], log.line.back()));
-      if (t < previous)
-        throw InputError(fmt::format("{}:{}: column \"{}\": time stamp {} is earlier than line {} (time must increase strictly)",
-                                     source, ln, time_col.name, fields[time_col.index], log.line.back()));
-    }
-    log.time_s.push_back(t);
-    log.mass_kg.push_back(m);
-    log.line.push_back(ln);
-  };
-
-  // Iterates over the content lines (not comments, not blank) with their 1-based numbers.
-  struct LineCursor {
-    std::string_view all;
-    std::size_t pos = 0;
-    std::int64_t number = 0;
-    bool Next(std::string_view* line) {
-      while (pos < all.size()) {
-        std::size_t end = all.find('\n', pos);
-        if (end == std::string_view::npos) end = all.size();
-        std::string_view l = all.substr(pos, end - pos);
-        if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
-        ++number;
-        pos = end + 1;
-        if (!IsCommentOrBlank(l)) {
-          *line = l;
-          return true;
-        }
-      }
-      return false;
-    }
-  };
-
-  // Pass 1: delimiter from the first content row, decimal separator from the first data rows.
-  {
-    LineCursor cursor{all};
-    std::string_view line;
-    int data_rows = 0;
-    bool first = true;
-    bool saw_comma = false;
-    while (cursor.Next(&line)) {
-      if (delimiter == 0) delimiter = DetectDelimiter(line);
-      if (first && options.has_header) {
-        first = false;
-        continue;
-      }
-      first = false;
-      SplitFields(line, delimiter, &fields);
-      for (std::string_view f : fields)
-        if (f.find(',') != std::string_view::npos) saw_comma = true;
-      if (++data_rows >= 20) break;
-    }
-    if (delimiter == 0) delimiter = ',';
-    if (decimal == 0) decimal = (delimiter != ',' && saw_comma) ? ',' : '.';
-  }
+  DetectLogSeparators(all, options, &log.delimiter, &log.decimal);
 
   // Pass 2: header, then every data row.
-  LineCursor cursor{all};
+  LogLineCursor cursor{all};
   std::string_view line;
+  std::int64_t header_line = 0;
+  std::vector<std::string> header;
   if (options.has_header) {
-    if (cursor.Next(&line)) {
-      header_line = cursor.number;
-      SplitFields(line, delimiter, &fields);
-      for (std::string_view f : fields) header.emplace_back(f);
-    } else {
+    if (!cursor.Next(&line))
       throw InputError(fmt::format("{}: no header and no data (the file is empty or only comments)", source));
-    }
+    header_line = cursor.number;
+    std::vector<std::string_view> fields;
+    SplitLogFields(line, log.delimiter, &fields);
+    for (std::string_view f : fields) header.emplace_back(f);
   }
-  setup_columns();
-  if (options.header_only) {
-    log.delimiter = delimiter;
-    log.decimal = decimal;
-    return log;
-  }
-  while (cursor.Next(&line)) add_row(line, cursor.number);
+  const LogColumns columns = ResolveLogColumns(source, header_line, header, options);
+  log.time_column = columns.time.name;
+  log.mass_column = columns.mass.name;
+  log.time_unit = columns.time.unit;
+  log.mass_unit = columns.mass.unit;
+  if (options.header_only) return log;
+  LogRowReader rows(source, log.delimiter, log.decimal, columns, &log);
+  while (cursor.Next(&line)) rows.Add(line, cursor.number);
 
   if (log.time_s.size() < static_cast<std::size_t>(options.min_samples))
-    throw InputError(fmt::format("{}: {} samples, expected at least {} (too few samples to measure a flow rate)",
-                                 source, log.time_s.size(), options.min_samples));
-
-  // Gaps: intervals longer than 1.5 median intervals (dropped samples).
-  std::vector<double> dt(log.size() - 1);
-  for (std::size_t i = 1; i < log.size(); ++i) dt[i - 1] = log.time_s[i] - log.time_s[i - 1];
-  std::vector<double> sorted = dt;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  log.median_interval_s = sorted[sorted.size() / 2];
-  for (double d : dt) {
-    if (d > 1.5 * log.median_interval_s) {
-      ++log.n_gaps;
-      log.n_dropped_samples += std::max<std::int64_t>(1, std::llround(d / log.median_interval_s) - 1);
-      log.longest_gap_s = std::max(log.longest_gap_s, d);
-    }
-  }
-  log.delimiter = delimiter;
-  log.decimal = decimal;
+    throw InputError(fmt::format("{}: {} samples, expected at least {} (too few samples to measure a flow rate)", source,
+                                 log.time_s.size(), options.min_samples));
+  CountLogGaps(&log);
   if (log.n_gaps > 0)
     LogWarning("{}: {} gap(s) in the time stamps, about {} dropped sample(s) (median interval {:.4g} s, longest gap {:.4g} s)",
                source, log.n_gaps, log.n_dropped_samples, log.median_interval_s, log.longest_gap_s);
