@@ -10,6 +10,7 @@
 #include "cg/coarse_graining.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
+#include "test_h5_util.hpp"
 #include "test_util.hpp"
 
 namespace hopper::cg {
@@ -51,22 +52,6 @@ std::string UnitPlain(hid_t file, const std::string& path) {
   return value;
 }
 
-std::vector<double> ReadPlain(hid_t file, const std::string& path, std::vector<hsize_t>* dims) {
-  hid_t d = H5Dopen2(file, path.c_str(), H5P_DEFAULT);
-  EXPECT_GE(d, 0) << path;
-  hid_t space = H5Dget_space(d);
-  const int rank = H5Sget_simple_extent_ndims(space);
-  dims->assign(rank, 0);
-  H5Sget_simple_extent_dims(space, dims->data(), nullptr);
-  hsize_t n = 1;
-  for (hsize_t k : *dims) n *= k;
-  std::vector<double> v(n);
-  H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  H5Sclose(space);
-  H5Dclose(d);
-  return v;
-}
-
 void ExpectSame(const std::vector<double>& a, const std::vector<double>& b, const char* name) {
   ASSERT_EQ(a.size(), b.size()) << name;
   for (std::size_t i = 0; i < a.size(); ++i) {
@@ -88,18 +73,18 @@ TEST(FieldsIo, PlainHdf5SeesShapesUnitsAndValues) {
   hid_t file = H5Fopen((dir / "fields.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(file, 0);
   std::vector<hsize_t> dims;
-  const std::vector<double> vy = ReadPlain(file, "/fields/steady/vy_m_s", &dims);
+  const std::vector<double> vy = test::ReadPlainDoubles(file, "/fields/steady/vy_m_s", &dims);
   ASSERT_EQ(dims, (std::vector<hsize_t>{5, 7}));
   ExpectSame(vy, f.vy_m_s, "vy_m_s");
   EXPECT_EQ(UnitPlain(file, "/fields/steady/vy_m_s"), "m/s");
   EXPECT_EQ(UnitPlain(file, "/fields/steady/packing_fraction_se"), "1");
   EXPECT_EQ(UnitPlain(file, "/fields/steady/contact_stress_xy_N_m"), "N/m");
   EXPECT_EQ(UnitPlain(file, "/fields/steady/density_kg_m2"), "kg/m^2");
-  const std::vector<double> x = ReadPlain(file, "/fields/steady/x_m", &dims);
+  const std::vector<double> x = test::ReadPlainDoubles(file, "/fields/steady/x_m", &dims);
   ASSERT_EQ(dims, (std::vector<hsize_t>{7}));
   EXPECT_DOUBLE_EQ(x[0], 0.0015);
   EXPECT_DOUBLE_EQ(x[6], 0.0075);
-  const std::vector<double> y = ReadPlain(file, "/fields/steady/y_m", &dims);
+  const std::vector<double> y = test::ReadPlainDoubles(file, "/fields/steady/y_m", &dims);
   ASSERT_EQ(dims, (std::vector<hsize_t>{5}));
   EXPECT_DOUBLE_EQ(y[0], -0.001);
   EXPECT_EQ(UnitPlain(file, "/fields/steady/y_m"), "m");

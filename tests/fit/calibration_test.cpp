@@ -174,22 +174,11 @@ TEST_F(Calibration, ConvergesToTheKnownOptimumWithinBudget) {
   EXPECT_FALSE(r.history.empty());
 }
 
-// True in a build with AddressSanitizer (scripts/test's check stage), where the 40 calibrations of
-// the coverage test take minutes; a single calibration there (the other tests) checks the memory
-// safety of the same code, and the Release build runs the coverage test.
-bool UnderAddressSanitizer() {
-#if defined(__SANITIZE_ADDRESS__)
-  return true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-  return true;
-#endif
-#endif
-  return false;
-}
-
+// Under AddressSanitizer the 40 calibrations of the coverage test take minutes; a single
+// calibration there (the other tests) checks the memory safety of the same code, and the Release
+// build runs the coverage test.
 TEST_F(Calibration, NinetyFivePercentIntervalsCoverTheTruthOverRepetitions) {
-  if (UnderAddressSanitizer()) GTEST_SKIP() << "40 repeated calibrations: a statistical test, run in the Release build";
+  if (test::UnderAddressSanitizer()) GTEST_SKIP() << "40 repeated calibrations: a statistical test, run in the Release build";
   int covered[2] = {0, 0};
   double z2[2] = {0, 0}, z4[2] = {0, 0}, sur_z2 = 0.0;
   const int reps = 40;

@@ -15,6 +15,7 @@
 #include "sim/scene/filling.hpp"
 #include "sim/scene/run.hpp"
 #include "sim/scene/scene.hpp"
+#include "test_h5_util.hpp"
 #include "test_util.hpp"
 
 namespace hopper::sim {
@@ -84,23 +85,6 @@ to_mm = [50, 0]
   EXPECT_NEAR(r.final_particles.vy_m_s[0] / 0.4, 0.7, kRestitutionTolerance * 0.7);
 }
 
-// Reads a whole dataset of doubles with the plain HDF5 API; returns its dimensions.
-std::vector<double> ReadDoubles(hid_t file, const char* path, std::vector<hsize_t>* dims) {
-  const hid_t ds = H5Dopen2(file, path, H5P_DEFAULT);
-  EXPECT_GE(ds, 0) << path;
-  const hid_t space = H5Dget_space(ds);
-  const int rank = H5Sget_simple_extent_ndims(space);
-  dims->assign(rank, 0);
-  H5Sget_simple_extent_dims(space, dims->data(), nullptr);
-  hsize_t n = 1;
-  for (hsize_t d : *dims) n *= d;
-  std::vector<double> v(n);
-  H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  H5Sclose(space);
-  H5Dclose(ds);
-  return v;
-}
-
 TEST(SceneGrains, H5mdTrajectoryReadsBackWithPlainHdf5) {
   test::ScratchDir dir("scene_h5md");
   const Scene scene = ParseScene(test::WithHopperKind(R"(
@@ -142,15 +126,15 @@ omega_rad_s = 3
   EXPECT_GT(H5Aexists_by_name(f, "/particles/all/box", "dimension", H5P_DEFAULT), 0);
   EXPECT_GT(H5Aexists_by_name(f, "/", "git_commit", H5P_DEFAULT), 0);  // provenance
   std::vector<hsize_t> dims;
-  const std::vector<double> pos = ReadDoubles(f, "/particles/all/position/value", &dims);
+  const std::vector<double> pos = test::ReadPlainDoubles(f, "/particles/all/position/value", &dims);
   ASSERT_EQ(dims.size(), 3u);
   EXPECT_EQ(dims[0], 11u);  // t = 0 and every 0.2 ms up to 2 ms
   EXPECT_EQ(dims[1], 3u);
   EXPECT_EQ(dims[2], 2u);
-  const std::vector<double> time = ReadDoubles(f, "/particles/all/position/time", &dims);
+  const std::vector<double> time = test::ReadPlainDoubles(f, "/particles/all/position/time", &dims);
   ASSERT_EQ(time.size(), 11u);
   for (std::size_t k = 0; k < time.size(); ++k) EXPECT_NEAR(time[k], 2e-4 * k, 1e-3 * r.dt_s + 1e-12);
-  const std::vector<double> radius = ReadDoubles(f, "/particles/all/radius", &dims);
+  const std::vector<double> radius = test::ReadPlainDoubles(f, "/particles/all/radius", &dims);
   EXPECT_DOUBLE_EQ(radius[1], 0.00075);
   // Frame 0: initial positions, rows by id.
   EXPECT_DOUBLE_EQ(pos[2 * 1 + 0], 0.005);
@@ -162,7 +146,7 @@ omega_rad_s = 3
     EXPECT_DOUBLE_EQ(pos[last + 2 * p.id[i]], p.x_m[i]);
     EXPECT_DOUBLE_EQ(pos[last + 2 * p.id[i] + 1], p.y_m[i]);
   }
-  const std::vector<double> vel = ReadDoubles(f, "/particles/all/velocity/value", &dims);
+  const std::vector<double> vel = test::ReadPlainDoubles(f, "/particles/all/velocity/value", &dims);
   EXPECT_DOUBLE_EQ(vel[2 * 0], 0.3);
   // Free flight under g = 2 m/s² along −y: y(t) = y0 + v0 t − g t²/2 for grain 1.
   EXPECT_NEAR(pos[last + 2 * 1 + 1], 0.001 + 0.1 * 2e-3 - 0.5 * 2.0 * 4e-6, 1e-12);

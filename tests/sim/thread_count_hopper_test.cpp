@@ -4,7 +4,6 @@
 // on 1, 2 and 3 threads is tests/sim/thread_count_test.cpp.
 #include <gtest/gtest.h>
 
-#include <cstring>
 #include <fstream>
 #include <string>
 #include <utility>
@@ -17,15 +16,8 @@
 namespace hopper::sim {
 namespace {
 
-std::uint64_t Bits(double v) {
-  std::uint64_t b;
-  std::memcpy(&b, &v, sizeof b);
-  return b;
-}
-
-void Append(std::vector<std::uint64_t>* out, const std::vector<double>& v) {
-  for (double x : v) out->push_back(Bits(x));
-}
+using test::AppendBits;
+using test::DoubleBits;
 
 // A small, soft, frictional, steep hopper (548 grains: three blocks) opened before the pile has
 // settled, whose grains leave through the outlet and are re-injected onto the pile (4 of them)
@@ -85,17 +77,17 @@ TEST(ThreadCount, HopperRunIsBitIdenticalOnOneAndTwoThreads) {
     EXPECT_GT(r.reinjected, 0) << "the scene must exercise re-injection";
     std::vector<std::uint64_t> v;
     for (const TimeSample& t : r.samples)
-      for (double q : {t.time_s, t.cumulative, t.kinetic_energy_J, t.max_overlap_m}) v.push_back(Bits(q));
+      for (double q : {t.time_s, t.cumulative, t.kinetic_energy_J, t.max_overlap_m}) v.push_back(DoubleBits(q));
     for (const Crossing& c : r.crossings) {
-      v.push_back(Bits(c.time_s));
+      v.push_back(DoubleBits(c.time_s));
       v.push_back(static_cast<std::uint64_t>(c.sign));
     }
     const Particles& p = r.final_particles;
-    for (const auto* a : {&p.x_m, &p.y_m, &p.vx_m_s, &p.vy_m_s, &p.omega_rad_s}) Append(&v, *a);
+    for (const auto* a : {&p.x_m, &p.y_m, &p.vx_m_s, &p.vy_m_s, &p.omega_rad_s}) AppendBits(&v, *a);
     for (std::uint32_t id : p.id) v.push_back(id);
     for (double q : {r.fill.pile_height_m, r.fill.max_overlap_d, r.max_overlap_m, r.kinetic_energy_J,
                      static_cast<double>(r.reinjected), static_cast<double>(r.steps)})
-      v.push_back(Bits(q));
+      v.push_back(DoubleBits(q));
     prints.push_back(std::move(v));
   }
   EXPECT_TRUE(prints[0] == prints[1]) << "1 and 2 threads differ";

@@ -5,7 +5,6 @@
 // threads"). The hopper run through the scene layer: thread_count_hopper_test.cpp.
 #include <gtest/gtest.h>
 
-#include <cstring>
 #include <random>
 #include <utility>
 #include <vector>
@@ -16,16 +15,8 @@
 namespace hopper::sim {
 namespace {
 
-// The bits of a double, so that a comparison is exact (and −0 differs from +0, NaN equals itself).
-std::uint64_t Bits(double v) {
-  std::uint64_t b;
-  std::memcpy(&b, &v, sizeof b);
-  return b;
-}
-
-void Append(std::vector<std::uint64_t>* out, const std::vector<double>& v) {
-  for (double x : v) out->push_back(Bits(x));
-}
+using test::AppendBits;
+using test::DoubleBits;
 
 // Everything that carries the dynamics from one step to the next, plus the last evaluation's
 // forces, contact records and overlap maxima, as bits.
@@ -35,14 +26,14 @@ std::vector<std::uint64_t> Fingerprint(const Solver& s) {
   std::vector<std::uint64_t> v;
   for (const auto* a : {&p.x_m, &p.y_m, &p.vx_m_s, &p.vy_m_s, &p.omega_rad_s, &p.fx_N, &p.fy_N, &p.torque_N_m,
                         &st.pair_spring, &st.wall_spring, &st.anchor_x, &st.anchor_y})
-    Append(&v, *a);
+    AppendBits(&v, *a);
   for (std::uint32_t id : p.id) v.push_back(id);
   for (std::uint32_t j : st.pair_j) v.push_back(j);
   for (const ContactRecord& c : s.contacts())
     for (double q : {double(c.i), double(c.j), c.x_m, c.y_m, c.fx_N, c.fy_N, c.nx, c.ny, c.overlap_m})
-      v.push_back(Bits(q));
-  v.push_back(Bits(s.max_overlap_m()));
-  v.push_back(Bits(s.max_overlap_fraction()));
+      v.push_back(DoubleBits(q));
+  v.push_back(DoubleBits(s.max_overlap_m()));
+  v.push_back(DoubleBits(s.max_overlap_fraction()));
   v.push_back(static_cast<std::uint64_t>(s.rebuild_count()));
   return v;
 }

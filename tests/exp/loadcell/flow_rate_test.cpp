@@ -16,6 +16,7 @@
 
 #include "core/error.hpp"
 #include "exp/loadcell/synthetic.hpp"
+#include "synthetic_estimate.hpp"
 #include "test_util.hpp"
 
 namespace hopper::loadcell {
@@ -44,15 +45,13 @@ TEST(FlowRate, AccuracyAndCoverageOverManySeeds) {
     const double q = 8e-3 + 32e-3 * gsl_rng_uniform(rng);
     SyntheticLoadcellOptions o = Artefacts(test::Seed() * 1000 + k, q, k % 3 == 0 ? 1 : 0);
     o.tare_kg = 0.1 + 0.3 * gsl_rng_uniform(rng);
-    SyntheticLoadcellTruth truth;
-    const LoadcellLog log = GenerateSyntheticLog(o, &truth);
-    FlowRateResult r;
-    try {
-      r = EstimateFlowRate(log, FlowRateOptions{});
-    } catch (const InputError& e) {
-      ADD_FAILURE() << e.what() << " (true q " << q * 1e3 << " g/s)";
+    const SyntheticEstimate estimate = EstimateSyntheticLog(o);
+    if (!estimate.rejected.empty()) {
+      ADD_FAILURE() << estimate.rejected << " (true q " << q * 1e3 << " g/s)";
       continue;
     }
+    const SyntheticLoadcellTruth& truth = estimate.truth;
+    const FlowRateResult& r = estimate.result;
     rel_err.push_back(std::abs(r.q_kg_s - q) / q);
     if (r.q_ci95_low_kg_s <= q && q <= r.q_ci95_high_kg_s) ++covered;
     // The window never includes the gate transient or the drain.

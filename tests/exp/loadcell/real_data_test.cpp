@@ -19,6 +19,7 @@
 #include "exp/loadcell/flow_rate.hpp"
 #include "exp/loadcell/log_reader.hpp"
 #include "exp/loadcell/synthetic.hpp"
+#include "synthetic_estimate.hpp"
 #include "test_util.hpp"
 
 namespace hopper::loadcell {
@@ -55,19 +56,17 @@ TEST(CleanLogs, AcceptedOver2To60GramsPerSecond) {
     for (int level = 0; level < 3; ++level) {
       ++total;
       const SyntheticLoadcellOptions o = Clean(test::Seed() * 100 + 3 * k + level, q, noise_levels[level]);
-      SyntheticLoadcellTruth truth;
-      const LoadcellLog log = GenerateSyntheticLog(o, &truth);
-      FlowRateResult r;
-      try {
-        r = EstimateFlowRate(log, FlowRateOptions{});
-      } catch (const InputError& e) {
+      const SyntheticEstimate estimate = EstimateSyntheticLog(o);
+      if (!estimate.rejected.empty()) {
         // Below 3 g/s the local rate needs a 4 s window whose ramps at the gate and the drain
         // take half of a 16 s log: a clear rejection is allowed there, nowhere else.
-        EXPECT_LT(q, 3e-3) << "q " << q * 1e3 << " g/s, noise " << noise_levels[level] * 1e3 << " g: " << e.what();
-        EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr("no usable steady part"));
+        EXPECT_LT(q, 3e-3) << "q " << q * 1e3 << " g/s, noise " << noise_levels[level] * 1e3 << " g: " << estimate.rejected;
+        EXPECT_THAT(estimate.rejected, ::testing::HasSubstr("no usable steady part"));
         std::fprintf(stderr, "rejected: q %.3f g/s, noise %.2f g\n", q * 1e3, noise_levels[level] * 1e3);
         continue;
       }
+      const SyntheticLoadcellTruth& truth = estimate.truth;
+      const FlowRateResult& r = estimate.result;
       ++accepted;
       // Steady part of the generator: from the gate (+ build-up and impact transient, ~1 s) to the
       // drain. The window may lose the edge margin, half a rate window and the transient at each end.
@@ -111,16 +110,14 @@ Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
     o.q_kg_s = 8e-3 + 32e-3 * static_cast<double>(k % 17) / 16.0;
     o.steady_s = 16.0;
     slow(&o);
-    SyntheticLoadcellTruth truth;
-    const LoadcellLog log = GenerateSyntheticLog(o, &truth);
-    FlowRateResult r;
-    try {
-      r = EstimateFlowRate(log, FlowRateOptions{});
-    } catch (const InputError& e) {
-      std::fprintf(stderr, "rejected: %s\n", e.what());
+    const SyntheticEstimate estimate = EstimateSyntheticLog(o);
+    if (!estimate.rejected.empty()) {
+      std::fprintf(stderr, "rejected: %s\n", estimate.rejected.c_str());
       ++c.rejected;
       continue;
     }
+    const SyntheticLoadcellTruth& truth = estimate.truth;
+    const FlowRateResult& r = estimate.result;
     ++c.runs;
     const double q = MeanSteadyRate(truth, r.segments);
     if (r.q_ci95_low_kg_s <= q && q <= r.q_ci95_high_kg_s) ++c.covered;
@@ -133,19 +130,9 @@ Coverage MeasureCoverage(int runs, std::uint64_t seed0, Slow slow) {
   return c;
 }
 
-// True in a build with AddressSanitizer (scripts/test's check stage), where the 1000-log
-// coverage cases take ~10 times longer: there every case uses 200 logs (the memory safety of the
-// same code is checked as well) with bars that allow for their binomial scatter (+-2 %).
-bool UnderAddressSanitizer() {
-#if defined(__SANITIZE_ADDRESS__)
-  return true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-  return true;
-#endif
-#endif
-  return false;
-}
+// Under AddressSanitizer (test::UnderAddressSanitizer) the 1000-log coverage cases take ~10 times
+// longer: there every case uses 200 logs (the memory safety of the same code is checked as well)
+// with bars that allow for their binomial scatter (+-2 %).
 
 // Logs per coverage case: 1000 for the slowly varying noise of the reading (1/f, random walk,
 // settling: the binomial error of a coverage near 0.92 is then +-0.9 %), 200 for the others;
@@ -153,7 +140,7 @@ bool UnderAddressSanitizer() {
 int CoverageLogs(int release_default) {
   const char* env = std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS");
   if (env) return std::max(10, std::atoi(env));
-  return UnderAddressSanitizer() ? 200 : release_default;
+  return test::UnderAddressSanitizer() ? 200 : release_default;
 }
 
 // Binomial standard error of a coverage fraction.
@@ -187,7 +174,7 @@ TEST(SlowNoise, IntervalCoversTheTruthWith1OverFNoiseAndDrift) {
   // trend allowance: 0.949, 0.896, 0.873 (1000 logs); with the wander of the reading in the
   // error as well: 0.963, 0.931, 0.909 (docs/loadcell.md). The bar is 0.90 for the slow
   // noise of the reading; the Release figures have +-0.9 %, under ASan (200 logs) +-2 %.
-  const double slow_bar = UnderAddressSanitizer() && !std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS") ? 0.86 : 0.90;
+  const double slow_bar = test::UnderAddressSanitizer() && !std::getenv("HOPPER_LOADCELL_COVERAGE_LOGS") ? 0.86 : 0.90;
   EXPECT_GE(flicker.fraction(), slow_bar);
   EXPECT_GE(walk.fraction(), slow_bar);
   EXPECT_GE(settle.fraction(), slow_bar);
