@@ -39,7 +39,7 @@
 #include "core/provenance.hpp"
 #include "fit/calibration.hpp"
 #include "fit/calibration_target.hpp"
-#include "fit/csv_table.hpp"
+#include "core/csv_read.hpp"
 
 namespace hopper::apps {
 namespace {
@@ -70,7 +70,7 @@ std::string Resolve(const std::string& base_file, const std::string& path) {
 // s² = Σ (n_i − 1)(sd_i/Q_i)² / Σ (n_i − 1) (as `hopper fit --sigma-model pooled`), for campaigns
 // of few repeats, whose own se are poor estimates.
 fit::LabTarget ReadCampaign(const std::string& path, const std::string& sigma) {
-  const fit::CsvTable t = fit::ReadCsvTable(path);
+  const CsvInput t = ReadCsvInput(path);
   const int d_col = t.Column("D_mm"), wb_col = t.Column("W_B_mm"), q_col = t.Column("Q_grains_per_s"),
             se_col = t.Column("Q_se_grains_per_s");
   const int n_col = t.HasColumn("n_used") ? t.Column("n_used") : -1;
@@ -152,7 +152,7 @@ double WidthFitGrainMm(const ConfigTable& target, const nlohmann::json& j, const
   std::string table = data_path;
   if (!fs::exists(table) && !data_path.empty()) table = (fs::path(path).parent_path() / fs::path(data_path).filename()).string();
   if (data_path.empty() || !fs::exists(table)) need(fmt::format("its data table {} is not there to read d from", data_path));
-  const fit::CsvTable t = fit::ReadCsvTable(table);
+  const CsvInput t = ReadCsvInput(table);
   const int col = t.Column(source.substr(7));
   double d = std::numeric_limits<double>::quiet_NaN();
   for (int r = 0; r < static_cast<int>(t.rows.size()); ++r) {
@@ -360,7 +360,7 @@ class SweepSimulator : public fit::Simulator {
 
   void ReadCases(const std::string& path, const std::vector<fit::Design>& batch, const std::vector<size_t>& index,
                  const std::set<std::string>& before, std::vector<fit::SimPoint>* out) const {
-    const fit::CsvTable t = fit::ReadCsvTable(path);
+    const CsvInput t = ReadCsvInput(path);
     std::vector<int> key_cols;
     for (const auto& p : options_.parameters) key_cols.push_back(t.Column(p.key));
     const int wb_col = t.Column("W_B_mm"), hash_col = t.Column("case_hash"), status_col = t.Column("status"),

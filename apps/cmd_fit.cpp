@@ -24,7 +24,7 @@
 #include "command_provenance.hpp"
 #include "core/provenance.hpp"
 #include "core/units.hpp"
-#include "fit/csv_table.hpp"
+#include "core/csv_read.hpp"
 #include "fit/fit_law.hpp"
 #include "fit/gsl_fit.hpp"
 
@@ -114,7 +114,7 @@ struct LoadedData {
 
 LoadedData LoadData(const FitCommandOptions& c, const fit::FitOptions& o) {
   const fit::LawInfo& info = fit::GetLawInfo(o.law);
-  const fit::CsvTable table = fit::ReadCsvTable(c.data_path);
+  const CsvInput table = ReadCsvInput(c.data_path);
   LoadedData loaded;
   loaded.x_column = c.x_column.empty() ? info.default_x_column : c.x_column;
   loaded.y_column = c.y_column.empty() ? info.default_y_column : c.y_column;

@@ -1,4 +1,4 @@
-# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, CSV tables, calibration loop.
+# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, calibration loop (tables are read with core/csv_read.hpp).
 add_library(hopperflow_fit STATIC
   src/laws.cpp
   src/fit_law.cpp

@@ -31,7 +31,7 @@
 #include "core/log.hpp"
 #include "core/provenance.hpp"
 #include "exp/loadcell/log_reader.hpp"
-#include "fit/csv_table.hpp"
+#include "core/csv_read.hpp"
 #include "fit/fit_law.hpp"
 #include "report/report.hpp"
 
@@ -118,8 +118,8 @@ struct Reader {
     return j;
   }
 
-  fit::CsvTable ReadCsv(const std::string& part, const fs::path& path) {
-    fit::CsvTable t = fit::ReadCsvTable(path.string());
+  CsvInput ReadCsv(const std::string& part, const fs::path& path) {
+    CsvInput t = ReadCsvInput(path.string());
     Record(part, path);
     return t;
   }
@@ -146,7 +146,7 @@ double Get(const json& j, const char* key) {
 }
 
 // One row of a numeric CSV table: numbers as numbers, empty/NaN cells as null, the rest as text.
-json RowToJson(const fit::CsvTable& t, int row) {
+json RowToJson(const CsvInput& t, int row) {
   json r = json::object();
   for (int c = 0; c < static_cast<int>(t.columns.size()); ++c) {
     const std::string& cell = t.rows[row][c];
@@ -225,7 +225,7 @@ void MarkMissing(ReportData* data, const std::string& name, const std::string& r
 void ReadTraces(Reader* r, const fs::path& lab, const json& runs);
 
 void LoadLab(Reader* r, const fs::path& dir) {
-  const fit::CsvTable t = r->ReadCsv("lab", dir / "campaign.csv");
+  const CsvInput t = r->ReadCsv("lab", dir / "campaign.csv");
   json lab;
   lab["campaign_csv"] = fs::absolute(dir / "campaign.csv").lexically_normal().string();
   for (const char* c : {"D_mm", "W_B_mm", "d_mm", "Q_grains_per_s", "Q_se_grains_per_s"}) t.Column(c);
@@ -431,7 +431,7 @@ const std::set<std::string>& CampaignColumns() {
 void LoadSweep(Reader* r, const fs::path& dir) {
   json sweep;
   sweep["dir"] = fs::absolute(dir).lexically_normal().string();
-  const fit::CsvTable t = r->ReadCsv("sweep", dir / "campaign.csv");
+  const CsvInput t = r->ReadCsv("sweep", dir / "campaign.csv");
   for (const char* c : {"D_mm", "W_B_mm", "d_mm", "Q_grains_per_s", "Q_se_grains_per_s"}) t.Column(c);
   sweep["varied_columns"] = json::array();
   for (const std::string& c : t.columns)
@@ -439,7 +439,7 @@ void LoadSweep(Reader* r, const fs::path& dir) {
   sweep["configurations"] = json::array();
   for (int i = 0; i < static_cast<int>(t.rows.size()); ++i) sweep["configurations"].push_back(RowToJson(t, i));
   if (fs::exists(dir / "cases.csv")) {
-    const fit::CsvTable c = r->ReadCsv("sweep", dir / "cases.csv");
+    const CsvInput c = r->ReadCsv("sweep", dir / "cases.csv");
     sweep["cases"] = json::array();
     for (int i = 0; i < static_cast<int>(c.rows.size()); ++i) sweep["cases"].push_back(RowToJson(c, i));
   }

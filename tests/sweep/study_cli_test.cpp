@@ -19,7 +19,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "fit/csv_table.hpp"
+#include "core/csv_read.hpp"
 #include "test_util.hpp"
 
 namespace hopper {
@@ -73,7 +73,7 @@ TEST(StudyCli, SpeedErrorRunsCachesAndFindsAPlantedBias) {
   EXPECT_NE(Read(out + "/study.toml").find("allow_unsafe_dt = true"), std::string::npos);
 
   // Schema of the outputs.
-  const fit::CsvTable csv = fit::ReadCsvTable(out + "/speed_error.csv");
+  const CsvInput csv = ReadCsvInput(out + "/speed_error.csv");
   for (const char* c : {"setting", "factor", "dt_s", "dt_over_bound", "skin_d", "youngs_modulus_Pa", "n_used", "Q_grains_per_s",
                         "Q_se_grains_per_s", "dQ_rel_pct", "dQ_rel_se_pct", "cost_s_per_sim_s", "cost_se_s_per_sim_s", "cost_rel",
                         "cost_rel_se", "verdict"})

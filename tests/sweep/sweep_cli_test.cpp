@@ -28,7 +28,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "fit/csv_table.hpp"
+#include "core/csv_read.hpp"
 #include "test_util.hpp"
 
 namespace hopper {
@@ -49,7 +49,7 @@ const char* kWidths = "1, 3.5, 7.5, 15";
 
 // Data rows of a table as text, without the columns in `drop`.
 std::vector<std::string> Rows(const std::string& csv, const std::vector<std::string>& drop = {"wall_s"}) {
-  const fit::CsvTable t = fit::ReadCsvTable(csv);
+  const CsvInput t = ReadCsvInput(csv);
   std::vector<std::string> rows;
   for (const auto& r : t.rows) {
     std::string line;
@@ -119,7 +119,7 @@ std::string SweepCli::ref_log_;
 TEST_F(SweepCli, ReferenceRunHasEveryCaseOnceAndTheLabColumns) {
   EXPECT_EQ(Total(Starts(Ref() + "/cases")), 4);
   EXPECT_EQ(Complete(Ref() + "/cases"), 4);
-  const fit::CsvTable campaign = fit::ReadCsvTable(Ref() + "/campaign.csv");
+  const CsvInput campaign = ReadCsvInput(Ref() + "/campaign.csv");
   for (const char* c : {"geometry.baffle_length_d", "D_mm", "W_B_mm", "W_mm", "d_mm", "n_repeats", "n_used", "Q_grains_per_s",
                         "Q_se_grains_per_s", "Q_sd_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_g_per_s",
                         "Q_se_g_per_s", "flags"})
@@ -127,7 +127,7 @@ TEST_F(SweepCli, ReferenceRunHasEveryCaseOnceAndTheLabColumns) {
   ASSERT_EQ(campaign.rows.size(), 4u);
   // W_B = value × d (2 mm), W = D + 2 W_B; Q of each single-seed row is that run's Q from its results.json.
   const double wb[] = {2, 7, 15, 30};
-  const fit::CsvTable cases = fit::ReadCsvTable(Ref() + "/cases.csv");
+  const CsvInput cases = ReadCsvInput(Ref() + "/cases.csv");
   for (int i = 0; i < 4; ++i) {
     EXPECT_DOUBLE_EQ(campaign.Number(i, campaign.Column("W_B_mm")), wb[i]);
     EXPECT_DOUBLE_EQ(campaign.Number(i, campaign.Column("W_mm")), 10 + 2 * wb[i]);
