@@ -1,13 +1,16 @@
 # Installs the libraries, their public headers and a CMake package, so a lab's own code can use
 #   find_package(hopperflow REQUIRED)
-#   target_link_libraries(my_analysis PRIVATE hopperflow::sim hopperflow::exp hopperflow::fit)
+#   target_link_libraries(my_analysis PRIVATE hopperflow::sim hopperflow::sweep hopperflow::exp hopperflow::fit)
 # tests/package/ builds such a consumer against an installed tree (ctest package_consumer_test).
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 set(HOPPER_LIBRARY_TARGETS
-  hopperflow_core hopperflow_cg hopperflow_sim hopperflow_exp_loadcell hopperflow_exp_video hopperflow_exp hopperflow_fit)
+  hopperflow_core hopperflow_cg hopperflow_sim hopperflow_sweep hopperflow_exp_loadcell hopperflow_exp_video hopperflow_exp
+  hopperflow_fit)
 set(HOPPER_LIBRARY_HEADER_DIRS
-  core/include cg/include sim/include exp/loadcell/include exp/video/include fit/include)
+  core/include cg/include sim/include sweep/include exp/loadcell/include exp/video/include fit/include)
+# hopperflowConfig.cmake finds MPI when the sweep library was built with it (it links MPI::MPI_C).
+set(HOPPER_PACKAGE_NEEDS_MPI ${MPI_C_FOUND})
 foreach(t ${HOPPER_LIBRARY_TARGETS})
   string(REPLACE "hopperflow_" "" export_name ${t})  # hopperflow::sim, as inside this build
   set_target_properties(${t} PROPERTIES EXPORT_NAME ${export_name})
