@@ -3,8 +3,10 @@
 add_library(hopperflow_core
   src/block_error.cpp
   src/config.cpp
+  src/csv_read.cpp
   src/flow_result.cpp
   src/h5.cpp
+  src/h5md.cpp
   src/hash.cpp
   src/log.cpp
   src/machine.cpp

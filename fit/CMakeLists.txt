@@ -1,10 +1,9 @@
-# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, CSV tables, calibration loop.
+# hopperflow::fit — flow laws, Ceres fits with uncertainties, GSL cross-check, calibration loop (tables are read with core/csv_read.hpp).
 add_library(hopperflow_fit STATIC
   src/laws.cpp
   src/fit_law.cpp
   src/fit_report.cpp
   src/gsl_fit.cpp
-  src/csv_table.cpp
   src/calibration.cpp
   src/calibration_surrogate.cpp
   src/calibration_posterior.cpp

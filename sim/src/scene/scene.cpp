@@ -10,11 +10,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
+#include "core/csv_read.hpp"
 #include "core/error.hpp"
 #include "core/h5.hpp"
+#include "core/h5md.hpp"
 #include "core/units.hpp"
 #include "sim/contact/model_registry.hpp"
 #include "sim/material.hpp"
@@ -49,75 +49,32 @@ void ResolveTimeStep(Scene* scene) {
 
 namespace {
 
-// Splits one CSV line at commas (no quoting: grain tables are plain numbers).
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::string cell;
-  std::istringstream ss(line);
-  while (std::getline(ss, cell, ',')) {
-    const auto b = cell.find_first_not_of(" \t\r");
-    const auto e = cell.find_last_not_of(" \t\r");
-    cells.push_back(b == std::string::npos ? "" : cell.substr(b, e - b + 1));
-  }
-  return cells;
-}
-
-// Reads explicit grains from CSV with header x_mm,y_mm[,vx_m_s,vy_m_s,omega_rad_s],diameter_mm.
+// Reads explicit grains from CSV with header x_mm,y_mm[,vx_m_s,vy_m_s,omega_rad_s],diameter_mm
+// (the project's CSV reader, core/csv_read.hpp: '#' comments, quoted cells, file:line errors).
 std::vector<ExplicitGrain> ReadGrainsCsv(const std::string& path, double default_diameter_m) {
-  std::ifstream in(path);
-  if (!in) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
-  std::string line;
-  int line_no = 0;
-  std::vector<std::string> header;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#') continue;
-    header = SplitCsv(line);
-    break;
-  }
-  if (header.empty()) throw InputError(fmt::format("{}: no header line found (expected x_mm,y_mm,...)", path));
+  if (!std::filesystem::exists(path)) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
+  const CsvInput table = ReadCsvInput(path);
   const std::vector<std::string> known = {"x_mm", "y_mm", "vx_m_s", "vy_m_s", "omega_rad_s", "diameter_mm"};
   std::vector<int> column(known.size(), -1);
-  for (std::size_t c = 0; c < header.size(); ++c) {
-    bool found = false;
-    for (std::size_t k = 0; k < known.size(); ++k)
-      if (header[c] == known[k]) column[k] = static_cast<int>(c), found = true;
-    if (!found)
+  for (std::size_t c = 0; c < table.columns.size(); ++c) {
+    const auto k = std::find(known.begin(), known.end(), table.columns[c]);
+    if (k == known.end())
       throw InputError(fmt::format("{}:{}: unknown column \"{}\"; expected x_mm, y_mm, vx_m_s, vy_m_s, omega_rad_s, diameter_mm",
-                                   path, line_no, header[c]));
+                                   path, table.header_line, table.columns[c]));
+    column[k - known.begin()] = static_cast<int>(c);
   }
-  if (column[0] < 0 || column[1] < 0) throw InputError(fmt::format("{}:{}: columns x_mm and y_mm are required", path, line_no));
+  if (column[0] < 0 || column[1] < 0)
+    throw InputError(fmt::format("{}:{}: columns x_mm and y_mm are required", path, table.header_line));
   std::vector<ExplicitGrain> grains;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::vector<std::string> cells = SplitCsv(line);
-    if (cells.size() != header.size())
-      throw InputError(fmt::format("{}:{}: {} cells, expected {} (as in the header)", path, line_no, cells.size(), header.size()));
+  for (int row = 0; row < static_cast<int>(table.rows.size()); ++row) {
     double v[6] = {0, 0, 0, 0, 0, default_diameter_m * 1e3};
-    for (std::size_t k = 0; k < known.size(); ++k) {
-      if (column[k] < 0) continue;
-      const std::string& text = cells[column[k]];
-      char* end = nullptr;
-      v[k] = std::strtod(text.c_str(), &end);
-      if (text.empty() || *end != '\0' || !std::isfinite(v[k]))
-        throw InputError(fmt::format("{}:{}: column \"{}\": \"{}\" is not a finite number", path, line_no, known[k], text));
-    }
+    for (std::size_t k = 0; k < known.size(); ++k)
+      if (column[k] >= 0) v[k] = table.Number(row, column[k]);
     if (!(v[5] > 0))
-      throw InputError(fmt::format("{}:{}: column \"diameter_mm\": {} violates diameter_mm > 0", path, line_no, v[5]));
+      throw InputError(fmt::format("{}:{}: column \"diameter_mm\": {} violates diameter_mm > 0", path, table.lines[row], v[5]));
     grains.push_back({MmToM(v[0]), MmToM(v[1]), v[2], v[3], v[4], MmToM(v[5])});
   }
   return grains;
-}
-
-// Unit attribute of an HDF5 dataset: one of `accepted`, else InputError naming file, dataset and value.
-void CheckUnit(hid_t f, const std::string& path, const std::string& dataset, const std::vector<std::string>& accepted) {
-  const std::string expected = fmt::format("\"{}\"", fmt::join(accepted, "\" or \""));
-  if (!H5HasAttribute(f, dataset, "unit"))
-    throw InputError(fmt::format("{}: dataset {} has no \"unit\" attribute; expected {} (SI)", path, dataset, expected));
-  const std::string unit = H5GetStringAttribute(f, dataset, "unit");
-  if (std::find(accepted.begin(), accepted.end(), unit) == accepted.end())
-    throw InputError(fmt::format("{}: dataset {} has unit = \"{}\"; expected {} (SI)", path, dataset, unit, expected));
 }
 
 // Reads explicit grains from one frame of an H5MD trajectory (the layout `hopper sim` writes,
@@ -130,12 +87,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
   if (!std::filesystem::exists(path)) throw InputError(fmt::format("{}: cannot open grains file (does it exist?)", path));
   const H5File file = H5File::OpenRead(path);
   const hid_t f = file.id();
-  const std::string pos_path = "/particles/all/position/value";
+  const std::string pos_path = h5md::kPositionValue;
   if (!H5Exists(f, pos_path))
     throw InputError(fmt::format("{}: dataset {} is missing (expected an H5MD trajectory as written by hopper sim: positions "
                                  "(frames, N, 2) in m)",
                                  path, pos_path));
-  CheckUnit(f, path, pos_path, {"m"});
+  h5md::CheckUnit(f, path, pos_path, h5md::kLengthUnits);
   std::vector<hsize_t> dims;
   const std::vector<double> pos = H5ReadDoubles(f, pos_path, &dims);
   if (dims.size() != 3 || dims[2] != 2 || dims[0] < 1 || dims[1] < 1)
@@ -150,7 +107,7 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
   const auto frame_of = [&](const std::string& dataset, std::size_t components, const std::vector<std::string>& units,
                             std::vector<double>* out) {
     if (!H5Exists(f, dataset)) return false;
-    CheckUnit(f, path, dataset, units);
+    h5md::CheckUnit(f, path, dataset, units);
     std::vector<hsize_t> d;
     const std::vector<double> all = H5ReadDoubles(f, dataset, &d);
     const bool shape_ok = components == 1 ? (d.size() == 2) : (d.size() == 3 && d[2] == components);
@@ -162,12 +119,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
     return true;
   };
   std::vector<double> vel, spin, radius;
-  const bool has_vel = frame_of("/particles/all/velocity/value", 2, {"m s-1", "m/s"}, &vel);
-  const bool has_spin = frame_of("/particles/all/angular_velocity/value", 1, {"rad s-1", "rad/s", "s-1", "1/s"}, &spin);
-  const std::string radius_path = "/particles/all/radius";
+  const bool has_vel = frame_of(h5md::kVelocityValue, 2, h5md::kVelocityUnits, &vel);
+  const bool has_spin = frame_of(h5md::kSpinValue, 1, h5md::kSpinUnits, &spin);
+  const std::string radius_path = h5md::kRadius;
   const bool has_radius = H5Exists(f, radius_path);
   if (has_radius) {
-    CheckUnit(f, path, radius_path, {"m"});
+    h5md::CheckUnit(f, path, radius_path, h5md::kLengthUnits);
     std::vector<hsize_t> d;
     radius = H5ReadDoubles(f, radius_path, &d);
     if (d.size() != 1 || d[0] != n)
@@ -187,12 +144,12 @@ std::vector<ExplicitGrain> ReadGrainsH5(const std::string& path, std::int64_t fr
     finite(pos_path, i, "y_m", g.y_m);
     if (has_vel) {
       g.vx_m_s = vel[2 * i], g.vy_m_s = vel[2 * i + 1];
-      finite("/particles/all/velocity/value", i, "vx_m_s", g.vx_m_s);
-      finite("/particles/all/velocity/value", i, "vy_m_s", g.vy_m_s);
+      finite(h5md::kVelocityValue, i, "vx_m_s", g.vx_m_s);
+      finite(h5md::kVelocityValue, i, "vy_m_s", g.vy_m_s);
     }
     if (has_spin) {
       g.omega_rad_s = spin[i];
-      finite("/particles/all/angular_velocity/value", i, "omega_rad_s", g.omega_rad_s);
+      finite(h5md::kSpinValue, i, "omega_rad_s", g.omega_rad_s);
     }
     g.diameter_m = has_radius ? 2.0 * radius[i] : default_diameter_m;
     if (!(g.diameter_m > 0) || !std::isfinite(g.diameter_m))
