@@ -11,6 +11,7 @@
 #include "core/block_error.hpp"
 #include "core/error.hpp"
 #include "core/units.hpp"
+#include "track_fields.hpp"
 
 namespace hopper::video {
 
@@ -181,16 +182,20 @@ FlowRate FlowRateResult::Block() const {
                       std::numeric_limits<double>::quiet_NaN());
 }
 
-void AddToFields(const TrackRows& rows, double diameter_m, cg::TimeAveragedFields* fields) {
-  std::vector<double> x, y, vx, vy;
-  for (std::size_t i = 0; i < rows.size(); ++i)
-    if (std::isfinite(rows.vx_m_s[i]) && std::isfinite(rows.vy_m_s[i])) {
-      x.push_back(rows.x_m[i]);
-      y.push_back(rows.y_m[i]);
-      vx.push_back(rows.vx_m_s[i]);
-      vy.push_back(rows.vy_m_s[i]);
-    }
-  const std::vector<double> radius(x.size(), 0.5 * diameter_m), mass(x.size(), 1.0);
+namespace detail {
+
+void AddTrackedBeadsToFields(const TrackRows& rows, const std::function<bool(std::size_t)>& keep,
+                             const std::function<double(std::size_t)>& radius_m, cg::TimeAveragedFields* fields) {
+  std::vector<double> x, y, vx, vy, radius;
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (!keep(i) || !std::isfinite(rows.vx_m_s[i]) || !std::isfinite(rows.vy_m_s[i])) continue;
+    x.push_back(rows.x_m[i]);
+    y.push_back(rows.y_m[i]);
+    vx.push_back(rows.vx_m_s[i]);
+    vy.push_back(rows.vy_m_s[i]);
+    radius.push_back(radius_m(i));
+  }
+  const std::vector<double> mass(x.size(), 1.0);
   cg::Particles p;
   p.x_m = x.data();
   p.y_m = y.data();
@@ -200,6 +205,13 @@ void AddToFields(const TrackRows& rows, double diameter_m, cg::TimeAveragedField
   p.mass_kg = mass.data();
   p.n = x.size();
   fields->Add(p, nullptr);
+}
+
+}  // namespace detail
+
+void AddToFields(const TrackRows& rows, double diameter_m, cg::TimeAveragedFields* fields) {
+  detail::AddTrackedBeadsToFields(
+      rows, [](std::size_t) { return true; }, [&](std::size_t) { return 0.5 * diameter_m; }, fields);
 }
 
 }  // namespace hopper::video

@@ -15,6 +15,7 @@
 
 #include "bead_model.hpp"
 #include "core/error.hpp"
+#include "track_fields.hpp"
 
 namespace hopper::video {
 
@@ -442,26 +443,11 @@ Detections OfPopulation(const Detections& linked, std::uint8_t population) {
 }
 
 void AddPopulationsToFields(const TrackRows& rows, const std::vector<double>& diameters_m, int only, cg::TimeAveragedFields* fields) {
-  std::vector<double> x, y, vx, vy, radius;
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    const int p = rows.population.size() == rows.size() ? rows.population[i] : 0;
-    if ((only >= 0 && p != only) || !std::isfinite(rows.vx_m_s[i]) || !std::isfinite(rows.vy_m_s[i])) continue;
-    x.push_back(rows.x_m[i]);
-    y.push_back(rows.y_m[i]);
-    vx.push_back(rows.vx_m_s[i]);
-    vy.push_back(rows.vy_m_s[i]);
-    radius.push_back(0.5 * diameters_m.at(static_cast<std::size_t>(p)));
-  }
-  const std::vector<double> mass(x.size(), 1.0);
-  cg::Particles particles;
-  particles.x_m = x.data();
-  particles.y_m = y.data();
-  particles.vx_m_s = vx.data();
-  particles.vy_m_s = vy.data();
-  particles.radius_m = radius.data();
-  particles.mass_kg = mass.data();
-  particles.n = x.size();
-  fields->Add(particles, nullptr);
+  const bool labelled = rows.population.size() == rows.size();
+  auto population = [&](std::size_t i) { return labelled ? static_cast<int>(rows.population[i]) : 0; };
+  detail::AddTrackedBeadsToFields(
+      rows, [&](std::size_t i) { return only < 0 || population(i) == only; },
+      [&](std::size_t i) { return 0.5 * diameters_m.at(static_cast<std::size_t>(population(i))); }, fields);
 }
 
 bool MixedFlowOptions::Validate(std::string* why) const {
