@@ -150,63 +150,16 @@ Linker::Linker(const LinkOptions& options) : options_(options) {
   if (!options_.Validate(&why)) throw InputError(why);
 }
 
-Detections Linker::Push(const Detections& frame) {
-  HOPPER_CHECK(frame.frame > last_frame_) << "frames must be pushed in increasing order: " << frame.frame << " after " << last_frame_;
-  last_frame_ = frame.frame;
-  ended_.clear();
-  ++stats_.frames;
-  Detections out = frame;
-  out.track_id.assign(frame.size(), -1);
-  const std::size_t nt = tracks_.size(), nd = frame.size();
+namespace {
 
-  // Predictions. Tracks without a velocity borrow the mean of their neighbours' velocities.
-  std::vector<double> px(nt), py(nt);
-  {
-    std::vector<double> vx_known, vy_known, x_known, y_known;
-    for (const Track& t : tracks_)
-      if (t.has_velocity) {
-        x_known.push_back(t.x);
-        y_known.push_back(t.y);
-        vx_known.push_back(t.vx);
-        vy_known.push_back(t.vy);
-      }
-    std::vector<double> qx, qy;
-    std::vector<std::size_t> which;
-    for (std::size_t i = 0; i < nt; ++i)
-      if (!tracks_[i].has_velocity && options_.neighbour_velocity_radius_px > 0) {
-        qx.push_back(tracks_[i].x);
-        qy.push_back(tracks_[i].y);
-        which.push_back(i);
-      }
-    std::vector<double> vx(nt), vy(nt);
-    for (std::size_t i = 0; i < nt; ++i) {
-      vx[i] = tracks_[i].has_velocity ? tracks_[i].vx : options_.prior_vx_px_frame;
-      vy[i] = tracks_[i].has_velocity ? tracks_[i].vy : options_.prior_vy_px_frame;
-    }
-    if (!qx.empty() && !x_known.empty()) {
-      const auto near = FindWithin(qx, qy, x_known, y_known, options_.neighbour_velocity_radius_px, options_.search);
-      for (std::size_t k = 0; k < which.size(); ++k) {
-        if (near[k].empty()) continue;
-        double sx = 0.0, sy = 0.0;
-        for (int j : near[k]) {
-          sx += vx_known[j];
-          sy += vy_known[j];
-        }
-        vx[which[k]] = sx / near[k].size();
-        vy[which[k]] = sy / near[k].size();
-      }
-    }
-    for (std::size_t i = 0; i < nt; ++i) {
-      const double gap = static_cast<double>(frame.frame - tracks_[i].last_frame);
-      px[i] = tracks_[i].x + vx[i] * gap;
-      py[i] = tracks_[i].y + vy[i] * gap;
-    }
-  }
+// Connected components of the bipartite gating graph (union-find over the nt tracks and nd
+// detections): per component its tracks (those with a candidate) and its detections.
+struct GatingComponents {
+  std::vector<std::vector<int>> tracks, detections;
+};
 
-  // Gating.
-  const auto candidates = FindWithin(px, py, frame.x_px, frame.y_px, options_.search_radius_px, options_.search);
-
-  // Connected components of the bipartite gating graph (union-find over nt + nd nodes).
+GatingComponents FindGatingComponents(const std::vector<std::vector<int>>& candidates, std::size_t nd) {
+  const std::size_t nt = candidates.size();
   std::vector<int> parent(nt + nd);
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](int a) {
@@ -218,16 +171,46 @@ Detections Linker::Push(const Detections& frame) {
       const int a = find(static_cast<int>(i)), b = find(static_cast<int>(nt) + j);
       if (a != b) parent[a] = b;
     }
-  std::vector<std::vector<int>> comp_tracks(nt + nd), comp_dets(nt + nd);
+  GatingComponents out;
+  out.tracks.resize(nt + nd);
+  out.detections.resize(nt + nd);
   for (std::size_t i = 0; i < nt; ++i)
-    if (!candidates[i].empty()) comp_tracks[find(static_cast<int>(i))].push_back(static_cast<int>(i));
-  for (std::size_t j = 0; j < nd; ++j) comp_dets[find(static_cast<int>(nt + j))].push_back(static_cast<int>(j));
+    if (!candidates[i].empty()) out.tracks[find(static_cast<int>(i))].push_back(static_cast<int>(i));
+  for (std::size_t j = 0; j < nd; ++j) out.detections[find(static_cast<int>(nt + j))].push_back(static_cast<int>(j));
+  return out;
+}
 
-  const double r2 = options_.search_radius_px * options_.search_radius_px;
+// The greedy fallback for components too large for the exact assignment: the shortest gated
+// pairs first. `cost` is the n x m matrix of the component (1e18: not gated).
+void AssignGreedily(const std::vector<double>& cost, const std::vector<int>& ts, const std::vector<int>& ds, std::vector<int>* track_to_det) {
+  const int n = static_cast<int>(ts.size()), m = static_cast<int>(ds.size());
+  std::vector<std::pair<double, std::pair<int, int>>> pairs;
+  for (int a = 0; a < n; ++a)
+    for (int b = 0; b < m; ++b)
+      if (cost[static_cast<std::size_t>(a) * m + b] < 1e18) pairs.push_back({cost[static_cast<std::size_t>(a) * m + b], {a, b}});
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<char> ut(n, 0), ud(m, 0);
+  for (const auto& [cst, ab] : pairs)
+    if (!ut[ab.first] && !ud[ab.second]) {
+      ut[ab.first] = ud[ab.second] = 1;
+      (*track_to_det)[ts[ab.first]] = ds[ab.second];
+    }
+}
+
+// The global one-to-one assignment of predicted tracks (px, py) to the detections of `frame`:
+// per connected component of the gating graph, the minimum sum of squared distances with "no
+// link" at radius^2 (Hungarian, or greedy beyond Linker::kMaxExact nodes, counted in
+// *large_components). Returns for each track its detection or -1.
+std::vector<int> AssignTracksToDetections(const std::vector<double>& px, const std::vector<double>& py, const Detections& frame,
+                                          const std::vector<std::vector<int>>& candidates, double search_radius_px,
+                                          std::int64_t* large_components) {
+  const std::size_t nt = px.size(), nd = frame.size();
+  const GatingComponents components = FindGatingComponents(candidates, nd);
+  const double r2 = search_radius_px * search_radius_px;
   std::vector<int> track_to_det(nt, -1);
   for (std::size_t c = 0; c < nt + nd; ++c) {
-    const auto& ts = comp_tracks[c];
-    const auto& ds = comp_dets[c];
+    const auto& ts = components.tracks[c];
+    const auto& ds = components.detections[c];
     if (ts.empty() || ds.empty()) continue;
     if (ts.size() == 1 && ds.size() == 1) {
       track_to_det[ts[0]] = ds[0];
@@ -242,28 +225,68 @@ Detections Linker::Push(const Detections& frame) {
         const double dx = frame.x_px[j] - px[ts[a]], dy = frame.y_px[j] - py[ts[a]];
         cost[static_cast<std::size_t>(a) * m + local[j]] = dx * dx + dy * dy;
       }
-    if (n + m <= kMaxExact) {
+    if (n + m <= Linker::kMaxExact) {
       const std::vector<int> match = SolveAssignment(cost, n, m, r2);
       for (int a = 0; a < n; ++a)
         if (match[a] >= 0) track_to_det[ts[a]] = ds[match[a]];
     } else {
-      // Greedy fallback: shortest gated pairs first.
-      ++stats_.large_components;
-      std::vector<std::pair<double, std::pair<int, int>>> pairs;
-      for (int a = 0; a < n; ++a)
-        for (int b = 0; b < m; ++b)
-          if (cost[static_cast<std::size_t>(a) * m + b] < 1e18) pairs.push_back({cost[static_cast<std::size_t>(a) * m + b], {a, b}});
-      std::sort(pairs.begin(), pairs.end());
-      std::vector<char> ut(n, 0), ud(m, 0);
-      for (const auto& [cst, ab] : pairs)
-        if (!ut[ab.first] && !ud[ab.second]) {
-          ut[ab.first] = ud[ab.second] = 1;
-          track_to_det[ts[ab.first]] = ds[ab.second];
-        }
+      ++*large_components;
+      AssignGreedily(cost, ts, ds, &track_to_det);
     }
   }
+  return track_to_det;
+}
 
-  // Update tracks; end those that are lost.
+}  // namespace
+
+void Linker::PredictPositions(std::int64_t frame, std::vector<double>* px, std::vector<double>* py) const {
+  const std::size_t nt = tracks_.size();
+  px->assign(nt, 0.0);
+  py->assign(nt, 0.0);
+  std::vector<double> vx_known, vy_known, x_known, y_known;
+  for (const Track& t : tracks_)
+    if (t.has_velocity) {
+      x_known.push_back(t.x);
+      y_known.push_back(t.y);
+      vx_known.push_back(t.vx);
+      vy_known.push_back(t.vy);
+    }
+  std::vector<double> qx, qy;
+  std::vector<std::size_t> which;
+  for (std::size_t i = 0; i < nt; ++i)
+    if (!tracks_[i].has_velocity && options_.neighbour_velocity_radius_px > 0) {
+      qx.push_back(tracks_[i].x);
+      qy.push_back(tracks_[i].y);
+      which.push_back(i);
+    }
+  std::vector<double> vx(nt), vy(nt);
+  for (std::size_t i = 0; i < nt; ++i) {
+    vx[i] = tracks_[i].has_velocity ? tracks_[i].vx : options_.prior_vx_px_frame;
+    vy[i] = tracks_[i].has_velocity ? tracks_[i].vy : options_.prior_vy_px_frame;
+  }
+  if (!qx.empty() && !x_known.empty()) {
+    const auto near = FindWithin(qx, qy, x_known, y_known, options_.neighbour_velocity_radius_px, options_.search);
+    for (std::size_t k = 0; k < which.size(); ++k) {
+      if (near[k].empty()) continue;
+      double sx = 0.0, sy = 0.0;
+      for (int j : near[k]) {
+        sx += vx_known[j];
+        sy += vy_known[j];
+      }
+      vx[which[k]] = sx / near[k].size();
+      vy[which[k]] = sy / near[k].size();
+    }
+  }
+  for (std::size_t i = 0; i < nt; ++i) {
+    const double gap = static_cast<double>(frame - tracks_[i].last_frame);
+    (*px)[i] = tracks_[i].x + vx[i] * gap;
+    (*py)[i] = tracks_[i].y + vy[i] * gap;
+  }
+}
+
+void Linker::UpdateTracks(const Detections& frame, const std::vector<double>& px, const std::vector<double>& py,
+                          const std::vector<int>& track_to_det, Detections* out) {
+  const std::size_t nt = tracks_.size(), nd = frame.size();
   std::vector<char> det_used(nd, 0);
   std::vector<Track> kept;
   kept.reserve(nt + nd);
@@ -279,7 +302,7 @@ Detections Linker::Push(const Detections& frame) {
       t.x = frame.x_px[j];
       t.y = frame.y_px[j];
       t.last_frame = frame.frame;
-      out.track_id[j] = t.id;
+      out->track_id[j] = t.id;
       det_used[j] = 1;
       ++stats_.links;
       kept.push_back(t);
@@ -296,11 +319,30 @@ Detections Linker::Push(const Detections& frame) {
   for (std::size_t j = 0; j < nd; ++j) {
     if (det_used[j]) continue;
     Track t{next_id_++, frame.x_px[j], frame.y_px[j], 0.0, 0.0, frame.frame, false};
-    out.track_id[j] = t.id;
+    out->track_id[j] = t.id;
     ++stats_.tracks_started;
     kept.push_back(t);
   }
   tracks_.swap(kept);
+}
+
+Detections Linker::Push(const Detections& frame) {
+  HOPPER_CHECK(frame.frame > last_frame_) << "frames must be pushed in increasing order: " << frame.frame << " after " << last_frame_;
+  last_frame_ = frame.frame;
+  ended_.clear();
+  ++stats_.frames;
+  Detections out = frame;
+  out.track_id.assign(frame.size(), -1);
+  // 1. Predictions x_last + v (f - f_last); tracks without a velocity borrow their neighbours'.
+  std::vector<double> px, py;
+  PredictPositions(frame.frame, &px, &py);
+  // 2. Gating at the search radius, 3. the one-to-one assignment per connected component.
+  const auto candidates = FindWithin(px, py, frame.x_px, frame.y_px, options_.search_radius_px, options_.search);
+  const std::vector<int> track_to_det =
+      AssignTracksToDetections(px, py, frame, candidates, options_.search_radius_px, &stats_.large_components);
+  // 4. Linked tracks move on, lost ones end (memory, or the prediction left the bounds), the
+  // detections left over start tracks.
+  UpdateTracks(frame, px, py, track_to_det, &out);
   return out;
 }
 

@@ -69,6 +69,11 @@ class Linker {
     std::int64_t last_frame;
     bool has_velocity;
   };
+  // The steps of Push: the predicted positions of the active tracks in `frame`, and the update
+  // of the tracks from the assignment (links, ends, new tracks; the ids written into *out).
+  void PredictPositions(std::int64_t frame, std::vector<double>* px, std::vector<double>* py) const;
+  void UpdateTracks(const Detections& frame, const std::vector<double>& px, const std::vector<double>& py,
+                    const std::vector<int>& track_to_det, Detections* out);
   LinkOptions options_;
   std::vector<Track> tracks_;
   std::vector<std::int64_t> ended_;
