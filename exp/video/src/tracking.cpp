@@ -116,23 +116,14 @@ void CheckPopulationScale(const ConfigTable& root, double m_per_px, std::vector<
   }
 }
 
-}  // namespace
+// The readers of ReadTrackOptions, one per table, called in the order of the file's sections
+// (an error names the first bad key of that order). Each fills its part of *options.
 
-std::string VideoFromConfig(const ConfigFile& config) {
-  const ConfigTable video = config.Root().Table("video");
-  if (!video.Has("frames")) return "";
-  std::filesystem::path path = video.String("frames");
-  if (path.is_relative()) path = std::filesystem::path(config.path()).parent_path() / path;
-  return path.string();
-}
-
-TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source) {
-  TrackOptions o;
-  o.config_text = config.text();
-  o.config_path = config.path();
-  const ConfigTable root = config.Root();
+// [video]: fps (or the container's), first_frame, max_frames, frames, width_px / height_px (checked
+// against the frames of `source`).
+void ReadVideoTable(const ConfigFile& config, const ConfigTable& root, const FrameSource& source, TrackOptions* options) {
+  TrackOptions& o = *options;
   const cv::Size size = source.size();
-
   const ConfigTable video = root.Table("video");
   if (video.Has("fps")) {
     o.scale.fps = video.Double("fps");
@@ -156,7 +147,12 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
                                    "video than the configuration was written for?)",
                                    video.Where(key), key, expected, source.path(), size.width, size.height));
   }
+}
 
+// [detect] and the [[population]] tables: LocateOptions, the mask included.
+void ReadDetectTable(const ConfigFile& config, const ConfigTable& root, const FrameSource& source, TrackOptions* options) {
+  TrackOptions& o = *options;
+  const cv::Size size = source.size();
   const ConfigTable detect = root.Table("detect");
   Look look = Look::kBackLit;
   ParseLook(detect.Choice("look", "backlit", {"backlit", "frontlit"}), &look);
@@ -209,7 +205,12 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
     o.locate.roi = cv::Rect(static_cast<int>(roi[0]), static_cast<int>(roi[1]), static_cast<int>(roi[2]), static_cast<int>(roi[3]));
   }
   ReadMask(config, detect, source, &o.locate.mask);
+}
 
+// [scale]: mm_per_px or points_px + distance_mm, bead_diameter_mm (checked against detect.diameter_px
+// within 25 %; with populations each population's diameter_mm), origin_px. After [detect].
+void ReadScaleTable(const ConfigFile& config, const ConfigTable& root, cv::Size size, TrackOptions* options) {
+  TrackOptions& o = *options;
   const ConfigTable scale = root.Table("scale");
   o.bead_diameter_m = MmToM(scale.Double("bead_diameter_mm", 2.0));
   scale.Check("bead_diameter_mm", o.bead_diameter_m > 0 && o.bead_diameter_m < 0.1, "0 < bead_diameter_mm < 100");
@@ -245,7 +246,11 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   scale.Check("origin_px", origin.size() == 2, "origin_px = [x, y]");
   o.scale.origin_x_px = origin[0];
   o.scale.origin_y_px = origin[1];
+}
 
+// [link]: the linker's options, its defaults in bead diameters; the bounds where tracks end.
+void ReadLinkTable(const ConfigTable& root, cv::Size size, TrackOptions* options) {
+  TrackOptions& o = *options;
   const ConfigTable link = root.Table("link");
   o.link.search_radius_px = link.Double("search_radius_px", 0.5 * o.locate.diameter_px);
   link.Check("search_radius_px", o.link.search_radius_px > 0 && o.link.search_radius_px <= 5 * o.locate.diameter_px,
@@ -264,7 +269,11 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   const double outside = o.locate.look == Look::kBackLit && o.locate.deblend && o.locate.edge_margin_px < 0 ? 0.5 * o.locate.diameter_px : 0.0;
   o.link.bounds_px = o.locate.roi.area() > 0 ? cv::Rect2d(o.locate.roi.x, o.locate.roi.y, o.locate.roi.width - 1, o.locate.roi.height - 1)
                                              : cv::Rect2d(-outside, -outside, size.width - 1 + 2 * outside, size.height - 1 + 2 * outside);
+}
 
+// [outlet] (the counting line) and [profile] (the outlet profile, which needs the line).
+void ReadOutletTable(const ConfigTable& root, cv::Size size, TrackOptions* options) {
+  TrackOptions& o = *options;
   if (root.HasTable("outlet")) {
     const ConfigTable outlet = root.Table("outlet");
     o.has_outlet = true;
@@ -277,6 +286,11 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
   } else if (root.HasTable("profile")) {
     throw InputError(fmt::format("{}: [profile] needs an [outlet] table (the line the profile is measured on)", root.Table("profile").Where("band_mm")));
   }
+}
+
+// [fields]: the cg grid over the frame in the physical frame (x right, y up), kernel and blocks.
+void ReadFieldsTable(const ConfigTable& root, cv::Size size, TrackOptions* options) {
+  TrackOptions& o = *options;
   if (root.HasTable("fields")) {
     const ConfigTable fields = root.Table("fields");
     o.has_fields = true;
@@ -299,6 +313,30 @@ TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& sourc
     std::string why;
     if (!o.fields.Validate(&why)) throw InputError(fmt::format("{}: {}", fields.Where("cell_mm"), why));
   }
+}
+
+}  // namespace
+
+std::string VideoFromConfig(const ConfigFile& config) {
+  const ConfigTable video = config.Root().Table("video");
+  if (!video.Has("frames")) return "";
+  std::filesystem::path path = video.String("frames");
+  if (path.is_relative()) path = std::filesystem::path(config.path()).parent_path() / path;
+  return path.string();
+}
+
+TrackOptions ReadTrackOptions(const ConfigFile& config, const FrameSource& source) {
+  TrackOptions o;
+  o.config_text = config.text();
+  o.config_path = config.path();
+  const ConfigTable root = config.Root();
+  const cv::Size size = source.size();
+  ReadVideoTable(config, root, source, &o);
+  ReadDetectTable(config, root, source, &o);
+  ReadScaleTable(config, root, size, &o);
+  ReadLinkTable(root, size, &o);
+  ReadOutletTable(root, size, &o);
+  ReadFieldsTable(root, size, &o);
   config.RejectUnknownKeys();
   return o;
 }
@@ -358,39 +396,36 @@ void WritePopulations(hid_t file, const TrackOptions& options, const std::vector
 
 }  // namespace
 
-TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path, const Provenance& provenance,
-                         const std::function<void(std::int64_t)>& progress) {
-  std::string why;
-  if (!options.scale.Validate(&why)) throw InputError(why);
-  if (!options.locate.Validate(&why)) throw InputError(why);
-  H5File file = H5File::Create(h5_path);
-  WriteProvenance(file.id(), provenance);
-  TrackWriter writer(file.id());
-  // One linker per population (a track never changes population); one without populations.
-  const std::vector<Population>& pops = options.locate.populations;
-  PopulationLinker linker(options.link, std::max<std::size_t>(1, pops.size()));
-  VelocityStage velocities(options.scale, options.link.memory_frames);
-  OutletCounter counter(options.outlet, options.scale.fps, options.link.memory_frames);
-  std::unique_ptr<cg::TimeAveragedFields> fields;
-  if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
-  // Per population: outlet counter and fields; the fields of all beads use each one's diameter.
-  std::vector<std::unique_ptr<OutletCounter>> pop_counters;
-  std::vector<std::unique_ptr<cg::TimeAveragedFields>> pop_fields;
-  std::vector<double> pop_diameters_m;
-  for (const Population& p : pops) {
-    pop_counters.push_back(std::make_unique<OutletCounter>(options.outlet, options.scale.fps, options.link.memory_frames));
-    if (options.has_fields) pop_fields.push_back(std::make_unique<cg::TimeAveragedFields>(options.fields));
-    pop_diameters_m.push_back(p.diameter_m);
+namespace {
+
+// The serial stages after detection, fed with the located frames in frame order: the linker (one
+// per population), the velocity stage, the outlet counters, the fields, the outlet profile and the
+// track writer, and the summary they add up.
+struct SerialStages {
+  SerialStages(hid_t file, const TrackOptions& track_options)
+      : options(track_options),
+        pops(track_options.locate.populations),
+        writer(file),
+        linker(track_options.link, std::max<std::size_t>(1, pops.size())),
+        velocities(track_options.scale, track_options.link.memory_frames),
+        counter(track_options.outlet, track_options.scale.fps, track_options.link.memory_frames) {
+    if (options.has_fields) fields = std::make_unique<cg::TimeAveragedFields>(options.fields);
+    // Per population: outlet counter and fields; the fields of all beads use each one's diameter.
+    for (const Population& p : pops) {
+      pop_counters.push_back(std::make_unique<OutletCounter>(options.outlet, options.scale.fps, options.link.memory_frames));
+      if (options.has_fields) pop_fields.push_back(std::make_unique<cg::TimeAveragedFields>(options.fields));
+      pop_diameters_m.push_back(p.diameter_m);
+    }
+    if (options.has_outlet) profile = std::make_unique<OutletProfileAccumulator>(options.profile);
+    for (const Population& p : pops) {
+      PopulationSummary ps;
+      ps.name = p.name;
+      summary.populations.push_back(ps);
+    }
   }
-  std::unique_ptr<OutletProfileAccumulator> profile;
-  if (options.has_outlet) profile = std::make_unique<OutletProfileAccumulator>(options.profile);
-  TrackSummary summary;
-  for (const Population& p : pops) {
-    PopulationSummary ps;
-    ps.name = p.name;
-    summary.populations.push_back(ps);
-  }
-  auto consume = [&](const std::vector<TrackRows>& done) {
+
+  // Frames whose velocities are complete: written, added to the fields and the outlet profile.
+  void Consume(const std::vector<TrackRows>& done) {
     for (const TrackRows& rows : done) {
       writer.Write(rows);
       if (fields && pops.empty()) AddToFields(rows, options.bead_diameter_m, fields.get());
@@ -398,157 +433,222 @@ TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const
       for (std::size_t p = 0; p < pop_fields.size(); ++p) AddPopulationsToFields(rows, pop_diameters_m, static_cast<int>(p), pop_fields[p].get());
       if (profile) profile->Push(rows);
     }
-  };
-  // Frames are decoded in order into batches of 2 x threads frames, located in parallel (one
-  // workspace per thread) and then linked in order: memory is bounded by three batches, not the
-  // video length. The serial work overlaps the parallel one: while the threads locate batch k,
-  // one of them first links (and writes) batch k - 1 and decodes batch k + 1, then joins the
-  // others on batch k (OpenMP dynamic schedule). Frames, not pixels, are the unit of
-  // parallelism, so OpenCV's own threads are switched off meanwhile.
-  const int threads = std::max(1, omp_get_max_threads());
-  const int batch_size = 2 * threads;
-  struct Batch {
-    std::vector<cv::Mat> frames;
-    std::vector<Detections> located;
-    std::vector<std::int64_t> index;
-    std::vector<std::string> errors;
-    int filled = 0;
-  };
-  std::array<Batch, 3> batches;
-  for (Batch& b : batches) {
-    b.frames.resize(batch_size);
-    b.located.resize(batch_size);
-    b.index.resize(batch_size);
-    b.errors.resize(batch_size);
   }
-  std::vector<LocateWorkspace> workspaces(threads);
-  const int opencv_threads = cv::getNumThreads();
-  cv::setNumThreads(0);
-  struct RestoreThreads {
-    int n;
-    ~RestoreThreads() { cv::setNumThreads(n); }
-  } restore{opencv_threads};
-  const auto start = std::chrono::steady_clock::now();
-  std::int64_t index = 0, taken = 0;
-  bool more = true;
-  auto fill = [&](Batch& b) {
+
+  // One located frame f: linked, counted at the outlet, its velocities and counts taken.
+  void Push(Detections& d, std::int64_t f) {
+    d.frame = f;
+    d.time_s = f / options.scale.fps;
+    const Detections linked = linker.Push(d);
+    if (options.has_outlet) counter.Push(linked);
+    if (options.has_outlet)
+      for (std::size_t p = 0; p < pops.size(); ++p) pop_counters[p]->Push(OfPopulation(linked, static_cast<std::uint8_t>(p)));
+    if (!pops.empty()) {
+      for (std::size_t i = 0; i < d.size(); ++i) {
+        ++summary.populations[d.population[i]].detections;
+        summary.populations[d.population[i]].partial_detections += d.partial[i];
+      }
+    }
+    Consume(velocities.Push(linked));
+    summary.detections += static_cast<std::int64_t>(d.size());
+    summary.rejected_misfit += d.rejected_misfit;
+    for (const std::uint8_t p : d.partial) summary.partial_detections += p;
+    ++summary.frames;
+  }
+
+  // After the last frame: the summary, the flow rate, the outlet profile, the fields, the
+  // populations and the root attributes written to `file`.
+  void Finish(hid_t file, double seconds) {
+    summary.link_stats = linker.stats();
+    summary.tracks = summary.link_stats.tracks_started;
+    summary.links = summary.link_stats.links;
+    summary.beads_per_frame = static_cast<double>(summary.detections) / summary.frames;
+    summary.mean_track_length = summary.tracks > 0 ? static_cast<double>(summary.detections) / summary.tracks : 0.0;
+    summary.frames_per_s = seconds > 0 ? summary.frames / seconds : 0.0;
+    if (options.has_outlet) {
+      summary.has_flow = true;
+      summary.flow = counter.Result();
+      WriteFlowRate(file, summary.flow, options.outlet);
+      summary.profile = profile->Result();
+      WriteOutletProfileH5(file, "/outlet_profile", summary.profile);
+    }
+    if (fields) cg::WriteFields(file, "/fields", fields->Result());
+    WritePopulations(file, options, pop_counters, pop_fields, linker, &summary);
+    H5SetAttribute(file, "/", "frames", summary.frames);
+    H5SetAttribute(file, "/", "tracks", summary.tracks);
+    H5SetAttribute(file, "/", "beads_per_frame", summary.beads_per_frame);
+    H5SetAttribute(file, "/", "rejected_misfit", summary.rejected_misfit);
+    H5SetAttribute(file, "/", "partial_detections", summary.partial_detections);
+    H5SetAttribute(file, "/", "max_misfit", options.locate.max_misfit);
+    H5SetAttribute(file, "/", "fps", options.scale.fps);
+    H5SetAttribute(file, "/", "mm_per_px", options.scale.m_per_px * 1e3);
+    H5SetAttribute(file, "/", "diameter_px", options.locate.diameter_px);
+    H5SetAttribute(file, "/", "look", std::string(ToString(options.locate.look)));
+  }
+
+  const TrackOptions& options;
+  const std::vector<Population>& pops;
+  TrackWriter writer;
+  PopulationLinker linker;  // one linker per population (a track never changes population); one without
+  VelocityStage velocities;
+  OutletCounter counter;
+  std::unique_ptr<cg::TimeAveragedFields> fields;
+  std::vector<std::unique_ptr<OutletCounter>> pop_counters;
+  std::vector<std::unique_ptr<cg::TimeAveragedFields>> pop_fields;
+  std::vector<double> pop_diameters_m;
+  std::unique_ptr<OutletProfileAccumulator> profile;
+  TrackSummary summary;
+};
+
+// A batch of frames on its way through the pipeline: decoded, located (or the error of its
+// detection), linked.
+struct FrameBatch {
+  std::vector<cv::Mat> frames;
+  std::vector<Detections> located;
+  std::vector<std::int64_t> index;
+  std::vector<std::string> errors;
+  int filled = 0;
+};
+
+// Frames are decoded in order into batches of 2 x threads frames, located in parallel (one
+// workspace per thread) and then linked in order: memory is bounded by three batches, not the
+// video length. The serial work overlaps the parallel one: while the threads locate batch k,
+// one of them first links (and writes) batch k - 1 and decodes batch k + 1, then joins the
+// others on batch k (OpenMP dynamic schedule). Frames, not pixels, are the unit of
+// parallelism, so OpenCV's own threads are switched off meanwhile.
+class FramePipeline {
+ public:
+  FramePipeline(FrameSource& source, const TrackOptions& options, SerialStages* stages, const std::function<void(std::int64_t)>& progress)
+      : source_(source), options_(options), stages_(*stages), progress_(progress), threads_(std::max(1, omp_get_max_threads())),
+        batch_size_(2 * threads_), workspaces_(threads_) {
+    for (FrameBatch& b : batches_) {
+      b.frames.resize(batch_size_);
+      b.located.resize(batch_size_);
+      b.index.resize(batch_size_);
+      b.errors.resize(batch_size_);
+    }
+  }
+
+  void Run() {
+    const int opencv_threads = cv::getNumThreads();
+    cv::setNumThreads(0);
+    struct RestoreThreads {
+      int n;
+      ~RestoreThreads() { cv::setNumThreads(n); }
+    } restore{opencv_threads};
+    // batches_[(i + 2) % 3]: located, to be linked; batches_[i % 3]: to be located; batches_[(i + 1) % 3]: to be decoded.
+    Fill(batches_[0]);
+    for (std::int64_t i = 0; batches_[i % 3].filled > 0 || batches_[(i + 2) % 3].filled > 0; ++i) {
+      FrameBatch& now = batches_[i % 3];
+      FrameBatch& next = batches_[(i + 1) % 3];
+      FrameBatch& done = batches_[(i + 2) % 3];
+      std::exception_ptr serial_error;
+#pragma omp parallel num_threads(threads_)
+      {
+#pragma omp single nowait
+        {
+          try {
+            Link(done);
+            Fill(next);
+          } catch (...) {
+            serial_error = std::current_exception();
+          }
+        }
+#pragma omp for schedule(dynamic, 1)
+        for (int k = 0; k < now.filled; ++k) {
+          try {
+            now.located[k] = Locate(now.frames[k], options_.locate, &workspaces_[omp_get_thread_num()]);
+          } catch (const std::exception& e) {
+            now.errors[k] = e.what();
+          }
+        }
+      }
+      if (serial_error) std::rethrow_exception(serial_error);
+    }
+  }
+
+ private:
+  // Decodes the next frames of the source (from first_frame, at most max_frames in all) into b.
+  void Fill(FrameBatch& b) {
     b.filled = 0;
-    while (more && b.filled < batch_size) {
-      if (options.max_frames > 0 && taken >= options.max_frames) {
-        more = false;
+    while (more_ && b.filled < batch_size_) {
+      if (options_.max_frames > 0 && taken_ >= options_.max_frames) {
+        more_ = false;
         break;
       }
-      if (!source.Read(&b.frames[b.filled])) {
-        more = false;
+      if (!source_.Read(&b.frames[b.filled])) {
+        more_ = false;
         break;
       }
-      const std::int64_t f = index++;
-      if (f < options.first_frame) continue;
+      const std::int64_t f = index_++;
+      if (f < options_.first_frame) continue;
       b.frames[b.filled] = b.frames[b.filled].clone();  // the decoder may reuse its buffer
       b.errors[b.filled].clear();
       b.index[b.filled++] = f;
-      ++taken;
+      ++taken_;
     }
-  };
-  auto link = [&](Batch& b) {
+  }
+
+  // Passes the located frames of b, in order, to the serial stages (the first one checked).
+  void Link(FrameBatch& b) {
     for (int k = 0; k < b.filled; ++k) {
-      if (!b.errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source.path(), b.index[k], b.errors[k]));
+      if (!b.errors[k].empty()) throw InputError(fmt::format("{} frame {}: {}", source_.path(), b.index[k], b.errors[k]));
       Detections& d = b.located[k];
       const std::int64_t f = b.index[k];
-      if (summary.frames == 0) CheckFirstFrame(b.frames[k], d, options.locate, fmt::format("{} frame {}", source.path(), f));
-      if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source.path(), f);
-      d.frame = f;
-      d.time_s = f / options.scale.fps;
-      const Detections linked = linker.Push(d);
-      if (options.has_outlet) counter.Push(linked);
-      if (options.has_outlet)
-        for (std::size_t p = 0; p < pops.size(); ++p) pop_counters[p]->Push(OfPopulation(linked, static_cast<std::uint8_t>(p)));
-      if (!pops.empty()) {
-        for (std::size_t i = 0; i < d.size(); ++i) {
-          ++summary.populations[d.population[i]].detections;
-          summary.populations[d.population[i]].partial_detections += d.partial[i];
-        }
-      }
-      consume(velocities.Push(linked));
-      summary.detections += static_cast<std::int64_t>(d.size());
-      summary.rejected_misfit += d.rejected_misfit;
-      for (const std::uint8_t p : d.partial) summary.partial_detections += p;
-      ++summary.frames;
-      if (progress) progress(summary.frames);
+      if (stages_.summary.frames == 0) CheckFirstFrame(b.frames[k], d, options_.locate, fmt::format("{} frame {}", source_.path(), f));
+      if (d.size() == 0) LogWarning("{} frame {}: no bead found (empty frame?)", source_.path(), f);
+      stages_.Push(d, f);
+      if (progress_) progress_(stages_.summary.frames);
     }
     b.filled = 0;
-  };
-  // batches[(i + 2) % 3]: located, to be linked; batches[i % 3]: to be located; batches[(i + 1) % 3]: to be decoded.
-  fill(batches[0]);
-  for (std::int64_t i = 0; batches[i % 3].filled > 0 || batches[(i + 2) % 3].filled > 0; ++i) {
-    Batch& now = batches[i % 3];
-    Batch& next = batches[(i + 1) % 3];
-    Batch& done = batches[(i + 2) % 3];
-    std::exception_ptr serial_error;
-#pragma omp parallel num_threads(threads)
-    {
-#pragma omp single nowait
-      {
-        try {
-          link(done);
-          fill(next);
-        } catch (...) {
-          serial_error = std::current_exception();
-        }
-      }
-#pragma omp for schedule(dynamic, 1)
-      for (int k = 0; k < now.filled; ++k) {
-        try {
-          now.located[k] = Locate(now.frames[k], options.locate, &workspaces[omp_get_thread_num()]);
-        } catch (const std::exception& e) {
-          now.errors[k] = e.what();
-        }
-      }
-    }
-    if (serial_error) std::rethrow_exception(serial_error);
   }
-  consume(velocities.Flush());
-  if (summary.frames == 0)
+
+  FrameSource& source_;
+  const TrackOptions& options_;
+  SerialStages& stages_;
+  const std::function<void(std::int64_t)>& progress_;
+  const int threads_, batch_size_;
+  std::array<FrameBatch, 3> batches_;
+  std::vector<LocateWorkspace> workspaces_;
+  std::int64_t index_ = 0, taken_ = 0;
+  bool more_ = true;
+};
+
+// No frame at all, or fewer than the container announces (a truncated or damaged file, whose
+// numbers would be silently short, e.g. a flow rate from 2 frames): InputError, nothing written.
+void CheckFramesTracked(const FrameSource& source, const TrackOptions& options, std::int64_t frames) {
+  if (frames == 0)
     throw InputError(fmt::format("{}: no frame to process (first_frame = {}, the video has {} frames)", source.path(), options.first_frame,
                                  source.frames_read()));
-  // A file that ends before the frame count its container announces is truncated or damaged:
-  // its numbers would be silently short (e.g. a flow rate from 2 frames).
   const std::int64_t announced = source.frame_count();
   if (announced > 0) {
     std::int64_t expected = announced - options.first_frame;
     if (options.max_frames > 0) expected = std::min(expected, options.max_frames);
-    if (summary.frames < expected)
+    if (frames < expected)
       throw InputError(fmt::format("{}: the video ends after {} frames but its container announces {}: the file is truncated or damaged "
                                    "(nothing written); to track the {} frames that can be read, set [video] max_frames = {}",
-                                   source.path(), source.frames_read(), announced, summary.frames, summary.frames));
+                                   source.path(), source.frames_read(), announced, frames, frames));
   }
+}
+
+}  // namespace
+
+TrackSummary RunTracking(FrameSource& source, const TrackOptions& options, const std::string& h5_path, const Provenance& provenance,
+                         const std::function<void(std::int64_t)>& progress) {
+  std::string why;
+  if (!options.scale.Validate(&why)) throw InputError(why);
+  if (!options.locate.Validate(&why)) throw InputError(why);
+  H5File file = H5File::Create(h5_path);
+  WriteProvenance(file.id(), provenance);
+  SerialStages stages(file.id(), options);
+  FramePipeline pipeline(source, options, &stages, progress);
+  const auto start = std::chrono::steady_clock::now();
+  pipeline.Run();
+  stages.Consume(stages.velocities.Flush());
+  CheckFramesTracked(source, options, stages.summary.frames);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  summary.link_stats = linker.stats();
-  summary.tracks = summary.link_stats.tracks_started;
-  summary.links = summary.link_stats.links;
-  summary.beads_per_frame = static_cast<double>(summary.detections) / summary.frames;
-  summary.mean_track_length = summary.tracks > 0 ? static_cast<double>(summary.detections) / summary.tracks : 0.0;
-  summary.frames_per_s = seconds > 0 ? summary.frames / seconds : 0.0;
-  if (options.has_outlet) {
-    summary.has_flow = true;
-    summary.flow = counter.Result();
-    WriteFlowRate(file.id(), summary.flow, options.outlet);
-    summary.profile = profile->Result();
-    WriteOutletProfileH5(file.id(), "/outlet_profile", summary.profile);
-  }
-  if (fields) cg::WriteFields(file.id(), "/fields", fields->Result());
-  WritePopulations(file.id(), options, pop_counters, pop_fields, linker, &summary);
-  H5SetAttribute(file.id(), "/", "frames", summary.frames);
-  H5SetAttribute(file.id(), "/", "tracks", summary.tracks);
-  H5SetAttribute(file.id(), "/", "beads_per_frame", summary.beads_per_frame);
-  H5SetAttribute(file.id(), "/", "rejected_misfit", summary.rejected_misfit);
-  H5SetAttribute(file.id(), "/", "partial_detections", summary.partial_detections);
-  H5SetAttribute(file.id(), "/", "max_misfit", options.locate.max_misfit);
-  H5SetAttribute(file.id(), "/", "fps", options.scale.fps);
-  H5SetAttribute(file.id(), "/", "mm_per_px", options.scale.m_per_px * 1e3);
-  H5SetAttribute(file.id(), "/", "diameter_px", options.locate.diameter_px);
-  H5SetAttribute(file.id(), "/", "look", std::string(ToString(options.locate.look)));
-  return summary;
+  stages.Finish(file.id(), seconds);
+  return stages.summary;
 }
 
 }  // namespace hopper::video
