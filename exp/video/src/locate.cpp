@@ -539,6 +539,33 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
   return removed;
 }
 
+// A border pixel of the matched filter is a peak when it is higher than its neighbours inside the
+// frame (strictly than the earlier ones, at least as high as the later ones).
+bool IsBorderPeak(const cv::Mat& f, int x, int y) {
+  const float v = f.at<float>(y, x);
+  for (int yy = std::max(0, y - 1); yy <= std::min(f.rows - 1, y + 1); ++yy)
+    for (int xx = std::max(0, x - 1); xx <= std::min(f.cols - 1, x + 1); ++xx) {
+      const bool earlier = yy < y || (yy == y && xx < x);
+      const float w = f.at<float>(yy, xx);
+      if ((yy != y || xx != x) && (w > v || (earlier && w == v))) return false;
+    }
+  return true;
+}
+
+// (x, y) is the maximum of its (2 half + 1)^2 window of f (one maximum per plateau: strict on
+// earlier pixels, non-strict on later ones).
+bool IsWindowMaximum(const cv::Mat& f, int x, int y, int half) {
+  const float v = f.at<float>(y, x);
+  for (int yy = std::max(0, y - half); yy <= std::min(f.rows - 1, y + half); ++yy) {
+    const float* rr = f.ptr<float>(yy);
+    for (int xx = std::max(0, x - half); xx <= std::min(f.cols - 1, x + half); ++xx) {
+      const bool earlier = yy < y || (yy == y && xx < x);
+      if (rr[xx] > v || (earlier && rr[xx] == v)) return false;
+    }
+  }
+  return true;
+}
+
 // A refined candidate before the final selection.
 struct Selected {
   double x, y, signal, misfit;
@@ -649,71 +676,86 @@ std::vector<double> BlobDiameters(const cv::Mat& frame, Look look) {
   return out;
 }
 
-Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace) {
-  std::string why;
-  if (!options.Validate(&why)) throw InputError(why);
-  if (frame.empty()) throw InputError("Locate: empty frame");
-  if (frame.channels() != 1)
-    throw InputError(fmt::format("Locate: frame has {} channels; expected one (grey) channel", frame.channels()));
-  if (!options.mask.empty() && options.mask.size() != frame.size())
-    throw InputError(fmt::format("detect.mask is {}x{} px but the frame is {}x{} px", options.mask.cols, options.mask.rows, frame.cols,
-                                 frame.rows));
-  LocateWorkspace local;
-  LocateWorkspace& ws = workspace ? *workspace : local;
+namespace {
 
-  const double d = options.diameter_px, r = 0.5 * d;
-  const bool back = options.look == Look::kBackLit;
-  const double min_sep = options.min_separation_px > 0 ? options.min_separation_px : 0.6 * d;
-  const double min_signal = options.min_signal > 0 ? options.min_signal : (back ? 0.3 : 0.1);
+// What LocateOptions mean for one frame: the defaults resolved (docs/video.md, Detection).
+struct LocateSettings {
+  double d, r;                // bead diameter and radius [px]
+  bool back;                  // back-lit (optical density, bead fit) or front-lit (spot centroid)
+  double min_sep, min_signal;  // least separation [px]; threshold on the matched filter
+  bool partial_beads;         // back-lit beads cut by the border are fitted on their visible part
+  double margin;              // beads whose centre is closer to the border are dropped [px]
+  double spot_sigma;          // front-lit specular spot [px]
+  cv::Rect area;              // the ROI within the frame (the whole frame without one)
+};
+
+LocateSettings ResolveLocateSettings(const LocateOptions& options, cv::Size size) {
+  LocateSettings s;
+  s.d = options.diameter_px;
+  s.r = 0.5 * s.d;
+  s.back = options.look == Look::kBackLit;
+  s.min_sep = options.min_separation_px > 0 ? options.min_separation_px : 0.6 * s.d;
+  s.min_signal = options.min_signal > 0 ? options.min_signal : (s.back ? 0.3 : 0.1);
   // Back-lit beads cut by the frame border are fitted with the visible part of their disc.
-  const bool partial_beads = back && options.deblend && options.edge_margin_px < 0;
-  const double margin = options.edge_margin_px >= 0 ? options.edge_margin_px : (partial_beads ? -r : r);
-  const double spot_sigma = options.spot_sigma_px > 0 ? options.spot_sigma_px : 0.12 * d;
+  s.partial_beads = s.back && options.deblend && options.edge_margin_px < 0;
+  s.margin = options.edge_margin_px >= 0 ? options.edge_margin_px : (s.partial_beads ? -s.r : s.r);
+  s.spot_sigma = options.spot_sigma_px > 0 ? options.spot_sigma_px : 0.12 * s.d;
+  const cv::Rect frame(0, 0, size.width, size.height);
+  s.area = options.roi.area() > 0 ? (options.roi & frame) : frame;
+  return s;
+}
 
-  // 1. Normalise.
-  ToFloat(frame, &ws.image);
-  Envelope(ws.image, d, !back, &ws.envelope, &ws.scratch);
-  if (back) {
+// Step 1 (Normalise): ws->image the frame in [0, 1], ws->envelope its brightness envelope B,
+// ws->normalised N (back-lit the optical density -ln(I / B), and ws->fixed round(4096 N) for the
+// matched filter; front-lit (I - box(I, 2 d)) / B).
+void NormaliseFrame(const cv::Mat& frame, const LocateSettings& s, LocateWorkspace* ws) {
+  ToFloat(frame, &ws->image);
+  Envelope(ws->image, s.d, !s.back, &ws->envelope, &ws->scratch);
+  if (s.back) {
     // Optical density D = -ln(I / B): beads ~ -ln(transmission), gaps ~ 0, and overlapping
     // blurred shadows add (see Profile). Also round(4096 D) for the matched filter below.
-    detail::NormaliseBackLit(ws.image, ws.envelope, &ws.normalised, &ws.fixed);
+    detail::NormaliseBackLit(ws->image, ws->envelope, &ws->normalised, &ws->fixed);
   } else {
     // (I - box(I, 2 d)) / B: the local mean is removed before dividing by the envelope. (The
     // reverse order, I / B - box(I / B), turns the plate next to a pile into a bright band: where
     // B falls from the beads' level to the plate's within a block, I / B rises from ~0.2 to ~1
     // and the box mean lags behind it.) Here the plate is ~0 wherever it is, with noise
     // read_noise / B, and a spot is its height over the local mean in units of B.
-    cv::blur(ws.image, ws.scratch, cv::Size(Odd(2 * d), Odd(2 * d)), cv::Point(-1, -1), cv::BORDER_REFLECT);
-    cv::subtract(ws.image, ws.scratch, ws.normalised);
-    cv::divide(ws.normalised, ws.envelope, ws.normalised);
+    cv::blur(ws->image, ws->scratch, cv::Size(Odd(2 * s.d), Odd(2 * s.d)), cv::Point(-1, -1), cv::BORDER_REFLECT);
+    cv::subtract(ws->image, ws->scratch, ws->normalised);
+    cv::divide(ws->normalised, ws->envelope, ws->normalised);
   }
-  if (!options.populations.empty()) return LocatePopulations(ws.normalised, options);
+}
 
-  // 2. Matched filter and local maxima.
-  if (back) {
+// A local maximum of the matched filter: the start of the refinement and its signal.
+struct PeakCandidate {
+  double x, y, signal;
+};
+
+// Step 2 (Candidates): the matched filter into ws->filtered, then its local maxima inside the
+// area, each the maximum of its (2 half + 1)^2 window (half ~ min_sep / 2) and above min_signal.
+std::vector<PeakCandidate> FindPeakCandidates(const LocateSettings& s, LocateWorkspace& ws) {
+  if (s.back) {
     // Two box passes of width ~0.43 d approximate a Gaussian of sigma ~ d/4 at O(1) cost per pixel,
     // in 16-bit fixed point (steps of 1/4096 in optical density, N <= -ln(1e-3) = 6.9 fits;
     // OpenCV's integer box filter takes half the time of the float one).
     // (Exact integer sums, rounded as cv::blur rounds; fast_filters.hpp.)
     constexpr float kFixed = 4096.0f;
-    detail::BoxBlurTwice16(ws.fixed, Odd(0.43 * d), 1.0f / kFixed, &ws.filtered);
+    detail::BoxBlurTwice16(ws.fixed, Odd(0.43 * s.d), 1.0f / kFixed, &ws.filtered);
   } else {
-    cv::GaussianBlur(ws.normalised, ws.filtered, cv::Size(0, 0), spot_sigma, spot_sigma, cv::BORDER_REFLECT);
+    cv::GaussianBlur(ws.normalised, ws.filtered, cv::Size(0, 0), s.spot_sigma, s.spot_sigma, cv::BORDER_REFLECT);
   }
-  const int half = std::max(1, static_cast<int>(std::lround(0.5 * min_sep)));
-  const cv::Rect area = options.roi.area() > 0 ? (options.roi & cv::Rect(0, 0, frame.cols, frame.rows)) : cv::Rect(0, 0, frame.cols, frame.rows);
-  struct Candidate {
-    double x, y, signal;
-  };
-  std::vector<Candidate> candidates;
+  const int half = std::max(1, static_cast<int>(std::lround(0.5 * s.min_sep)));
+  const cv::Rect& area = s.area;
+  std::vector<PeakCandidate> candidates;
   const cv::Mat& f = ws.filtered;
   // Pixels at least as high as their 8 neighbours and above min_signal (vectorised), then the
   // exact test on those few: strict on earlier pixels, non-strict on later ones (one maximum per
   // plateau), the maximum of its (2 half + 1)^2 window.
-  detail::LocalPeaks(f, static_cast<float>(min_signal), &ws.peaks);
+  detail::LocalPeaks(f, static_cast<float>(s.min_signal), &ws.peaks);
   // With partial beads the border pixels are candidates too (pixels beyond the border count as
   // lower): the centre of a bead cut by the border may lie outside the frame.
-  const int border = partial_beads ? 0 : 1;
+  const int border = s.partial_beads ? 0 : 1;
   for (int y = std::max(area.y, border); y < std::min(area.y + area.height, f.rows - border); ++y) {
     const float* row = f.ptr<float>(y);
     const float* up = f.ptr<float>(std::max(0, y - 1));
@@ -735,33 +777,15 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       const float v = row[x];
       const bool on_border = edge_row || x == 0 || x == f.cols - 1;
       if (on_border) {
-        bool higher = true;
-        for (int yy = std::max(0, y - 1); yy <= std::min(f.rows - 1, y + 1) && higher; ++yy)
-          for (int xx = std::max(0, x - 1); xx <= std::min(f.cols - 1, x + 1); ++xx) {
-            const bool earlier = yy < y || (yy == y && xx < x);
-            const float w = f.at<float>(yy, xx);
-            if ((yy != y || xx != x) && (w > v || (earlier && w == v))) higher = false;
-          }
-        if (!higher) continue;
+        if (!IsBorderPeak(f, x, y)) continue;
       } else if (!(v > up[x - 1] && v > up[x] && v > up[x + 1] && v > row[x - 1] && v >= row[x + 1] && v >= down[x - 1] &&
                    v >= down[x] && v >= down[x + 1])) {
         continue;
       }
-      bool is_max = true;
-      for (int yy = std::max(0, y - half); yy <= std::min(f.rows - 1, y + half) && is_max; ++yy) {
-        const float* rr = f.ptr<float>(yy);
-        for (int xx = std::max(0, x - half); xx <= std::min(f.cols - 1, x + half); ++xx) {
-          const bool earlier = yy < y || (yy == y && xx < x);
-          if (rr[xx] > v || (earlier && rr[xx] == v)) {
-            is_max = false;
-            break;
-          }
-        }
-      }
-      if (!is_max) continue;
+      if (!IsWindowMaximum(f, x, y, half)) continue;
       // Start of the refinement: vertex of the parabola through the maximum and its neighbours.
       double sx = static_cast<double>(x), sy = static_cast<double>(y);
-      if (back && !on_border) {
+      if (s.back && !on_border) {
         const double cxx = row[x - 1] - 2.0 * v + row[x + 1], cyy = up[x] - 2.0 * v + down[x];
         if (cxx < 0) sx += std::clamp(0.5 * (row[x - 1] - row[x + 1]) / cxx, -0.5, 0.5);
         if (cyy < 0) sy += std::clamp(0.5 * (up[x] - down[x]) / cyy, -0.5, 0.5);
@@ -769,101 +793,159 @@ Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWork
       candidates.push_back({sx, sy, static_cast<double>(v)});
     }
   }
+  return candidates;
+}
 
-  // 3. Refinement.
+// Step 3, the start of the back-lit fit: each bead at its candidate with the plateau height A =
+// the mean of N over the central disc of radius r/2.
+std::vector<Bead> StartBeadsAtCandidates(const cv::Mat& normalised, const std::vector<PeakCandidate>& candidates, double r) {
+  const std::size_t n = candidates.size();
+  std::vector<Bead> beads(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int cx = static_cast<int>(candidates[i].x), cy = static_cast<int>(candidates[i].y);
+    const int h = std::max(1, static_cast<int>(0.5 * r));
+    double sum = 0.0;
+    int count = 0;
+    for (int y = std::max(0, cy - h); y <= std::min(normalised.rows - 1, cy + h); ++y) {
+      const float* row = normalised.ptr<float>(y);
+      for (int x = std::max(0, cx - h); x <= std::min(normalised.cols - 1, cx + h); ++x)
+        if ((x - cx) * (x - cx) + (y - cy) * (y - cy) <= h * h) {
+          sum += row[x];
+          ++count;
+        }
+    }
+    beads[i] = {candidates[i].x, candidates[i].y, count > 0 ? sum / count : 0.0};
+  }
+  return beads;
+}
+
+// The single-bead profile of the frame: the absorbed fraction a from the median plateau optical
+// density of the beads.
+Profile FrameBeadProfile(const std::vector<Bead>& beads, double r, double edge_sigma) {
+  const std::size_t n = beads.size();
+  double typical = 0.0;
+  if (n > 0) {
+    std::vector<double> sorted(n);
+    for (std::size_t i = 0; i < n; ++i) sorted[i] = beads[i].amplitude;
+    std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
+    typical = std::max(0.0, sorted[n / 2]);
+  }
+  return Profile(r, edge_sigma, 1.0 - std::exp(-typical));
+}
+
+// Step 3, the fit sweeps: `fit_sweeps` Gauss-Newton sweeps over all beads against the model of
+// all of them (ws->model, drawn here). A bead whose fit runs more than r/2 from its candidate
+// keeps its last estimate. Step 5: beads whose support reaches the border (with partial beads)
+// see only part of their disc: their fit starts further from the centre (which may lie outside
+// the frame), so they take Gauss-Newton steps until the step is below 0.01 px (at most
+// kBorderSteps), each redrawn in the model, and may move up to r from the candidate.
+void SweepBeadFits(const Profile& profile, const std::vector<PeakCandidate>& candidates, const LocateSettings& s, int fit_sweeps,
+                   LocateWorkspace* ws, std::vector<Bead>* beads, std::vector<double>* misfit) {
+  const std::size_t n = candidates.size();
+  const double r = s.r;
+  const double window = profile.outer;  // the whole support of the bead
+  ws->model.create(ws->normalised.size(), CV_32F);
+  ws->model.setTo(0.0f);
+  for (const Bead& b : *beads) Splat(ws->model, b.x, b.y, b.amplitude, profile);
+  FitScratch scratch;
+  constexpr int kBorderSteps = 8;
+  const double reach = profile.outer;
+  const int cols = ws->normalised.cols, rows = ws->normalised.rows;
+  std::vector<char> at_border(n, 0);
+  if (s.partial_beads)
+    for (std::size_t i = 0; i < n; ++i)
+      at_border[i] = candidates[i].x < reach || candidates[i].y < reach || candidates[i].x > cols - 1 - reach ||
+                     candidates[i].y > rows - 1 - reach;
+  for (int sweep = 0; sweep < fit_sweeps; ++sweep) {
+    const bool last = sweep + 1 == fit_sweeps;
+    for (std::size_t i = 0; i < n; ++i) {
+      Bead b = (*beads)[i];
+      const cv::Point2d start(candidates[i].x, candidates[i].y);
+      if (at_border[i]) {
+        for (int step = 0; step < kBorderSteps; ++step) {
+          const Bead before = b;
+          if (!FitStep(ws->normalised, ws->model, profile, window, start, r, true, &scratch, &b, &(*misfit)[i])) break;
+          if (std::hypot(b.x - before.x, b.y - before.y) < 0.01) break;
+        }
+        (*beads)[i] = b;
+        continue;
+      }
+      // A fit that runs off (more than r/2 from the candidate) keeps the last estimate.
+      if (!FitStep(ws->normalised, ws->model, profile, window, start, 0.5 * r, !last, &scratch, &b, &(*misfit)[i])) continue;
+      (*beads)[i] = b;
+    }
+  }
+}
+
+// Steps 3-5 back-lit: the candidates refined in place, either by the fit of every bead with its
+// neighbours modelled followed by the goodness-of-fit cut (deblend; returns the rejected, 1), or
+// by the plain centroid of N (returns no cut: empty). *misfit gets each fitted bead's misfit.
+std::vector<char> RefineBackLit(const LocateOptions& options, const LocateSettings& s, LocateWorkspace* ws,
+                                std::vector<PeakCandidate>* candidates, std::vector<double>* misfit) {
+  const std::size_t n = candidates->size();
+  const double s_e = options.edge_sigma_px;
+  std::vector<Bead> beads = StartBeadsAtCandidates(ws->normalised, *candidates, s.r);
+  if (!options.deblend) {
+    for (std::size_t i = 0; i < n; ++i)
+      RefineCentroid(ws->normalised, s.r + 2.0 * s_e, s.r, options.refine_iterations, &(*candidates)[i].x, &(*candidates)[i].y);
+    return {};
+  }
+  const Profile profile = FrameBeadProfile(beads, s.r, s_e);
+  SweepBeadFits(profile, *candidates, s, options.fit_sweeps, ws, &beads, misfit);
+  std::vector<char> misfit_rejected;  // empty: no cut
+  if (options.max_misfit > 0) {
+    std::vector<cv::Point2d> starts(n);
+    for (std::size_t i = 0; i < n; ++i) starts[i] = {(*candidates)[i].x, (*candidates)[i].y};
+    misfit_rejected =
+        RejectMisfits(ws->normalised, ws->model, profile, starts, 0.5 * s.r, options.max_misfit, options.misfit_factor, &beads, misfit);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    (*candidates)[i].x = beads[i].x;
+    (*candidates)[i].y = beads[i].y;
+  }
+  return misfit_rejected;
+}
+
+}  // namespace
+
+Detections Locate(const cv::Mat& frame, const LocateOptions& options, LocateWorkspace* workspace) {
+  std::string why;
+  if (!options.Validate(&why)) throw InputError(why);
+  if (frame.empty()) throw InputError("Locate: empty frame");
+  if (frame.channels() != 1)
+    throw InputError(fmt::format("Locate: frame has {} channels; expected one (grey) channel", frame.channels()));
+  if (!options.mask.empty() && options.mask.size() != frame.size())
+    throw InputError(fmt::format("detect.mask is {}x{} px but the frame is {}x{} px", options.mask.cols, options.mask.rows, frame.cols,
+                                 frame.rows));
+  LocateWorkspace local;
+  LocateWorkspace& ws = workspace ? *workspace : local;
+  const LocateSettings s = ResolveLocateSettings(options, frame.size());
+
+  // 1. Normalise (several populations: their own candidates, fit and cut, populations.hpp).
+  NormaliseFrame(frame, s, &ws);
+  if (!options.populations.empty()) return LocatePopulations(ws.normalised, options);
+  // 2. Matched filter and local maxima.
+  std::vector<PeakCandidate> candidates = FindPeakCandidates(s, ws);
+  // 3.-5. Refinement: back-lit the fit with the neighbours modelled, the goodness-of-fit cut and
+  // the beads cut by the border; front-lit the centroid of the spot.
   const std::size_t n = candidates.size();
   std::vector<double> misfit(n, std::numeric_limits<double>::quiet_NaN());
   std::vector<char> misfit_rejected;  // empty: no cut
-  if (back) {
-    const double s_e = options.edge_sigma_px;
-    std::vector<Bead> beads(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      // Start: plateau height = mean of N over the central disc of radius r/2.
-      const int cx = static_cast<int>(candidates[i].x), cy = static_cast<int>(candidates[i].y);
-      const int h = std::max(1, static_cast<int>(0.5 * r));
-      double sum = 0.0;
-      int count = 0;
-      for (int y = std::max(0, cy - h); y <= std::min(frame.rows - 1, cy + h); ++y) {
-        const float* row = ws.normalised.ptr<float>(y);
-        for (int x = std::max(0, cx - h); x <= std::min(frame.cols - 1, cx + h); ++x)
-          if ((x - cx) * (x - cx) + (y - cy) * (y - cy) <= h * h) {
-            sum += row[x];
-            ++count;
-          }
-      }
-      beads[i] = {candidates[i].x, candidates[i].y, count > 0 ? sum / count : 0.0};
-    }
-    if (!options.deblend) {
-      for (std::size_t i = 0; i < n; ++i)
-        RefineCentroid(ws.normalised, r + 2.0 * s_e, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
-    } else {
-      // Median plateau optical density -> absorbed fraction a of the profile.
-      double typical = 0.0;
-      if (n > 0) {
-        std::vector<double> sorted(n);
-        for (std::size_t i = 0; i < n; ++i) sorted[i] = beads[i].amplitude;
-        std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
-        typical = std::max(0.0, sorted[n / 2]);
-      }
-      const Profile profile(r, s_e, 1.0 - std::exp(-typical));
-      const double window = profile.outer;  // the whole support of the bead
-      ws.model.create(frame.size(), CV_32F);
-      ws.model.setTo(0.0f);
-      for (const Bead& b : beads) Splat(ws.model, b.x, b.y, b.amplitude, profile);
-      FitScratch scratch;
-      // Beads whose support reaches the border see only part of their disc: their fit starts
-      // further from the centre (which may lie outside the frame), so they take Gauss-Newton
-      // steps until the step is below 0.01 px (at most kBorderSteps), each redrawn in the model,
-      // and may move up to r from the candidate.
-      constexpr int kBorderSteps = 8;
-      const double reach = profile.outer;
-      std::vector<char> at_border(n, 0);
-      if (partial_beads)
-        for (std::size_t i = 0; i < n; ++i)
-          at_border[i] = candidates[i].x < reach || candidates[i].y < reach || candidates[i].x > frame.cols - 1 - reach ||
-                         candidates[i].y > frame.rows - 1 - reach;
-      for (int sweep = 0; sweep < options.fit_sweeps; ++sweep) {
-        const bool last = sweep + 1 == options.fit_sweeps;
-        for (std::size_t i = 0; i < n; ++i) {
-          Bead b = beads[i];
-          const cv::Point2d start(candidates[i].x, candidates[i].y);
-          if (at_border[i]) {
-            for (int step = 0; step < kBorderSteps; ++step) {
-              const Bead before = b;
-              if (!FitStep(ws.normalised, ws.model, profile, window, start, r, true, &scratch, &b, &misfit[i])) break;
-              if (std::hypot(b.x - before.x, b.y - before.y) < 0.01) break;
-            }
-            beads[i] = b;
-            continue;
-          }
-          // A fit that runs off (more than r/2 from the candidate) keeps the last estimate.
-          if (!FitStep(ws.normalised, ws.model, profile, window, start, 0.5 * r, !last, &scratch, &b, &misfit[i])) continue;
-          beads[i] = b;
-        }
-      }
-      if (options.max_misfit > 0) {
-        std::vector<cv::Point2d> starts(n);
-        for (std::size_t i = 0; i < n; ++i) starts[i] = {candidates[i].x, candidates[i].y};
-        misfit_rejected = RejectMisfits(ws.normalised, ws.model, profile, starts, 0.5 * r, options.max_misfit, options.misfit_factor, &beads, &misfit);
-      }
-      for (std::size_t i = 0; i < n; ++i) {
-        candidates[i].x = beads[i].x;
-        candidates[i].y = beads[i].y;
-      }
-    }
+  if (s.back) {
+    misfit_rejected = RefineBackLit(options, s, &ws, &candidates, &misfit);
   } else {
     // The centroid is taken on the frame itself, not on N: a centroid does not depend on the
     // scale of the values, but it does on a scale that varies across the spot, and B does (next
     // to empty regions, around isolated beads: 0.055 px RMS on a pile's edge beads against 0.030
     // px on I). The slow illumination gradient of I shifts a spot by ~ grad(ln I) sigma^2, a few
     // 1e-3 px for 15 % across the frame.
-    const double window = 2.5 * spot_sigma;
-    for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.image, window, r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
+    const double window = 2.5 * s.spot_sigma;
+    for (std::size_t i = 0; i < n; ++i) RefineCentroid(ws.image, window, s.r, options.refine_iterations, &candidates[i].x, &candidates[i].y);
   }
-
+  // 4.-6. The selection: the cut applied, merges, margins, partial beads, ROI, mask, confidence.
   std::vector<Selected> beads(n);
   for (std::size_t i = 0; i < n; ++i) beads[i] = {candidates[i].x, candidates[i].y, candidates[i].signal, misfit[i]};
-  return SelectBeads(beads, frame.size(), area, options, min_sep, margin, partial_beads, misfit_rejected);
+  return SelectBeads(beads, frame.size(), s.area, options, s.min_sep, s.margin, s.partial_beads, misfit_rejected);
 }
 
 }  // namespace hopper::video
