@@ -133,6 +133,93 @@ struct ClipOutputs {
   mutable bool committed = false;
 };
 
+// The checks all three kinds of clip share (each kind calls them in its own order).
+void CheckSynthCodec(const SynthVideoOptions& o) {
+  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
+    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
+}
+void CheckSynthFramesAndScale(const SynthVideoOptions& o) {
+  if (o.frames < 2 || o.frames > 100000) throw InputError(fmt::format("--frames = {} violates 2 <= frames <= 100000", o.frames));
+  if (!(o.mm_per_px > 0 && o.fps > 0)) throw InputError(fmt::format("--mm-per-px = {} and --fps = {} must be > 0", o.mm_per_px, o.fps));
+}
+void CheckSynthBitDepth(const SynthVideoOptions& o) {
+  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
+}
+
+// The kinematic chain flow of the options (frame size, gap, speeds converted from m/s to px/frame
+// with --mm-per-px and --fps) for beads of `diameter_px` (the largest with populations).
+video::KinematicOptions SynthChainFlow(const SynthVideoOptions& o, double diameter_px) {
+  video::KinematicOptions k;
+  k.width_px = o.width_px;
+  k.height_px = o.height_px;
+  k.diameter_px = diameter_px;
+  k.gap = o.gap;
+  const double px_frame_per_m_s = 1e3 / o.mm_per_px / o.fps;
+  k.v_outlet_px_frame = o.v_outlet_m_s * px_frame_per_m_s;
+  k.v_far_px_frame = o.v_far_m_s * px_frame_per_m_s;
+  return k;
+}
+
+// The renderer's options of the command line for `look`: bit depth, noise, blur, illumination and
+// the dark bands (front-lit on a dark plate); no motion blur (each kind sets its own).
+video::RenderOptions SynthRenderOptions(const SynthVideoOptions& o, video::Look look) {
+  video::RenderOptions r;
+  r.look = look;
+  r.bit_depth = o.bit_depth;
+  if (look == video::Look::kFrontLit) r.background_level = 40.0;
+  r.read_noise = o.noise;
+  r.psf_sigma_px = o.psf_sigma_px;
+  r.illumination_gradient = o.illumination_gradient;
+  AddDarkLines(o, &r);
+  return r;
+}
+
+// The root attributes every truth.h5 has (hopper synth compare reads them): look, bead diameter,
+// scale, frame rate, size, frames and the outlet band [x0, x1].
+struct TruthClipAttributes {
+  std::string look;
+  double diameter_px, mm_per_px, fps;
+  int width_px, height_px, frames;
+  double outlet_x0_px, outlet_x1_px;
+};
+void WriteTruthClipAttributes(hid_t file, const TruthClipAttributes& a) {
+  H5SetAttribute(file, "/", "look", a.look);
+  H5SetAttribute(file, "/", "diameter_px", a.diameter_px);
+  H5SetAttribute(file, "/", "mm_per_px", a.mm_per_px);
+  H5SetAttribute(file, "/", "fps", a.fps);
+  H5SetAttribute(file, "/", "width_px", static_cast<std::int64_t>(a.width_px));
+  H5SetAttribute(file, "/", "height_px", static_cast<std::int64_t>(a.height_px));
+  H5SetAttribute(file, "/", "frames", static_cast<std::int64_t>(a.frames));
+  H5SetAttribute(file, "/", "outlet_x0_px", a.outlet_x0_px);
+  H5SetAttribute(file, "/", "outlet_x1_px", a.outlet_x1_px);
+}
+
+// The track.toml that tracks a synthetic clip: its [video], [scale], [detect] (+ [[population]]
+// tables), [link] (search radius), [outlet] (the counting line) and [fields] (cells of 2 d).
+struct SynthTrackToml {
+  std::string clip, source;  // clip file name; " from TRAJECTORY" or ""
+  double fps, mm_per_px;
+  std::string scale_keys;    // after mm_per_px, e.g. "bead_diameter_mm = 2\n"
+  std::string look;
+  std::string detect_keys;   // after look, e.g. "diameter_px = 12\n"
+  std::string populations;   // [[population]] tables
+  double search_radius_px, outlet_y_px, outlet_x0_px, outlet_x1_px, cell_mm;
+};
+std::string SynthTrackTomlText(const SynthTrackToml& t) {
+  return fmt::format(
+      "# Tracks {clip} (written by hopper synth video{source}; truth in truth.h5)\n"
+      "[video]\nfps = {fps}\n\n"
+      "[scale]\nmm_per_px = {mm}\n{scale}\n"
+      "[detect]\nlook = \"{look}\"\n{detect}\n{pops}"
+      "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
+      "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
+      "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
+      fmt::arg("clip", t.clip), fmt::arg("source", t.source), fmt::arg("fps", t.fps), fmt::arg("mm", t.mm_per_px),
+      fmt::arg("scale", t.scale_keys), fmt::arg("look", t.look), fmt::arg("detect", t.detect_keys), fmt::arg("pops", t.populations),
+      fmt::arg("sr", t.search_radius_px), fmt::arg("oy", t.outlet_y_px), fmt::arg("x0", t.outlet_x0_px), fmt::arg("x1", t.outlet_x1_px),
+      fmt::arg("cell", t.cell_mm), fmt::arg("cw", t.cell_mm));
+}
+
 void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context);
 
 void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
@@ -141,26 +228,12 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
   if (!o.populations.empty()) return RunSynthVideoPopulations(o, context);
   video::Look look;
   if (!video::ParseLook(o.look, &look)) throw InputError(fmt::format("--look = \"{}\" is not one of backlit, frontlit", o.look));
-  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
-    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
-  if (o.frames < 2 || o.frames > 100000) throw InputError(fmt::format("--frames = {} violates 2 <= frames <= 100000", o.frames));
-  if (!(o.mm_per_px > 0 && o.fps > 0)) throw InputError(fmt::format("--mm-per-px = {} and --fps = {} must be > 0", o.mm_per_px, o.fps));
-  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
+  CheckSynthCodec(o);
+  CheckSynthFramesAndScale(o);
+  CheckSynthBitDepth(o);
 
-  video::KinematicOptions k;
-  k.width_px = o.width_px;
-  k.height_px = o.height_px;
-  k.diameter_px = o.diameter_px;
-  k.gap = o.gap;
-  const double px_frame_per_m_s = 1e3 / o.mm_per_px / o.fps;
-  k.v_outlet_px_frame = o.v_outlet_m_s * px_frame_per_m_s;
-  k.v_far_px_frame = o.v_far_m_s * px_frame_per_m_s;
-  video::RenderOptions r;
-  r.look = look;
-  r.bit_depth = o.bit_depth;
-  if (look == video::Look::kFrontLit) r.background_level = 40.0;
-  r.read_noise = o.noise;
-  r.psf_sigma_px = o.psf_sigma_px;
+  const video::KinematicOptions k = SynthChainFlow(o, o.diameter_px);
+  video::RenderOptions r = SynthRenderOptions(o, look);
   r.exposure_fraction = o.exposure;
   if (o.exposure_s_given) {
     if (o.exposure_given) throw InputError("give --exposure (fraction of the frame interval) or --exposure-s (seconds), not both");
@@ -168,8 +241,6 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
       throw InputError(fmt::format("--exposure-s = {} s violates 0 <= exposure_s <= 1 / fps = {} s", o.exposure_s, 1.0 / o.fps));
     r.exposure_fraction = o.exposure_s * o.fps;
   }
-  r.illumination_gradient = o.illumination_gradient;
-  AddDarkLines(o, &r);
   std::string why;
   if (!r.Validate(&why)) throw InputError(why);
   const video::KinematicFlow flow(k, o.seed);  // InputError if invalid
@@ -195,33 +266,25 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
     sink.Close();
     const double x0 = flow.options().outlet_centre_px - 0.5 * flow.options().outlet_half_width_px;
     const double x1 = flow.options().outlet_centre_px + 0.5 * flow.options().outlet_half_width_px;
-    H5SetAttribute(h5.id(), "/", "look", std::string(video::ToString(look)));
-    H5SetAttribute(h5.id(), "/", "diameter_px", o.diameter_px);
-    H5SetAttribute(h5.id(), "/", "mm_per_px", o.mm_per_px);
-    H5SetAttribute(h5.id(), "/", "fps", o.fps);
-    H5SetAttribute(h5.id(), "/", "width_px", static_cast<std::int64_t>(o.width_px));
-    H5SetAttribute(h5.id(), "/", "height_px", static_cast<std::int64_t>(o.height_px));
-    H5SetAttribute(h5.id(), "/", "frames", static_cast<std::int64_t>(o.frames));
-    H5SetAttribute(h5.id(), "/", "outlet_x0_px", x0);
-    H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
+    WriteTruthClipAttributes(h5.id(), {video::ToString(look), o.diameter_px, o.mm_per_px, o.fps, o.width_px, o.height_px, o.frames, x0, x1});
     H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", flow.FlowRatePerFrame(x0, x1));
     H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", flow.FlowRatePerFrame(x0, x1) * o.fps);
     H5SetAttribute(h5.id(), "/", "v_outlet_m_s", o.v_outlet_m_s);
     H5SetAttribute(h5.id(), "/", "v_far_m_s", o.v_far_m_s);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
-    const std::string toml = fmt::format(
-        "# Tracks {clip} (written by hopper synth video; truth in truth.h5)\n"
-        "[video]\nfps = {fps}\n\n"
-        "[scale]\nmm_per_px = {mm}\nbead_diameter_mm = {dmm}\n\n"
-        "[detect]\nlook = \"{look}\"\ndiameter_px = {d}\n\n"
-        "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
-        "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
-        "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
-        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
-        fmt::arg("dmm", o.diameter_px * o.mm_per_px), fmt::arg("look", video::ToString(look)), fmt::arg("d", o.diameter_px),
-        fmt::arg("sr", 0.5 * o.diameter_px), fmt::arg("oy", 0.75 * (o.height_px - 1)), fmt::arg("x0", x0), fmt::arg("x1", x1),
-        fmt::arg("cell", 2.0 * o.diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * o.diameter_px * o.mm_per_px));
-    WriteTextAtomic(outputs.toml_path, toml, o.force);
+    SynthTrackToml toml;
+    toml.clip = fs::path(outputs.clip).filename().string();
+    toml.fps = o.fps;
+    toml.mm_per_px = o.mm_per_px;
+    toml.scale_keys = fmt::format("bead_diameter_mm = {}\n", o.diameter_px * o.mm_per_px);
+    toml.look = video::ToString(look);
+    toml.detect_keys = fmt::format("diameter_px = {}\n", o.diameter_px);
+    toml.search_radius_px = 0.5 * o.diameter_px;
+    toml.outlet_y_px = 0.75 * (o.height_px - 1);
+    toml.outlet_x0_px = x0;
+    toml.outlet_x1_px = x1;
+    toml.cell_mm = 2.0 * o.diameter_px * o.mm_per_px;
+    WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
   truth_out.Commit();
@@ -270,12 +333,10 @@ SynthPopulation ParseSynthPopulation(const std::string& text) {
 void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context) {
   namespace fs = std::filesystem;
   if (o.look != "backlit") throw InputError("--population needs --look backlit (the glass lens look is back-lit)");
-  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
-    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
-  if (o.frames < 2 || o.frames > 100000) throw InputError(fmt::format("--frames = {} violates 2 <= frames <= 100000", o.frames));
-  if (!(o.mm_per_px > 0 && o.fps > 0)) throw InputError(fmt::format("--mm-per-px = {} and --fps = {} must be > 0", o.mm_per_px, o.fps));
+  CheckSynthCodec(o);
+  CheckSynthFramesAndScale(o);
   if (o.exposure_given || o.exposure_s_given) throw InputError("--population: motion blur (--exposure, --exposure-s) is not drawn for populations");
-  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
+  CheckSynthBitDepth(o);
   std::vector<SynthPopulation> pops;
   video::MixedFlowOptions m;
   std::vector<std::uint8_t> glass;
@@ -287,26 +348,13 @@ void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& cont
     m.fractions.push_back(pops.back().fraction);
     glass.push_back(pops.back().look == video::BeadLook::kGlass);
   }
-  m.kinematic.width_px = o.width_px;
-  m.kinematic.height_px = o.height_px;
-  m.kinematic.diameter_px = *std::max_element(m.diameters_px.begin(), m.diameters_px.end());
-  m.kinematic.gap = o.gap;
-  const double px_frame_per_m_s = 1e3 / o.mm_per_px / o.fps;
-  m.kinematic.v_outlet_px_frame = o.v_outlet_m_s * px_frame_per_m_s;
-  m.kinematic.v_far_px_frame = o.v_far_m_s * px_frame_per_m_s;
-  video::RenderOptions r;
-  r.bit_depth = o.bit_depth;
-  r.read_noise = o.noise;
-  r.psf_sigma_px = o.psf_sigma_px;
-  r.illumination_gradient = o.illumination_gradient;
-  AddDarkLines(o, &r);
+  m.kinematic = SynthChainFlow(o, *std::max_element(m.diameters_px.begin(), m.diameters_px.end()));
+  const video::RenderOptions r = SynthRenderOptions(o, video::Look::kBackLit);
   std::string why;
   if (!r.Validate(&why)) throw InputError(why);
   const video::MixedFlow flow(m, o.seed);  // InputError if invalid
   const ClipOutputs outputs(o.out, o.codec, o.force);
-  Provenance provenance = MakeProvenance();
-  provenance.command = CommandLine();
-  provenance.seed = o.seed;
+  const Provenance provenance = CommandProvenance(o.seed);
   const cv::Size size(o.width_px, o.height_px);
   AtomicOutput truth_out(outputs.truth_path, o.force);
   {
@@ -345,31 +393,23 @@ void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& cont
       H5SetAttribute(h5.id(), group, "flow_rate_grains_per_s", q[p] * o.fps);
     }
     H5SetAttribute(h5.id(), "/truth/population", "names", names);
-    H5SetAttribute(h5.id(), "/", "look", std::string("backlit"));
-    H5SetAttribute(h5.id(), "/", "diameter_px", k.diameter_px);  // the largest (synth compare: margin, pairing distance)
-    H5SetAttribute(h5.id(), "/", "mm_per_px", o.mm_per_px);
-    H5SetAttribute(h5.id(), "/", "fps", o.fps);
-    H5SetAttribute(h5.id(), "/", "width_px", static_cast<std::int64_t>(o.width_px));
-    H5SetAttribute(h5.id(), "/", "height_px", static_cast<std::int64_t>(o.height_px));
-    H5SetAttribute(h5.id(), "/", "frames", static_cast<std::int64_t>(o.frames));
-    H5SetAttribute(h5.id(), "/", "outlet_x0_px", x0);
-    H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
+    // diameter_px: the largest (synth compare: margin, pairing distance).
+    WriteTruthClipAttributes(h5.id(), {"backlit", k.diameter_px, o.mm_per_px, o.fps, o.width_px, o.height_px, o.frames, x0, x1});
     H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", q_all);
     H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_all * o.fps);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
-    const std::string toml = fmt::format(
-        "# Tracks {clip} (written by hopper synth video; truth in truth.h5)\n"
-        "[video]\nfps = {fps}\n\n"
-        "[scale]\nmm_per_px = {mm}\n\n"
-        "[detect]\nlook = \"backlit\"\n\n{pops}"
-        "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
-        "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
-        "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
-        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("fps", o.fps), fmt::arg("mm", o.mm_per_px),
-        fmt::arg("pops", toml_pops), fmt::arg("sr", 0.5 * *std::min_element(m.diameters_px.begin(), m.diameters_px.end())),
-        fmt::arg("oy", 0.75 * (o.height_px - 1)), fmt::arg("x0", x0), fmt::arg("x1", x1), fmt::arg("cell", 2.0 * k.diameter_px * o.mm_per_px),
-        fmt::arg("cw", 2.0 * k.diameter_px * o.mm_per_px));
-    WriteTextAtomic(outputs.toml_path, toml, o.force);
+    SynthTrackToml toml;
+    toml.clip = fs::path(outputs.clip).filename().string();
+    toml.fps = o.fps;
+    toml.mm_per_px = o.mm_per_px;
+    toml.look = "backlit";
+    toml.populations = toml_pops;
+    toml.search_radius_px = 0.5 * *std::min_element(m.diameters_px.begin(), m.diameters_px.end());
+    toml.outlet_y_px = 0.75 * (o.height_px - 1);
+    toml.outlet_x0_px = x0;
+    toml.outlet_x1_px = x1;
+    toml.cell_mm = 2.0 * k.diameter_px * o.mm_per_px;
+    WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
   truth_out.Commit();
@@ -377,65 +417,58 @@ void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& cont
              outputs.truth_path, outputs.toml_path);
 }
 
-// Renders the grains of an H5MD trajectory (see the file comment).
-void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& context) {
-  namespace fs = std::filesystem;
-  video::Look look;
-  if (!video::ParseLook(o.look, &look)) throw InputError(fmt::format("--look = \"{}\" is not one of backlit, frontlit", o.look));
-  if (o.codec != "ffv1" && o.codec != "mjpg" && o.codec != "png")
-    throw InputError(fmt::format("--codec = \"{}\" is not one of ffv1, mjpg, png", o.codec));
-  if (o.kinematic_given)
-    throw InputError("--trajectory: --fps, --diameter-px, --gap, --v-outlet-m-s and --v-far-m-s come from the trajectory; do not give them");
-  if (o.bit_depth == 16 && o.codec != "png") throw InputError("--bit-depth 16 needs --codec png (FFV1/MJPG frames are 8 bit here)");
-  if (!fs::is_regular_file(o.trajectory)) throw InputError(fmt::format("--trajectory {}: no such file", o.trajectory));
-  const video::TrajectorySource trajectory(o.trajectory);  // InputError naming file and dataset
+// What a clip of a trajectory is made of: frame rate and count, the mapping to pixels, the frame
+// size, the grains' (median) diameter, the counting line and the exposure.
+struct TrajectoryClipPlan {
+  double dt_s, fps;
+  int frames;
+  video::PixelMapping map;
+  double m_per_px;
+  int width, height;
+  double diameter_px, line_y_px;
+  double exposure_s = 0.0;
+};
+
+// The frames, mapping, size, diameter and line of a trajectory clip, checked (InputError naming
+// the option or the file).
+TrajectoryClipPlan PlanTrajectoryClip(const SynthVideoOptions& o, const video::TrajectorySource& trajectory) {
   if (trajectory.frames() < 2)
     throw InputError(fmt::format("{}: {} trajectory frame(s); a video needs at least 2", o.trajectory, trajectory.frames()));
-  const double dt_s = trajectory.MedianInterval_s();
-  const double fps = 1.0 / dt_s;
-  const int frames = o.frames_given ? o.frames : static_cast<int>(trajectory.frames());
-  if (frames < 2 || frames > trajectory.frames())
-    throw InputError(fmt::format("--frames = {} violates 2 <= frames <= {} (frames in {})", frames, trajectory.frames(), o.trajectory));
-
+  TrajectoryClipPlan c;
+  c.dt_s = trajectory.MedianInterval_s();
+  c.fps = 1.0 / c.dt_s;
+  c.frames = o.frames_given ? o.frames : static_cast<int>(trajectory.frames());
+  if (c.frames < 2 || c.frames > trajectory.frames())
+    throw InputError(fmt::format("--frames = {} violates 2 <= frames <= {} (frames in {})", c.frames, trajectory.frames(), o.trajectory));
   const std::vector<double>& box = trajectory.box_m();
   if (box.size() != 2 && (!o.width_given || !o.height_given || !o.origin_y_given))
     throw InputError(fmt::format("{}: no /particles/all/box/edges; give --width-px, --height-px and --origin-y-m", o.trajectory));
-  video::PixelMapping map;
-  map.mm_per_px = o.mm_per_px;
-  map.origin_x_m = o.origin_x_given ? o.origin_x_m : 0.0;
-  map.origin_y_m = o.origin_y_given ? o.origin_y_m : box[1];
+  c.map.mm_per_px = o.mm_per_px;
+  c.map.origin_x_m = o.origin_x_given ? o.origin_x_m : 0.0;
+  c.map.origin_y_m = o.origin_y_given ? o.origin_y_m : box[1];
   std::string why;
-  if (!map.Validate(&why)) throw InputError("--mm-per-px / --origin: " + why);
-  const double m_per_px = o.mm_per_px * 1e-3;
-  const int width = o.width_given ? o.width_px : static_cast<int>(std::ceil(box[0] / m_per_px)) + 1;
-  const int height = o.height_given ? o.height_px : static_cast<int>(std::ceil(box[1] / m_per_px)) + 1;
-  if (width < 16 || height < 16 || width > 8192 || height > 8192)
-    throw InputError(fmt::format("frame {}x{} px (from --mm-per-px = {} and the box) violates 16 <= width, height <= 8192", width, height,
+  if (!c.map.Validate(&why)) throw InputError("--mm-per-px / --origin: " + why);
+  c.m_per_px = o.mm_per_px * 1e-3;
+  c.width = o.width_given ? o.width_px : static_cast<int>(std::ceil(box[0] / c.m_per_px)) + 1;
+  c.height = o.height_given ? o.height_px : static_cast<int>(std::ceil(box[1] / c.m_per_px)) + 1;
+  if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192)
+    throw InputError(fmt::format("frame {}x{} px (from --mm-per-px = {} and the box) violates 16 <= width, height <= 8192", c.width, c.height,
                                  o.mm_per_px));
   std::vector<double> radii = trajectory.radius_m();
   std::nth_element(radii.begin(), radii.begin() + radii.size() / 2, radii.end());
-  const double diameter_px = 2.0 * radii[radii.size() / 2] / m_per_px;
-  if (!(diameter_px >= 3.0 && diameter_px <= 200.0))
+  c.diameter_px = 2.0 * radii[radii.size() / 2] / c.m_per_px;
+  if (!(c.diameter_px >= 3.0 && c.diameter_px <= 200.0))
     throw InputError(fmt::format("grain diameter {} px (median radius {} m at --mm-per-px = {}) violates 3 <= diameter_px <= 200",
-                                 diameter_px, radii[radii.size() / 2], o.mm_per_px));
-  const double line_y_px = o.line_given ? (map.origin_y_m - o.line_y_m) / m_per_px : 0.75 * (height - 1);
-  if (!(line_y_px > 0 && line_y_px < height - 1))
-    throw InputError(fmt::format("--line-y-m = {} m is at y = {} px, outside the frame (0, {})", o.line_y_m, line_y_px, height - 1));
+                                 c.diameter_px, radii[radii.size() / 2], o.mm_per_px));
+  c.line_y_px = o.line_given ? (c.map.origin_y_m - o.line_y_m) / c.m_per_px : 0.75 * (c.height - 1);
+  if (!(c.line_y_px > 0 && c.line_y_px < c.height - 1))
+    throw InputError(fmt::format("--line-y-m = {} m is at y = {} px, outside the frame (0, {})", o.line_y_m, c.line_y_px, c.height - 1));
+  return c;
+}
 
-  video::RenderOptions r;
-  r.look = look;
-  r.bit_depth = o.bit_depth;
-  if (look == video::Look::kFrontLit) r.background_level = 40.0;
-  r.read_noise = o.noise;
-  r.psf_sigma_px = o.psf_sigma_px;
-  r.exposure_fraction = 0.0;  // the trajectory path samples the exposure itself (RenderExposure)
-  r.illumination_gradient = o.illumination_gradient;
-  AddDarkLines(o, &r);
-  if (o.exposure_given)
-    throw InputError("--trajectory: --exposure is a fraction of the kinematic frame interval; give the exposure time as --exposure-s");
-  if (!r.Validate(&why)) throw InputError(why);
-  // Motion blur: the exposure may not exceed the shortest frame interval (only the neighbouring
-  // frames are interpolated) and needs the velocities (cubic Hermite interpolation).
+// --exposure-s of a trajectory clip: at most the shortest frame interval (only the neighbouring
+// frames are interpolated), and it needs the velocities (cubic Hermite interpolation).
+double CheckTrajectoryExposure(const SynthVideoOptions& o, const video::TrajectorySource& trajectory) {
   double shortest_interval_s = trajectory.time_s()[1] - trajectory.time_s()[0];
   for (std::size_t k = 2; k < trajectory.time_s().size(); ++k)
     shortest_interval_s = std::min(shortest_interval_s, trajectory.time_s()[k] - trajectory.time_s()[k - 1]);
@@ -447,115 +480,150 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
     throw InputError(fmt::format("{}: no /particles/all/velocity/value of the shape of the positions; --exposure-s needs the velocities "
                                  "to interpolate between frames",
                                  o.trajectory));
+  return exposure_s;
+}
+
+// Frame `current` (truth t) blurred over the open shutter: the scene at n instants about its time
+// (n from the fastest grain in view), positions between the stored frames by cubic Hermite
+// interpolation. *most_samples keeps the largest n.
+cv::Mat RenderBlurredTrajectoryFrame(const video::TrajectorySource& trajectory, const TrajectoryClipPlan& c, const video::TruthFrame& t,
+                                     const std::optional<video::TrajectoryFrame>& previous, const video::TrajectoryFrame& current,
+                                     const std::optional<video::TrajectoryFrame>& next, const video::RenderOptions& r, std::mt19937_64& rng,
+                                     int* most_samples) {
+  const cv::Size size(c.width, c.height);
+  double fastest_m_s = 0.0;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const std::size_t id = static_cast<std::size_t>(t.id[i]);
+    fastest_m_s = std::max(fastest_m_s, std::hypot(current.vx_m_s[id], current.vy_m_s[id]));
+  }
+  const int samples = video::ExposureSamples(fastest_m_s * c.exposure_s / c.m_per_px);
+  *most_samples = std::max(*most_samples, samples);
+  std::vector<video::BeadsAt> instants;
+  for (const double t_s : video::ExposureTimes(current.time_s, c.exposure_s, samples)) {
+    const video::TrajectoryFrame at =
+        video::PositionAt(previous ? &*previous : nullptr, current, next ? &*next : nullptr, t_s, trajectory.radius_m());
+    video::BeadsAt beads;
+    const video::TruthFrame p = video::ToPixels(at, trajectory.radius_m(), c.map, c.dt_s, size, &beads.diameters_px);
+    beads.x_px = p.x_px;
+    beads.y_px = p.y_px;
+    instants.push_back(std::move(beads));
+  }
+  return video::RenderExposure(instants, size, r, rng);
+}
+
+// Renders the frames of a trajectory clip into `sink` and their truth into `truth`, reading three
+// trajectory frames at a time (k - 1, k, k + 1; only k without motion blur). Returns the true net
+// crossings of `crossing` (the counting rule of hopper track); *most_samples the exposure instants
+// of the most blurred frame.
+std::int64_t RenderTrajectoryFrames(const video::TrajectorySource& trajectory, const TrajectoryClipPlan& c, const video::RenderOptions& r,
+                                    const CrossingLine& crossing, std::uint64_t seed, bool quiet, video::FrameSink* sink,
+                                    video::TruthWriter* truth, int* most_samples) {
+  std::int64_t crossings = 0;
+  std::mt19937_64 rng(seed + 1);
+  std::vector<double> previous_x(trajectory.grains(), std::nan("")), previous_y(trajectory.grains(), std::nan("")), diameters;
+  std::optional<video::TrajectoryFrame> previous, next;
+  video::TrajectoryFrame current = trajectory.Read(0);
+  Progress progress("synth video", c.frames, "frames", quiet);
+  for (int f = 0; f < c.frames; ++f) {
+    if (f > 0) {
+      if (c.exposure_s > 0.0) previous = std::move(current);
+      current = next ? std::move(*next) : trajectory.Read(f);
+    }
+    next.reset();
+    if (c.exposure_s > 0.0 && f + 1 < trajectory.frames()) next = trajectory.Read(f + 1);
+    video::TruthFrame t = video::ToPixels(current, trajectory.radius_m(), c.map, c.dt_s, cv::Size(c.width, c.height), &diameters);
+    if (c.exposure_s > 0.0)
+      sink->Write(RenderBlurredTrajectoryFrame(trajectory, c, t, previous, current, next, r, rng, most_samples));
+    else
+      sink->Write(video::RenderPositions(t.x_px, t.y_px, diameters, cv::Size(c.width, c.height), r, rng));
+    std::vector<double> x_now(trajectory.grains(), std::nan("")), y_now(trajectory.grains(), std::nan(""));
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      const std::size_t id = static_cast<std::size_t>(t.id[i]);
+      x_now[id] = t.x_px[i], y_now[id] = t.y_px[i];
+      if (std::isfinite(previous_y[id])) crossings += crossing.Crossing(previous_x[id], previous_y[id], t.x_px[i], t.y_px[i]);
+    }
+    previous_x.swap(x_now);
+    previous_y.swap(y_now);
+    t.frame = f;
+    truth->Write(t);
+    progress.Update(f + 1);
+  }
+  progress.Finish();
+  return crossings;
+}
+
+// Renders the grains of an H5MD trajectory (see the file comment).
+void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& context) {
+  namespace fs = std::filesystem;
+  video::Look look;
+  if (!video::ParseLook(o.look, &look)) throw InputError(fmt::format("--look = \"{}\" is not one of backlit, frontlit", o.look));
+  CheckSynthCodec(o);
+  if (o.kinematic_given)
+    throw InputError("--trajectory: --fps, --diameter-px, --gap, --v-outlet-m-s and --v-far-m-s come from the trajectory; do not give them");
+  CheckSynthBitDepth(o);
+  if (!fs::is_regular_file(o.trajectory)) throw InputError(fmt::format("--trajectory {}: no such file", o.trajectory));
+  const video::TrajectorySource trajectory(o.trajectory);  // InputError naming file and dataset
+  TrajectoryClipPlan c = PlanTrajectoryClip(o, trajectory);
+  video::RenderOptions r = SynthRenderOptions(o, look);
+  r.exposure_fraction = 0.0;  // the trajectory path samples the exposure itself (RenderExposure)
+  if (o.exposure_given)
+    throw InputError("--trajectory: --exposure is a fraction of the kinematic frame interval; give the exposure time as --exposure-s");
+  std::string why;
+  if (!r.Validate(&why)) throw InputError(why);
+  c.exposure_s = CheckTrajectoryExposure(o, trajectory);
 
   const ClipOutputs outputs(o.out, o.codec, o.force);
 
   const Provenance provenance = CommandProvenance(o.seed);
 
-  const double x0 = 0.0, x1 = width - 1.0;
-  const CrossingLine crossing{line_y_px, x0, x1, /*downstream_below=*/false};  // as hopper track counts
-  std::int64_t crossings = 0;
+  const double x0 = 0.0, x1 = c.width - 1.0;
+  const CrossingLine crossing{c.line_y_px, x0, x1, /*downstream_below=*/false};  // as hopper track counts
   int most_samples = 1;  // exposure instants of the most blurred frame
   AtomicOutput truth_out(outputs.truth_path, o.force);
   {
     H5File h5 = H5File::Create(truth_out.temp_path());
     WriteProvenance(h5.id(), provenance);
     video::TruthWriter truth(h5.id());
-    video::FrameSink sink(outputs.clip_temp, o.codec, cv::Size(width, height), fps);
-    std::mt19937_64 rng(o.seed + 1);
-    std::vector<double> previous_x(trajectory.grains(), std::nan("")), previous_y(trajectory.grains(), std::nan("")), diameters;
-    // Frames k - 1, k, k + 1 around the one rendered (only k without motion blur).
-    std::optional<video::TrajectoryFrame> previous, next;
-    video::TrajectoryFrame current = trajectory.Read(0);
-    Progress progress("synth video", frames, "frames", context.quiet);
-    for (int f = 0; f < frames; ++f) {
-      if (f > 0) {
-        if (exposure_s > 0.0) previous = std::move(current);
-        current = next ? std::move(*next) : trajectory.Read(f);
-      }
-      next.reset();
-      if (exposure_s > 0.0 && f + 1 < trajectory.frames()) next = trajectory.Read(f + 1);
-      video::TruthFrame t = video::ToPixels(current, trajectory.radius_m(), map, dt_s, cv::Size(width, height), &diameters);
-      if (exposure_s > 0.0) {
-        double fastest_m_s = 0.0;
-        for (std::size_t i = 0; i < t.size(); ++i) {
-          const std::size_t id = static_cast<std::size_t>(t.id[i]);
-          fastest_m_s = std::max(fastest_m_s, std::hypot(current.vx_m_s[id], current.vy_m_s[id]));
-        }
-        const int samples = video::ExposureSamples(fastest_m_s * exposure_s / m_per_px);
-        most_samples = std::max(most_samples, samples);
-        std::vector<video::BeadsAt> instants;
-        for (const double t_s : video::ExposureTimes(current.time_s, exposure_s, samples)) {
-          const video::TrajectoryFrame at =
-              video::PositionAt(previous ? &*previous : nullptr, current, next ? &*next : nullptr, t_s, trajectory.radius_m());
-          video::BeadsAt beads;
-          const video::TruthFrame p = video::ToPixels(at, trajectory.radius_m(), map, dt_s, cv::Size(width, height), &beads.diameters_px);
-          beads.x_px = p.x_px;
-          beads.y_px = p.y_px;
-          instants.push_back(std::move(beads));
-        }
-        sink.Write(video::RenderExposure(instants, cv::Size(width, height), r, rng));
-      } else {
-        sink.Write(video::RenderPositions(t.x_px, t.y_px, diameters, cv::Size(width, height), r, rng));
-      }
-      std::vector<double> x_now(trajectory.grains(), std::nan("")), y_now(trajectory.grains(), std::nan(""));
-      for (std::size_t i = 0; i < t.size(); ++i) {
-        const std::size_t id = static_cast<std::size_t>(t.id[i]);
-        x_now[id] = t.x_px[i], y_now[id] = t.y_px[i];
-        if (std::isfinite(previous_y[id])) crossings += crossing.Crossing(previous_x[id], previous_y[id], t.x_px[i], t.y_px[i]);
-      }
-      previous_x.swap(x_now);
-      previous_y.swap(y_now);
-      t.frame = f;
-      truth.Write(t);
-      progress.Update(f + 1);
-    }
-    progress.Finish();
+    video::FrameSink sink(outputs.clip_temp, o.codec, cv::Size(c.width, c.height), c.fps);
+    const std::int64_t crossings = RenderTrajectoryFrames(trajectory, c, r, crossing, o.seed, context.quiet, &sink, &truth, &most_samples);
     sink.Close();
-    const double q_per_frame = static_cast<double>(crossings) / (frames - 1);
-    H5SetAttribute(h5.id(), "/", "look", std::string(video::ToString(look)));
-    H5SetAttribute(h5.id(), "/", "diameter_px", diameter_px);
-    H5SetAttribute(h5.id(), "/", "mm_per_px", o.mm_per_px);
-    H5SetAttribute(h5.id(), "/", "fps", fps);
-    H5SetAttribute(h5.id(), "/", "width_px", static_cast<std::int64_t>(width));
-    H5SetAttribute(h5.id(), "/", "height_px", static_cast<std::int64_t>(height));
-    H5SetAttribute(h5.id(), "/", "frames", static_cast<std::int64_t>(frames));
-    H5SetAttribute(h5.id(), "/", "outlet_x0_px", x0);
-    H5SetAttribute(h5.id(), "/", "outlet_x1_px", x1);
-    H5SetAttribute(h5.id(), "/", "line_y_px", line_y_px);
+    const double q_per_frame = static_cast<double>(crossings) / (c.frames - 1);
+    WriteTruthClipAttributes(h5.id(), {video::ToString(look), c.diameter_px, o.mm_per_px, c.fps, c.width, c.height, c.frames, x0, x1});
+    H5SetAttribute(h5.id(), "/", "line_y_px", c.line_y_px);
     H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", q_per_frame);
     H5SetAttribute(h5.id(), "/", "crossings", crossings);
-    H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_per_frame * fps);
+    H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_per_frame * c.fps);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
     H5SetAttribute(h5.id(), "/", "trajectory", o.trajectory);
     H5SetAttribute(h5.id(), "/", "trajectory_t0_s", trajectory.time_s()[0]);
-    H5SetAttribute(h5.id(), "/", "origin_x_m", map.origin_x_m);
-    H5SetAttribute(h5.id(), "/", "origin_y_m", map.origin_y_m);
-    H5SetAttribute(h5.id(), "/", "exposure_s", exposure_s);
+    H5SetAttribute(h5.id(), "/", "origin_x_m", c.map.origin_x_m);
+    H5SetAttribute(h5.id(), "/", "origin_y_m", c.map.origin_y_m);
+    H5SetAttribute(h5.id(), "/", "exposure_s", c.exposure_s);
     H5SetAttribute(h5.id(), "/", "exposure_samples_max", static_cast<std::int64_t>(most_samples));
     H5SetAttribute(h5.id(), "/", "exposure_interpolation",
-                   std::string(exposure_s > 0.0 ? "cubic Hermite on positions and velocities; a jump > d moves linearly from the nearer frame"
-                                                : "none"));
-    const std::string toml = fmt::format(
-        "# Tracks {clip} (written by hopper synth video from {traj}; truth in truth.h5)\n"
-        "[video]\nfps = {fps}\n\n"
-        "[scale]\nmm_per_px = {mm}\nbead_diameter_mm = {dmm}\norigin_px = [{ox}, {oy0}]\n\n"
-        "[detect]\nlook = \"{look}\"\ndiameter_px = {d}\n\n"
-        "[link]\nsearch_radius_px = {sr}\nmemory_frames = 2\n\n"
-        "[outlet]\ny_px = {oy}\nx0_px = {x0}\nx1_px = {x1}\n\n"
-        "[fields]\ncell_mm = {cell}\nkernel = \"lucy\"\nwidth_mm = {cw}\nblock_frames = 20\n",
-        fmt::arg("clip", fs::path(outputs.clip).filename().string()), fmt::arg("traj", fs::path(o.trajectory).filename().string()),
-        fmt::arg("fps", fps), fmt::arg("mm", o.mm_per_px), fmt::arg("dmm", diameter_px * o.mm_per_px),
-        fmt::arg("ox", 0.0 - map.origin_x_m / m_per_px + 0.0), fmt::arg("oy0", map.origin_y_m / m_per_px), fmt::arg("look", video::ToString(look)),
-        fmt::arg("d", diameter_px), fmt::arg("sr", 0.5 * diameter_px), fmt::arg("oy", line_y_px), fmt::arg("x0", x0), fmt::arg("x1", x1),
-        fmt::arg("cell", 2.0 * diameter_px * o.mm_per_px), fmt::arg("cw", 2.0 * diameter_px * o.mm_per_px));
-    WriteTextAtomic(outputs.toml_path, toml, o.force);
+                   std::string(c.exposure_s > 0.0 ? "cubic Hermite on positions and velocities; a jump > d moves linearly from the nearer frame"
+                                                  : "none"));
+    SynthTrackToml toml;
+    toml.clip = fs::path(outputs.clip).filename().string();
+    toml.source = " from " + fs::path(o.trajectory).filename().string();
+    toml.fps = c.fps;
+    toml.mm_per_px = o.mm_per_px;
+    toml.scale_keys = fmt::format("bead_diameter_mm = {}\norigin_px = [{}, {}]\n", c.diameter_px * o.mm_per_px,
+                                  0.0 - c.map.origin_x_m / c.m_per_px + 0.0, c.map.origin_y_m / c.m_per_px);
+    toml.look = video::ToString(look);
+    toml.detect_keys = fmt::format("diameter_px = {}\n", c.diameter_px);
+    toml.search_radius_px = 0.5 * c.diameter_px;
+    toml.outlet_y_px = c.line_y_px;
+    toml.outlet_x0_px = x0;
+    toml.outlet_x1_px = x1;
+    toml.cell_mm = 2.0 * c.diameter_px * o.mm_per_px;
+    WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
   truth_out.Commit();
-  const std::string blur = exposure_s > 0.0 ? fmt::format(", exposure {:.6g} s in up to {} instants", exposure_s, most_samples) : "";
-  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}{}), {} and {}\n", outputs.clip, frames, o.trajectory, width, height, fps,
-             video::ToString(look), blur, outputs.truth_path, outputs.toml_path);
+  const std::string blur = c.exposure_s > 0.0 ? fmt::format(", exposure {:.6g} s in up to {} instants", c.exposure_s, most_samples) : "";
+  fmt::print("wrote {} ({} frames of {}, {}x{} px, {:.6g} fps, {}{}), {} and {}\n", outputs.clip, c.frames, o.trajectory, c.width, c.height,
+             c.fps, video::ToString(look), blur, outputs.truth_path, outputs.toml_path);
 }
 
 struct SynthCompareOptions {
