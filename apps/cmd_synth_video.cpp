@@ -220,10 +220,26 @@ std::string SynthTrackTomlText(const SynthTrackToml& t) {
       fmt::arg("cell", t.cell_mm), fmt::arg("cw", t.cell_mm));
 }
 
+// The keys every synthetic clip's track.toml has: the clip, frame rate, scale and look, the link
+// radius, the outlet line [x0, x1] at y and cells of 2 d (d the bead diameter in px).
+SynthTrackToml SynthTrackTomlOf(const ClipOutputs& outputs, double fps, double mm_per_px, const std::string& look, double search_radius_px,
+                                double outlet_y_px, double x0, double x1, double diameter_px) {
+  SynthTrackToml t;
+  t.clip = std::filesystem::path(outputs.clip).filename().string();
+  t.fps = fps;
+  t.mm_per_px = mm_per_px;
+  t.look = look;
+  t.search_radius_px = search_radius_px;
+  t.outlet_y_px = outlet_y_px;
+  t.outlet_x0_px = x0;
+  t.outlet_x1_px = x1;
+  t.cell_mm = 2.0 * diameter_px * mm_per_px;
+  return t;
+}
+
 void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context);
 
 void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
-  namespace fs = std::filesystem;
   if (!o.trajectory.empty()) return RunSynthVideoTrajectory(o, context);
   if (!o.populations.empty()) return RunSynthVideoPopulations(o, context);
   video::Look look;
@@ -272,18 +288,10 @@ void RunSynthVideo(const SynthVideoOptions& o, const AppContext& context) {
     H5SetAttribute(h5.id(), "/", "v_outlet_m_s", o.v_outlet_m_s);
     H5SetAttribute(h5.id(), "/", "v_far_m_s", o.v_far_m_s);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
-    SynthTrackToml toml;
-    toml.clip = fs::path(outputs.clip).filename().string();
-    toml.fps = o.fps;
-    toml.mm_per_px = o.mm_per_px;
+    SynthTrackToml toml = SynthTrackTomlOf(outputs, o.fps, o.mm_per_px, video::ToString(look), 0.5 * o.diameter_px, 0.75 * (o.height_px - 1),
+                                           x0, x1, o.diameter_px);
     toml.scale_keys = fmt::format("bead_diameter_mm = {}\n", o.diameter_px * o.mm_per_px);
-    toml.look = video::ToString(look);
     toml.detect_keys = fmt::format("diameter_px = {}\n", o.diameter_px);
-    toml.search_radius_px = 0.5 * o.diameter_px;
-    toml.outlet_y_px = 0.75 * (o.height_px - 1);
-    toml.outlet_x0_px = x0;
-    toml.outlet_x1_px = x1;
-    toml.cell_mm = 2.0 * o.diameter_px * o.mm_per_px;
     WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
@@ -331,7 +339,6 @@ SynthPopulation ParseSynthPopulation(const std::string& text) {
 // A bidisperse (or polydisperse) back-lit clip: the chains of the kinematic flow with beads of
 // several populations (exp/video/populations.hpp MixedFlow); glass beads in the lens look.
 void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& context) {
-  namespace fs = std::filesystem;
   if (o.look != "backlit") throw InputError("--population needs --look backlit (the glass lens look is back-lit)");
   CheckSynthCodec(o);
   CheckSynthFramesAndScale(o);
@@ -398,17 +405,10 @@ void RunSynthVideoPopulations(const SynthVideoOptions& o, const AppContext& cont
     H5SetAttribute(h5.id(), "/", "flow_rate_per_frame", q_all);
     H5SetAttribute(h5.id(), "/", "flow_rate_grains_per_s", q_all * o.fps);
     H5SetAttribute(h5.id(), "/", "codec", o.codec);
-    SynthTrackToml toml;
-    toml.clip = fs::path(outputs.clip).filename().string();
-    toml.fps = o.fps;
-    toml.mm_per_px = o.mm_per_px;
-    toml.look = "backlit";
+    SynthTrackToml toml = SynthTrackTomlOf(outputs, o.fps, o.mm_per_px, "backlit",
+                                           0.5 * *std::min_element(m.diameters_px.begin(), m.diameters_px.end()), 0.75 * (o.height_px - 1),
+                                           x0, x1, k.diameter_px);
     toml.populations = toml_pops;
-    toml.search_radius_px = 0.5 * *std::min_element(m.diameters_px.begin(), m.diameters_px.end());
-    toml.outlet_y_px = 0.75 * (o.height_px - 1);
-    toml.outlet_x0_px = x0;
-    toml.outlet_x1_px = x1;
-    toml.cell_mm = 2.0 * k.diameter_px * o.mm_per_px;
     WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
@@ -603,20 +603,12 @@ void RunSynthVideoTrajectory(const SynthVideoOptions& o, const AppContext& conte
     H5SetAttribute(h5.id(), "/", "exposure_interpolation",
                    std::string(c.exposure_s > 0.0 ? "cubic Hermite on positions and velocities; a jump > d moves linearly from the nearer frame"
                                                   : "none"));
-    SynthTrackToml toml;
-    toml.clip = fs::path(outputs.clip).filename().string();
+    SynthTrackToml toml =
+        SynthTrackTomlOf(outputs, c.fps, o.mm_per_px, video::ToString(look), 0.5 * c.diameter_px, c.line_y_px, x0, x1, c.diameter_px);
     toml.source = " from " + fs::path(o.trajectory).filename().string();
-    toml.fps = c.fps;
-    toml.mm_per_px = o.mm_per_px;
     toml.scale_keys = fmt::format("bead_diameter_mm = {}\norigin_px = [{}, {}]\n", c.diameter_px * o.mm_per_px,
                                   0.0 - c.map.origin_x_m / c.m_per_px + 0.0, c.map.origin_y_m / c.m_per_px);
-    toml.look = video::ToString(look);
     toml.detect_keys = fmt::format("diameter_px = {}\n", c.diameter_px);
-    toml.search_radius_px = 0.5 * c.diameter_px;
-    toml.outlet_y_px = c.line_y_px;
-    toml.outlet_x0_px = x0;
-    toml.outlet_x1_px = x1;
-    toml.cell_mm = 2.0 * c.diameter_px * o.mm_per_px;
     WriteTextAtomic(outputs.toml_path, SynthTrackTomlText(toml), o.force);
   }
   outputs.CommitClip();
