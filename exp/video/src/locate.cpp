@@ -321,17 +321,13 @@ void Splat(cv::Mat& model, double cx, double cy, double amplitude, const Profile
   }
 }
 
-// One Gauss-Newton step of the least-squares fit of `bead` with all its neighbours modelled.
-// `model` holds the sum of every bead's model (this one included, at its current parameters), so
-// the residual N - model - b vanishes at the solution of
-//   N(p) = sum_j A_j P(|p - c_j|^2) + b    for |p - c| < window,
-// b a local baseline (what the brightness envelope got wrong). Unknowns (c_x, c_y, A, b);
-// d/dc_x A P(|p - c|^2) = -2 A dP/dq (x - c_x), no square root. Pixels on the plateau (P = 1,
-// no position information) are summed without look-ups. The position step is capped at 1 px.
-// Returns false when the normal equations are singular (the bead is left unchanged).
 // Steps up to this size update the model linearly (FitStep); larger ones redraw the bead.
 constexpr double kLinearUpdatePx = 0.25;
 
+// The pixels of one bead's fit window, gathered: on the edge annulus P, the Jacobian of the
+// position (d(model)/dc_x = -2 A dP/dq (x - c_x), likewise y) and the residual N - model, in
+// four arrays of `buffer`; the plateau runs (P = 1) only summed. `segments` locates both in the
+// image for the linear model update.
 struct FitScratch {
   struct Segment {
     int y, x0, x1;
@@ -340,22 +336,26 @@ struct FitScratch {
   static constexpr std::size_t kPlateau = ~std::size_t{0};
   std::vector<float> buffer;
   std::vector<Segment> segments;
+  float *pv = nullptr, *jxv = nullptr, *jyv = nullptr, *rv = nullptr;  // P, J_x, J_y, residual
+  std::size_t m = 0;                                                    // annulus pixels gathered
+  int plateau_n = 0;                                                    // plateau pixels
+  float plateau_res = 0.0f, plateau_ss = 0.0f;                          // their sum of r and r^2
 };
 
-bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, double window, const cv::Point2d& origin, double max_move,
-             bool update_model, FitScratch* scratch, Bead* bead, double* misfit) {
+// Gathers the window |p - c| < window of the bead at (cx, cy) with amplitude a into *scratch.
+void GatherFitWindow(const cv::Mat& values, const cv::Mat& model, const Profile& profile, double window, double cx, double cy, double a,
+                     FitScratch* scratch) {
   const ProfileView view(profile);
-  const double cx = bead->x, cy = bead->y;
   const double w2 = window * window;
-  const float fa = static_cast<float>(bead->amplitude);
+  const float fa = static_cast<float>(a);
   const int span = 2 * static_cast<int>(window) + 3;
   const std::size_t capacity = static_cast<std::size_t>(span) * span;
   scratch->buffer.resize(4 * capacity);
   scratch->segments.clear();
-  float* const pv = scratch->buffer.data();  // P
-  float* const jxv = pv + capacity;   // d(model)/dc_x = -2 A dP/dq (x - c_x)
-  float* const jyv = jxv + capacity;  // d(model)/dc_y
-  float* const rv = jyv + capacity;   // residual N - model
+  float* const pv = scratch->pv = scratch->buffer.data();  // P
+  float* const jxv = scratch->jxv = pv + capacity;         // d(model)/dc_x = -2 A dP/dq (x - c_x)
+  float* const jyv = scratch->jyv = jxv + capacity;        // d(model)/dc_y
+  float* const rv = scratch->rv = jyv + capacity;          // residual N - model
   // Gather the annulus pixels of the window (look-ups, scalar); sum the plateau residuals.
   std::size_t m = 0;
   int plateau_n = 0;
@@ -396,7 +396,18 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     plateau_n += std::max(0, s.p1 - s.p0 + 1);
     if (s.p1 >= s.p0) scratch->segments.push_back({y, s.p0, s.p1, FitScratch::kPlateau});
   }
-  // Normal equations of (x, y, A, b): upper triangle (xx, xy, xA, xb, yy, yA, yb, AA, Ab, bb).
+  scratch->m = m;
+  scratch->plateau_n = plateau_n;
+  scratch->plateau_res = plateau_res;
+  scratch->plateau_ss = plateau_ss;
+}
+
+// The normal equations of (x, y, A, b) over the gathered window: h the upper triangle (xx, xy, xA,
+// xb, yy, yA, yb, AA, Ab, bb), g the gradient; *model_p2 = sum P^2, *ss0 = sum r^2.
+void FitNormalEquations(const FitScratch& scratch, double h[10], double g[4], double* model_p2, double* ss0) {
+  const float *pv = scratch.pv, *jxv = scratch.jxv, *jyv = scratch.jyv, *rv = scratch.rv;
+  const std::size_t m = scratch.m;
+  const int plateau_n = scratch.plateau_n;
   float sxx = 0, sxy = 0, syy = 0, sxa = 0, sya = 0, sxb = 0, syb = 0, saa = 0, sab = 0;
   float gx = 0, gy = 0, ga = 0, gb = 0, srr = 0;
 #pragma omp simd reduction(+ : sxx, sxy, syy, sxa, sya, sxb, syb, saa, sab, gx, gy, ga, gb, srr)
@@ -417,14 +428,52 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     gb += res;
     srr += res * res;
   }
-  const double h[10] = {sxx, sxy, sxa, sxb, syy, sya, syb, static_cast<double>(saa) + plateau_n, static_cast<double>(sab) + plateau_n,
-                        static_cast<double>(m) + plateau_n};
-  const double g[4] = {gx, gy, static_cast<double>(ga) + plateau_res, static_cast<double>(gb) + plateau_res};
+  const double hs[10] = {sxx, sxy, sxa, sxb, syy, sya, syb, static_cast<double>(saa) + plateau_n, static_cast<double>(sab) + plateau_n,
+                         static_cast<double>(m) + plateau_n};
+  const double gs[4] = {gx, gy, static_cast<double>(ga) + scratch.plateau_res, static_cast<double>(gb) + scratch.plateau_res};
+  std::copy(hs, hs + 10, h);
+  std::copy(gs, gs + 4, g);
+  *model_p2 = static_cast<double>(saa) + plateau_n;
+  *ss0 = static_cast<double>(srr) + scratch.plateau_ss;
+}
+
+// A small step: the model changes by J delta to first order over the gathered window; the error
+// is even about the centre (second order), hence orthogonal to the position derivatives of this bead.
+void UpdateModelLinearly(const FitScratch& scratch, const Bead& old, const Bead& bead, cv::Mat& model) {
+  const float ddx = static_cast<float>(bead.x - old.x), ddy = static_cast<float>(bead.y - old.y);
+  const float dda = static_cast<float>(bead.amplitude - old.amplitude);
+  for (const FitScratch::Segment& seg : scratch.segments) {
+    float* row = model.ptr<float>(seg.y) + seg.x0;
+    const int len = seg.x1 - seg.x0 + 1;
+    if (seg.offset == FitScratch::kPlateau) {
+      for (int k2 = 0; k2 < len; ++k2) row[k2] += dda;
+      continue;
+    }
+    const float* p = scratch.pv + seg.offset;
+    const float* jx = scratch.jxv + seg.offset;
+    const float* jy = scratch.jyv + seg.offset;
+#pragma omp simd
+    for (int k2 = 0; k2 < len; ++k2) row[k2] += dda * p[k2] + ddx * jx[k2] + ddy * jy[k2];
+  }
+}
+
+// One Gauss-Newton step of the least-squares fit of `bead` with all its neighbours modelled.
+// `model` holds the sum of every bead's model (this one included, at its current parameters), so
+// the residual N - model - b vanishes at the solution of
+//   N(p) = sum_j A_j P(|p - c_j|^2) + b    for |p - c| < window,
+// b a local baseline (what the brightness envelope got wrong). Unknowns (c_x, c_y, A, b);
+// d/dc_x A P(|p - c|^2) = -2 A dP/dq (x - c_x), no square root. Pixels on the plateau (P = 1,
+// no position information) are summed without look-ups. The position step is capped at 1 px.
+// Returns false when the normal equations are singular (the bead is left unchanged).
+bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, double window, const cv::Point2d& origin, double max_move,
+             bool update_model, FitScratch* scratch, Bead* bead, double* misfit) {
+  const double cx = bead->x, cy = bead->y;
+  GatherFitWindow(values, model, profile, window, cx, cy, bead->amplitude, scratch);
+  double h[10], g[4], model_p2, ss0;
+  FitNormalEquations(*scratch, h, g, &model_p2, &ss0);
   // Goodness of fit: the residual sum of squares after a step c delta is, with H delta = g,
   // sum r^2 - (2 c - c^2) delta.g (no second pass over the pixels); relative to the energy of the
   // bead's model A^2 sum P^2.
-  const double model_p2 = static_cast<double>(saa) + plateau_n;
-  const double ss0 = static_cast<double>(srr) + plateau_ss;
   auto report = [&](double ss, double amplitude) {
     if (misfit) *misfit = std::max(0.0, ss) / std::max(1e-12, amplitude * amplitude * model_p2);
   };
@@ -450,23 +499,7 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
     Splat(model, bead->x, bead->y, bead->amplitude, profile);
     return true;
   }
-  // Small step: the model changes by J delta to first order; the error is even about the centre
-  // (second order), hence orthogonal to the position derivatives of this bead.
-  const float ddx = static_cast<float>(bead->x - old.x), ddy = static_cast<float>(bead->y - old.y);
-  const float dda = static_cast<float>(bead->amplitude - old.amplitude);
-  for (const FitScratch::Segment& seg : scratch->segments) {
-    float* row = model.ptr<float>(seg.y) + seg.x0;
-    const int len = seg.x1 - seg.x0 + 1;
-    if (seg.offset == FitScratch::kPlateau) {
-      for (int k2 = 0; k2 < len; ++k2) row[k2] += dda;
-      continue;
-    }
-    const float* p = pv + seg.offset;
-    const float* jx = jxv + seg.offset;
-    const float* jy = jyv + seg.offset;
-#pragma omp simd
-    for (int k2 = 0; k2 < len; ++k2) row[k2] += dda * p[k2] + ddx * jx[k2] + ddy * jy[k2];
-  }
+  UpdateModelLinearly(*scratch, old, *bead, model);
   return true;
 }
 
