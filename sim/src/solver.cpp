@@ -779,18 +779,10 @@ inline void ScatterPairs(const ForceArrays& a, std::size_t i, std::size_t g1, st
       const double dx = a.x[i] - a.x[j], dy = a.y[i] - a.y[j];
       const double r = std::sqrt(dx * dx + dy * dy);
       if (d > 0.0) {
-        ContactRecord c;
-        c.i = static_cast<std::uint32_t>(i);
-        c.j = static_cast<std::int32_t>(j);
-        c.nx = dx / r;
-        c.ny = dy / r;
+        const double nx = dx / r, ny = dy / r;
         const double arm = ri - 0.5 * d;  // middle of the overlap
-        c.x_m = a.x[i] - arm * c.nx;
-        c.y_m = a.y[i] - arm * c.ny;
-        c.fx_N = cfx;
-        c.fy_N = cfy;
-        c.overlap_m = d;
-        rec->push_back(c);
+        rec->push_back({.i = static_cast<std::uint32_t>(i), .j = static_cast<std::int32_t>(j), .x_m = a.x[i] - arm * nx,
+                        .y_m = a.y[i] - arm * ny, .fx_N = cfx, .fy_N = cfy, .nx = nx, .ny = ny, .overlap_m = d});
       }
     }
   }
@@ -837,17 +829,9 @@ inline void WallForces(const ForceArrays& a, std::size_t i, GrainSum* sum, Overl
     if (fraction > stats->max_fraction) stats->max_fraction = fraction;
     if (fraction > a.overlap_limit && stats->problem.index > a.n) stats->problem = {i, fraction};
     if constexpr (kRecord) {
-      ContactRecord c;
-      c.i = static_cast<std::uint32_t>(i);
-      c.j = -1 - static_cast<std::int32_t>(a.widx[k]);
-      c.x_m = cx;  // on the wall surface
-      c.y_m = cy;
-      c.fx_N = cfx;
-      c.fy_N = cfy;
-      c.nx = nx;
-      c.ny = ny;
-      c.overlap_m = g.overlap_m;
-      rec->push_back(c);
+      // The contact point (cx, cy) is on the wall surface.
+      rec->push_back({.i = static_cast<std::uint32_t>(i), .j = -1 - static_cast<std::int32_t>(a.widx[k]), .x_m = cx,
+                      .y_m = cy, .fx_N = cfx, .fy_N = cfy, .nx = nx, .ny = ny, .overlap_m = g.overlap_m});
     }
   }
 }
@@ -1189,28 +1173,33 @@ StepStatus Solver::EndStep(bool forces_done, bool record) {
   return status;
 }
 
+template <typename Self, typename Visit>
+void Solver::ForEachSavedField(Self& self, SolverState& state, Visit&& visit) {
+  auto& m = *self.impl_;
+  visit(state.step, self.step_);
+  visit(state.rebuild_count, self.rebuild_count_);
+  visit(state.contacts_step, self.contacts_step_);
+  visit(state.max_overlap_m, self.max_overlap_m_);
+  visit(state.max_overlap_fraction, self.max_overlap_fraction_);
+  visit(state.need_rebuild, m.need_rebuild);
+  visit(state.record_next, m.record_next);
+  visit(state.particles, self.particles_);
+  visit(state.pair_start, m.pair_start);
+  visit(state.pair_j, m.pair_j);
+  visit(state.pair_spring, m.pair_spring);
+  visit(state.wall_start, m.wall_start);
+  visit(state.wall_index, m.wall_index);
+  visit(state.wall_spring, m.wall_spring);
+  visit(state.x_ref, m.x_ref);
+  visit(state.y_ref, m.y_ref);
+  visit(state.anchor_x, m.anchor_x);
+  visit(state.anchor_y, m.anchor_y);
+  visit(state.moved, m.moved);
+}
+
 SolverState Solver::SaveState() const {
-  const Impl& m = *impl_;
   SolverState s;
-  s.step = step_;
-  s.rebuild_count = rebuild_count_;
-  s.contacts_step = contacts_step_;
-  s.max_overlap_m = max_overlap_m_;
-  s.max_overlap_fraction = max_overlap_fraction_;
-  s.need_rebuild = m.need_rebuild;
-  s.record_next = m.record_next;
-  s.particles = particles_;
-  s.pair_start = m.pair_start;
-  s.pair_j = m.pair_j;
-  s.pair_spring = m.pair_spring;
-  s.wall_start = m.wall_start;
-  s.wall_index = m.wall_index;
-  s.wall_spring = m.wall_spring;
-  s.x_ref = m.x_ref;
-  s.y_ref = m.y_ref;
-  s.anchor_x = m.anchor_x;
-  s.anchor_y = m.anchor_y;
-  s.moved = m.moved;
+  ForEachSavedField(*this, s, [](auto& saved, const auto& live) { saved = live; });
   return s;
 }
 
@@ -1233,25 +1222,7 @@ void Solver::LoadState(SolverState s) {
   for (const auto* v : {&s.x_ref, &s.y_ref})
     if (v->size() != n) fail("reference positions of the wrong length");
   if (s.anchor_x.size() != n || s.anchor_y.size() != n || s.moved.size() != n) fail("per-grain state of the wrong length");
-  step_ = s.step;
-  rebuild_count_ = s.rebuild_count;
-  contacts_step_ = s.contacts_step;
-  max_overlap_m_ = s.max_overlap_m;
-  max_overlap_fraction_ = s.max_overlap_fraction;
-  m.need_rebuild = s.need_rebuild;
-  m.record_next = s.record_next;
-  particles_ = std::move(s.particles);
-  m.pair_start = std::move(s.pair_start);
-  m.pair_j = std::move(s.pair_j);
-  m.pair_spring = std::move(s.pair_spring);
-  m.wall_start = std::move(s.wall_start);
-  m.wall_index = std::move(s.wall_index);
-  m.wall_spring = std::move(s.wall_spring);
-  m.x_ref = std::move(s.x_ref);
-  m.y_ref = std::move(s.y_ref);
-  m.anchor_x = std::move(s.anchor_x);
-  m.anchor_y = std::move(s.anchor_y);
-  m.moved = std::move(s.moved);
+  ForEachSavedField(*this, s, [](auto& saved, auto& live) { live = std::move(saved); });
   // Derived arrays of the list, as Rebuild() leaves them.
   m.pair_i.resize(m.pair_j.size());
   for (std::size_t i = 0; i < n; ++i)

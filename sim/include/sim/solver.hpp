@@ -247,6 +247,11 @@ class Solver {
   bool StepOnThread(int t, bool record);           // thread t's part of a step; false: a grain escaped
   StepStatus EndStep(bool forces_done, bool record);  // serial end of a step: checks and observers
   void Barrier(int t);             // thread t waits for all threads of the team (nothing with one)
+  // Calls visit(saved, live) for every member of SolverState with the solver's own copy of it
+  // (Self: Solver or const Solver): the one list of what a checkpoint holds, for SaveState and
+  // LoadState.
+  template <typename Self, typename Visit>
+  static void ForEachSavedField(Self& self, SolverState& state, Visit&& visit);
 
   SolverOptions options_;
   Particles particles_;
