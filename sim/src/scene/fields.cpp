@@ -26,7 +26,16 @@ cg::Grid SquareGrid(double width_m, double y0_m, double y1_m, double cell_m) {
   return g;
 }
 
-cg::Options Checked(const cg::Options& o, const char* what) {
+// The options of one of the run's field grids: its grid, geometry and kernel width, with the
+// kernel and block length every grid of [fields] shares; InputError naming `what` when invalid.
+cg::Options FieldGridOptions(const FieldsParams& f, const cg::Grid& grid, cg::Geometry geometry, double width_m,
+                             const char* what) {
+  cg::Options o;
+  o.grid = grid;
+  o.geometry = geometry;
+  o.kernel = f.kernel;
+  o.width_m = width_m;
+  o.block_snapshots = f.block_snapshots;
   std::string why;
   if (!o.Validate(&why)) throw InputError(fmt::format("[fields] {}: {}", what, why));
   return o;
@@ -36,40 +45,27 @@ cg::Options Checked(const cg::Options& o, const char* what) {
 
 cg::Options GridOptions(const Scene& scene) {
   const FieldsParams& f = scene.fields;
-  cg::Options o;
-  o.grid = SquareGrid(scene.geometry.width_m, 0.0, scene.geometry.height_m, f.cell_m);
-  o.geometry = cg::Geometry::kXY;
-  o.kernel = f.kernel;
-  o.width_m = f.width_m;
-  o.block_snapshots = f.block_snapshots;
-  return Checked(o, "grid (cell_mm, width_mm)");
+  return FieldGridOptions(f, SquareGrid(scene.geometry.width_m, 0.0, scene.geometry.height_m, f.cell_m), cg::Geometry::kXY,
+                          f.width_m, "grid (cell_mm, width_mm)");
 }
 
 cg::Options BandOptions(const Scene& scene) {
   const FieldsParams& f = scene.fields;
-  cg::Options o;
-  o.grid = SquareGrid(scene.geometry.width_m, scene.geometry.baffle_height_m, scene.geometry.baffle_height_m + f.outlet_cell_m,
-                      f.outlet_cell_m);
-  o.grid.ny = 1;
-  o.grid.dy_m = f.outlet_band_m;
-  o.geometry = cg::Geometry::kX;
-  o.kernel = f.kernel;
-  o.width_m = f.outlet_width_m;
-  o.block_snapshots = f.block_snapshots;
-  return Checked(o, "outlet band (outlet_band_mm, outlet_cell_mm, outlet_width_mm)");
+  cg::Grid band = SquareGrid(scene.geometry.width_m, scene.geometry.baffle_height_m,
+                             scene.geometry.baffle_height_m + f.outlet_cell_m, f.outlet_cell_m);
+  band.ny = 1;
+  band.dy_m = f.outlet_band_m;
+  return FieldGridOptions(f, band, cg::Geometry::kX, f.outlet_width_m,
+                          "outlet band (outlet_band_mm, outlet_cell_mm, outlet_width_mm)");
 }
 
 cg::Options TransitionOptions(const Scene& scene) {
   const FieldsParams& f = scene.fields;
-  cg::Options o;
-  o.grid = SquareGrid(scene.geometry.width_m, scene.geometry.baffle_height_m, scene.geometry.height_m, f.transition_cell_m);
+  const HopperGeometry& g = scene.geometry;
+  cg::Grid grid = SquareGrid(g.width_m, g.baffle_height_m, g.height_m, f.transition_cell_m);
   // Whole cells only, below the top of the box.
-  o.grid.ny = std::max(1, static_cast<int>(std::floor((scene.geometry.height_m - scene.geometry.baffle_height_m) / f.transition_cell_m + 1e-9)));
-  o.geometry = cg::Geometry::kXY;
-  o.kernel = f.kernel;
-  o.width_m = f.transition_cell_m;
-  o.block_snapshots = f.block_snapshots;
-  return Checked(o, "transition grid (transition_cell_mm)");
+  grid.ny = std::max(1, static_cast<int>(std::floor((g.height_m - g.baffle_height_m) / f.transition_cell_m + 1e-9)));
+  return FieldGridOptions(f, grid, cg::Geometry::kXY, f.transition_cell_m, "transition grid (transition_cell_mm)");
 }
 
 FieldSampler::FieldSampler(const Scene& scene, double dt_s)
