@@ -316,9 +316,11 @@ Figure QAgainstD(const ReportData& data, const std::string& dir, const std::stri
     if (i >= 0) plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt {} lc rgb '{}' title '{}', ", i, pt, colour, who);
   };
   const json& d = r["derived_fits"];
+  // The two sources of a D sweep: report part, its Beverloo and Janda fits, legend name, colour, point type.
   struct Src { const char* part; const char* bev; const char* jan; const char* who; const char* colour; int pt; };
-  for (const Src& s : {Src{"lab", "lab_beverloo", "lab_janda", "lab", "#1f4e9a", 7},
-                       Src{"sweep", "sweep_beverloo", "sweep_janda", "simulation (sweep)", "#e67e22", 5}}) {
+  const Src sources[] = {Src{"lab", "lab_beverloo", "lab_janda", "lab", "#1f4e9a", 7},
+                         Src{"sweep", "sweep_beverloo", "sweep_janda", "simulation (sweep)", "#e67e22", 5}};
+  for (const Src& s : sources) {
     if (!r.contains(s.part) || !(d.contains(s.bev) || d.contains(s.jan))) continue;
     const json& fit = d.contains(s.bev) ? d[s.bev] : d[s.jan];
     points(r[s.part]["configurations"], s.who, Get(fit, "W_B_mm"), s.colour, s.pt);
@@ -326,8 +328,7 @@ Figure QAgainstD(const ReportData& data, const std::string& dir, const std::stri
   }
   if (b.empty()) return b.Missing("no D sweep: neither the lab campaign nor a simulated sweep has several outlet sizes D at one W_B");
   int dash = 1;
-  for (const Src& s : {Src{"lab", "lab_beverloo", "lab_janda", "lab", "#1f4e9a", 7},
-                       Src{"sweep", "sweep_beverloo", "sweep_janda", "simulation (sweep)", "#e67e22", 5}}) {
+  for (const Src& s : sources) {
     for (auto [key, law, name] : {std::tuple{s.bev, fit::Law::kBeverloo, "Beverloo"}, std::tuple{s.jan, fit::Law::kJanda, "Janda"}}) {
       if (!d.contains(key)) continue;
       const json& f = d[key];
