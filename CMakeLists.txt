@@ -72,6 +72,7 @@ add_custom_target(hopper_git_info ALL
   BYPRODUCTS ${HOPPER_GENERATED_DIR}/hopper_git_info.h
   COMMENT "git commit for provenance")
 
+include(cmake/HopperAddLibrary.cmake)
 include(cmake/HopperAddTest.cmake)
 
 add_subdirectory(core)   # errors, logging, TOML configuration, HDF5/JSON output, provenance

@@ -1,6 +1,6 @@
 # hopperflow::core — errors, logging, TOML configuration, safe outputs, HDF5 helpers, provenance,
 # the flow-rate result schema and the blocking standard error shared by sim/ and exp/.
-add_library(hopperflow_core
+hopper_add_library(core SOURCES
   src/block_error.cpp
   src/config.cpp
   src/flow_result.cpp
@@ -10,10 +10,8 @@ add_library(hopperflow_core
   src/machine.cpp
   src/output.cpp
   src/provenance.cpp)
-add_library(hopperflow::core ALIAS hopperflow_core)
 add_dependencies(hopperflow_core hopper_git_info)
-target_include_directories(hopperflow_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
-  PRIVATE ${HOPPER_GENERATED_DIR})
+target_include_directories(hopperflow_core PRIVATE ${HOPPER_GENERATED_DIR})
 target_include_directories(hopperflow_core SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(hopperflow_core PUBLIC ${HDF5_C_LIBRARIES} OpenSSL::Crypto PkgConfig::TOMLPLUSPLUS nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE GSL::gsl)

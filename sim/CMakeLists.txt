@@ -1,13 +1,11 @@
 # hopperflow::sim — the 2D DEM solver for the quasi-2D hopper.
 # The engine (particles, contact law, walls, neighbour search, integrator) is listed here;
 # the hopper scene layer (scene files, filling, re-injection, observers, outputs) in scene.cmake.
-add_library(hopperflow_sim STATIC
+hopper_add_library(sim SOURCES
   src/material.cpp
   src/model_registry.cpp
   src/particles.cpp
   src/solver.cpp)
-add_library(hopperflow::sim ALIAS hopperflow_sim)
-target_include_directories(hopperflow_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(hopperflow_sim PUBLIC hopperflow::core hopperflow::cg OpenMP::OpenMP_CXX fmt::fmt GSL::gsl)
 # sqrt without errno handling compiles to one instruction, and without trapping math the branch-free
 # contact kernels (selects around divisions) vectorise. Neither changes any result: no code here
