@@ -1,6 +1,6 @@
 # hopperflow::exp_video — video: preprocess -> locate -> link -> analyse (fields, flow rate),
 # the frame source (video files, image sequences) and the synthetic renderer with truth.
-add_library(hopperflow_exp_video STATIC
+hopper_add_library(exp_video SOURCES
   src/synthetic.cpp
   src/locate.cpp
   src/fast_filters.cpp
@@ -13,7 +13,5 @@ add_library(hopperflow_exp_video STATIC
   src/trajectory_source.cpp
   src/bead_model.cpp
   src/populations.cpp)
-add_library(hopperflow::exp_video ALIAS hopperflow_exp_video)
-target_include_directories(hopperflow_exp_video PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
-  ${OpenCV_INCLUDE_DIRS})
+target_include_directories(hopperflow_exp_video PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(hopperflow_exp_video PUBLIC hopperflow::core hopperflow::cg ${OpenCV_LIBS} PRIVATE OpenMP::OpenMP_CXX TIFF::TIFF)
