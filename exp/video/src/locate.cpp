@@ -207,6 +207,7 @@ struct Profile {
     inner2 = static_cast<float>(rho_in * rho_in);
     outer2 = static_cast<float>(rho_out * rho_out);
     outer = rho_out;
+    absorbed = a;
     const int n = static_cast<int>((outer2 - inner2) * kInvStep) + 2;
     values.resize(n + 1);
     const double od = a > 1e-6 ? -std::log(1.0 - a) : 1.0;
@@ -234,6 +235,7 @@ struct Profile {
   }
   float inner2 = 0.0f, outer2 = 0.0f;
   double outer = 0.0;
+  double absorbed = 0.0;  // a
   std::vector<float> values;
 };
 
@@ -518,7 +520,7 @@ bool FitStep(const cv::Mat& values, cv::Mat& model, const Profile& profile, doub
 // Returns the rejected beads (1).
 std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Profile& profile, const std::vector<cv::Point2d>& starts,
                                 double max_move, double max_misfit, double misfit_factor, std::vector<Bead>* beads,
-                                std::vector<double>* misfit) {
+                                std::vector<double>* misfit, std::vector<double>* cuts_out) {
   constexpr int kRounds = 6;
   const std::size_t n = beads->size();
   std::vector<double> finite;
@@ -569,7 +571,317 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
       if (close && FitStep(values, model, profile, profile.outer, starts[i], max_move, true, &scratch, &b, &(*misfit)[i])) (*beads)[i] = b;
     }
   }
+  *cuts_out = cuts;
   return removed;
+}
+
+// Step 4b: dark straight bands across the beads (a scratch, a water line, a plate edge). A band
+// crossing a bead adds its optical density to the bead's (transmissions multiply), so the bead's
+// misfit exceeds the cut and it is rejected together with the false candidates of the band. The
+// band is modelled beside the beads: in N,
+//   B(p) = -ln(1 - a e(|u| - w / 2)),  a = 1 - exp(-D),  e(z) = 0.5 erfc(z / (sqrt(2) s)),
+// u = (x - x_c) cos t + (y - y_c) sin t - rho the signed distance to the band's centre line, w its
+// width, D its optical density (-ln transmission), s the edge blur of the beads. The line is found
+// from the rejected candidates (the most collinear chain, RANSAC over pairs), then band and beads
+// near it are fitted by alternation: the band by Levenberg-Marquardt on N minus the beads' model,
+// the beads by their usual Gauss-Newton step on N minus the band; at the end the cut decides
+// again on the beads near the band. The band itself yields no detection.
+struct DarkBand {
+  double rho = 0.0, theta = 0.0, width = 0.0, od = 0.0;  // [px], [rad], [px], optical density
+  double xc = 0.0, yc = 0.0;                             // origin of rho [px]
+  double Distance(double x, double y) const { return (x - xc) * std::cos(theta) + (y - yc) * std::sin(theta) - rho; }
+};
+
+// B at (x, y) and, with grad, its derivatives by (rho, theta, width, od).
+double DarkBandValue(const DarkBand& b, double x, double y, double s_e, double* grad) {
+  const double c = std::cos(b.theta), sn = std::sin(b.theta);
+  const double u = (x - b.xc) * c + (y - b.yc) * sn - b.rho;
+  const double z = std::abs(u) - 0.5 * b.width;
+  const double a = 1.0 - std::exp(-b.od);
+  const double e = 0.5 * std::erfc(z / (std::sqrt(2.0) * s_e));
+  const double t = std::max(1e-9, 1.0 - a * e);
+  if (grad) {
+    const double de_dz = -std::exp(-0.5 * z * z / (s_e * s_e)) / (std::sqrt(2.0 * M_PI) * s_e);
+    const double db_dz = a / t * de_dz;
+    const double sgn = u >= 0.0 ? 1.0 : -1.0;
+    grad[0] = -db_dz * sgn;
+    grad[1] = db_dz * sgn * (-(x - b.xc) * sn + (y - b.yc) * c);
+    grad[2] = -0.5 * db_dz;
+    grad[3] = e * (1.0 - a) / t;
+  }
+  return -std::log(t);
+}
+
+// Pixel columns [*x0, *x1] of row y with |u| < reach (empty: *x1 < *x0).
+void DarkBandRow(const DarkBand& b, double reach, int y, int cols, int* x0, int* x1) {
+  const double c = std::cos(b.theta);
+  const double u0 = b.Distance(0.0, y);
+  *x0 = 1;
+  *x1 = 0;
+  if (std::abs(c) < 1e-9) {
+    if (std::abs(u0) < reach) *x0 = 0, *x1 = cols - 1;
+    return;
+  }
+  double lo = (-reach - u0) / c, hi = (reach - u0) / c;
+  if (lo > hi) std::swap(lo, hi);
+  *x0 = std::max(0, CeilInt(lo));
+  *x1 = std::min(cols - 1, FloorInt(hi));
+}
+
+// The reach of a band's model: B < 1e-4 D beyond it.
+double DarkBandReach(const DarkBand& b, double s_e) { return 0.5 * b.width + 4.0 * s_e; }
+
+// Lines through chains of rejected candidates: the pair whose line has most points within
+// 0.3 d (at least 5, spanning at least 4 d), refined by the principal axis of those points; its
+// points are taken out and the search repeated (at most 4 bands).
+std::vector<DarkBand> FindDarkBandLines(const std::vector<cv::Point2d>& points, double d, cv::Size size) {
+  constexpr int kMinPoints = 5;
+  constexpr int kMaxBands = 4;
+  std::vector<DarkBand> bands;
+  std::vector<char> used(points.size(), 0);
+  const double tolerance = 0.15 * d;
+  for (int k = 0; k < kMaxBands; ++k) {
+    std::vector<std::size_t> best;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (used[i]) continue;
+      for (std::size_t j = i + 1; j < points.size(); ++j) {
+        if (used[j]) continue;
+        const cv::Point2d dir = points[j] - points[i];
+        const double len = std::hypot(dir.x, dir.y);
+        if (len < 2.0 * d) continue;
+        const double nx = -dir.y / len, ny = dir.x / len;
+        std::vector<std::size_t> in;
+        for (std::size_t m = 0; m < points.size(); ++m)
+          if (!used[m] && std::abs((points[m].x - points[i].x) * nx + (points[m].y - points[i].y) * ny) < tolerance) in.push_back(m);
+        if (in.size() > best.size()) best = std::move(in);
+      }
+    }
+    if (best.size() < static_cast<std::size_t>(kMinPoints)) break;
+    double mx = 0.0, my = 0.0;
+    for (const std::size_t m : best) mx += points[m].x, my += points[m].y;
+    mx /= best.size();
+    my /= best.size();
+    double sxx = 0.0, sxy = 0.0, syy = 0.0;
+    for (const std::size_t m : best) {
+      const double dx = points[m].x - mx, dy = points[m].y - my;
+      sxx += dx * dx, sxy += dx * dy, syy += dy * dy;
+    }
+    const double along = 0.5 * std::atan2(2.0 * sxy, sxx - syy);  // direction of the principal axis
+    double lo = 1e300, hi = -1e300;
+    for (const std::size_t m : best) {
+      const double t = (points[m].x - mx) * std::cos(along) + (points[m].y - my) * std::sin(along);
+      lo = std::min(lo, t), hi = std::max(hi, t);
+    }
+    // Every point within d / 2 of the line belongs to it (the crossed beads beside the line).
+    for (std::size_t m = 0; m < points.size(); ++m)
+      if (std::abs((points[m].x - mx) * -std::sin(along) + (points[m].y - my) * std::cos(along)) < 0.5 * d) used[m] = 1;
+    for (const std::size_t m : best) used[m] = 1;
+    if (hi - lo < 4.0 * d) continue;
+    DarkBand b;
+    b.xc = 0.5 * (size.width - 1);
+    b.yc = 0.5 * (size.height - 1);
+    b.theta = along + 0.5 * M_PI;
+    b.rho = (mx - b.xc) * std::cos(b.theta) + (my - b.yc) * std::sin(b.theta);
+    b.width = 0.25 * d;
+    b.od = 1.0;
+    bands.push_back(b);
+  }
+  return bands;
+}
+
+// The band's start from the profile across its line: at each distance u (1 px bins, |u| < 1.5 d)
+// the 20 % quantile of `target` along the line (the beads crossing it not yet modelled lie above);
+// the centre at the highest bin within 0.3 d of the line, the width where the profile exceeds
+// half of it, the optical density its height.
+void StartDarkBand(const cv::Mat& target, double d, DarkBand* band) {
+  const int half = static_cast<int>(std::ceil(1.5 * d));
+  std::vector<std::vector<float>> bins(2 * half + 1);
+  for (int y = 0; y < target.rows; ++y) {
+    int x0, x1;
+    DarkBandRow(*band, half, y, target.cols, &x0, &x1);
+    const float* row = target.ptr<float>(y);
+    for (int x = x0; x <= x1; ++x) {
+      const int k = static_cast<int>(std::lround(band->Distance(x, y))) + half;
+      if (k >= 0 && k <= 2 * half) bins[k].push_back(row[x]);
+    }
+  }
+  std::vector<double> q(bins.size(), 0.0);
+  for (std::size_t k = 0; k < bins.size(); ++k) {
+    if (bins[k].empty()) continue;
+    const std::size_t m = bins[k].size() / 5;
+    std::nth_element(bins[k].begin(), bins[k].begin() + m, bins[k].end());
+    q[k] = bins[k][m];
+  }
+  int centre = half;
+  for (int k = half - static_cast<int>(0.3 * d); k <= half + static_cast<int>(0.3 * d); ++k)
+    if (q[k] > q[centre]) centre = k;
+  int lo = centre, hi = centre;
+  while (lo > 0 && q[lo - 1] > 0.5 * q[centre]) --lo;
+  while (hi < 2 * half && q[hi + 1] > 0.5 * q[centre]) ++hi;
+  band->rho += 0.5 * (lo + hi) - half;
+  band->width = std::max(1.0, static_cast<double>(hi - lo + 1));
+  band->od = std::clamp(q[centre], 0.05, 7.0);
+}
+
+// Levenberg-Marquardt steps of one band on `target` (N minus everything else modelled) over the
+// pixels within its reach (plus 2 px) at the start. Returns false when the band vanished or
+// grew beyond 3 d.
+bool FitDarkBand(const cv::Mat& target, const cv::Mat& beads_model, double s_e, double d, DarkBand* band) {
+  constexpr int kSteps = 6;
+  const double reach = DarkBandReach(*band, s_e) + 2.0;
+  std::vector<cv::Point> pixels;
+  for (int y = 0; y < target.rows; ++y) {
+    int x0, x1;
+    DarkBandRow(*band, reach, y, target.cols, &x0, &x1);
+    for (int x = x0; x <= x1; ++x) pixels.emplace_back(x, y);
+  }
+  if (pixels.size() < 20) return false;
+  // Weights exp(-2 N_beads): N = -ln(I / B) has a variance ~ 1 / I^2, large where the band
+  // crosses a bead (a few grey levels pass both); the band's own part is left out of the weight,
+  // which would otherwise favour a darker band.
+  // Pixels more than kOutlier above the band are left out: beads not (yet) modelled.
+  constexpr double kOutlier = 0.6;
+  std::vector<double> weight(pixels.size());
+  for (std::size_t i = 0; i < pixels.size(); ++i) {
+    const cv::Point& p = pixels[i];
+    const bool outlier = target.at<float>(p) - DarkBandValue(*band, p.x, p.y, s_e, nullptr) > kOutlier;
+    weight[i] = outlier ? 0.0 : std::exp(-2.0 * beads_model.at<float>(p));
+  }
+  auto sum_squares = [&](const DarkBand& b) {
+    double ss = 0.0;
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+      const cv::Point& p = pixels[i];
+      const double r = target.at<float>(p) - DarkBandValue(b, p.x, p.y, s_e, nullptr);
+      ss += weight[i] * r * r;
+    }
+    return ss;
+  };
+  double lambda = 1e-3, ss = sum_squares(*band);
+  for (int step = 0; step < kSteps; ++step) {
+    double h[4][4] = {}, g[4] = {};
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+      const cv::Point& p = pixels[i];
+      double j[4];
+      const double r = target.at<float>(p) - DarkBandValue(*band, p.x, p.y, s_e, j);
+      for (int a = 0; a < 4; ++a) {
+        g[a] += weight[i] * j[a] * r;
+        for (int b = 0; b <= a; ++b) h[a][b] += weight[i] * j[a] * j[b];
+      }
+    }
+    for (int a = 0; a < 4; ++a)
+      for (int b = a + 1; b < 4; ++b) h[a][b] = h[b][a];
+    bool improved = false;
+    for (int attempt = 0; attempt < 6 && !improved; ++attempt) {
+      double damped[4][4], delta[4];
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) damped[a][b] = h[a][b] + (a == b ? lambda * h[a][a] + 1e-9 : 0.0);
+      if (!detail::CholeskySolve4(damped, g, delta)) {
+        lambda *= 10.0;
+        continue;
+      }
+      DarkBand trial = *band;
+      trial.rho += std::clamp(delta[0], -1.0, 1.0);
+      trial.theta += std::clamp(delta[1], -0.02, 0.02);
+      trial.width = std::max(0.3, trial.width + std::clamp(delta[2], -1.0, 1.0));
+      trial.od = std::clamp(trial.od + delta[3], 0.0, 7.0);
+      const double ss_trial = sum_squares(trial);
+      if (ss_trial < ss) {
+        *band = trial;
+        ss = ss_trial;
+        lambda = std::max(1e-6, 0.3 * lambda);
+        improved = true;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) break;
+  }
+  return band->od > 0.05 && band->width < 3.0 * d;
+}
+
+// Adds scale * B of the band to `image` within its reach.
+void DrawDarkBand(const DarkBand& band, double s_e, double scale, cv::Mat& image) {
+  const double reach = DarkBandReach(band, s_e);
+  for (int y = 0; y < image.rows; ++y) {
+    int x0, x1;
+    DarkBandRow(band, reach, y, image.cols, &x0, &x1);
+    float* row = image.ptr<float>(y);
+    for (int x = x0; x <= x1; ++x) row[x] += static_cast<float>(scale * DarkBandValue(band, x, y, s_e, nullptr));
+  }
+}
+
+// Step 4b (see DarkBand): with at least 5 rejected candidates, the bands through them fitted
+// together with the beads near them; the rejected beads that then fit (misfit below their cut)
+// are kept, the others stay rejected. `values` is N, `model` the sum of the kept beads' models
+// (updated). Frames without such a chain cost one count of the rejected.
+void ModelDarkBands(const cv::Mat& values, cv::Mat& model, const Profile& profile, const std::vector<cv::Point2d>& starts, double r,
+                    double s_e, const std::vector<double>& cuts, std::vector<Bead>* beads, std::vector<double>* misfit,
+                    std::vector<char>* removed) {
+  constexpr int kAlternations = 6;
+  if (removed->empty()) return;
+  std::vector<cv::Point2d> points;
+  for (std::size_t i = 0; i < removed->size(); ++i)
+    if ((*removed)[i]) points.push_back(starts[i]);
+  if (points.size() < 5) return;
+  std::vector<DarkBand> bands = FindDarkBandLines(points, 2.0 * r, values.size());
+  if (bands.empty()) return;
+  // The beads whose support may meet a band (its width is not known yet: up to 2 d).
+  const std::size_t n = beads->size();
+  std::vector<std::size_t> near;
+  for (std::size_t i = 0; i < n; ++i)
+    for (const DarkBand& b : bands)
+      if (std::abs(b.Distance((*beads)[i].x, (*beads)[i].y)) < 2.0 * r + profile.outer) {
+        near.push_back(i);
+        break;
+      }
+  // Alternation: the bands on N minus the beads and the other bands (the first time from their
+  // profile, with the crossed beads still rejected, not modelled); then the beads near them on N
+  // minus the bands, the rejected ones included; a rejected bead that fits (misfit below its cut)
+  // comes back into the model, and at the end every bead near a band is judged by the cut again.
+  cv::Mat band_image(values.size(), CV_32F, cv::Scalar(0.0f)), target, bead_values;
+  FitScratch scratch;
+  std::vector<char> fitted(bands.size(), 1);
+  std::vector<char> trial = *removed;
+  const double plateau = -std::log(1.0 - profile.absorbed);  // the typical bead's optical density
+  for (int round = 0; round < kAlternations; ++round) {
+    for (std::size_t k = 0; k < bands.size(); ++k) {
+      if (!fitted[k]) continue;
+      if (round > 0) DrawDarkBand(bands[k], s_e, -1.0, band_image);  // drawn in the round before
+      cv::subtract(values, model, target);
+      cv::subtract(target, band_image, target);
+      if (round == 0) StartDarkBand(target, 2.0 * r, &bands[k]);
+      fitted[k] = FitDarkBand(target, model, s_e, 2.0 * r, &bands[k]);
+      if (fitted[k]) DrawDarkBand(bands[k], s_e, 1.0, band_image);
+    }
+    cv::subtract(values, band_image, bead_values);
+    const bool last = round + 1 == kAlternations;
+    // One Gauss-Newton step of bead i, redrawn in the model (the linear update of FitStep holds
+    // for small steps only, and these may change the amplitude by all of it).
+    auto refit = [&](std::size_t i) {
+      Bead b = (*beads)[i];
+      if (!FitStep(bead_values, model, profile, profile.outer, starts[i], r, false, &scratch, &b, &(*misfit)[i])) return;
+      Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
+      Splat(model, b.x, b.y, b.amplitude, profile);
+      (*beads)[i] = b;
+    };
+    for (const std::size_t i : near) {
+      const Bead b = (*beads)[i];
+      if (trial[i]) {  // a rejected bead: two steps alone against the model of the others
+        if (round > 0 && !last) continue;
+        Splat(model, b.x, b.y, b.amplitude, profile);
+        for (int step = 0; step < 2; ++step) refit(i);
+        if ((*misfit)[i] > cuts[i] || (*beads)[i].amplitude < 0.5 * plateau) Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
+        else trial[i] = 0;
+        continue;
+      }
+      refit(i);
+      if (last && (*misfit)[i] > cuts[i]) {
+        trial[i] = 1;
+        Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
+      }
+    }
+  }
+  *removed = trial;
 }
 
 // A border pixel of the matched filter is a peak when it is higher than its neighbours inside the
@@ -929,8 +1241,12 @@ std::vector<char> RefineBackLit(const LocateOptions& options, const LocateSettin
   if (options.max_misfit > 0) {
     std::vector<cv::Point2d> starts(n);
     for (std::size_t i = 0; i < n; ++i) starts[i] = {(*candidates)[i].x, (*candidates)[i].y};
-    misfit_rejected =
-        RejectMisfits(ws->normalised, ws->model, profile, starts, 0.5 * s.r, options.max_misfit, options.misfit_factor, &beads, misfit);
+    std::vector<double> cuts;
+    misfit_rejected = RejectMisfits(ws->normalised, ws->model, profile, starts, 0.5 * s.r, options.max_misfit, options.misfit_factor, &beads,
+                                    misfit, &cuts);
+    // Step 4b: dark lines across the beads, modelled as bands beside them (nothing to do without
+    // a chain of rejected candidates).
+    if (options.model_dark_bands) ModelDarkBands(ws->normalised, ws->model, profile, starts, s.r, s_e, cuts, &beads, misfit, &misfit_rejected);
   }
   for (std::size_t i = 0; i < n; ++i) {
     (*candidates)[i].x = beads[i].x;

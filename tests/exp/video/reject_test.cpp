@@ -111,6 +111,81 @@ INSTANTIATE_TEST_SUITE_P(Cases, RejectNonBeads,
                                               static_cast<int>(info.param.edge_px));
                          });
 
+// Beads crossed by a dark line (a scratch or a water line over the bead layer): a gapped
+// triangular packing with a horizontal and a slanted 3 px line as dark as a bead straight across
+// it. The line adds to the optical density of the beads under it; the detector models it as a
+// band (position, angle, width, darkness) beside the beads, so the crossed beads are found at the
+// usual accuracy and the line itself gives no detection.
+// The goal of the dark-band step (LocateOptions::model_dark_bands), not reached yet: disabled
+// (run with --gtest_also_run_disabled_tests; measured figures in docs/video.md).
+TEST(CrossedBeads, DISABLED_FoundUnderADarkLine) {
+  const cv::Size size(240, 180);
+  const double r = 0.5 * kD;
+  test::MatchStats crossed, clear;
+  std::int64_t crossed_truth = 0;
+  for (int frame_index = 0; frame_index < 2; ++frame_index) {
+    const std::uint64_t seed = hopper::test::Seed() + 101 * frame_index;
+    const TruthFrame all = TriangularPacking(size, 1.05 * kD, 0.3, seed);
+    RenderOptions render;
+    DarkLine flat;  // horizontal, 3 px, transmission 0.15 (as dark as a bead)
+    flat.x0_px = 0.0;
+    flat.x1_px = size.width;
+    flat.y0_px = flat.y1_px = 55.3 + 3.0 * frame_index;
+    DarkLine slanted = flat;  // about 6 degrees
+    slanted.y0_px = 118.0;
+    slanted.y1_px = 143.0 - 4.0 * frame_index;
+    render.dark_lines = {flat, slanted};
+    // Distance of a point to each line.
+    auto distance = [&](const DarkLine& l, double x, double y) {
+      const double len = std::hypot(l.x1_px - l.x0_px, l.y1_px - l.y0_px);
+      return std::abs((x - l.x0_px) * (l.y1_px - l.y0_px) - (y - l.y0_px) * (l.x1_px - l.x0_px)) / len;
+    };
+    TruthFrame near, far;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const double x = all.x_px[i], y = all.y_px[i];
+      if (x < r || y < r || x > size.width - 1 - r || y > size.height - 1 - r) continue;  // whole beads only
+      // Crossed: the bead's disc reaches the line (r + half its width + the blur).
+      const bool on = distance(flat, x, y) < r + 2.5 || distance(slanted, x, y) < r + 2.5;
+      TruthFrame& t = on ? near : far;
+      t.id.push_back(all.id[i]);
+      t.x_px.push_back(x);
+      t.y_px.push_back(y);
+    }
+    TruthFrame both = far;
+    both.id.insert(both.id.end(), near.id.begin(), near.id.end());
+    both.x_px.insert(both.x_px.end(), near.x_px.begin(), near.x_px.end());
+    both.y_px.insert(both.y_px.end(), near.y_px.begin(), near.y_px.end());
+    std::mt19937_64 rng(seed + 7);
+    const cv::Mat image = RenderPositions(both.x_px, both.y_px, kD, size, render, rng);
+    LocateOptions o;
+    o.diameter_px = kD;
+    o.model_dark_bands = true;
+    const Detections d = Locate(image, o);
+    // Every detection is a true bead (the lines give none) ...
+    const test::MatchStats m = test::Match(both, d, size, 0.0, 0.3 * kD);
+    EXPECT_EQ(m.matched_detections, m.detected) << "false detections in frame " << frame_index;
+    EXPECT_GE(d.rejected_misfit, 1) << "the lines were not seen as candidates: the scene tests nothing";
+    // ... and the crossed ones are found like the others.
+    std::vector<int> index;
+    test::Match(both, d, size, 0.0, 0.3 * kD, &index);
+    Detections on_line, off_line;
+    for (std::size_t i = 0; i < d.size(); ++i) {
+      const bool on = index[i] >= static_cast<int>(far.size());
+      (on ? on_line : off_line).Add(d.x_px[i], d.y_px[i], d.signal[i], d.confidence[i]);
+    }
+    crossed.Pool(test::Match(near, on_line, size, 0.0, 0.3 * kD));
+    clear.Pool(test::Match(far, off_line, size, 0.0, 0.3 * kD));
+    crossed_truth += static_cast<std::int64_t>(near.size());
+  }
+  RecordProperty("crossed_recall", std::to_string(crossed.recall()));
+  RecordProperty("crossed_rms_px", std::to_string(crossed.rms_px));
+  EXPECT_GE(crossed_truth, 60);
+  EXPECT_GE(crossed.recall(), 0.99) << crossed.matched << " of " << crossed.truth << " crossed beads found";
+  EXPECT_LE(crossed.rms_px, 0.1) << "crossed beads";
+  EXPECT_GE(clear.recall(), 0.995) << clear.matched << " of " << clear.truth << " beads clear of the lines found";
+  EXPECT_LE(clear.rms_px, 0.05) << "beads clear of the lines";
+}
+
 // Beads cut by the frame border: isolated beads (spacing 1.5 d) along all four borders, with
 // centres from 0.07 d outside to d inside the frame (at least 40 % of the disc visible, above the
 // default min_visible of 35 %), fitted with the visible part of their disc.

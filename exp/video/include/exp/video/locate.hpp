@@ -88,6 +88,10 @@ struct LocateOptions {
   // frame's median misfit when that is larger (noise, blur), at most 5 max_misfit. 0: no cut.
   double max_misfit = 0.1;
   double misfit_factor = 6.0;
+  // Back-lit, experimental (docs/video.md, "Beads crossed by a dark line"): a chain of at least 5
+  // rejected candidates along a straight line is modelled as a dark band beside the beads, and
+  // the rejected beads near it that then fit are kept. Off: not yet accurate enough.
+  bool model_dark_bands = false;
   double edge_sigma_px = 0.8;      // back-lit disc edge width (PSF + pixel) of the bead model
   double spot_sigma_px = 0.0;      // front-lit specular spot size; 0: 0.12 diameter
   int refine_iterations = 6;       // centroid iterations at most (front-lit; back-lit without deblend); stops below 1e-3 px
