@@ -585,7 +585,9 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
 // from the rejected candidates (the most collinear chain, RANSAC over pairs), then band and beads
 // near it are fitted by alternation: the band by Levenberg-Marquardt on N minus the beads' model,
 // the beads by their usual Gauss-Newton step on N minus the band; at the end the cut decides
-// again on the beads near the band. The band itself yields no detection.
+// again on the beads near the band. The band itself yields no detection. Experimental
+// (LocateOptions::model_dark_bands, off): it keeps 77 % of the crossed beads but at 0.6-0.8 px RMS
+// (docs/video.md, "Beads crossed by a dark line").
 struct DarkBand {
   double rho = 0.0, theta = 0.0, width = 0.0, od = 0.0;  // [px], [rad], [px], optical density
   double xc = 0.0, yc = 0.0;                             // origin of rho [px]
@@ -745,7 +747,7 @@ bool FitDarkBand(const cv::Mat& target, const cv::Mat& beads_model, double s_e, 
   for (std::size_t i = 0; i < pixels.size(); ++i) {
     const cv::Point& p = pixels[i];
     const bool outlier = target.at<float>(p) - DarkBandValue(*band, p.x, p.y, s_e, nullptr) > kOutlier;
-    weight[i] = outlier ? 0.0 : std::exp(-2.0 * beads_model.at<float>(p));
+    weight[i] = outlier ? 0.0 : std::exp(-2.0 * (beads_model.at<float>(p) + DarkBandValue(*band, p.x, p.y, s_e, nullptr)));
   }
   auto sum_squares = [&](const DarkBand& b) {
     double ss = 0.0;
@@ -838,7 +840,7 @@ void ModelDarkBands(const cv::Mat& values, cv::Mat& model, const Profile& profil
   // profile, with the crossed beads still rejected, not modelled); then the beads near them on N
   // minus the bands, the rejected ones included; a rejected bead that fits (misfit below its cut)
   // comes back into the model, and at the end every bead near a band is judged by the cut again.
-  cv::Mat band_image(values.size(), CV_32F, cv::Scalar(0.0f)), target, bead_values;
+  cv::Mat band_image(values.size(), CV_32F, cv::Scalar(0.0f)), target, bead_values, judge_values;
   FitScratch scratch;
   std::vector<char> fitted(bands.size(), 1);
   std::vector<char> trial = *removed;
@@ -853,6 +855,7 @@ void ModelDarkBands(const cv::Mat& values, cv::Mat& model, const Profile& profil
       fitted[k] = FitDarkBand(target, model, s_e, 2.0 * r, &bands[k]);
       if (fitted[k]) DrawDarkBand(bands[k], s_e, 1.0, band_image);
     }
+    // The beads are fitted on N minus the bands.
     cv::subtract(values, band_image, bead_values);
     const bool last = round + 1 == kAlternations;
     // One Gauss-Newton step of bead i, redrawn in the model (the linear update of FitStep holds
@@ -864,18 +867,33 @@ void ModelDarkBands(const cv::Mat& values, cv::Mat& model, const Profile& profil
       Splat(model, b.x, b.y, b.amplitude, profile);
       (*beads)[i] = b;
     };
+    // The judgement of a bead under a band: its misfit on the pixels where the band is lighter
+    // than 0.3 (those under it set to the model: no residual). There the light is the product of
+    // two small transmissions, a few grey levels, and N noisy and biased (its variance grows as
+    // 1 / I^2, a pixel at 0 grey levels is clamped to N ~ 7): they would reject every bead.
+    bead_values.copyTo(judge_values);
+    auto judged_misfit = [&](std::size_t i) {
+      Bead b = (*beads)[i];
+      const int reach = static_cast<int>(std::ceil(profile.outer)) + 1;
+      const cv::Rect box = cv::Rect(static_cast<int>(b.x) - reach, static_cast<int>(b.y) - reach, 2 * reach + 1, 2 * reach + 1) &
+                           cv::Rect(0, 0, values.cols, values.rows);
+      model(box).copyTo(judge_values(box), band_image(box) > 0.3f);
+      double m = std::numeric_limits<double>::infinity();
+      FitStep(judge_values, model, profile, profile.outer, starts[i], r, false, &scratch, &b, &m);
+      return m;
+    };
     for (const std::size_t i : near) {
       const Bead b = (*beads)[i];
-      if (trial[i]) {  // a rejected bead: two steps alone against the model of the others
+      if (trial[i]) {  // a rejected bead: two steps against the model of the others
         if (round > 0 && !last) continue;
         Splat(model, b.x, b.y, b.amplitude, profile);
         for (int step = 0; step < 2; ++step) refit(i);
-        if ((*misfit)[i] > cuts[i] || (*beads)[i].amplitude < 0.5 * plateau) Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
+        if (judged_misfit(i) > cuts[i] || (*beads)[i].amplitude < 0.5 * plateau) Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
         else trial[i] = 0;
         continue;
       }
       refit(i);
-      if (last && (*misfit)[i] > cuts[i]) {
+      if (last && (*removed)[i] && judged_misfit(i) > cuts[i]) {
         trial[i] = 1;
         Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
       }
