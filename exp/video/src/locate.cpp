@@ -571,7 +571,7 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
       if (close && FitStep(values, model, profile, profile.outer, starts[i], max_move, true, &scratch, &b, &(*misfit)[i])) (*beads)[i] = b;
     }
   }
-  *cuts_out = cuts;
+  *cuts_out = std::move(cuts);
   return removed;
 }
 

@@ -145,8 +145,10 @@ TEST(Populations, NoFalseDetectionOnADarkLineOrEdge) {
       const TruthMatch found = MatchPopulation(clear, d, p, size, 12.0, 0.25 * o.populations[p].diameter_px);
       const TruthMatch any = MatchPopulation(all, d, p, size, 0.0, 0.25 * o.populations[p].diameter_px);
       SCOPED_TRACE(o.populations[p].name);
-      // Known limit (docs/video.md): with the line and the edge in the frame, 8-10 % of the glass
-      // beads clear of both are lost (none without them); the opaque ones are all found.
+      // Known limit (docs/video.md): with the line in the frame, ~10 % of the glass beads clear of
+      // it are lost (none without it, none with the edge alone): those touching a bead crossed by
+      // the line, whose fit the line spoils (misfit 0.2-0.6 even without the cut); the opaque ones
+      // are all found.
       if (p == 0)
         EXPECT_EQ(found.matched, found.truth) << "beads clear of the line";
       else

@@ -113,16 +113,22 @@ INSTANTIATE_TEST_SUITE_P(Cases, RejectNonBeads,
 
 // Beads crossed by a dark line (a scratch or a water line over the bead layer): a gapped
 // triangular packing with a horizontal and a slanted 3 px line as dark as a bead straight across
-// it. The line adds to the optical density of the beads under it; the detector models it as a
-// band (position, angle, width, darkness) beside the beads, so the crossed beads are found at the
-// usual accuracy and the line itself gives no detection.
-// The goal of the dark-band step (LocateOptions::model_dark_bands), not reached yet: disabled
-// (run with --gtest_also_run_disabled_tests; measured figures in docs/video.md).
-TEST(CrossedBeads, DISABLED_FoundUnderADarkLine) {
+// it. The line adds to the optical density of the beads under it, and without a model of the line
+// they are rejected with it; LocateOptions::model_dark_bands models it as a band (position,
+// angle, width, darkness) beside the beads. LocateUnderDarkLines: two such frames, the crossed
+// beads and those clear of the lines matched to their truth (`false_detections`: detections of
+// no true bead).
+struct CrossedStats {
+  test::MatchStats crossed, clear;
+  std::int64_t crossed_truth = 0, false_detections = 0, rejected = 0;
+};
+CrossedStats LocateUnderDarkLines(bool model_dark_bands) {
+  CrossedStats out;
+  test::MatchStats& crossed = out.crossed;
+  test::MatchStats& clear = out.clear;
+  std::int64_t& crossed_truth = out.crossed_truth;
   const cv::Size size(240, 180);
   const double r = 0.5 * kD;
-  test::MatchStats crossed, clear;
-  std::int64_t crossed_truth = 0;
   for (int frame_index = 0; frame_index < 2; ++frame_index) {
     const std::uint64_t seed = hopper::test::Seed() + 101 * frame_index;
     const TruthFrame all = TriangularPacking(size, 1.05 * kD, 0.3, seed);
@@ -159,13 +165,11 @@ TEST(CrossedBeads, DISABLED_FoundUnderADarkLine) {
     const cv::Mat image = RenderPositions(both.x_px, both.y_px, kD, size, render, rng);
     LocateOptions o;
     o.diameter_px = kD;
-    o.model_dark_bands = true;
+    o.model_dark_bands = model_dark_bands;
     const Detections d = Locate(image, o);
-    // Every detection is a true bead (the lines give none) ...
     const test::MatchStats m = test::Match(both, d, size, 0.0, 0.3 * kD);
-    EXPECT_EQ(m.matched_detections, m.detected) << "false detections in frame " << frame_index;
-    EXPECT_GE(d.rejected_misfit, 1) << "the lines were not seen as candidates: the scene tests nothing";
-    // ... and the crossed ones are found like the others.
+    out.false_detections += m.detected - m.matched_detections;
+    out.rejected += d.rejected_misfit;
     std::vector<int> index;
     test::Match(both, d, size, 0.0, 0.3 * kD, &index);
     Detections on_line, off_line;
@@ -177,13 +181,34 @@ TEST(CrossedBeads, DISABLED_FoundUnderADarkLine) {
     clear.Pool(test::Match(far, off_line, size, 0.0, 0.3 * kD));
     crossed_truth += static_cast<std::int64_t>(near.size());
   }
-  RecordProperty("crossed_recall", std::to_string(crossed.recall()));
-  RecordProperty("crossed_rms_px", std::to_string(crossed.rms_px));
-  EXPECT_GE(crossed_truth, 60);
-  EXPECT_GE(crossed.recall(), 0.99) << crossed.matched << " of " << crossed.truth << " crossed beads found";
-  EXPECT_LE(crossed.rms_px, 0.1) << "crossed beads";
-  EXPECT_GE(clear.recall(), 0.995) << clear.matched << " of " << clear.truth << " beads clear of the lines found";
-  EXPECT_LE(clear.rms_px, 0.05) << "beads clear of the lines";
+  return out;
+}
+
+// What the dark-band step (LocateOptions::model_dark_bands, experimental) reaches today: most
+// crossed beads kept, no false detection; without it nearly all are lost.
+TEST(CrossedBeads, BandStepKeepsMostWithoutFalseDetections) {
+  const CrossedStats off = LocateUnderDarkLines(false);
+  EXPECT_GE(off.crossed_truth, 60);
+  EXPECT_LE(off.crossed.recall(), 0.2) << "the lines no longer spoil the crossed beads: the scene tests nothing";
+  EXPECT_GE(off.rejected, 20) << "the lines were not seen as candidates: the scene tests nothing";
+  EXPECT_EQ(off.false_detections, 0);
+  const CrossedStats on = LocateUnderDarkLines(true);
+  RecordProperty("crossed_recall", std::to_string(on.crossed.recall()));
+  RecordProperty("crossed_rms_px", std::to_string(on.crossed.rms_px));
+  EXPECT_GE(on.crossed.recall(), 0.7) << on.crossed.matched << " of " << on.crossed.truth << " crossed beads found";
+  EXPECT_EQ(on.false_detections, 0) << "the lines gave detections";
+  EXPECT_GE(on.clear.recall(), off.clear.recall());
+}
+
+// The goal of the dark-band step, not reached yet (docs/video.md): disabled, run with
+// --gtest_also_run_disabled_tests.
+TEST(CrossedBeads, DISABLED_FoundUnderADarkLine) {
+  const CrossedStats s = LocateUnderDarkLines(true);
+  EXPECT_GE(s.crossed.recall(), 0.99) << s.crossed.matched << " of " << s.crossed.truth << " crossed beads found";
+  EXPECT_LE(s.crossed.rms_px, 0.1) << "crossed beads";
+  EXPECT_GE(s.clear.recall(), 0.995) << s.clear.matched << " of " << s.clear.truth << " beads clear of the lines found";
+  EXPECT_LE(s.clear.rms_px, 0.05) << "beads clear of the lines";
+  EXPECT_EQ(s.false_detections, 0);
 }
 
 // Beads cut by the frame border: isolated beads (spacing 1.5 d) along all four borders, with
