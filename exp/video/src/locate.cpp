@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numbers>
 #include <numeric>
 
 #include "core/error.hpp"
@@ -586,7 +587,7 @@ std::vector<char> RejectMisfits(const cv::Mat& values, cv::Mat& model, const Pro
 // near it are fitted by alternation: the band by Levenberg-Marquardt on N minus the beads' model,
 // the beads by their usual Gauss-Newton step on N minus the band; at the end the cut decides
 // again on the beads near the band. The band itself yields no detection. Experimental
-// (LocateOptions::model_dark_bands, off): it keeps 77 % of the crossed beads but at 0.6-0.8 px RMS
+// (LocateOptions::model_dark_bands, off): it keeps 70-77 % of the crossed beads, but at 0.8 px RMS
 // (docs/video.md, "Beads crossed by a dark line").
 struct DarkBand {
   double rho = 0.0, theta = 0.0, width = 0.0, od = 0.0;  // [px], [rad], [px], optical density
@@ -603,7 +604,7 @@ double DarkBandValue(const DarkBand& b, double x, double y, double s_e, double* 
   const double e = 0.5 * std::erfc(z / (std::sqrt(2.0) * s_e));
   const double t = std::max(1e-9, 1.0 - a * e);
   if (grad) {
-    const double de_dz = -std::exp(-0.5 * z * z / (s_e * s_e)) / (std::sqrt(2.0 * M_PI) * s_e);
+    const double de_dz = -std::exp(-0.5 * z * z / (s_e * s_e)) / (std::sqrt(2.0 * std::numbers::pi) * s_e);
     const double db_dz = a / t * de_dz;
     const double sgn = u >= 0.0 ? 1.0 : -1.0;
     grad[0] = -db_dz * sgn;
@@ -621,7 +622,10 @@ void DarkBandRow(const DarkBand& b, double reach, int y, int cols, int* x0, int*
   *x0 = 1;
   *x1 = 0;
   if (std::abs(c) < 1e-9) {
-    if (std::abs(u0) < reach) *x0 = 0, *x1 = cols - 1;
+    if (std::abs(u0) < reach) {
+      *x0 = 0;
+      *x1 = cols - 1;
+    }
     return;
   }
   double lo = (-reach - u0) / c, hi = (reach - u0) / c;
@@ -660,19 +664,25 @@ std::vector<DarkBand> FindDarkBandLines(const std::vector<cv::Point2d>& points, 
     }
     if (best.size() < static_cast<std::size_t>(kMinPoints)) break;
     double mx = 0.0, my = 0.0;
-    for (const std::size_t m : best) mx += points[m].x, my += points[m].y;
+    for (const std::size_t m : best) {
+      mx += points[m].x;
+      my += points[m].y;
+    }
     mx /= best.size();
     my /= best.size();
     double sxx = 0.0, sxy = 0.0, syy = 0.0;
     for (const std::size_t m : best) {
       const double dx = points[m].x - mx, dy = points[m].y - my;
-      sxx += dx * dx, sxy += dx * dy, syy += dy * dy;
+      sxx += dx * dx;
+      sxy += dx * dy;
+      syy += dy * dy;
     }
     const double along = 0.5 * std::atan2(2.0 * sxy, sxx - syy);  // direction of the principal axis
     double lo = 1e300, hi = -1e300;
     for (const std::size_t m : best) {
       const double t = (points[m].x - mx) * std::cos(along) + (points[m].y - my) * std::sin(along);
-      lo = std::min(lo, t), hi = std::max(hi, t);
+      lo = std::min(lo, t);
+      hi = std::max(hi, t);
     }
     // Every point within d / 2 of the line belongs to it (the crossed beads beside the line).
     for (std::size_t m = 0; m < points.size(); ++m)
@@ -682,7 +692,7 @@ std::vector<DarkBand> FindDarkBandLines(const std::vector<cv::Point2d>& points, 
     DarkBand b;
     b.xc = 0.5 * (size.width - 1);
     b.yc = 0.5 * (size.height - 1);
-    b.theta = along + 0.5 * M_PI;
+    b.theta = along + 0.5 * std::numbers::pi;
     b.rho = (mx - b.xc) * std::cos(b.theta) + (my - b.yc) * std::sin(b.theta);
     b.width = 0.25 * d;
     b.od = 1.0;
@@ -888,8 +898,11 @@ void ModelDarkBands(const cv::Mat& values, cv::Mat& model, const Profile& profil
         if (round > 0 && !last) continue;
         Splat(model, b.x, b.y, b.amplitude, profile);
         for (int step = 0; step < 2; ++step) refit(i);
-        if (judged_misfit(i) > cuts[i] || (*beads)[i].amplitude < 0.5 * plateau) Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
-        else trial[i] = 0;
+        if (judged_misfit(i) > cuts[i] || (*beads)[i].amplitude < 0.5 * plateau) {
+          Splat(model, (*beads)[i].x, (*beads)[i].y, -(*beads)[i].amplitude, profile);
+        } else {
+          trial[i] = 0;
+        }
         continue;
       }
       refit(i);
