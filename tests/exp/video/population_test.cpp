@@ -132,7 +132,6 @@ TEST(Populations, NoFalseDetectionOnADarkLineOrEdge) {
     const Detections d = Locate(RenderMixed(all, {0, 1}, size, render, rng), o);
     rejected += d.rejected_misfit;
     for (std::uint8_t p = 0; p < 2; ++p) {
-      const double r = 0.5 * o.populations[p].diameter_px;
       constexpr double kClear = 8.0;
       MixedTruth clear;  // beads kClear px clear of the line and the edge band
       for (std::size_t i = 0; i < all.beads.size(); ++i)
