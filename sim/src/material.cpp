@@ -108,6 +108,10 @@ double SolveHertzBeta(double restitution) {
   // Hertz (it rebounds with more than e), so start the bracket there and widen it until e(lo) < e.
   double lo = LinearSpringBeta(restitution), hi = 0.0;
   for (int it = 0; it < 60 && HertzRestitutionOfBeta(lo) >= restitution; ++it) lo *= 1.5;
+  // Not bracketed (e far below 1e-6: the computed e(beta) does not reach it): a status, not GSL's abort.
+  if (HertzRestitutionOfBeta(lo) >= restitution)
+    throw NumericalError(fmt::format("restitution {:.6g}: no Hertz damping found that gives so small a rebound "
+                                     "(expected restitution >= 1e-6)", restitution));
   gsl_root_fsolver* solver = gsl_root_fsolver_alloc(gsl_root_fsolver_brent);
   gsl_root_fsolver_set(solver, &f, lo, hi);
   double beta = 0.5 * (lo + hi);

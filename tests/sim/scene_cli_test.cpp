@@ -42,7 +42,7 @@ TEST(SceneCli, BadScenesExitTwoWithLocationAndWriteNothing) {
   const BadScene cases[] = {
       {"unknown", "[geometry]\noutlet_mm = 18\noutlet_mmm = 18\n", "bad.toml:3: unknown key 'geometry.outlet_mmm'"},
       {"type", "[grains]\ndiameter_mm = \"two\"\n", "bad.toml:2: grains.diameter_mm = \"two\" has the wrong type"},
-      {"range", "[contact]\nrestitution = 1.3\n", "bad.toml:2: contact.restitution = 1.3 violates 0 < restitution <= 1"},
+      {"range", "[contact]\nrestitution = 1.3\n", "bad.toml:2: contact.restitution = 1.3 violates 1e-6 <= restitution <= 1"},
       {"toml", "[geometry\noutlet_mm = 1\n", "bad.toml:1:"},
       {"dt", "[time]\nstep_s = 1e-4\n", "bad.toml:2: time.step_s = 0.0001 s exceeds the stable bound"},
   };

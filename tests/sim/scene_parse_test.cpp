@@ -79,7 +79,13 @@ TEST(SceneParse, PresetsLoadAndFit) {
 }
 
 TEST(SceneParse, ErrorsNameFileLineKeyValueAndRule) {
-  EXPECT_EQ(ErrorOf("[contact]\nrestitution = 1.3\n"), "s.toml:2: contact.restitution = 1.3 violates 0 < restitution <= 1");
+  EXPECT_EQ(ErrorOf("[contact]\nrestitution = 1.3\n"), "s.toml:2: contact.restitution = 1.3 violates 1e-6 <= restitution <= 1");
+  // Found by fuzzing (fuzz/regressions/scene): e = 2.5e-18 made the Hertz damping solver abort the
+  // process (GSL "endpoints do not straddle y=0"); it is refused at the key, 1e-6 itself runs.
+  const std::string tiny = ErrorOf("[contact]\nrestitution = 2.5e-18\n");
+  EXPECT_EQ(tiny.rfind("s.toml:2: contact.restitution = 2.5", 0), 0u) << tiny;
+  EXPECT_NE(tiny.find("e-18 violates 1e-6 <= restitution <= 1"), std::string::npos) << tiny;
+  EXPECT_EQ(ErrorOf("[contact]\nrestitution = 1e-6\n"), "(no error)");
   const std::string unknown = ErrorOf("[geometry]\noutlet_mm = 18\noutlet_mmm = 18\n");
   EXPECT_NE(unknown.find("s.toml:3"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find("geometry.outlet_mmm"), std::string::npos) << unknown;

@@ -202,7 +202,9 @@ void ParseContact(const ConfigTable& contact, Scene* s) {
   s->contact.wall_friction = contact.Double("wall_friction", s->contact.friction);
   contact.Check("wall_friction", s->contact.wall_friction >= 0 && s->contact.wall_friction <= 10, "0 <= wall_friction <= 10");
   s->contact.restitution = contact.Double("restitution", 0.9);
-  contact.Check("restitution", s->contact.restitution > 0 && s->contact.restitution <= 1, "0 < restitution <= 1");
+  // Below 1e-6 the rebound is nil in practice, and the Hertz damping for e cannot be solved
+  // reliably (below ~1e-16 the e(beta) root is not bracketed at double precision).
+  contact.Check("restitution", s->contact.restitution >= 1e-6 && s->contact.restitution <= 1, "1e-6 <= restitution <= 1");
   s->contact.plate_friction = contact.Double("plate_friction", 0.0);
   contact.Check("plate_friction", s->contact.plate_friction >= 0 && s->contact.plate_friction <= 10, "0 <= plate_friction <= 10");
   // The engine regularises plate friction with an anchor spring (docs/model.md "Plate
