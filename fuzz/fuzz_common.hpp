@@ -24,11 +24,20 @@ inline std::string AsText(const std::uint8_t* data, std::size_t size) {
   return std::string(reinterpret_cast<const char*>(data), size);
 }
 
-// A per-process scratch file for parsers that read from a path.
+// A per-process scratch file for parsers that read from a path; the directory is removed when
+// the process exits normally (the end of a run or of a replay).
 inline std::string ScratchPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / ("hopper_fuzz_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
+  struct ScratchDir {
+    std::filesystem::path path =
+        std::filesystem::temp_directory_path() / ("hopper_fuzz_" + std::to_string(::getpid()));
+    ~ScratchDir() {
+      std::error_code ignored;
+      std::filesystem::remove_all(path, ignored);
+    }
+  };
+  static const ScratchDir dir;
+  std::filesystem::create_directories(dir.path);
+  return (dir.path / name).string();
 }
 
 inline void WriteFile(const std::string& path, std::string_view bytes) {
