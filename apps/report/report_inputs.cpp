@@ -34,6 +34,8 @@
 #include "core/csv_read.hpp"
 #include "fit/fit_law.hpp"
 #include "report/report.hpp"
+#include "core/numbers.hpp"
+#include "report/figure_builder.hpp"
 
 namespace hopper::report {
 
@@ -140,10 +142,6 @@ std::vector<fs::path> DirsWith(const fs::path& root, const std::string& name, in
   return found;
 }
 
-json Num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-double Get(const json& j, const char* key) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-}
 
 // One row of a numeric CSV table: numbers as numbers, empty/NaN cells as null, the rest as text.
 json RowToJson(const CsvInput& t, int row) {
@@ -243,11 +241,11 @@ void LoadLab(Reader* r, const fs::path& dir) {
     run["json"] = f.string();
     run["file"] = j.value("file", "");
     const json c = j.value("configuration", json::object());
-    run["D_mm"] = Num(Get(c, "D_mm"));
-    run["W_B_mm"] = Num(Get(c, "W_B_mm"));
+    run["D_mm"] = JsonNumber(Get(c, "D_mm"));
+    run["W_B_mm"] = JsonNumber(Get(c, "W_B_mm"));
     run["repeat"] = c.value("repeat", 0);
     for (const char* k : {"Q_g_per_s", "Q_se_g_per_s", "Q_grains_per_s", "Q_se_grains_per_s", "steady_duration_s"})
-      run[k] = Num(Get(j, k));
+      run[k] = JsonNumber(Get(j, k));
     run["window_s"] = j.value("window_s", json::array());
     run["flags"] = j.value("flags", json::array());
     lab["runs"].push_back(run);
@@ -402,7 +400,7 @@ void LoadSims(Reader* r, const fs::path& dir, const std::string& exclude_dir) {
         if (H5Exists(h5.id(), std::string("/outlet_profile/") + k))
           profile.columns[k] = H5ReadDoubles(h5.id(), std::string("/outlet_profile/") + k);
       if (H5Exists(h5.id(), "/outlet_profile") && H5HasAttribute(h5.id(), "/outlet_profile", "janda_nu"))
-        runs.back()["janda_nu"] = Num(H5GetDoubleAttribute(h5.id(), "/outlet_profile", "janda_nu"));
+        runs.back()["janda_nu"] = JsonNumber(H5GetDoubleAttribute(h5.id(), "/outlet_profile", "janda_nu"));
       for (const char* k : {"y_m", "dv_m_s", "dv_m_s_se"})
         if (H5Exists(h5.id(), std::string("/transition_height/") + k))
           transition.columns[k] = H5ReadDoubles(h5.id(), std::string("/transition_height/") + k);
@@ -502,13 +500,13 @@ void LoadVideo(Reader* r, const fs::path& dir) {
     c["file"] = fs::absolute(f).lexically_normal().string();
     c["name"] = fs::relative(f, dir).string();
     for (const char* k : {"frames", "tracks", "beads_per_frame", "fps", "mm_per_px", "diameter_px"})
-      if (H5HasAttribute(h5.id(), "/", k)) c[k] = Num(H5GetDoubleAttribute(h5.id(), "/", k));
+      if (H5HasAttribute(h5.id(), "/", k)) c[k] = JsonNumber(H5GetDoubleAttribute(h5.id(), "/", k));
     if (H5HasAttribute(h5.id(), "/", "look")) c["look"] = H5GetStringAttribute(h5.id(), "/", "look");
     if (H5Exists(h5.id(), "/flow_rate")) {
       const FlowRate flow = ReadFlowRateH5(h5.id(), "/flow_rate", f.string());  // docs/formats.md
-      c["Q_grains_per_s"] = Num(flow.q_grains_s), c["Q_se_grains_per_s"] = Num(flow.se_grains_s);
+      c["Q_grains_per_s"] = JsonNumber(flow.q_grains_s), c["Q_se_grains_per_s"] = JsonNumber(flow.se_grains_s);
       for (const char* k : {"crossings", "duration_s"})
-        if (H5HasAttribute(h5.id(), "/flow_rate", k)) c[k] = Num(H5GetDoubleAttribute(h5.id(), "/flow_rate", k));
+        if (H5HasAttribute(h5.id(), "/flow_rate", k)) c[k] = JsonNumber(H5GetDoubleAttribute(h5.id(), "/flow_rate", k));
     }
     FieldMap map;
     if (H5Exists(h5.id(), "/fields/vy_m_s")) map = ReadFieldMap(h5.id(), "/fields");
@@ -523,7 +521,7 @@ void LoadVideo(Reader* r, const fs::path& dir) {
       json op;
       for (const char* k : {"ok", "frames", "bin_m", "band_m", "line_y_m", "phi_c", "phi_c_se", "vy_c_m_s", "vy_c_m_s_se", "janda_ok",
                             "janda_nu", "janda_nu_se"})
-        if (H5HasAttribute(h5.id(), "/outlet_profile", k)) op[k] = Num(H5GetDoubleAttribute(h5.id(), "/outlet_profile", k));
+        if (H5HasAttribute(h5.id(), "/outlet_profile", k)) op[k] = JsonNumber(H5GetDoubleAttribute(h5.id(), "/outlet_profile", k));
       for (const char* k : {"message", "janda_message"})
         if (H5HasAttribute(h5.id(), "/outlet_profile", k)) op[k] = H5GetStringAttribute(h5.id(), "/outlet_profile", k);
       const fs::path csv = f.parent_path() / (f.stem().string() + "_outlet_profile.csv");

@@ -11,6 +11,7 @@
 #include "cg/kernel.hpp"
 #include "core/error.hpp"
 #include "core/units.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::cg {
 namespace {
@@ -45,7 +46,6 @@ constexpr double kGlWeights[3] = {5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0};
 // that the kernel is close to a low-degree polynomial on each.
 constexpr double kSubIntervalOfCutoff = 0.25;
 
-const double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // Calls fn(cell, weight) for every cell within the kernel's reach of the point (x, y); `weight`
 // is the kernel value there (2D kernel for XY, 1D kernel / band height for X).
@@ -81,11 +81,6 @@ void ForEachCell(const Options& o, const Kernel& k, double x, double y, Fn&& fn)
   }
 }
 
-std::string Num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 }  // namespace
 
@@ -124,13 +119,13 @@ bool Options::Validate(std::string* why) const {
   };
   if (!(grid.nx >= 1)) return fail("cg.grid.nx = " + std::to_string(grid.nx) + " violates nx >= 1");
   if (!(grid.ny >= 1)) return fail("cg.grid.ny = " + std::to_string(grid.ny) + " violates ny >= 1");
-  if (!(grid.dx_m > 0 && std::isfinite(grid.dx_m))) return fail("cg.grid.dx_m = " + Num(grid.dx_m) + " violates dx_m > 0");
-  if (!(grid.dy_m > 0 && std::isfinite(grid.dy_m))) return fail("cg.grid.dy_m = " + Num(grid.dy_m) + " violates dy_m > 0");
-  if (!std::isfinite(grid.x0_m)) return fail("cg.grid.x0_m = " + Num(grid.x0_m) + " is not finite");
-  if (!std::isfinite(grid.y0_m)) return fail("cg.grid.y0_m = " + Num(grid.y0_m) + " is not finite");
+  if (!(grid.dx_m > 0 && std::isfinite(grid.dx_m))) return fail("cg.grid.dx_m = " + ShortNumber(grid.dx_m) + " violates dx_m > 0");
+  if (!(grid.dy_m > 0 && std::isfinite(grid.dy_m))) return fail("cg.grid.dy_m = " + ShortNumber(grid.dy_m) + " violates dy_m > 0");
+  if (!std::isfinite(grid.x0_m)) return fail("cg.grid.x0_m = " + ShortNumber(grid.x0_m) + " is not finite");
+  if (!std::isfinite(grid.y0_m)) return fail("cg.grid.y0_m = " + ShortNumber(grid.y0_m) + " is not finite");
   if (geometry == Geometry::kX && grid.ny != 1)
     return fail("cg.grid.ny = " + std::to_string(grid.ny) + " violates ny == 1 for geometry \"x\" (one band)");
-  if (!(width_m > 0 && std::isfinite(width_m))) return fail("cg.width_m = " + Num(width_m) + " violates width_m > 0");
+  if (!(width_m > 0 && std::isfinite(width_m))) return fail("cg.width_m = " + ShortNumber(width_m) + " violates width_m > 0");
   if (!(block_snapshots >= 1))
     return fail("cg.block_snapshots = " + std::to_string(block_snapshots) + " violates block_snapshots >= 1");
   if (grid.cells() > (std::size_t{1} << 26))
@@ -163,10 +158,10 @@ void TimeAveragedFields::Add(const Particles& p, const Contacts* contacts) {
     const double x = p.x_m[i], y = p.y_m[i], vx = p.vx_m_s[i], vy = p.vy_m_s[i];
     const double m = p.mass_kg[i], r = p.radius_m[i];
     if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(vx) && std::isfinite(vy)))
-      throw NumericalError("cg: grain " + std::to_string(i) + " has a non-finite position or velocity (x = " + Num(x) +
-                           ", y = " + Num(y) + ", vx = " + Num(vx) + ", vy = " + Num(vy) + ")");
+      throw NumericalError("cg: grain " + std::to_string(i) + " has a non-finite position or velocity (x = " + ShortNumber(x) +
+                           ", y = " + ShortNumber(y) + ", vx = " + ShortNumber(vx) + ", vy = " + ShortNumber(vy) + ")");
     if (!(m > 0 && std::isfinite(m)) || !(r > 0 && std::isfinite(r)))
-      throw InputError("cg: grain " + std::to_string(i) + ": mass_kg = " + Num(m) + ", radius_m = " + Num(r) +
+      throw InputError("cg: grain " + std::to_string(i) + ": mass_kg = " + ShortNumber(m) + ", radius_m = " + ShortNumber(r) +
                        " violates mass_kg > 0 and radius_m > 0");
     const double area = kPi * r * r;
     ForEachCell(options_, kernel, x, y, [&](std::size_t c, double w) {
@@ -199,7 +194,7 @@ void TimeAveragedFields::Add(const Particles& p, const Contacts* contacts) {
       if (!(std::isfinite(fx) && std::isfinite(fy) && std::isfinite(bx) && std::isfinite(by) && std::isfinite(xi) &&
             std::isfinite(yi) && std::isfinite(k.x_m[j]) && std::isfinite(k.y_m[j])))
         throw NumericalError("cg: contact " + std::to_string(j) + " has a non-finite force, branch or position (fx = " +
-                             Num(fx) + ", fy = " + Num(fy) + ")");
+                             ShortNumber(fx) + ", fy = " + ShortNumber(fy) + ")");
       // Line integral int_0^1 W(r - r_i + s b) ds: the line from r_i to r_i - b, by composite
       // 3-point Gauss-Legendre; the weights sum to 1, so the stress integrates to f (x) b exactly.
       const double length = std::hypot(bx, by);

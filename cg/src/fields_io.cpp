@@ -46,10 +46,6 @@ const FieldEntry kEntries[] = {
     {"contact_force_N_se", "N", &Fields::contact_force_N_se},
 };
 
-std::string Join(const std::string& group, const std::string& name) {
-  if (!group.empty() && group.back() == '/') return group + name;
-  return group + "/" + name;
-}
 
 }  // namespace
 
@@ -69,13 +65,13 @@ void WriteFields(hid_t file, const std::string& group, const Fields& f) {
   std::vector<double> x(f.grid.nx), y(f.grid.ny);
   for (int i = 0; i < f.grid.nx; ++i) x[i] = f.grid.XCentre_m(i);
   for (int j = 0; j < f.grid.ny; ++j) y[j] = f.grid.YCentre_m(j);
-  H5WriteDoubles(file, Join(group, "x_m"), x, {static_cast<hsize_t>(f.grid.nx)}, "m");
-  H5WriteDoubles(file, Join(group, "y_m"), y, {static_cast<hsize_t>(f.grid.ny)}, "m");
+  H5WriteDoubles(file, H5Path(group, "x_m"), x, {static_cast<hsize_t>(f.grid.nx)}, "m");
+  H5WriteDoubles(file, H5Path(group, "y_m"), y, {static_cast<hsize_t>(f.grid.ny)}, "m");
   const std::vector<hsize_t> dims = {static_cast<hsize_t>(f.grid.ny), static_cast<hsize_t>(f.grid.nx)};
   for (const FieldEntry& e : kEntries) {
     const std::vector<double>& v = f.*(e.value);
     HOPPER_CHECK(v.size() == cells) << e.name << " has " << v.size() << " values for " << cells << " cells";
-    H5WriteDoubles(file, Join(group, e.name), v, dims, e.unit);
+    H5WriteDoubles(file, H5Path(group, e.name), v, dims, e.unit);
   }
 }
 
@@ -96,12 +92,12 @@ Fields ReadFields(hid_t file, const std::string& group) {
   f.grid.dx_m = H5GetDoubleAttribute(file, group, "dx_m");
   f.grid.dy_m = H5GetDoubleAttribute(file, group, "dy_m");
   std::vector<hsize_t> dims;
-  const std::vector<double> x = H5ReadDoubles(file, Join(group, "x_m"), &dims);
+  const std::vector<double> x = H5ReadDoubles(file, H5Path(group, "x_m"), &dims);
   f.grid.nx = static_cast<int>(x.size());
-  const std::vector<double> y = H5ReadDoubles(file, Join(group, "y_m"), &dims);
+  const std::vector<double> y = H5ReadDoubles(file, H5Path(group, "y_m"), &dims);
   f.grid.ny = static_cast<int>(y.size());
   for (const FieldEntry& e : kEntries) {
-    const std::string path = Join(group, e.name);
+    const std::string path = H5Path(group, e.name);
     std::vector<double> v = H5ReadDoubles(file, path, &dims);
     if (dims.size() != 2 || dims[0] != static_cast<hsize_t>(f.grid.ny) || dims[1] != static_cast<hsize_t>(f.grid.nx))
       throw InputError(path + ": shape does not match [ny, nx] = [" + std::to_string(f.grid.ny) + ", " +

@@ -6,21 +6,17 @@
 
 #include "core/h5.hpp"
 #include "core/units.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::cg {
 namespace {
 
-std::string Join(const std::string& group, const std::string& name) {
-  if (!group.empty() && group.back() == '/') return group + name;
-  return group + "/" + name;
-}
 
 void Write1(hid_t file, const std::string& group, const char* name, const std::vector<double>& v, const char* unit) {
-  H5WriteDoubles(file, Join(group, name), v, {static_cast<hsize_t>(v.size())}, unit);
+  H5WriteDoubles(file, H5Path(group, name), v, {static_cast<hsize_t>(v.size())}, unit);
 }
 
 // NaN (no standard error) as JSON null.
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
 }  // namespace
 
@@ -75,19 +71,19 @@ nlohmann::json ToJson(const OutletProfile& p) {
           {"band_y_mm", MToMm(p.y_band_m)},
           {"cells", p.x_m.size()},
           {"phi_c", p.phi_c},
-          {"phi_c_se", Number(p.phi_c_se)},
+          {"phi_c_se", JsonNumber(p.phi_c_se)},
           {"vy_c_m_s", p.vy_c_m_s},
-          {"vy_c_m_s_se", Number(p.vy_c_m_s_se)}};
+          {"vy_c_m_s_se", JsonNumber(p.vy_c_m_s_se)}};
 }
 
 nlohmann::json ToJson(const JandaFit& f) {
   return {{"ok", f.ok},
           {"message", f.message},
           {"nu", f.nu},
-          {"nu_se", Number(f.nu_se)},
+          {"nu_se", JsonNumber(f.nu_se)},
           {"phi_c", f.phi_c},
-          {"phi_c_se", Number(f.phi_c_se)},
-          {"chi2_per_dof", Number(f.chi2_per_dof)},
+          {"phi_c_se", JsonNumber(f.phi_c_se)},
+          {"chi2_per_dof", JsonNumber(f.chi2_per_dof)},
           {"points", f.points},
           {"v_rms_deviation", f.v_rms_deviation}};
 }
@@ -96,7 +92,7 @@ nlohmann::json ToJson(const TransitionHeight& h) {
   return {{"ok", h.ok},
           {"message", h.message},
           {"H_Tr_mm", MToMm(h.height_m)},
-          {"H_Tr_se_mm", Number(MToMm(h.height_se_m))},
+          {"H_Tr_se_mm", JsonNumber(MToMm(h.height_se_m))},
           {"resolution_mm", MToMm(h.resolution_m)},
           {"max_dV_m_s", h.max_dv_m_s}};
 }

@@ -10,30 +10,25 @@
 #include <sstream>
 
 #include "core/error.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::cg {
 namespace {
 
-const double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-std::string Num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 }  // namespace
 
 OutletProfile ExtractOutletProfile(const Fields& f, double centre_x_m, double outlet_width_m, int row) {
   const Grid& g = f.grid;
   if (!(outlet_width_m > 0))
-    throw InputError("outlet profile: outlet_width_m = " + Num(outlet_width_m) + " violates outlet_width_m > 0");
+    throw InputError("outlet profile: outlet_width_m = " + ShortNumber(outlet_width_m) + " violates outlet_width_m > 0");
   if (row < 0 || row >= g.ny)
     throw InputError("outlet profile: row = " + std::to_string(row) + " violates 0 <= row < ny = " + std::to_string(g.ny));
   const double radius = 0.5 * outlet_width_m;
   if (centre_x_m - radius < g.x0_m - 1e-12 || centre_x_m + radius > g.x0_m + g.nx * g.dx_m + 1e-12)
-    throw InputError("outlet profile: outlet [" + Num(centre_x_m - radius) + ", " + Num(centre_x_m + radius) +
-                     "] m does not lie inside the grid [" + Num(g.x0_m) + ", " + Num(g.x0_m + g.nx * g.dx_m) + "] m");
+    throw InputError("outlet profile: outlet [" + ShortNumber(centre_x_m - radius) + ", " + ShortNumber(centre_x_m + radius) +
+                     "] m does not lie inside the grid [" + ShortNumber(g.x0_m) + ", " + ShortNumber(g.x0_m + g.nx * g.dx_m) + "] m");
   OutletProfile p;
   p.centre_x_m = centre_x_m;
   p.radius_m = radius;
@@ -55,8 +50,8 @@ OutletProfile ExtractOutletProfile(const Fields& f, double centre_x_m, double ou
     p.flux_kg_m_s_se.push_back(std::hypot(v * f.density_kg_m2_se[c], rho * f.vy_m_s_se[c]));
   }
   if (p.x_m.empty())
-    throw InputError("outlet profile: no cell centre lies within the outlet (width " + Num(outlet_width_m) +
-                     " m, cells of " + Num(g.dx_m) + " m)");
+    throw InputError("outlet profile: no cell centre lies within the outlet (width " + ShortNumber(outlet_width_m) +
+                     " m, cells of " + ShortNumber(g.dx_m) + " m)");
   NormaliseOutletProfile(&p);
   return p;
 }
@@ -90,10 +85,10 @@ void NormaliseOutletProfile(OutletProfile* profile) {
   CentreValue(p.x_m, p.phi, p.phi_se, p.centre_x_m, &p.phi_c, &p.phi_c_se);
   CentreValue(p.x_m, p.vy_m_s, p.vy_m_s_se, p.centre_x_m, &p.vy_c_m_s, &p.vy_c_m_s_se);
   if (!(p.phi_c > 0))
-    throw InputError("outlet profile: packing fraction at the outlet centre is " + Num(p.phi_c) +
-                     " (no grains in the band at y = " + Num(p.y_band_m) + " m)");
+    throw InputError("outlet profile: packing fraction at the outlet centre is " + ShortNumber(p.phi_c) +
+                     " (no grains in the band at y = " + ShortNumber(p.y_band_m) + " m)");
   if (p.vy_c_m_s == 0.0)
-    throw InputError("outlet profile: v_y at the outlet centre is 0 (no flow in the band at y = " + Num(p.y_band_m) +
+    throw InputError("outlet profile: v_y at the outlet centre is 0 (no flow in the band at y = " + ShortNumber(p.y_band_m) +
                      " m)");
   p.x_over_R.clear(), p.phi_over_phi_c.clear(), p.v_over_v_c.clear();
   for (std::size_t k = 0; k < p.x_m.size(); ++k) {
@@ -125,7 +120,7 @@ JandaFit FitJanda(const OutletProfile& p, double max_abs_x_over_R) {
   fit.points = static_cast<int>(xs.size());
   if (fit.points < 3) {
     fit.message = "Janda fit: " + std::to_string(fit.points) + " usable cells within |x/R| <= " +
-                  Num(max_abs_x_over_R) + " (need >= 3; refine the grid)";
+                  ShortNumber(max_abs_x_over_R) + " (need >= 3; refine the grid)";
     return fit;
   }
   fit.v_rms_deviation = std::sqrt(v_sq / fit.points);
@@ -135,7 +130,7 @@ JandaFit FitJanda(const OutletProfile& p, double max_abs_x_over_R) {
       weighted ? gsl_fit_wlinear(xs.data(), 1, ws.data(), 1, ys.data(), 1, xs.size(), &c0, &c1, &cov00, &cov01, &cov11, &sumsq)
                : gsl_fit_linear(xs.data(), 1, ys.data(), 1, xs.size(), &c0, &c1, &cov00, &cov01, &cov11, &sumsq);
   if (status != 0 || !std::isfinite(cov11) || !(c1 > 0)) {
-    fit.message = "Janda fit: slope 1/nu = " + Num(c1) + " is not positive (phi does not fall off towards the edges)";
+    fit.message = "Janda fit: slope 1/nu = " + ShortNumber(c1) + " is not positive (phi does not fall off towards the edges)";
     return fit;
   }
   const int dof = fit.points - 2;
@@ -165,10 +160,10 @@ TransitionHeight FindTransitionHeight(const Fields& f, const TransitionGeometry&
     return h;
   }
   if (!(geo.fraction > 0 && geo.fraction < 1))
-    throw InputError("transition height: fraction = " + Num(geo.fraction) + " violates 0 < fraction < 1");
+    throw InputError("transition height: fraction = " + ShortNumber(geo.fraction) + " violates 0 < fraction < 1");
   if (!(geo.left_wall_x_m < geo.centre_x_m && geo.centre_x_m < geo.right_wall_x_m))
-    throw InputError("transition height: walls at " + Num(geo.left_wall_x_m) + " and " + Num(geo.right_wall_x_m) +
-                     " m do not enclose the centre " + Num(geo.centre_x_m) + " m");
+    throw InputError("transition height: walls at " + ShortNumber(geo.left_wall_x_m) + " and " + ShortNumber(geo.right_wall_x_m) +
+                     " m do not enclose the centre " + ShortNumber(geo.centre_x_m) + " m");
   auto column = [&](double x) {
     return std::clamp(static_cast<int>(std::floor((x - g.x0_m) / g.dx_m)), 0, g.nx - 1);
   };
@@ -217,14 +212,14 @@ TransitionHeight FindTransitionHeight(const Fields& f, const TransitionGeometry&
     h.dv_m_s_se.push_back(have_se ? row.se : kNaN);
   }
   if (h.y_m.size() < 2) {
-    h.message = "transition height: fewer than 2 grid rows with data above the outlet line y = " + Num(geo.outlet_y_m) +
+    h.message = "transition height: fewer than 2 grid rows with data above the outlet line y = " + ShortNumber(geo.outlet_y_m) +
                 " m (" + std::to_string(h.rows_skipped) + " rows without data skipped)";
     return h;
   }
   const std::size_t kmax = std::max_element(h.dv_m_s.begin(), h.dv_m_s.end()) - h.dv_m_s.begin();
   h.max_dv_m_s = h.dv_m_s[kmax];
   if (!(h.max_dv_m_s > 0)) {
-    h.message = "transition height: the centre is nowhere faster than the walls (max dV = " + Num(h.max_dv_m_s) +
+    h.message = "transition height: the centre is nowhere faster than the walls (max dV = " + ShortNumber(h.max_dv_m_s) +
                 " m/s)";
     return h;
   }
@@ -249,8 +244,8 @@ TransitionHeight FindTransitionHeight(const Fields& f, const TransitionGeometry&
     h.ok = true;
     return h;
   }
-  h.message = "transition height: dV stays above " + Num(100 * geo.fraction) + " % of its maximum " +
-              Num(h.max_dv_m_s) + " m/s up to the top of the grid";
+  h.message = "transition height: dV stays above " + ShortNumber(100 * geo.fraction) + " % of its maximum " +
+              ShortNumber(h.max_dv_m_s) + " m/s up to the top of the grid";
   return h;
 }
 

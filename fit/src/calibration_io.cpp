@@ -6,25 +6,25 @@
 
 #include "core/error.hpp"
 #include "fit/calibration.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::fit {
 
 namespace {
 
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 double FromNumber(const nlohmann::json& j) {
   return j.is_null() ? kCalibrationNaN : j.get<double>();
 }
 nlohmann::json Numbers(const std::vector<double>& v) {
   nlohmann::json a = nlohmann::json::array();
-  for (double x : v) a.push_back(Number(x));
+  for (double x : v) a.push_back(JsonNumber(x));
   return a;
 }
 nlohmann::json Matrix(const Eigen::MatrixXd& m) {
   nlohmann::json a = nlohmann::json::array();
   for (int i = 0; i < m.rows(); ++i) {
     nlohmann::json row = nlohmann::json::array();
-    for (int j = 0; j < m.cols(); ++j) row.push_back(Number(m(i, j)));
+    for (int j = 0; j < m.cols(); ++j) row.push_back(JsonNumber(m(i, j)));
     a.push_back(row);
   }
   return a;
@@ -37,17 +37,17 @@ nlohmann::json RunJson(const CalibrationRun& r, const CalibrationOptions* o) {
   j["theta"] = Numbers(r.design.theta);
   if (o != nullptr)
     for (size_t k = 0; k < o->parameters.size() && k < r.design.theta.size(); ++k)
-      j[o->parameters[k].name] = Number(r.design.theta[k]);
-  j["W_B_mm"] = Number(r.design.wb_mm);
+      j[o->parameters[k].name] = JsonNumber(r.design.theta[k]);
+  j["W_B_mm"] = JsonNumber(r.design.wb_mm);
   j["seed"] = r.design.seed;
   j["status"] = r.result.status;
-  j["Q_grains_per_s"] = Number(r.result.q_grains_per_s);
-  j["Q_se_grains_per_s"] = Number(r.result.q_se_grains_per_s);
+  j["Q_grains_per_s"] = JsonNumber(r.result.q_grains_per_s);
+  j["Q_se_grains_per_s"] = JsonNumber(r.result.q_se_grains_per_s);
   j["message"] = r.result.message;
-  j["wall_s"] = Number(r.result.wall_s);
+  j["wall_s"] = JsonNumber(r.result.wall_s);
   j["cached"] = r.result.cached;
   j["used"] = r.Used();
-  if (o != nullptr) j["chi2"] = Number(RunChi2(r, o->lab));
+  if (o != nullptr) j["chi2"] = JsonNumber(RunChi2(r, o->lab));
   return j;
 }
 
@@ -96,11 +96,11 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
     params.push_back({{"name", p.name},
                       {"key", o.parameters[k].key},
                       {"unit", p.unit},
-                      {"value", Number(p.value)},
-                      {"sigma", Number(p.sigma)},
-                      {"sigma_laplace", Number(r.sigma_laplace[k])},
-                      {"ci95_low", Number(p.ci95_low)},
-                      {"ci95_high", Number(p.ci95_high)},
+                      {"value", JsonNumber(p.value)},
+                      {"sigma", JsonNumber(p.sigma)},
+                      {"sigma_laplace", JsonNumber(r.sigma_laplace[k])},
+                      {"ci95_low", JsonNumber(p.ci95_low)},
+                      {"ci95_high", JsonNumber(p.ci95_high)},
                       {"min", o.parameters[k].min},
                       {"max", o.parameters[k].max},
                       {"at_bound", p.at_bound},
@@ -114,10 +114,10 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
   j["covariance_laplace"] = {{"parameters", names}, {"matrix", Matrix(r.covariance_laplace)}};
   nlohmann::json ident = {{"identifiable", r.identifiable},
                           {"note", r.identifiability_note},
-                          {"hessian_eigen_ratio", Number(r.hessian_eigen_ratio)},
+                          {"hessian_eigen_ratio", JsonNumber(r.hessian_eigen_ratio)},
                           {"determined_direction", Numbers(r.determined_direction)},
-                          {"determined_value", Number(r.determined_value)},
-                          {"determined_sigma", Number(r.determined_sigma)},
+                          {"determined_value", JsonNumber(r.determined_value)},
+                          {"determined_sigma", JsonNumber(r.determined_sigma)},
                           {"weak_direction", Numbers(r.weak_direction)}};
   j["identifiability"] = ident;
   j["dem_runs"] = static_cast<int>(r.runs.size());
@@ -131,14 +131,14 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
   const PosteriorSummary& ps = r.posterior;
   j["posterior"] = {{"method", "random-walk Metropolis on the surrogate, uniform prior within the bounds"},
                     {"samples", ps.samples},
-                    {"acceptance", Number(ps.acceptance)},
+                    {"acceptance", JsonNumber(ps.acceptance)},
                     {"mean", Numbers(ps.mean)},
                     {"sd", Numbers(ps.sd)},
                     {"q025", Numbers(ps.q025)},
                     {"median", Numbers(ps.q50)},
                     {"q975", Numbers(ps.q975)},
-                    {"log_posterior_max", Number(r.log_posterior_max)},
-                    {"chi2_lab_at_max", Number(r.chi2_lab)}};
+                    {"log_posterior_max", JsonNumber(r.log_posterior_max)},
+                    {"chi2_lab_at_max", JsonNumber(r.chi2_lab)}};
   const GpHyperparameters& h = r.surrogate.hyper();
   nlohmann::json inputs = names;
   inputs.push_back("W_B");
@@ -147,14 +147,14 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                     {"inputs", inputs},
                     {"inputs_scaled", "(theta - min)/(max - min), (W_B - min W_B)/(max W_B - min W_B)"},
                     {"length_scales", Numbers(h.length)},
-                    {"signal_sd", Number(h.signal_sd)},
-                    {"extra_noise_sd", Number(h.extra_noise_sd)},
+                    {"signal_sd", JsonNumber(h.signal_sd)},
+                    {"extra_noise_sd", JsonNumber(h.extra_noise_sd)},
                     {"trend", Numbers(std::vector<double>(r.surrogate.trend().data(),
                                                           r.surrogate.trend().data() + r.surrogate.trend().size()))},
                     {"training_runs", r.surrogate.size()},
-                    {"negative_log_likelihood", Number(r.surrogate.negative_log_likelihood())},
-                    {"leave_one_out_z2", Number(r.surrogate.loo_z2())},
-                    {"surrogate_to_lab_variance_at_max", Number(r.surrogate_ratio)},
+                    {"negative_log_likelihood", JsonNumber(r.surrogate.negative_log_likelihood())},
+                    {"leave_one_out_z2", JsonNumber(r.surrogate.loo_z2())},
+                    {"surrogate_to_lab_variance_at_max", JsonNumber(r.surrogate_ratio)},
                     {"Q_at_max_grains_per_s", Numbers(r.surrogate_mean_q)},
                     {"Q_sd_at_max_grains_per_s", Numbers(r.surrogate_sd_q)}};
   nlohmann::json lab = {{"source", o.lab.source},
@@ -175,8 +175,8 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                        {"runs_steady", it.runs_used},
                        {"theta_star", Numbers(it.theta_star)},
                        {"sigma_laplace", Numbers(it.sigma_laplace)},
-                       {"log_posterior", Number(it.log_posterior)},
-                       {"surrogate_to_lab_variance", Number(it.surrogate_ratio)},
+                       {"log_posterior", JsonNumber(it.log_posterior)},
+                       {"surrogate_to_lab_variance", JsonNumber(it.surrogate_ratio)},
                        {"length_scales", Numbers(it.hyper.length)},
                        {"new_points", np},
                        {"note", it.note}});
@@ -189,7 +189,7 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                          {"x", Numbers(ms.x)},
                          {"y", Numbers(ms.y)},
                          {"chi2", chi2},
-                         {"chi2_min", Number(ms.chi2_min)},
+                         {"chi2_min", JsonNumber(ms.chi2_min)},
                          {"source", "surrogate mean against the lab target, weighted by lab and surrogate variance"}};
   const auto& c = r.confirmation;
   j["confirmation"] = {{"done", c.done},
@@ -201,9 +201,9 @@ nlohmann::json ToJson(const CalibrationResult& r, const CalibrationOptions& o) {
                        {"status", c.status},
                        {"Q_lab_grains_per_s", Numbers(c.q_lab)},
                        {"Q_lab_se_grains_per_s", Numbers(c.q_lab_se)},
-                       {"chi2", Number(c.chi2)},
+                       {"chi2", JsonNumber(c.chi2)},
                        {"dof", c.dof},
-                       {"p_value", Number(c.p_value)},
+                       {"p_value", JsonNumber(c.p_value)},
                        {"note", c.note}};
   return j;
 }

@@ -14,12 +14,12 @@
 
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::fit {
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Bounds that keep each law evaluable (fit_law.hpp file comment).
 constexpr double kMinDecay = 1e-3;           // a2 (mm) and b2 (dimensionless) lower bound
 constexpr double kMaxDecay = 1e3;            // and upper bound (beyond it the law is a straight line)

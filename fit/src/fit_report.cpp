@@ -1,12 +1,12 @@
 // JSON form of a FitReport (fit/fit_report.hpp); NaN and infinities become null.
 #include "fit/fit_report.hpp"
+#include "core/numbers.hpp"
 
 #include <cmath>
 
 namespace hopper::fit {
 
 namespace {
-nlohmann::json Number(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 }  // namespace
 
 nlohmann::json ToJson(const FitReport& r) {
@@ -37,11 +37,11 @@ nlohmann::json ToJson(const FitReport& r) {
   for (const auto& p : r.parameters) {
     params.push_back({{"name", p.name},
                       {"unit", p.unit},
-                      {"value", Number(p.value)},
-                      {"sigma", Number(p.sigma)},
-                      {"sigma_scaled", Number(p.sigma_scaled)},
-                      {"ci95_low", Number(p.ci95_low)},
-                      {"ci95_high", Number(p.ci95_high)},
+                      {"value", JsonNumber(p.value)},
+                      {"sigma", JsonNumber(p.sigma)},
+                      {"sigma_scaled", JsonNumber(p.sigma_scaled)},
+                      {"ci95_low", JsonNumber(p.ci95_low)},
+                      {"ci95_high", JsonNumber(p.ci95_high)},
                       {"fixed", p.fixed},
                       {"at_bound", p.at_bound},
                       {"identifiable", p.identifiable},
@@ -51,31 +51,31 @@ nlohmann::json ToJson(const FitReport& r) {
   nlohmann::json corr = nlohmann::json::array();
   for (int a = 0; a < r.correlation.rows(); ++a) {
     nlohmann::json row = nlohmann::json::array();
-    for (int b = 0; b < r.correlation.cols(); ++b) row.push_back(Number(r.correlation(a, b)));
+    for (int b = 0; b < r.correlation.cols(); ++b) row.push_back(JsonNumber(r.correlation(a, b)));
     corr.push_back(row);
   }
   j["correlation"] = {{"parameters", r.free_names}, {"matrix", corr}, {"computed", r.covariance_ok},
-                      {"reciprocal_condition_number", Number(r.reciprocal_condition_number)}};
+                      {"reciprocal_condition_number", JsonNumber(r.reciprocal_condition_number)}};
   j["n_points"] = r.n_points;
   j["n_free"] = r.n_free;
   j["dof"] = r.dof;
-  j["cost"] = Number(r.cost);
-  j["chi2"] = Number(r.chi2);
-  j["chi2_per_dof"] = Number(r.chi2_per_dof);
-  j["chi2_p_value"] = Number(r.chi2_p_value);
+  j["cost"] = JsonNumber(r.cost);
+  j["chi2"] = JsonNumber(r.chi2);
+  j["chi2_per_dof"] = JsonNumber(r.chi2_per_dof);
+  j["chi2_p_value"] = JsonNumber(r.chi2_p_value);
   j["errors_underestimated"] = r.errors_underestimated;
-  j["r2"] = Number(r.r2);
-  j["aic"] = Number(r.aic);
-  j["aicc"] = Number(r.aicc);
+  j["r2"] = JsonNumber(r.r2);
+  j["aic"] = JsonNumber(r.aic);
+  j["aicc"] = JsonNumber(r.aicc);
   nlohmann::json res = nlohmann::json::array();
   for (const auto& p : r.residuals) {
     res.push_back({{"line", p.line},
-                   {"x", Number(p.x)},
-                   {"y", Number(p.y)},
-                   {"sigma", Number(p.sigma)},
-                   {"model", Number(p.model)},
-                   {"residual", Number(p.residual)},
-                   {"normalized", Number(p.normalized)}});
+                   {"x", JsonNumber(p.x)},
+                   {"y", JsonNumber(p.y)},
+                   {"sigma", JsonNumber(p.sigma)},
+                   {"model", JsonNumber(p.model)},
+                   {"residual", JsonNumber(p.residual)},
+                   {"normalized", JsonNumber(p.normalized)}});
   }
   j["residuals"] = res;
   return j;

@@ -18,6 +18,8 @@
 #include "core/error.hpp"
 #include "core/units.hpp"
 #include "sweep/runner.hpp"
+#include "core/numbers.hpp"
+#include "result_cells.hpp"
 
 namespace hopper::sweep {
 namespace {
@@ -39,15 +41,7 @@ std::string TomlDouble(double v) {
 
 bool Same(double a, double b, double rel) { return std::fabs(a - b) <= rel * std::max(std::fabs(a), std::fabs(b)); }
 
-double Num(const json& j, const char* key) { return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN; }
-json JsonNum(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
-std::string Cell(double v) { return std::isfinite(v) ? CsvNumber(v) : std::string(); }
 
-std::string ValueOf(const std::vector<Assignment>& a, const std::string& key) {
-  for (const Assignment& x : a)
-    if (x.key == key) return x.value_text;
-  return "";
-}
 
 // Mean and standard error of the mean (sd/√n; NaN for n < 2) of some values.
 void MeanSe(const std::vector<double>& v, double* mean, double* se) {
@@ -173,9 +167,9 @@ std::vector<StudySetting> StudySettings(const SweepPlan& plan) {
     s.stable_bound_s = first->scene.time.stable_bound_s;
     s.skin_d = first->scene.neighbour.skin_d;
     s.youngs_Pa = first->scene.grains.youngs_modulus_Pa;
-    const std::string step = ValueOf(a, kStepKey);
-    if (!ValueOf(a, kSkinKey).empty()) s.factor = "skin", s.name = fmt::format("skin {:.3g} d", s.skin_d);
-    else if (!ValueOf(a, kYoungsKey).empty()) s.factor = "E", s.name = fmt::format("E {:.3g} Pa", s.youngs_Pa);
+    const std::string step = detail::AssignedValue(a, kStepKey);
+    if (!detail::AssignedValue(a, kSkinKey).empty()) s.factor = "skin", s.name = fmt::format("skin {:.3g} d", s.skin_d);
+    else if (!detail::AssignedValue(a, kYoungsKey).empty()) s.factor = "E", s.name = fmt::format("E {:.3g} Pa", s.youngs_Pa);
     else if (!step.empty() && step.find("auto") == std::string::npos) s.factor = "dt", s.name = fmt::format("dt {:.3g} s", s.dt_s);
     else s.factor = "reference", s.name = "reference";
     out.push_back(s);
@@ -196,8 +190,8 @@ std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string
     std::ifstream in(dir + "/results.json");
     const json r = json::parse(in, nullptr, false);
     if (r.is_discarded()) continue;
-    t.simulated_s = Num(r, "simulated_s");
-    t.wall_s = Num(r, "wall_s") + (r.contains("fill") ? Num(r["fill"], "wall_s") : 0.0);
+    t.simulated_s = detail::ResultNumber(r, "simulated_s");
+    t.wall_s = detail::ResultNumber(r, "wall_s") + (r.contains("fill") ? detail::ResultNumber(r["fill"], "wall_s") : 0.0);
     std::ifstream runs(dir + "/runs.log");
     std::string line;
     int starts = 0;
@@ -205,7 +199,7 @@ std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string
     t.whole = starts <= 1;
     std::ifstream ex(dir + "/exit.json");
     const json e = json::parse(ex, nullptr, false);
-    if (!e.is_discarded() && e.is_object()) t.cpu_s = Num(e, "cpu_s");
+    if (!e.is_discarded() && e.is_object()) t.cpu_s = detail::ResultNumber(e, "cpu_s");
   }
   return out;
 }
@@ -276,10 +270,10 @@ CsvTable SpeedErrorCsv(const StudyResult& result, const Provenance& provenance) 
   for (const SettingResult& r : result.settings) {
     std::string flags;
     for (const std::string& f : r.q.flags) flags += (flags.empty() ? "" : ";") + f;
-    t.rows.push_back({r.setting.name, r.setting.factor, Cell(r.setting.dt_s), Cell(r.setting.dt_over_bound()), Cell(r.setting.skin_d),
-                      Cell(r.setting.youngs_Pa), std::to_string(r.q.n_repeats), std::to_string(r.q.n_used), Cell(r.q.q_grains_s),
-                      Cell(r.q.q_se_grains_s), Cell(100 * r.dq_rel), Cell(100 * r.dq_rel_se), r.cost_basis, Cell(r.cost_s_per_s),
-                      Cell(r.cost_se_s_per_s), Cell(r.cost_rel), Cell(r.cost_rel_se), r.verdict, flags});
+    t.rows.push_back({r.setting.name, r.setting.factor, detail::CsvCell(r.setting.dt_s), detail::CsvCell(r.setting.dt_over_bound()), detail::CsvCell(r.setting.skin_d),
+                      detail::CsvCell(r.setting.youngs_Pa), std::to_string(r.q.n_repeats), std::to_string(r.q.n_used), detail::CsvCell(r.q.q_grains_s),
+                      detail::CsvCell(r.q.q_se_grains_s), detail::CsvCell(100 * r.dq_rel), detail::CsvCell(100 * r.dq_rel_se), r.cost_basis, detail::CsvCell(r.cost_s_per_s),
+                      detail::CsvCell(r.cost_se_s_per_s), detail::CsvCell(r.cost_rel), detail::CsvCell(r.cost_rel_se), r.verdict, flags});
   }
   return t;
 }
@@ -318,17 +312,17 @@ json SpeedErrorJson(const SweepPlan& plan, const StudyResult& result, const std:
                         {"youngs_modulus_Pa", r.setting.youngs_Pa},
                         {"n_repeats", r.q.n_repeats},
                         {"n_used", r.q.n_used},
-                        {"Q_grains_per_s", JsonNum(r.q.q_grains_s)},
-                        {"Q_se_grains_per_s", JsonNum(r.q.q_se_grains_s)},
-                        {"Q_sd_grains_per_s", JsonNum(r.q.q_sd_grains_s)},
-                        {"dQ_rel", JsonNum(r.dq_rel)},
-                        {"dQ_rel_se", JsonNum(r.dq_rel_se)},
+                        {"Q_grains_per_s", JsonNumber(r.q.q_grains_s)},
+                        {"Q_se_grains_per_s", JsonNumber(r.q.q_se_grains_s)},
+                        {"Q_sd_grains_per_s", JsonNumber(r.q.q_sd_grains_s)},
+                        {"dQ_rel", JsonNumber(r.dq_rel)},
+                        {"dQ_rel_se", JsonNumber(r.dq_rel_se)},
                         {"cost_basis", r.cost_basis},
                         {"cost_n", r.cost_n},
-                        {"cost_s_per_sim_s", JsonNum(r.cost_s_per_s)},
-                        {"cost_se_s_per_sim_s", JsonNum(r.cost_se_s_per_s)},
-                        {"cost_rel", JsonNum(r.cost_rel)},
-                        {"cost_rel_se", JsonNum(r.cost_rel_se)},
+                        {"cost_s_per_sim_s", JsonNumber(r.cost_s_per_s)},
+                        {"cost_se_s_per_sim_s", JsonNumber(r.cost_se_s_per_s)},
+                        {"cost_rel", JsonNumber(r.cost_rel)},
+                        {"cost_rel_se", JsonNumber(r.cost_rel_se)},
                         {"verdict", r.verdict},
                         {"flags", r.q.flags}});
   }
@@ -343,12 +337,12 @@ json SpeedErrorJson(const SweepPlan& plan, const StudyResult& result, const std:
                      {"seed", c.seed},
                      {"case_hash", c.hash},
                      {"status", r.status},
-                     {"Q_grains_per_s", JsonNum(r.q_grains_s)},
-                     {"Q_se_grains_per_s", JsonNum(r.q_se_grains_s)},
-                     {"warmup_s", JsonNum(r.warmup_s)},
-                     {"cpu_s", JsonNum(t.cpu_s)},
-                     {"wall_s", JsonNum(t.wall_s)},
-                     {"simulated_s", JsonNum(t.simulated_s)},
+                     {"Q_grains_per_s", JsonNumber(r.q_grains_s)},
+                     {"Q_se_grains_per_s", JsonNumber(r.q_se_grains_s)},
+                     {"warmup_s", JsonNumber(r.warmup_s)},
+                     {"cpu_s", JsonNumber(t.cpu_s)},
+                     {"wall_s", JsonNumber(t.wall_s)},
+                     {"simulated_s", JsonNumber(t.simulated_s)},
                      {"timing_of_one_run", t.whole},
                      {"message", r.message}});
   }
@@ -390,7 +384,7 @@ ErrorPrediction PredictSpeedError(const sim::Scene& scene, const json& study) {
   p.distance = 0;
   std::string worst;
   for (const char* k : {"D_over_d", "W_B_over_d", "fill_height_over_d", "d_mm", "restitution", "friction", "gravity_m_s2"}) {
-    const double a = Num(run, k), b = Num(sd, k);
+    const double a = detail::ResultNumber(run, k), b = detail::ResultNumber(sd, k);
     const double dist = a > 0 && b > 0 ? std::fabs(std::log(a / b)) : (a == b ? 0.0 : INFINITY);
     if (dist > p.distance) p.distance = dist, worst = fmt::format("{} = {:.3g} here, {:.3g} in the study", k, a, b);
   }
@@ -398,21 +392,21 @@ ErrorPrediction PredictSpeedError(const sim::Scene& scene, const json& study) {
     p.text = fmt::format("none applies (the nearest study, of scene {} in {}, differs: {})", name, file, worst);
     return p;
   }
-  const double e_ref = Num(sd, "youngs_modulus_Pa");
+  const double e_ref = detail::ResultNumber(sd, "youngs_modulus_Pa");
   const double r_dt = scene.time.step_s / scene.time.stable_bound_s, skin = scene.neighbour.skin_d;
   const double r_e = scene.grains.youngs_modulus_Pa / e_ref;
   const std::string here = fmt::format("dt = {:.3g} s = {:.2f} x the stable bound, skin {:.3g} d, E = {:.3g} Pa", scene.time.step_s, r_dt,
                                        skin, scene.grains.youngs_modulus_Pa);
   const std::string of = fmt::format("study of scene {}, {}", name, file);
   for (const json& s : study.value("settings", json::array())) {
-    const double e_rel = Num(s, "youngs_modulus_Pa") / e_ref;
-    if (!Same(Num(s, "dt_over_bound"), r_dt, 0.03) || !Same(Num(s, "skin_d"), skin, 0.03) || !Same(e_rel, r_e, 0.03)) continue;
+    const double e_rel = detail::ResultNumber(s, "youngs_modulus_Pa") / e_ref;
+    if (!Same(detail::ResultNumber(s, "dt_over_bound"), r_dt, 0.03) || !Same(detail::ResultNumber(s, "skin_d"), skin, 0.03) || !Same(e_rel, r_e, 0.03)) continue;
     p.applies = true;
     const std::string setting = s.value("setting", std::string("?"));
     if (s.value("factor", std::string()) == "reference") {
       p.text = fmt::format("0 by construction: {} are the reference settings of the {}", here, of);
     } else {
-      const double r = Num(s, "dQ_rel"), se = Num(s, "dQ_rel_se");
+      const double r = detail::ResultNumber(s, "dQ_rel"), se = detail::ResultNumber(s, "dQ_rel_se");
       p.text = fmt::format("dQ/Q = {} % ({}; setting \"{}\" of the {}, {} repeats)", Pct(r, se), s.value("verdict", std::string("?")),
                            setting, of, s.value("n_used", 0));
     }

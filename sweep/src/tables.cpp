@@ -14,17 +14,14 @@
 #include "core/h5.hpp"
 #include "core/units.hpp"
 #include "sweep/runner.hpp"
+#include "result_cells.hpp"
 
 namespace hopper::sweep {
 namespace {
 
 using nlohmann::json;
 
-double Num(const json& j, const char* key) {
-  return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-}
 
-std::string Cell(double v) { return std::isfinite(v) ? CsvNumber(v) : std::string(); }
 
 // CSV cell text, double-quoted when it holds a comma, a quote or a line break.
 std::string Text(const std::string& s) {
@@ -37,13 +34,8 @@ std::string Text(const std::string& s) {
   return q + "\"";
 }
 
-std::string ValueOf(const std::vector<Assignment>& a, const std::string& key) {
-  for (const Assignment& x : a)
-    if (x.key == key) return x.value_text;
-  return "";
-}
 
-json JsonNum(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+json JsonNumber(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 std::vector<std::string> UnitComments() {
   return {"units: lengths mm (D outlet, W_B baffle length, W = D + 2 W_B, d grain diameter); Q in grains/s and g/s; "
@@ -70,13 +62,13 @@ std::vector<CaseRow> ReadCaseRows(const SweepPlan& plan, const std::string& cach
       const json j = json::parse(in);
       r.complete = true;
       r.status = j["status"].get<std::string>();
-      r.q_grains_s = Num(j, "Q_grains_per_s");
-      r.q_se_grains_s = Num(j, "Q_se_grains_per_s");
-      r.q_g_s = Num(j, "Q_g_per_s");
-      r.q_se_g_s = Num(j, "Q_se_g_per_s");
-      r.q_se_dof = Num(j, "Q_se_dof");
-      r.warmup_s = Num(j, "warmup_s");
-      r.wall_s = Num(j, "wall_s");
+      r.q_grains_s = detail::ResultNumber(j, "Q_grains_per_s");
+      r.q_se_grains_s = detail::ResultNumber(j, "Q_se_grains_per_s");
+      r.q_g_s = detail::ResultNumber(j, "Q_g_per_s");
+      r.q_se_g_s = detail::ResultNumber(j, "Q_se_g_per_s");
+      r.q_se_dof = detail::ResultNumber(j, "Q_se_dof");
+      r.warmup_s = detail::ResultNumber(j, "warmup_s");
+      r.wall_s = detail::ResultNumber(j, "wall_s");
       if (j.contains("message") && j["message"].is_string()) r.message = j["message"].get<std::string>();
     } else if (std::ifstream in(dir + "/exit.json"); in) {
       const json j = json::parse(in, nullptr, false);
@@ -85,7 +77,7 @@ std::vector<CaseRow> ReadCaseRows(const SweepPlan& plan, const std::string& cach
       const int status = !j.is_discarded() && j.contains("exit_status") && j["exit_status"].is_number() ? j["exit_status"].get<int>() : -1;
       r.status = interrupted ? "interrupted" : signalled ? "crashed" : status == 3 ? "failed" : "error";
       r.message = j.is_discarded() ? "unreadable exit.json" : j.value("reason", "");
-      r.wall_s = j.is_discarded() ? NAN : Num(j, "wall_s");
+      r.wall_s = j.is_discarded() ? NAN : detail::ResultNumber(j, "wall_s");
     } else {
       r.status = "missing";
       r.message = "not run yet";
@@ -158,10 +150,10 @@ CsvTable CasesCsv(const SweepPlan& plan, const std::vector<CaseRow>& rows, const
     t.columns.push_back(c);
   for (const CaseRow& r : rows) {
     std::vector<std::string> row = {r.hash};
-    for (const std::string& k : plan.keys) row.push_back(Text(ValueOf(plan.cases[r.index].assignments, k)));
+    for (const std::string& k : plan.keys) row.push_back(Text(detail::AssignedValue(plan.cases[r.index].assignments, k)));
     for (const std::string& s :
-         {std::to_string(r.seed), Cell(r.outlet_mm), Cell(r.baffle_mm), Cell(r.width_mm), Cell(r.diameter_mm), r.status,
-          Cell(r.q_grains_s), Cell(r.q_se_grains_s), Cell(r.q_g_s), Cell(r.q_se_g_s), Cell(r.warmup_s), Cell(r.wall_s), Text(r.message)})
+         {std::to_string(r.seed), detail::CsvCell(r.outlet_mm), detail::CsvCell(r.baffle_mm), detail::CsvCell(r.width_mm), detail::CsvCell(r.diameter_mm), r.status,
+          detail::CsvCell(r.q_grains_s), detail::CsvCell(r.q_se_grains_s), detail::CsvCell(r.q_g_s), detail::CsvCell(r.q_se_g_s), detail::CsvCell(r.warmup_s), detail::CsvCell(r.wall_s), Text(r.message)})
       row.push_back(s);
     t.rows.push_back(row);
   }
@@ -183,7 +175,7 @@ CsvTable SweepCampaignCsv(const SweepPlan& plan, const std::vector<Configuration
   for (const std::string& c : CampaignColumnNames()) t.columns.push_back(c);
   for (const ConfigurationRow& s : table) {
     std::vector<std::string> row;
-    for (const std::string& k : plan.keys) row.push_back(Text(ValueOf(plan.configurations[s.configuration], k)));
+    for (const std::string& k : plan.keys) row.push_back(Text(detail::AssignedValue(plan.configurations[s.configuration], k)));
     for (const std::string& c : CampaignCells(s, MissingCell::kEmpty)) row.push_back(c);
     t.rows.push_back(row);
   }
@@ -202,7 +194,7 @@ void WriteH5(const std::string& path, const SweepPlan& plan, const std::vector<C
   if (!table.empty())
     for (const std::string& k : plan.keys) {
       std::vector<std::string> v;
-      for (const ConfigurationRow& s : table) v.push_back(ValueOf(plan.configurations[s.configuration], k));
+      for (const ConfigurationRow& s : table) v.push_back(detail::AssignedValue(plan.configurations[s.configuration], k));
       H5WriteStrings(f.id(), "/campaign/" + k, v);
     }
   auto case_column = [&](const std::string& name, const std::string& unit, auto get) {
@@ -255,9 +247,9 @@ void WriteSweepTables(const SweepPlan& plan, const std::vector<CaseRow>& rows, c
     for (const Assignment& a : plan.cases[r.index].assignments) keys[a.key] = a.value_text;
     cases.push_back({{"index", r.index}, {"case_hash", r.hash}, {"configuration", plan.cases[r.index].configuration},
                      {"keys", keys}, {"seed", r.seed}, {"D_mm", r.outlet_mm}, {"W_B_mm", r.baffle_mm}, {"W_mm", r.width_mm},
-                     {"d_mm", r.diameter_mm}, {"status", r.status}, {"Q_grains_per_s", JsonNum(r.q_grains_s)},
-                     {"Q_se_grains_per_s", JsonNum(r.q_se_grains_s)}, {"Q_g_per_s", JsonNum(r.q_g_s)},
-                     {"Q_se_g_per_s", JsonNum(r.q_se_g_s)}, {"warmup_s", JsonNum(r.warmup_s)}, {"wall_s", JsonNum(r.wall_s)},
+                     {"d_mm", r.diameter_mm}, {"status", r.status}, {"Q_grains_per_s", JsonNumber(r.q_grains_s)},
+                     {"Q_se_grains_per_s", JsonNumber(r.q_se_grains_s)}, {"Q_g_per_s", JsonNumber(r.q_g_s)},
+                     {"Q_se_g_per_s", JsonNumber(r.q_se_g_s)}, {"warmup_s", JsonNumber(r.warmup_s)}, {"wall_s", JsonNumber(r.wall_s)},
                      {"message", r.message}, {"dir", CaseDir(cache_dir, r.hash)}});
   }
   json configurations = json::array();
@@ -266,10 +258,10 @@ void WriteSweepTables(const SweepPlan& plan, const std::vector<CaseRow>& rows, c
     for (const Assignment& a : plan.configurations[s.configuration]) keys[a.key] = a.value_text;
     configurations.push_back({{"configuration", s.configuration}, {"keys", keys}, {"D_mm", s.outlet_mm}, {"W_B_mm", s.baffle_mm},
                               {"W_mm", s.width_mm}, {"d_mm", s.diameter_mm}, {"n_repeats", s.n_repeats}, {"n_used", s.n_used},
-                              {"Q_grains_per_s", JsonNum(s.q_grains_s)}, {"Q_se_grains_per_s", JsonNum(s.q_se_grains_s)},
-                              {"Q_sd_grains_per_s", JsonNum(s.q_sd_grains_s)},
-                              {"Q_ci95_grains_per_s", {JsonNum(s.q_ci95_low_grains_s), JsonNum(s.q_ci95_high_grains_s)}},
-                              {"Q_g_per_s", JsonNum(s.q_g_s)}, {"Q_se_g_per_s", JsonNum(s.q_se_g_s)}, {"flags", s.flags}});
+                              {"Q_grains_per_s", JsonNumber(s.q_grains_s)}, {"Q_se_grains_per_s", JsonNumber(s.q_se_grains_s)},
+                              {"Q_sd_grains_per_s", JsonNumber(s.q_sd_grains_s)},
+                              {"Q_ci95_grains_per_s", {JsonNumber(s.q_ci95_low_grains_s), JsonNumber(s.q_ci95_high_grains_s)}},
+                              {"Q_g_per_s", JsonNumber(s.q_g_s)}, {"Q_se_g_per_s", JsonNumber(s.q_se_g_s)}, {"flags", s.flags}});
   }
   json j = {{"sweep", plan.name},     {"sweep_file", plan.path},  {"scene", plan.scene_path}, {"combine", plan.combine},
             {"seeds", plan.seeds},    {"keys", plan.keys},        {"engine_version", kEngineVersion},

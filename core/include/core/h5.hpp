@@ -51,6 +51,10 @@ void H5WriteInts(hid_t file, const std::string& path, const std::vector<std::int
 void H5WriteStrings(hid_t file, const std::string& path, const std::vector<std::string>& data);
 // One text of any length as a scalar fixed-length string dataset, and its reading.
 void H5WriteString(hid_t file, const std::string& path, const std::string& value);
+// GROUP/NAME, with one '/' between them whether or not GROUP ends with one.
+inline std::string H5Path(const std::string& group, const std::string& name) {
+  return !group.empty() && group.back() == '/' ? group + name : group + "/" + name;
+}
 std::string H5ReadString(hid_t file, const std::string& path);
 std::vector<double> H5ReadDoubles(hid_t file, const std::string& path, std::vector<hsize_t>* dims = nullptr);
 std::vector<std::int64_t> H5ReadInts(hid_t file, const std::string& path, std::vector<hsize_t>* dims = nullptr);

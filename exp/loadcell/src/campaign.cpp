@@ -25,11 +25,11 @@
 #include "core/h5.hpp"
 #include "core/log.hpp"
 #include "core/units.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::loadcell {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDefaultDensity_kg_m3 = 7800.0;  // steel beads (the source study's)
 
 std::string ResolvePath(const std::string& manifest_path, const std::string& file) {
@@ -492,13 +492,12 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   const FlowRateResult& r = run.result;
   const RunConfiguration& c = run.config;
   const double m = c.grain_mass_kg;
-  auto num = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
   nlohmann::json segments = nlohmann::json::array();
   for (const TimeInterval& s : r.segments) segments.push_back({s.start_s, s.end_s});
   nlohmann::json interruptions = nlohmann::json::array();
   for (const Interruption& in : r.interruptions)
     interruptions.push_back({{"start_s", in.start_s}, {"end_s", in.end_s}, {"stopped_s", in.stopped_s},
-                             {"min_rate_g_per_s", num(in.min_rate_kg_s * 1e3)}, {"kind", in.kind}});
+                             {"min_rate_g_per_s", JsonNumber(in.min_rate_kg_s * 1e3)}, {"kind", in.kind}});
   nlohmann::json j;
   j["file"] = c.file;
   j["configuration"] = {{"D_mm", MToMm(c.outlet_m)},           {"W_B_mm", MToMm(c.baffle_m)},
@@ -533,10 +532,10 @@ nlohmann::json RunToJson(const RunOutcome& run, const Provenance& provenance) {
   j["wander_in_error"] = r.wander_in_error;
   j["reading_resolution_g"] = r.reading_quantum_kg * 1e3;
   j["ci_t_quantile"] = r.ci_t_quantile;
-  j["tare_g"] = num(r.tare_kg * 1e3);
-  j["tare_se_g"] = num(r.tare_se_kg * 1e3);
-  j["discharged_mass_g"] = num(r.discharged_mass_kg * 1e3);
-  j["discharged_mass_se_g"] = num(r.discharged_mass_se_kg * 1e3);
+  j["tare_g"] = JsonNumber(r.tare_kg * 1e3);
+  j["tare_se_g"] = JsonNumber(r.tare_se_kg * 1e3);
+  j["discharged_mass_g"] = JsonNumber(r.discharged_mass_kg * 1e3);
+  j["discharged_mass_se_g"] = JsonNumber(r.discharged_mass_se_kg * 1e3);
   j["gaps"] = {{"count", run.n_gaps}, {"dropped_samples", run.n_dropped_samples}, {"longest_s", run.longest_gap_s}};
   j["input"] = {{"time_column", run.time_column}, {"time_unit", run.time_unit},
                 {"mass_column", run.mass_column}, {"mass_unit", run.mass_unit}};

@@ -18,11 +18,11 @@
 
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::loadcell {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kMadToSigma = 1.482602218505602;  // 1 / Phi^-1(3/4): MAD -> sigma for normal data
 constexpr std::size_t kMaxArOrder = 60;             // longest autoregression tried for the residual spectrum
 constexpr double kMinArDenominator = 0.02;          // 1 - sum(phi) floor: caps the variance inflation at 2500

@@ -13,11 +13,11 @@
 #include "core/h5.hpp"
 #include "core/output.hpp"
 #include "core/units.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::video {
 namespace {
 
-const double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 double Mean(const std::vector<double>& v) {
   double s = 0.0;
