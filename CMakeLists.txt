@@ -14,6 +14,7 @@ option(HOPPER_BUILD_APPS "Build the hopper command" ON)
 option(HOPPER_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(HOPPER_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(HOPPER_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(HOPPER_UNITY_BUILD "Compile each library in unity batches (cmake/HopperAddLibrary.cmake)" ON)
 option(HOPPER_BUILD_FUZZERS "Build the libFuzzer harnesses of fuzz/ (clang; instruments every library)" OFF)
 
 if(HOPPER_SANITIZE)
