@@ -225,6 +225,30 @@ TEST(SceneReliability, AllowUnsafeDtIsRecordedInTheResults) {
   EXPECT_EQ(j["dt_above_stable_bound"], false);
 }
 
+// No grain ever passes (an outlet barely wider than a grain, or a horizontal hopper) is
+// reported as no_flow with its reason by `hopper sim`, never as "steady, Q = 0 +- 0".
+TEST(SceneReliability, NoGrainPassingIsNoFlowEndToEnd) {
+  test::ScratchDir dir("scene_reliability_no_flow");
+  const auto scene = [](const std::string& outlet_mm, const std::string& inclination_deg) {
+    return "[scene]\nkind = \"hopper\"\n[geometry]\noutlet_mm = " + outlet_mm +
+           "\nbaffle_length_d = 5\nheight_mm = 100\nfill_height_mm = 40\n[grains]\ndiameter_mm = 2\nyoungs_modulus_Pa = 1e8\n"
+           "[gravity]\ninclination_deg = " + inclination_deg +
+           "\n[fill]\nmethod = \"lattice\"\nsettle_max_s = 0.05\n[time]\nduration_s = 0.3\nwarmup_min_s = 0.05\n";
+  };
+  for (const auto& [name, text] : {std::pair<std::string, std::string>{"narrow", scene("2.1", "15")},
+                                   std::pair<std::string, std::string>{"flat", scene("10", "0")}}) {
+    SCOPED_TRACE(name);
+    Write(dir / (name + ".toml"), text);
+    const std::string out = dir / name;
+    const test::CommandResult r = test::RunHopper(fmt::format("sim {} --out {} --threads 1 -q", dir / (name + ".toml"), out));
+    ASSERT_EQ(r.status, 0) << r.err;
+    std::ifstream in(out + "/results.json");
+    const nlohmann::json j = nlohmann::json::parse(in);
+    EXPECT_EQ(j.at("status"), "no_flow") << j.dump(1);
+    EXPECT_NE(j.value("message", std::string()).find("no grain passed the outlet"), std::string::npos) << j.dump(1);
+  }
+}
+
 TEST(SceneReliability, FillingWithoutGravitySettlesAtOnce) {
   // g* = 0: nothing falls, the lattice stays at rest as placed. It used to wait for a minimum
   // settling time of 2 sqrt(2 h / 1e-9 m/s²) (hours), then warn "rms speed 0 m/s > 0.01 m/s".
