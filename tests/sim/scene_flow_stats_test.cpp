@@ -260,9 +260,9 @@ TEST(FlowStats, WarmupDetectedAtTheEndOfTheRamp) {
   const FlowRateEstimate q = EstimateFlowRate(drifting, 0.0, kT, 0.01, 0.0);
   EXPECT_EQ(q.status, FlowStatus::kNotSteady) << q.warmup_s << " " << q.message;
 
-  // Too short a window: explicit status.
-  const FlowRateEstimate s = EstimateFlowRate({}, 0.0, 0.2, 0.01, 0.0);
-  EXPECT_EQ(s.status, FlowStatus::kTooShort);
+  // Too short a window of flow: explicit status (with no grain at all it is no_flow, below).
+  const FlowRateEstimate s = EstimateFlowRate(Stream(rng, 0.2, kRate, [](double) { return kRate; }), 0.0, 0.2, 0.01, 0.0);
+  EXPECT_EQ(s.status, FlowStatus::kTooShort) << s.message;
 }
 
 TEST(FlowStats, RunEndingBeforeTheMinimumWarmupIsTooShort) {
@@ -285,6 +285,10 @@ TEST(FlowStats, NoCrossingIsNoFlowNeverSteady) {
   const FlowRateEstimate early = EstimateFlowRate({{0.05, +1}, {0.1, +1}}, 0.0, 2.0, 0.01, 0.2);
   EXPECT_EQ(early.status, FlowStatus::kNoFlow);
   EXPECT_EQ(early.net_crossings, 2);
+  // Nothing passing in a window shorter than the 32 bins a rate needs is no flow too, not
+  // "too short" (an outlet 2.1 mm for 2 mm grains over 0.3 s).
+  const FlowRateEstimate brief = EstimateFlowRate({}, 0.0, 0.3, 0.01, 0.05);
+  EXPECT_EQ(brief.status, FlowStatus::kNoFlow) << brief.message;
 }
 
 }  // namespace

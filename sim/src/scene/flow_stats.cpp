@@ -242,11 +242,6 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
     rate[i] = (cumulative[i] - previous) / bin_s;
     previous = cumulative[i];
   }
-  if (rate.size() < kMinBins) {
-    q.status = FlowStatus::kTooShort;
-    q.message = fmt::format("only {} bins of {} s after the minimum warm-up; need >= {}", rate.size(), bin_s, kMinBins);
-    return q;
-  }
   long long crossings_after_start = 0;
   for (const Crossing& c : events)
     if (c.time_s >= start) crossings_after_start += c.sign;
@@ -256,6 +251,11 @@ FlowRateEstimate EstimateFlowRate(const std::vector<Crossing>& events, double t_
                             "({} net crossings in the whole run): the outlet is blocked or nothing drives the flow "
                             "(outlet barely wider than the grains, g* = 0, the pile not reaching the outlet)",
                             start, t_end, q.net_crossings);
+    return q;
+  }
+  if (rate.size() < kMinBins) {
+    q.status = FlowStatus::kTooShort;
+    q.message = fmt::format("only {} bins of {} s after the minimum warm-up; need >= {}", rate.size(), bin_s, kMinBins);
     return q;
   }
   const MserResult mser = MserTruncation(rate, 5);
