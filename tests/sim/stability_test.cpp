@@ -8,7 +8,7 @@
 //   a polydisperse pile 1:3 draining: the run ends with a flow status, overlap bounded;
 //   a clog, then broken by a re-injected grain landing on it: counted, not reported "clogged";
 //   re-injection at the largest Q a box allows (W_B = 0: free fall): N conserved, no grain lost;
-//   e = 1 in a closed box: the energy drift over 10⁶ steps bounded;
+//   e = 1 in a closed box: the energy drift over 10⁷ steps bounded;
 //   dt beyond the stable bound with --allow-unsafe-dt: detected within a few steps, exit 3.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -300,8 +300,8 @@ TEST(Stability, ReinjectionAtTheLargestFlowABoxAllows) {
 }
 
 TEST(Stability, ElasticGrainsInAClosedBoxKeepTheirEnergy) {
-  // e = 1, frictionless, no gravity: 12 grains at 0.5 m/s in a closed 12 mm box. 10⁶ steps
-  // (about 1.5 s of simulated time, ~1000 collisions); the drift of the kinetic energy bounded.
+  // e = 1, frictionless, no gravity: 12 grains at 0.5 m/s in a closed 12 mm box. 10⁷ steps
+  // (about 15 s of simulated time, ~10⁴ collisions); the drift of the kinetic energy bounded.
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> angle(0, 2 * kPi);
   std::string grains;
@@ -318,11 +318,25 @@ TEST(Stability, ElasticGrainsInAClosedBoxKeepTheirEnergy) {
       "box.toml");
   Solver solver = GrainsSolver(scene);
   const double e0 = solver.KineticEnergy_J();
-  const StepStatus status = solver.Steps(1000000);
-  ASSERT_TRUE(status.ok()) << status.message;
-  const double drift = solver.KineticEnergy_J() / e0 - 1;
+  // During a contact part of the energy is elastic (in the overlap): the kinetic energy is
+  // compared in free flight only, the first step after each 10⁶ at which no grain touches
+  // another or a wall.
+  const auto in_contact = [&] {
+    for (int k : solver.ContactsPerGrain())
+      if (k) return true;
+    return false;
+  };
+  double drift = 0;
+  for (int chunk = 1; chunk <= 10; ++chunk) {
+    StepStatus status = solver.Steps(1000000);
+    for (int extra = 0; status.ok() && in_contact() && extra < 100000; ++extra) status = solver.Steps(1);
+    ASSERT_TRUE(status.ok()) << status.message;
+    ASSERT_FALSE(in_contact()) << "no moment of free flight within 10⁵ steps";
+    drift = solver.KineticEnergy_J() / e0 - 1;
+    std::printf("closed box, e = 1: kinetic-energy drift %.3g after %d·10⁶ steps (free flight)\n", drift, chunk);
+  }
   EXPECT_TRUE(std::isfinite(drift));
-  EXPECT_LT(std::abs(drift), 1e-3) << "energy drift over 1e6 steps";
+  EXPECT_LT(std::abs(drift), 1e-3) << "energy drift over 1e7 steps";
 }
 
 // A loaded crystal: 5 rows of 5 touching grains on a floor under g* = 100 m/s².
