@@ -27,6 +27,7 @@
 #include "commands.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "core/machine.hpp"
 #include "core/output.hpp"
 #include "command_provenance.hpp"
 #include "core/provenance.hpp"
@@ -136,14 +137,8 @@ void RunBench(const BenchOptions& o, AppContext& context) {
     } else {
       out["runs"] = rows;
     }
-    std::ifstream cpu("/proc/cpuinfo");
-    std::string line, model;
-    while (std::getline(cpu, line))
-      if (line.rfind("model name", 0) == 0) {
-        model = line.substr(line.find(':') + 2);
-        break;
-      }
-    out["cpu_model"] = model;
+    const nlohmann::json machine = MachineJson();
+    out["cpu_model"] = machine.value("cpu_model", std::string());
     out["hardware_threads"] = std::thread::hardware_concurrency();
     out["provenance"] = ToJson(p);
     WriteJsonAtomic(o.json, out, o.force);

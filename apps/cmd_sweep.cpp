@@ -30,6 +30,7 @@
 #include "commands.hpp"
 #include "core/error.hpp"
 #include "core/log.hpp"
+#include "core/numbers.hpp"
 #include "core/output.hpp"
 #include "command_provenance.hpp"
 #include "core/provenance.hpp"
@@ -114,8 +115,7 @@ DryRunRate EstimateDryRunRate(const sweep::SweepPlan& plan, const std::vector<bo
   for (const sweep::SweepCase& c : plan.cases) {
     if (!cached[c.index]) continue;
     std::ifstream in(sweep::CaseDir(cache, c.hash) + "/exit.json");
-    const nlohmann::json j = in ? nlohmann::json::parse(in, nullptr, false) : nlohmann::json();
-    const double cpu_s = j.is_object() && j.contains("cpu_s") && j["cpu_s"].is_number() ? j["cpu_s"].get<double>() : 0.0;
+    const double cpu_s = in ? JsonNumberAt(nlohmann::json::parse(in, nullptr, false), "cpu_s") : kNaN;
     if (cpu_s > 0) rates.push_back(sweep::EstimateCost(c.scene).particle_steps / cpu_s);
   }
   DryRunRate r;
@@ -127,10 +127,12 @@ DryRunRate EstimateDryRunRate(const sweep::SweepPlan& plan, const std::vector<bo
     return r;
   }
   const sweep::SweepCase* largest = nullptr;
-  for (const sweep::SweepCase& c : plan.cases)
-    if (!cached[c.index] && c.scene.kind == sim::SceneKind::kHopper &&
-        (!largest || sweep::EstimateCost(c.scene).grains > sweep::EstimateCost(largest->scene).grains))
-      largest = &c;
+  std::int64_t most_grains = -1;
+  for (const sweep::SweepCase& c : plan.cases) {
+    if (cached[c.index] || c.scene.kind != sim::SceneKind::kHopper) continue;
+    const std::int64_t grains = sweep::EstimateCost(c.scene).grains;
+    if (grains > most_grains) most_grains = grains, largest = &c;
+  }
   if (!largest) return r;
   constexpr std::int64_t kWarmupSteps = 200, kTimedSteps = 300;
   const Throughput t = MeasureThroughput(largest->scene, 1, kWarmupSteps, kTimedSteps, fmt::format("case {}", largest->index));

@@ -16,7 +16,6 @@
 // frame) with nothing written; existing outputs are kept unless --force.
 #include <fmt/format.h>
 
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -29,6 +28,7 @@
 #include "core/config.hpp"
 #include "core/error.hpp"
 #include "core/flow_result.hpp"
+#include "core/machine.hpp"
 #include "core/output.hpp"
 #include "cg/profile_io.hpp"
 #include "command_provenance.hpp"
@@ -54,13 +54,6 @@ double SecondsSinceProcessStart() {
   for (int i = 3; i <= 22 && fields >> field; ++i)
     if (i == 22) return up - std::stod(field) / static_cast<double>(sysconf(_SC_CLK_TCK));
   return -1.0;
-}
-
-// CPU time of this process, all threads (user + system) [s].
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 struct TrackCliOptions {

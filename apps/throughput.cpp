@@ -2,25 +2,19 @@
 #include "throughput.hpp"
 
 #include <fmt/format.h>
-#include <sys/resource.h>
 
 #include <chrono>
 #include <utility>
 #include <vector>
 
 #include "core/error.hpp"
+#include "core/machine.hpp"
 #include "sim/scene/filling.hpp"
 #include "sim/scene/observers.hpp"
 #include "sim/scene/run.hpp"
 #include "sim/solver.hpp"
 
 namespace hopper::apps {
-
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
 
 Throughput MeasureThroughput(const sim::Scene& scene_in, int threads, std::int64_t warmup_steps, std::int64_t steps,
                              const std::string& label) {

@@ -34,7 +34,4 @@ struct Throughput {
 Throughput MeasureThroughput(const sim::Scene& scene, int threads, std::int64_t warmup_steps, std::int64_t steps,
                              const std::string& label);
 
-// User + system CPU time of the whole process (all threads), s.
-double ProcessCpuSeconds();
-
 }  // namespace hopper::apps

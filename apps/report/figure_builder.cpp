@@ -18,11 +18,6 @@ namespace hopper::report {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-double Get(const json& j, const char* key) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-}
-
-
 std::string Gp(const std::string& text) {
   std::string s;
   for (char c : text) {

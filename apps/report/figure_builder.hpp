@@ -12,7 +12,6 @@
 
 namespace hopper::report {
 
-double Get(const nlohmann::json& j, const char* key);  // number or NaN
 
 // One block of a figure's data file (gnuplot `index`).
 struct Block {

@@ -23,6 +23,7 @@
 #include "fit/laws.hpp"
 #include "report/figure_builder.hpp"
 #include "report/report.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::report {
 
@@ -47,13 +48,13 @@ std::array<double, 3> Params(const json& fit) {
   std::array<double, 3> p{NAN, NAN, NAN};
   int i = 0;
   for (const json& q : fit["parameters"])
-    if (i < 3) p[i++] = Get(q, "value");
+    if (i < 3) p[i++] = JsonNumberAt(q, "value");
   return p;
 }
 
 std::string ParamText(const json& fit, const std::string& name, const std::string& symbol) {
   for (const json& q : fit["parameters"])
-    if (q.value("name", "") == name) return fmt::format("{} = {}", symbol, FormatPm(Get(q, "value"), Get(q, "sigma")));
+    if (q.value("name", "") == name) return fmt::format("{} = {}", symbol, FormatPm(JsonNumberAt(q, "value"), JsonNumberAt(q, "sigma")));
   return "";
 }
 
@@ -61,7 +62,7 @@ std::string ParamText(const json& fit, const std::string& name, const std::strin
 Block Curve(const json& fit, fit::Law law, double x0, double x1, double grain_mm, const std::string& what) {
   Block b{what, {law == fit::Law::kWidth ? "W_B_mm" : "D_mm", "Q_model_grains_per_s"}};
   const auto p = Params(fit);
-  const double g = Get(fit, "g_star_m_s2");
+  const double g = JsonNumberAt(fit, "g_star_m_s2");
   for (int i = 0; i <= 200; ++i) {
     const double x = x0 + (x1 - x0) * i / 200.0;
     double y = NAN;
@@ -73,8 +74,8 @@ Block Curve(const json& fit, fit::Law law, double x0, double x1, double grain_mm
 
 // Q with its 95 % interval from a campaign-like row (interval columns, else 1.96 se).
 std::vector<double> QRow(const json& row, double x) {
-  const double q = Get(row, "Q_grains_per_s"), se = Get(row, "Q_se_grains_per_s");
-  double lo = Get(row, "Q_ci95_low_grains_per_s"), hi = Get(row, "Q_ci95_high_grains_per_s");
+  const double q = JsonNumberAt(row, "Q_grains_per_s"), se = JsonNumberAt(row, "Q_se_grains_per_s");
+  double lo = JsonNumberAt(row, "Q_ci95_low_grains_per_s"), hi = JsonNumberAt(row, "Q_ci95_high_grains_per_s");
   if (!std::isfinite(lo) || !std::isfinite(hi)) {
     lo = q - 1.96 * se;
     hi = q + 1.96 * se;
@@ -84,14 +85,14 @@ std::vector<double> QRow(const json& row, double x) {
 
 double GrainOf(const json& rows) {
   for (const json& r : rows)
-    if (std::isfinite(Get(r, "d_mm"))) return Get(r, "d_mm");
+    if (std::isfinite(JsonNumberAt(r, "d_mm"))) return JsonNumberAt(r, "d_mm");
   return 2.0;
 }
 
 std::string DList(const json& rows) {
   std::set<double> ds;
   for (const json& r : rows)
-    if (std::isfinite(Get(r, "D_mm")) && std::isfinite(Get(r, "Q_grains_per_s"))) ds.insert(Get(r, "D_mm"));
+    if (std::isfinite(JsonNumberAt(r, "D_mm")) && std::isfinite(JsonNumberAt(r, "Q_grains_per_s"))) ds.insert(JsonNumberAt(r, "D_mm"));
   std::string s;
   for (double d : ds) s += std::string(s.empty() ? "" : ", ") + FormatNumber(d, 3);
   return s.empty() ? "?" : s;
@@ -130,7 +131,7 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     Block lab{"lab campaign: W_B, mean Q of the repeats and its 95 % interval",
               {"W_B_mm", "Q_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_se_grains_per_s"}};
     for (const json& row : r["lab"]["configurations"])
-      if (std::isfinite(Get(row, "Q_grains_per_s"))) lab.rows.push_back(QRow(row, Get(row, "W_B_mm")));
+      if (std::isfinite(JsonNumberAt(row, "Q_grains_per_s"))) lab.rows.push_back(QRow(row, JsonNumberAt(row, "W_B_mm")));
     track_x(lab);
     ilab = b.Add(lab);
     if (ilab >= 0)
@@ -142,8 +143,8 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     Block s{"single simulations (hopper sim): W_B, Q, Q - ci95, Q + ci95", {"W_B_mm", "Q_grains_per_s", "Q_low", "Q_high", "Q_se"}};
     for (const json& run : r["sim"]["runs"]) {
       const FlowRate f = ReadFlowRateJson(run, run.value("dir", std::string("a simulation run")));
-      if (f.steady() && std::isfinite(Get(run, "W_B_mm")))
-        s.rows.push_back({Get(run, "W_B_mm"), f.q_grains_s, f.ci95_low_grains_s, f.ci95_high_grains_s, f.se_grains_s});
+      if (f.steady() && std::isfinite(JsonNumberAt(run, "W_B_mm")))
+        s.rows.push_back({JsonNumberAt(run, "W_B_mm"), f.q_grains_s, f.ci95_low_grains_s, f.ci95_high_grains_s, f.se_grains_s});
     }
     track_x(s);
     const int i = b.Add(s);
@@ -157,7 +158,7 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     Block s{"simulated sweep, uncalibrated (campaign.csv of hopper sweep)",
             {"W_B_mm", "Q_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_se_grains_per_s"}};
     for (const json& row : r["sweep"]["configurations"])
-      if (std::isfinite(Get(row, "Q_grains_per_s"))) s.rows.push_back(QRow(row, Get(row, "W_B_mm")));
+      if (std::isfinite(JsonNumberAt(row, "Q_grains_per_s"))) s.rows.push_back(QRow(row, JsonNumberAt(row, "W_B_mm")));
     track_x(s);
     const int i = b.Add(s);
     if (i >= 0) {
@@ -170,7 +171,7 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     Block s{"simulation at the calibrated parameters (confirmation sweep of hopper calibrate)",
             {"W_B_mm", "Q_grains_per_s", "Q_low", "Q_high", "Q_se_grains_per_s"}};
     for (const json& row : *rows)
-      if (std::isfinite(Get(row, "Q_grains_per_s")) && std::isfinite(Get(row, "W_B_mm"))) s.rows.push_back(QRow(row, Get(row, "W_B_mm")));
+      if (std::isfinite(JsonNumberAt(row, "Q_grains_per_s")) && std::isfinite(JsonNumberAt(row, "W_B_mm"))) s.rows.push_back(QRow(row, JsonNumberAt(row, "W_B_mm")));
     track_x(s);
     const int i = b.Add(s);
     if (i >= 0) {
@@ -182,7 +183,7 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     Block t{"the calibration's target (lab values of calibration.json, 95 % interval)",
             {"W_B_mm", "Q_grains_per_s", "Q_low", "Q_high", "Q_se_grains_per_s"}};
     for (const json& row : *rows) {
-      const double q = Get(row, "Q_lab_grains_per_s"), se = Get(row, "Q_lab_se_grains_per_s"), x = Get(row, "W_B_mm");
+      const double q = JsonNumberAt(row, "Q_lab_grains_per_s"), se = JsonNumberAt(row, "Q_lab_se_grains_per_s"), x = JsonNumberAt(row, "W_B_mm");
       if (std::isfinite(q) && std::isfinite(se) && std::isfinite(x)) t.rows.push_back({x, q, q - 1.96 * se, q + 1.96 * se, se});
     }
     track_x(t);
@@ -226,8 +227,8 @@ Figure QAgainstWb(const ReportData& data, const std::string& dir, const std::str
     const auto p = Params(*wfit);
     for (const json& row : r["lab"]["configurations"]) {
       double m = NAN;
-      const auto q = QRow(row, Get(row, "W_B_mm"));
-      if (std::isfinite(q[1]) && fit::EvaluateLaw(fit::Law::kWidth, p, q[0], Get(row, "d_mm"), 0, &m))
+      const auto q = QRow(row, JsonNumberAt(row, "W_B_mm"));
+      if (std::isfinite(q[1]) && fit::EvaluateLaw(fit::Law::kWidth, p, q[0], JsonNumberAt(row, "d_mm"), 0, &m))
         rb.rows.push_back({q[0], q[1] - m, q[2] - m, q[3] - m});
     }
     ires = b.Add(rb);
@@ -265,8 +266,8 @@ Figure Collapse(const ReportData& data, const std::string& dir, const std::strin
     const double q0 = p[0];
     Block pts{who + ": W_B/d, Q/Q0 and its 95 % interval (Q0 of the fit)", {"W_B_over_d", "Q_over_Q0", "low", "high"}};
     for (const json& row : rows) {
-      const auto q = QRow(row, Get(row, "W_B_mm"));
-      const double d = Get(row, "d_mm");
+      const auto q = QRow(row, JsonNumberAt(row, "W_B_mm"));
+      const double d = JsonNumberAt(row, "d_mm");
       if (std::isfinite(q[1]) && d > 0) pts.rows.push_back({q[0] / d, q[1] / q0, q[2] / q0, q[3] / q0});
     }
     for (const auto& row : pts.rows) xmax = std::max(xmax, row[0] * 1.05);
@@ -281,7 +282,7 @@ Figure Collapse(const ReportData& data, const std::string& dir, const std::strin
     plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt {} ps 0.8 lc rgb '{}' title '{} (95 % interval)', ", i, pt, colour, who);
     plot += fmt::format("dat index {} using 1:2 with lines lw 1.5 lc rgb '{}' title '{} width law: {}, {}', ", j, colour, who,
                         ParamText(fit, "beta1", "β_1"), ParamText(fit, "beta2", "β_2"));
-    caption += fmt::format("{}: Q0 = {} grains/s from {}. ", who, FormatPm(p[0], Get(fit["parameters"][0], "sigma")),
+    caption += fmt::format("{}: Q0 = {} grains/s from {}. ", who, FormatPm(p[0], JsonNumberAt(fit["parameters"][0], "sigma")),
                            Shown(r, fit.value("file", std::string())));
   };
   const json* wfit = PrimaryWidthFit(r);
@@ -310,7 +311,7 @@ Figure QAgainstD(const ReportData& data, const std::string& dir, const std::stri
     Block p{who + ": D, Q, 95 % interval (rows at W_B = " + FormatNumber(wb, 4) + " mm)",
             {"D_mm", "Q_grains_per_s", "Q_ci95_low_grains_per_s", "Q_ci95_high_grains_per_s", "Q_se_grains_per_s"}};
     for (const json& row : rows)
-      if (Get(row, "W_B_mm") == wb && std::isfinite(Get(row, "Q_grains_per_s"))) p.rows.push_back(QRow(row, Get(row, "D_mm")));
+      if (JsonNumberAt(row, "W_B_mm") == wb && std::isfinite(JsonNumberAt(row, "Q_grains_per_s"))) p.rows.push_back(QRow(row, JsonNumberAt(row, "D_mm")));
     for (const auto& x : p.rows) xmax = std::max(xmax, x[0] * 1.05);
     const int i = b.Add(p);
     if (i >= 0) plot += fmt::format("dat index {} using 1:2:3:4 with yerrorbars pt {} lc rgb '{}' title '{}', ", i, pt, colour, who);
@@ -323,7 +324,7 @@ Figure QAgainstD(const ReportData& data, const std::string& dir, const std::stri
   for (const Src& s : sources) {
     if (!r.contains(s.part) || !(d.contains(s.bev) || d.contains(s.jan))) continue;
     const json& fit = d.contains(s.bev) ? d[s.bev] : d[s.jan];
-    points(r[s.part]["configurations"], s.who, Get(fit, "W_B_mm"), s.colour, s.pt);
+    points(r[s.part]["configurations"], s.who, JsonNumberAt(fit, "W_B_mm"), s.colour, s.pt);
     caption += fmt::format("{}: {}/campaign.csv. ", s.who, s.part);
   }
   if (b.empty()) return b.Missing("no D sweep: neither the lab campaign nor a simulated sweep has several outlet sizes D at one W_B");
@@ -336,7 +337,7 @@ Figure QAgainstD(const ReportData& data, const std::string& dir, const std::stri
       const int i = b.Add(Curve(f, law, 0.5 * xmax / 1.05 > 0 ? grain * 1.5 : 0, xmax, grain, std::string(name) + " law, " + s.who));
       if (i >= 0)
         plot += fmt::format("dat index {} using 1:2 with lines lw 1.5 dt {} lc rgb '{}' title '{} ({}), χ^2/dof = {}', ", i,
-                            dash, s.colour, name, s.who, FormatNumber(Get(f, "chi2_per_dof"), 3));
+                            dash, s.colour, name, s.who, FormatNumber(JsonNumberAt(f, "chi2_per_dof"), 3));
       ++dash;
     }
   }

@@ -9,6 +9,7 @@
 #include "cg/profiles.hpp"
 #include "report/figure_builder.hpp"
 #include "report/report.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::report {
 
@@ -18,7 +19,7 @@ namespace {
 
 std::string RunLabel(const json& run) {
   return fmt::format("{} (D = {} mm, W_B = {} mm)", run.value("name", std::string("run")),
-                     FormatNumber(Get(run, "D_mm"), 3), FormatNumber(Get(run, "W_B_mm"), 3));
+                     FormatNumber(JsonNumberAt(run, "D_mm"), 3), FormatNumber(JsonNumberAt(run, "W_B_mm"), 3));
 }
 
 const std::vector<double>* Col(const ProfileArrays& p, const char* name) {
@@ -85,7 +86,7 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
       if (!x || x->empty()) continue;
       const json& run = r["sim"]["runs"][k];
       // Number flux J = j / m̄ (the mass flux over the mean grain mass), in grains/(mm s).
-      const double m = Get(run, "mean_grain_mass_kg");
+      const double m = JsonNumberAt(run, "mean_grain_mass_kg");
       std::vector<double> j, j_se;
       for (std::size_t i = 0; i < x->size(); ++i) {
         j.push_back(At(Col(p, "flux_kg_m_s"), i) / m * 1e-3);
@@ -93,13 +94,13 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
       }
       const json& op = run["fields"].value("outlet_profile", json::object());
       const std::string t = "sim " + run.value("name", std::string());
-      const int i = b.Add(ProfileBlock(p, "simulation " + RunLabel(run) + ": outlet profile", j, j_se, Get(op, "vy_c_m_s"), Get(op, "phi_c")));
+      const int i = b.Add(ProfileBlock(p, "simulation " + RunLabel(run) + ": outlet profile", j, j_se, JsonNumberAt(op, "vy_c_m_s"), JsonNumberAt(op, "phi_c")));
       panels.Add(i, fmt::format("pt 7 ps 0.5 lc rgb '{}'", sim_colours[sims++ % 4]), t);
       const json janda = run["fields"].value("janda", json::object());
-      if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = Get(janda, "nu"), nu_from = t;
+      if (std::isnan(nu_plot) && janda.value("ok", false)) nu_plot = JsonNumberAt(janda, "nu"), nu_from = t;
       caption += fmt::format("{}: /outlet_profile of {}/results.h5", t, Shown(r, run.value("dir", std::string())));
       caption += std::isfinite(m) ? fmt::format(", J = j / m̄ with m̄ = {} mg", FormatNumber(m * 1e6, 3)) : ", no mean grain mass in results.json (no J)";
-      caption += janda.value("ok", false) ? fmt::format(", Janda ν = {}. ", FormatPm(Get(janda, "nu"), Get(janda, "nu_se")))
+      caption += janda.value("ok", false) ? fmt::format(", Janda ν = {}. ", FormatPm(JsonNumberAt(janda, "nu"), JsonNumberAt(janda, "nu_se")))
                                           : fmt::format(" (no Janda ν: {}). ", janda.value("message", std::string("not fitted")));
     }
   // The clips with a profile; when one was rendered from a simulation trajectory (the like-for-like
@@ -123,7 +124,7 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
         not_drawn += std::string(not_drawn.empty() ? "" : ", ") + Shown(r, op.value("csv", clip.value("file", std::string())));
         continue;
       }
-      if (Get(op, "ok") != 1) {
+      if (JsonNumberAt(op, "ok") != 1) {
         caption += fmt::format("Video {}: no profile drawn ({}). ", name, op.value("message", std::string("not made")));
         continue;
       }
@@ -132,13 +133,13 @@ Figure OutletProfiles(const ReportData& data, const std::string& dir, const std:
         j.push_back(At(Col(p, "number_flux_per_m_s"), i) * 1e-3);
         j_se.push_back(At(Col(p, "number_flux_per_m_s_se"), i) * 1e-3);
       }
-      const int i = b.Add(ProfileBlock(p, "video " + name + ": outlet profile from tracks", j, j_se, Get(op, "vy_c_m_s"), Get(op, "phi_c")));
+      const int i = b.Add(ProfileBlock(p, "video " + name + ": outlet profile from tracks", j, j_se, JsonNumberAt(op, "vy_c_m_s"), JsonNumberAt(op, "phi_c")));
       panels.Add(i, fmt::format("pt 6 ps 0.7 lc rgb '{}'", video_colours[videos++ % 4]), "video " + name);
       const std::string shown = Shown(r, op.value("csv", clip.value("file", std::string())));
       caption += fmt::format("Video {}: /outlet_profile of {}{} (tracked beads in a {} mm band above the outlet line, bins of {} mm)",
                              name, Shown(r, clip.value("file", std::string())), op.contains("csv") ? " and " + shown : std::string(),
-                             FormatNumber(Get(op, "band_m") * 1e3, 3), FormatNumber(Get(op, "bin_m") * 1e3, 3));
-      caption += Get(op, "janda_ok") == 1 ? fmt::format(", Janda ν = {}. ", FormatPm(Get(op, "janda_nu"), Get(op, "janda_nu_se")))
+                             FormatNumber(JsonNumberAt(op, "band_m") * 1e3, 3), FormatNumber(JsonNumberAt(op, "bin_m") * 1e3, 3));
+      caption += JsonNumberAt(op, "janda_ok") == 1 ? fmt::format(", Janda ν = {}. ", FormatPm(JsonNumberAt(op, "janda_nu"), JsonNumberAt(op, "janda_nu_se")))
                                          : fmt::format(" (no Janda ν: {}). ", op.value("janda_message", std::string("not fitted")));
     }
   if (b.empty()) return b.Missing("no simulation with an outlet profile (a [fields] table in the scene, docs/scene.md) and no tracked video with one (an [outlet] in track.toml)");
@@ -263,8 +264,8 @@ Figure TransitionHeight(const ReportData& data, const std::string& dir, const st
     for (std::size_t k = 0; k < r["sim"]["runs"].size(); ++k) {
       const json& run = r["sim"]["runs"][k];
       const json th = run.contains("fields") ? run["fields"].value("transition_height", json()) : json();
-      if (th.is_object() && th.value("ok", false) && std::isfinite(Get(th, "H_Tr_mm")))
-        pts.rows.push_back({Get(run, "W_B_mm"), Get(th, "H_Tr_mm"), Get(th, "H_Tr_se_mm")});
+      if (th.is_object() && th.value("ok", false) && std::isfinite(JsonNumberAt(th, "H_Tr_mm")))
+        pts.rows.push_back({JsonNumberAt(run, "W_B_mm"), JsonNumberAt(th, "H_Tr_mm"), JsonNumberAt(th, "H_Tr_se_mm")});
       const ProfileArrays& t = data.sim_transition[k];
       const auto* y = Col(t, "y_m");
       if (!y || y->empty()) continue;
@@ -304,7 +305,7 @@ bool Theta(const json& run, const std::vector<std::string>& names, double* a, do
   const json t = run.contains("theta") ? run["theta"] : run;
   auto value = [&](std::size_t i) {
     if (t.is_array() && i < t.size() && t[i].is_number()) return t[i].get<double>();
-    return t.is_object() ? Get(t, names[i].c_str()) : NAN;
+    return t.is_object() ? JsonNumberAt(t, names[i].c_str()) : NAN;
   };
   *a = value(0);
   *c = value(1);
@@ -315,8 +316,8 @@ bool Theta(const json& run, const std::vector<std::string>& names, double* a, do
 // "parameters", "correlation"): chi2(2 dof, 0.95) = 5.991; 101 points, the first at angle 0.
 Block PosteriorEllipse(const json& c, const std::vector<std::string>& names) {
   Block ellipse{"95 % ellipse of the calibrated parameters (sigma, correlation)", {names[0], names[1]}};
-  const double m0 = Get(c["parameters"][0], "value"), m1 = Get(c["parameters"][1], "value");
-  const double s0 = Get(c["parameters"][0], "sigma"), s1 = Get(c["parameters"][1], "sigma");
+  const double m0 = JsonNumberAt(c["parameters"][0], "value"), m1 = JsonNumberAt(c["parameters"][1], "value");
+  const double s0 = JsonNumberAt(c["parameters"][0], "sigma"), s1 = JsonNumberAt(c["parameters"][1], "sigma");
   double rho = 0;
   if (c.contains("correlation")) {
     const json& cm = c["correlation"].is_object() ? c["correlation"].value("matrix", json()) : c["correlation"];
@@ -361,7 +362,7 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   Block design{"DEM design points: " + names[0] + ", " + names[1] + ", iteration, W_B_mm", {names[0], names[1], "iteration", "W_B_mm"}};
   for (const json& run : c.value("runs", json::array())) {
     double a, t;
-    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, Get(run, "iteration"), Get(run, "W_B_mm")});
+    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, JsonNumberAt(run, "iteration"), JsonNumberAt(run, "W_B_mm")});
   }
   Block samples{"posterior samples (calibration.h5 /posterior/samples, thinned)", {names[0], names[1]}};
   for (const auto& x : data.posterior_samples) samples.rows.push_back(x);
@@ -374,7 +375,7 @@ Figure CalibrationDiagnostics(const ReportData& data, const std::string& dir, co
   for (const json& h : c.value("history", json::array())) {
     const json ts = h.value("theta_star", json::array()), sl = h.value("sigma_laplace", json::array());
     auto at = [](const json& a, std::size_t i) { return a.is_array() && i < a.size() && a[i].is_number() ? a[i].get<double>() : NAN; };
-    history.rows.push_back({Get(h, "iteration"), at(ts, 0), at(sl, 0), at(ts, 1), at(sl, 1), Get(h, "log_posterior")});
+    history.rows.push_back({JsonNumberAt(h, "iteration"), at(ts, 0), at(sl, 0), at(ts, 1), at(sl, 1), JsonNumberAt(h, "log_posterior")});
   }
   const int id = b.Add(design), is = b.Add(samples), ie = b.Add(ellipse), ih = b.Add(history);
   if (b.empty()) return b.Missing("calibration.json has no design runs, posterior samples, σ or history to plot");
@@ -439,7 +440,7 @@ Figure CalibrationMisfit(const ReportData& data, const std::string& dir, const s
     return b.Missing(fmt::format("calibration.json misfit_surface is not a grid: needs parameters [2 names], x [nx >= 2], y [ny >= 2] "
                                  "and chi2 [ny][nx] (got {} names, {} x, {} y, {} chi2 rows)",
                                  names.size(), x.size(), y.size(), chi2.is_array() ? chi2.size() : 0));
-  double chi2_min = Get(m, "chi2_min");
+  double chi2_min = JsonNumberAt(m, "chi2_min");
   if (!std::isfinite(chi2_min)) {
     chi2_min = INFINITY;
     for (const json& row : chi2)
@@ -461,15 +462,15 @@ Figure CalibrationMisfit(const ReportData& data, const std::string& dir, const s
                {names[0], names[1], "iteration", "chi2"}};
   for (const json& run : c.value("runs", json::array())) {
     double a, t;
-    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, Get(run, "iteration"), Get(run, "chi2")});
+    if (Theta(run, names, &a, &t)) design.rows.push_back({a, t, JsonNumberAt(run, "iteration"), JsonNumberAt(run, "chi2")});
   }
   std::vector<std::string> cal_names;
   for (const json& p : c.value("parameters", json::array())) cal_names.push_back(p.value("name", std::string()));
   const bool same = cal_names.size() >= 2 && cal_names[0] == names[0] && cal_names[1] == names[1];
   Block star{"theta* (calibrated values) with sigma", {names[0], names[1], names[0] + "_sigma", names[1] + "_sigma"}};
-  if (same && std::isfinite(Get(c["parameters"][0], "value")) && std::isfinite(Get(c["parameters"][1], "value")))
-    star.rows.push_back({Get(c["parameters"][0], "value"), Get(c["parameters"][1], "value"), Get(c["parameters"][0], "sigma"),
-                         Get(c["parameters"][1], "sigma")});
+  if (same && std::isfinite(JsonNumberAt(c["parameters"][0], "value")) && std::isfinite(JsonNumberAt(c["parameters"][1], "value")))
+    star.rows.push_back({JsonNumberAt(c["parameters"][0], "value"), JsonNumberAt(c["parameters"][1], "value"), JsonNumberAt(c["parameters"][0], "sigma"),
+                         JsonNumberAt(c["parameters"][1], "sigma")});
   const int ig = b.Add(grid);
   const int id = b.Add(design);
   const int is = b.Add(star);

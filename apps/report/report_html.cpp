@@ -10,6 +10,7 @@
 
 #include "report/figure_builder.hpp"
 #include "report/report.hpp"
+#include "core/numbers.hpp"
 
 namespace hopper::report {
 
@@ -113,7 +114,7 @@ code { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 0.85
 }
 )";
 
-double G(const json& j, const char* k) { return Get(j, k); }
+double G(const json& j, const char* k) { return JsonNumberAt(j, k); }
 std::string Str(const json& j, const char* k) {
   if (!j.is_object() || !j.contains(k)) return "";
   if (j[k].is_string()) return j[k].get<std::string>();

@@ -241,11 +241,11 @@ void LoadLab(Reader* r, const fs::path& dir) {
     run["json"] = f.string();
     run["file"] = j.value("file", "");
     const json c = j.value("configuration", json::object());
-    run["D_mm"] = JsonNumber(Get(c, "D_mm"));
-    run["W_B_mm"] = JsonNumber(Get(c, "W_B_mm"));
+    run["D_mm"] = JsonNumber(JsonNumberAt(c, "D_mm"));
+    run["W_B_mm"] = JsonNumber(JsonNumberAt(c, "W_B_mm"));
     run["repeat"] = c.value("repeat", 0);
     for (const char* k : {"Q_g_per_s", "Q_se_g_per_s", "Q_grains_per_s", "Q_se_grains_per_s", "steady_duration_s"})
-      run[k] = JsonNumber(Get(j, k));
+      run[k] = JsonNumber(JsonNumberAt(j, k));
     run["window_s"] = j.value("window_s", json::array());
     run["flags"] = j.value("flags", json::array());
     lab["runs"].push_back(run);
@@ -594,20 +594,20 @@ json FitTable(const json& rows, fit::Law law, const std::string& source, const j
   std::set<double> xs;
   double other = NAN;
   for (const json& row : rows) {
-    const double v = Get(row, width ? "D_mm" : "W_B_mm");
+    const double v = JsonNumberAt(row, width ? "D_mm" : "W_B_mm");
     if (width && std::isnan(other)) other = v;
     if (!width && std::isfinite(v)) other = std::isnan(other) ? v : std::max(other, v);
   }
   for (const json& row : rows) {
-    if (Get(row, width ? "D_mm" : "W_B_mm") != other) continue;
+    if (JsonNumberAt(row, width ? "D_mm" : "W_B_mm") != other) continue;
     bool same = true;
     for (const json& v : varied) {
       const std::string k = v.get<std::string>();
       if (k.rfind("geometry.", 0) != 0 && row.value(k, json()) != rows[0].value(k, json())) same = false;
     }
     if (!same) continue;
-    const double x = Get(row, width ? "W_B_mm" : "D_mm"), y = Get(row, "Q_grains_per_s"),
-                 s = Get(row, "Q_se_grains_per_s"), g = Get(row, "d_mm");
+    const double x = JsonNumberAt(row, width ? "W_B_mm" : "D_mm"), y = JsonNumberAt(row, "Q_grains_per_s"),
+                 s = JsonNumberAt(row, "Q_se_grains_per_s"), g = JsonNumberAt(row, "d_mm");
     if (!std::isfinite(x) || !std::isfinite(y) || !(s > 0) || !(g > 0)) continue;
     d.x.push_back(x);
     d.y.push_back(y);

@@ -10,7 +10,6 @@
 #include <benchmark/benchmark.h>
 #include <omp.h>
 #include <opencv2/core/utility.hpp>
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <cmath>
@@ -19,6 +18,7 @@
 #include <random>
 #include <vector>
 
+#include "core/machine.hpp"
 #include "exp/video/analyse.hpp"
 #include "exp/video/link.hpp"
 #include "exp/video/locate.hpp"
@@ -29,13 +29,6 @@ namespace hopper::video {
 namespace {
 
 constexpr int kFrames = 16;
-
-// CPU time of the whole process (every thread) [s].
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
 
 struct Clip {
   std::vector<cv::Mat> frames;

@@ -2,6 +2,7 @@
 #include "core/machine.hpp"
 
 #include <fmt/format.h>
+#include <sys/resource.h>
 #include <sys/utsname.h>
 #include <unistd.h>
 
@@ -29,6 +30,12 @@ nlohmann::json MachineJson() {
   double load[3] = {0, 0, 0};
   if (getloadavg(load, 3) == 3) m["load_average_1_5_15_min"] = {load[0], load[1], load[2]};
   return m;
+}
+
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 }  // namespace hopper

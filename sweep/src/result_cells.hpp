@@ -1,5 +1,6 @@
 // Private helpers of the sweep tables (tables.cpp) and the speed-error study (speed_error.cpp):
-// a number read from a case's results.json, a number as a CSV cell, a swept key's value text.
+// a number as a CSV cell, a swept key's value text. (A number read from a case's results.json:
+// JsonNumberAt, core/numbers.hpp.)
 #pragma once
 
 #include <cmath>
@@ -12,11 +13,6 @@
 #include "sweep/plan.hpp"
 
 namespace hopper::sweep::detail {
-
-// j[key] when it is a number, else NaN (missing, null for a non-finite value, or another type).
-inline double ResultNumber(const nlohmann::json& j, const char* key) {
-  return j.contains(key) && j[key].is_number() ? j[key].get<double>() : NAN;
-}
 
 // A CSV cell: the shortest exact text of a finite value, empty for NaN or infinity.
 inline std::string CsvCell(double v) { return std::isfinite(v) ? CsvNumber(v) : std::string(); }

@@ -190,8 +190,8 @@ std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string
     std::ifstream in(dir + "/results.json");
     const json r = json::parse(in, nullptr, false);
     if (r.is_discarded()) continue;
-    t.simulated_s = detail::ResultNumber(r, "simulated_s");
-    t.wall_s = detail::ResultNumber(r, "wall_s") + (r.contains("fill") ? detail::ResultNumber(r["fill"], "wall_s") : 0.0);
+    t.simulated_s = JsonNumberAt(r, "simulated_s");
+    t.wall_s = JsonNumberAt(r, "wall_s") + (r.contains("fill") ? JsonNumberAt(r["fill"], "wall_s") : 0.0);
     std::ifstream runs(dir + "/runs.log");
     std::string line;
     int starts = 0;
@@ -199,7 +199,7 @@ std::vector<CaseTiming> ReadCaseTimings(const SweepPlan& plan, const std::string
     t.whole = starts <= 1;
     std::ifstream ex(dir + "/exit.json");
     const json e = json::parse(ex, nullptr, false);
-    if (!e.is_discarded() && e.is_object()) t.cpu_s = detail::ResultNumber(e, "cpu_s");
+    if (!e.is_discarded() && e.is_object()) t.cpu_s = JsonNumberAt(e, "cpu_s");
   }
   return out;
 }
@@ -384,7 +384,7 @@ ErrorPrediction PredictSpeedError(const sim::Scene& scene, const json& study) {
   p.distance = 0;
   std::string worst;
   for (const char* k : {"D_over_d", "W_B_over_d", "fill_height_over_d", "d_mm", "restitution", "friction", "gravity_m_s2"}) {
-    const double a = detail::ResultNumber(run, k), b = detail::ResultNumber(sd, k);
+    const double a = JsonNumberAt(run, k), b = JsonNumberAt(sd, k);
     const double dist = a > 0 && b > 0 ? std::fabs(std::log(a / b)) : (a == b ? 0.0 : INFINITY);
     if (dist > p.distance) p.distance = dist, worst = fmt::format("{} = {:.3g} here, {:.3g} in the study", k, a, b);
   }
@@ -392,21 +392,21 @@ ErrorPrediction PredictSpeedError(const sim::Scene& scene, const json& study) {
     p.text = fmt::format("none applies (the nearest study, of scene {} in {}, differs: {})", name, file, worst);
     return p;
   }
-  const double e_ref = detail::ResultNumber(sd, "youngs_modulus_Pa");
+  const double e_ref = JsonNumberAt(sd, "youngs_modulus_Pa");
   const double r_dt = scene.time.step_s / scene.time.stable_bound_s, skin = scene.neighbour.skin_d;
   const double r_e = scene.grains.youngs_modulus_Pa / e_ref;
   const std::string here = fmt::format("dt = {:.3g} s = {:.2f} x the stable bound, skin {:.3g} d, E = {:.3g} Pa", scene.time.step_s, r_dt,
                                        skin, scene.grains.youngs_modulus_Pa);
   const std::string of = fmt::format("study of scene {}, {}", name, file);
   for (const json& s : study.value("settings", json::array())) {
-    const double e_rel = detail::ResultNumber(s, "youngs_modulus_Pa") / e_ref;
-    if (!Same(detail::ResultNumber(s, "dt_over_bound"), r_dt, 0.03) || !Same(detail::ResultNumber(s, "skin_d"), skin, 0.03) || !Same(e_rel, r_e, 0.03)) continue;
+    const double e_rel = JsonNumberAt(s, "youngs_modulus_Pa") / e_ref;
+    if (!Same(JsonNumberAt(s, "dt_over_bound"), r_dt, 0.03) || !Same(JsonNumberAt(s, "skin_d"), skin, 0.03) || !Same(e_rel, r_e, 0.03)) continue;
     p.applies = true;
     const std::string setting = s.value("setting", std::string("?"));
     if (s.value("factor", std::string()) == "reference") {
       p.text = fmt::format("0 by construction: {} are the reference settings of the {}", here, of);
     } else {
-      const double r = detail::ResultNumber(s, "dQ_rel"), se = detail::ResultNumber(s, "dQ_rel_se");
+      const double r = JsonNumberAt(s, "dQ_rel"), se = JsonNumberAt(s, "dQ_rel_se");
       p.text = fmt::format("dQ/Q = {} % ({}; setting \"{}\" of the {}, {} repeats)", Pct(r, se), s.value("verdict", std::string("?")),
                            setting, of, s.value("n_used", 0));
     }

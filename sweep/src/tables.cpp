@@ -14,6 +14,7 @@
 #include "core/h5.hpp"
 #include "core/units.hpp"
 #include "sweep/runner.hpp"
+#include "core/numbers.hpp"
 #include "result_cells.hpp"
 
 namespace hopper::sweep {
@@ -62,13 +63,13 @@ std::vector<CaseRow> ReadCaseRows(const SweepPlan& plan, const std::string& cach
       const json j = json::parse(in);
       r.complete = true;
       r.status = j["status"].get<std::string>();
-      r.q_grains_s = detail::ResultNumber(j, "Q_grains_per_s");
-      r.q_se_grains_s = detail::ResultNumber(j, "Q_se_grains_per_s");
-      r.q_g_s = detail::ResultNumber(j, "Q_g_per_s");
-      r.q_se_g_s = detail::ResultNumber(j, "Q_se_g_per_s");
-      r.q_se_dof = detail::ResultNumber(j, "Q_se_dof");
-      r.warmup_s = detail::ResultNumber(j, "warmup_s");
-      r.wall_s = detail::ResultNumber(j, "wall_s");
+      r.q_grains_s = JsonNumberAt(j, "Q_grains_per_s");
+      r.q_se_grains_s = JsonNumberAt(j, "Q_se_grains_per_s");
+      r.q_g_s = JsonNumberAt(j, "Q_g_per_s");
+      r.q_se_g_s = JsonNumberAt(j, "Q_se_g_per_s");
+      r.q_se_dof = JsonNumberAt(j, "Q_se_dof");
+      r.warmup_s = JsonNumberAt(j, "warmup_s");
+      r.wall_s = JsonNumberAt(j, "wall_s");
       if (j.contains("message") && j["message"].is_string()) r.message = j["message"].get<std::string>();
     } else if (std::ifstream in(dir + "/exit.json"); in) {
       const json j = json::parse(in, nullptr, false);
@@ -77,7 +78,7 @@ std::vector<CaseRow> ReadCaseRows(const SweepPlan& plan, const std::string& cach
       const int status = !j.is_discarded() && j.contains("exit_status") && j["exit_status"].is_number() ? j["exit_status"].get<int>() : -1;
       r.status = interrupted ? "interrupted" : signalled ? "crashed" : status == 3 ? "failed" : "error";
       r.message = j.is_discarded() ? "unreadable exit.json" : j.value("reason", "");
-      r.wall_s = j.is_discarded() ? NAN : detail::ResultNumber(j, "wall_s");
+      r.wall_s = j.is_discarded() ? NAN : JsonNumberAt(j, "wall_s");
     } else {
       r.status = "missing";
       r.message = "not run yet";
