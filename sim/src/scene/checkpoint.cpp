@@ -9,6 +9,7 @@
 
 #include "core/error.hpp"
 #include "core/h5.hpp"
+#include "core/h5md.hpp"
 #include "core/output.hpp"
 
 namespace hopper::sim {
@@ -400,12 +401,12 @@ void RestoreObservers(const std::string& path, const CheckpointObservers& observ
 std::int64_t CopyTrajectoryFrames(const std::string& from, std::int64_t up_to_step, H5mdWriter* writer) {
   H5File file = H5File::OpenRead(from);
   const hid_t f = file.id();
-  const std::vector<std::int64_t> steps = H5ReadInts(f, "/particles/all/position/step");
-  const std::vector<double> times = H5ReadDoubles(f, "/particles/all/position/time");
+  const std::vector<std::int64_t> steps = H5ReadInts(f, h5md::kPositionStep);
+  const std::vector<double> times = H5ReadDoubles(f, h5md::kPositionTime);
   std::vector<hsize_t> dims;
-  const std::vector<double> pos = H5ReadDoubles(f, "/particles/all/position/value", &dims);
-  const std::vector<double> vel = H5ReadDoubles(f, "/particles/all/velocity/value");
-  const std::vector<double> spin = H5ReadDoubles(f, "/particles/all/angular_velocity/value");
+  const std::vector<double> pos = H5ReadDoubles(f, h5md::kPositionValue, &dims);
+  const std::vector<double> vel = H5ReadDoubles(f, h5md::kVelocityValue);
+  const std::vector<double> spin = H5ReadDoubles(f, h5md::kSpinValue);
   const std::size_t t = steps.size();
   if (dims.size() != 3 || dims[0] != t || times.size() != t || vel.size() != pos.size() || spin.size() != t * dims[1])
     throw InputError(fmt::format("{}: not a trajectory of hopper sim (frames with positions, velocities and spins)", from));
