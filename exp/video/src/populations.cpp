@@ -173,27 +173,199 @@ struct Frame {
     const double move = at_border[i] ? beads[i].profile->radius : 0.5 * beads[i].profile->radius;
     misfit[i] = detail::FitBead(n, model, &beads[i], at_border[i] ? 6 : steps, move).misfit;
   }
+  // Bead i (in the model) fitted from several starts across the visible part of its disc: the
+  // candidate (cx, cy) stepped inward along the border normal by 0, r/2, r and along the border by
+  // -r/2, 0, r/2; the one leaving the least sum of squared residuals over `box` is kept.
+  void FitFromStarts(std::size_t i, const cv::Rect& box, double cx, double cy);
   void Sweep() {
     for (std::size_t i = 0; i < beads.size(); ++i)
       if (active[i]) Fit(i, 1);
   }
 };
 
-// Step 3: the swap test of each group with several members.
-void DecideGroups(Frame& fr, const std::vector<std::vector<std::size_t>>& groups) {
+void Frame::FitFromStarts(std::size_t i, const cv::Rect& box, double cx, double cy) {
+  ModelBead& b = beads[i];
+  const double r = b.profile->radius;
+  double nx = cx < r ? 1.0 : (cx > n.cols - 1 - r ? -1.0 : 0.0);
+  double ny = cy < r ? 1.0 : (cy > n.rows - 1 - r ? -1.0 : 0.0);
+  const double len = std::hypot(nx, ny);
+  if (len == 0) {
+    Fit(i, 2);
+    return;
+  }
+  nx /= len;
+  ny /= len;
+  const ModelBead first = b;
+  ModelBead best = b;
+  double best_ss = std::numeric_limits<double>::infinity(), best_misfit = misfit[i];
+  for (const double a : {0.0, 0.5, 1.0})
+    for (const double t : {-0.5, 0.0, 0.5}) {
+      detail::Splat(model, b, -1.0);
+      b = first;
+      b.x = b.start_x = cx + r * (a * nx - t * ny);
+      b.y = b.start_y = cy + r * (a * ny + t * nx);
+      detail::Splat(model, b, 1.0);
+      Fit(i, 2);
+      const double ss = BoxSsr(n, model, box);
+      if (ss < best_ss) {
+        best_ss = ss;
+        best = b;
+        best_misfit = misfit[i];
+      }
+    }
+  detail::Splat(model, b, -1.0);
+  b = best;
+  misfit[i] = best_misfit;
+  detail::Splat(model, b, 1.0);
+}
+
+// The box around a group's beads (each bead's support, widened by its radius for a group at the
+// border, where a fit may move that far), within the frame.
+cv::Rect GroupBox(const Frame& fr, const std::vector<std::size_t>& g, bool border) {
+  cv::Rect box;
+  for (const std::size_t i : g) {
+    const ModelBead& b = fr.beads[i];
+    const int o = static_cast<int>(std::ceil(b.profile->outer + (border ? b.profile->radius : 0.0)));
+    const cv::Rect r(static_cast<int>(std::floor(b.x)) - o, static_cast<int>(std::floor(b.y)) - o, 2 * o + 2, 2 * o + 2);
+    box = box.area() > 0 ? (box | r) : r;
+  }
+  return box & cv::Rect(0, 0, fr.n.cols, fr.n.rows);
+}
+
+// Energy of bead i's model in the frame, sum (A P)^2 over its support.
+double ModelEnergy(const Frame& fr, std::size_t i) {
+  const ModelBead& b = fr.beads[i];
+  const int o = static_cast<int>(std::ceil(b.profile->outer));
+  double e = 0.0;
+  for (int y = std::max(0, static_cast<int>(b.y) - o); y <= std::min(fr.n.rows - 1, static_cast<int>(b.y) + o + 1); ++y)
+    for (int x = std::max(0, static_cast<int>(b.x) - o); x <= std::min(fr.n.cols - 1, static_cast<int>(b.x) + o + 1); ++x) {
+      const double p = b.amplitude * b.profile->Value((x - b.x) * (x - b.x) + (y - b.y) * (y - b.y));
+      e += p * p;
+    }
+  return e;
+}
+
+// A conflict group with a member at the frame border. There the matched filter, reflected at the
+// border, puts maxima between touching beads and at the border pixel, which chain several true
+// beads (a column of glass beads along a wall) into one group, and a large opaque disc fitted
+// across the visible ring leaves less residual than any one glass bead whose neighbours are not
+// modelled. So a border group may keep several beads: (1) one by one, each member fitted in the
+// model of the kept ones (glass members from several starts, Frame::FitFromStarts), the one with
+// the smallest misfit kept among those that lower the group's sum of squared residuals (after the
+// first: by at least half their own model's energy) and whose fitted centre is clear of the kept
+// ones (0.6 (r_i + r_j)); (2) each kept bead in turn taken out and (1) run again from the others,
+// the new set kept when it leaves less residual over the group.
+class BorderGroup {
+ public:
+  BorderGroup(Frame& fr, const std::vector<std::size_t>& g, const std::vector<Candidate>& c, const std::vector<Population>& pops)
+      : fr_(fr), g_(g), c_(c), pops_(pops), box_(GroupBox(fr, g, true)) {}
+  void Decide();
+
+ private:
+  void Remove(std::size_t i) {
+    detail::Splat(fr_.model, fr_.beads[i], -1.0);
+    fr_.active[i] = 0;
+  }
+  void Add(std::size_t i) {
+    detail::Splat(fr_.model, fr_.beads[i], 1.0);
+    fr_.active[i] = 1;
+  }
+  double Forward(std::vector<std::size_t>* kept);
+  Frame& fr_;
+  const std::vector<std::size_t>& g_;
+  const std::vector<Candidate>& c_;
+  const std::vector<Population>& pops_;
+  const cv::Rect box_;
+};
+
+void BorderGroup::Decide() {
+  if (box_.area() == 0) return;
+  for (const std::size_t i : g_)
+    if (fr_.active[i]) Remove(i);
+  std::vector<std::size_t> kept;
+  double ss = Forward(&kept);
+  for (int round = 0; round < 2; ++round) {
+    bool changed = false;
+    for (std::size_t k = 0; k < kept.size() && !changed; ++k) {
+      const std::vector<std::size_t> before = kept;
+      std::vector<ModelBead> saved;
+      for (const std::size_t i : before) saved.push_back(fr_.beads[i]);
+      const std::vector<double> misfit = fr_.misfit;
+      std::vector<std::size_t> trial = kept;
+      trial.erase(trial.begin() + static_cast<std::ptrdiff_t>(k));
+      Remove(kept[k]);
+      const double ss_trial = Forward(&trial);
+      if (ss_trial < ss * (1.0 - 1e-3)) {
+        kept = trial;
+        ss = ss_trial;
+        changed = true;
+        continue;
+      }
+      for (const std::size_t i : trial) Remove(i);
+      for (std::size_t j = 0; j < before.size(); ++j) {
+        fr_.beads[before[j]] = saved[j];
+        Add(before[j]);
+      }
+      fr_.misfit = misfit;
+    }
+    if (!changed) break;
+  }
+}
+
+// Step (1) of BorderGroup: adds members to `kept` (in the model); the group's SSR after.
+double BorderGroup::Forward(std::vector<std::size_t>* kept) {
+  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+  double ss_now = BoxSsr(fr_.n, fr_.model, box_);
+  for (;;) {
+    std::size_t best = kNone;
+    double best_misfit = std::numeric_limits<double>::infinity(), best_ss = 0.0;
+    ModelBead best_bead;
+    for (const std::size_t i : g_) {
+      if (std::find(kept->begin(), kept->end(), i) != kept->end()) continue;
+      Add(i);
+      if (fr_.at_border[i] && pops_[c_[i].pop].look == BeadLook::kGlass)
+        fr_.FitFromStarts(i, box_, c_[i].x, c_[i].y);
+      else
+        fr_.Fit(i, 2);
+      bool clear = true;
+      for (const std::size_t j : *kept)
+        clear = clear && std::hypot(fr_.beads[i].x - fr_.beads[j].x, fr_.beads[i].y - fr_.beads[j].y) >=
+                             0.3 * (pops_[c_[i].pop].diameter_px + pops_[c_[j].pop].diameter_px);
+      const double ss = BoxSsr(fr_.n, fr_.model, box_);
+      const bool explains = kept->empty() ? ss < ss_now : ss_now - ss >= 0.5 * ModelEnergy(fr_, i);
+      if (clear && explains && fr_.misfit[i] < best_misfit) {
+        best = i;
+        best_misfit = fr_.misfit[i];
+        best_ss = ss;
+        best_bead = fr_.beads[i];
+      }
+      Remove(i);
+    }
+    if (best == kNone) break;
+    fr_.beads[best] = best_bead;
+    fr_.misfit[best] = best_misfit;
+    Add(best);
+    kept->push_back(best);
+    ss_now = best_ss;
+  }
+  return ss_now;
+}
+
+// Step 3: the swap test of each group with several members (at the border: BorderGroup).
+void DecideGroups(Frame& fr, const std::vector<std::vector<std::size_t>>& groups, const std::vector<Candidate>& c,
+                  const std::vector<Population>& pops) {
   for (const auto& g : groups) {
     if (g.size() < 2) continue;
+    bool border = false;
+    for (const std::size_t i : g) border = border || fr.at_border[i];
+    if (border) {
+      BorderGroup(fr, g, c, pops).Decide();
+      continue;
+    }
     std::size_t current = g[0];
     for (const std::size_t i : g)
       if (fr.active[i]) current = i;
-    cv::Rect box;
-    for (const std::size_t i : g) {
-      const ModelBead& b = fr.beads[i];
-      const int o = static_cast<int>(std::ceil(b.profile->outer));
-      const cv::Rect r(static_cast<int>(std::floor(b.x)) - o, static_cast<int>(std::floor(b.y)) - o, 2 * o + 2, 2 * o + 2);
-      box = box.area() > 0 ? (box | r) : r;
-    }
-    box &= cv::Rect(0, 0, fr.n.cols, fr.n.rows);
+    const cv::Rect box = GroupBox(fr, g, false);
     if (box.area() == 0) continue;
     std::size_t best = current;
     double best_ss = std::numeric_limits<double>::infinity();
@@ -379,7 +551,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
   // 3. Joint fit and the swap test, twice.
   fr.Sweep();
   for (int pass = 0; pass < 2; ++pass) {
-    DecideGroups(fr, groups);
+    DecideGroups(fr, groups, c, pops);
     fr.Sweep();
   }
   for (int sweep = 1; sweep < o.fit_sweeps; ++sweep) fr.Sweep();

@@ -159,6 +159,96 @@ TEST(Populations, NoFalseDetectionOnADarkLineOrEdge) {
   EXPECT_GE(rejected, 10) << "the line and the edge are found as candidates and rejected";
 }
 
+// Beads whose disc crosses the frame border with at least 45 % of it inside, per population:
+// found (matched within d/4 to a detection of their own population), flagged partial, their
+// error; and detections within d of the border that match no bead of their population within d/4.
+struct BorderCount {
+  int truth[2] = {0, 0}, found[2] = {0, 0}, flagged[2] = {0, 0}, false_near[2] = {0, 0};
+  double sum_sq_px[2] = {0.0, 0.0};
+  double rms_px(int p) const { return found[p] > 0 ? std::sqrt(sum_sq_px[p] / found[p]) : 0.0; }
+};
+
+// Fraction of a disc's pixels (centres within r) inside the frame.
+double DiscInside(double x, double y, double r, cv::Size size) {
+  int all = 0, in = 0;
+  for (int yy = static_cast<int>(std::floor(y - r)); yy <= static_cast<int>(std::ceil(y + r)); ++yy)
+    for (int xx = static_cast<int>(std::floor(x - r)); xx <= static_cast<int>(std::ceil(x + r)); ++xx) {
+      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
+      ++all;
+      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
+    }
+  return all > 0 ? static_cast<double>(in) / all : 0.0;
+}
+
+bool WithinOfBorder(double x, double y, double distance, cv::Size size) {
+  return x < distance || y < distance || x > size.width - 1 - distance || y > size.height - 1 - distance;
+}
+
+void CountBorderBeads(const MixedTruth& t, const Detections& d, const std::vector<Population>& pops, cv::Size size, BorderCount* c) {
+  for (std::uint8_t p = 0; p < 2; ++p) {
+    const double dia = pops[p].diameter_px;
+    for (std::size_t i = 0; i < t.beads.size(); ++i) {
+      const double x = t.beads.x_px[i], y = t.beads.y_px[i];
+      if (t.population[i] != p || !WithinOfBorder(x, y, 0.5 * dia, size) || DiscInside(x, y, 0.5 * dia, size) < 0.45) continue;
+      ++c->truth[p];
+      int best = -1;
+      double best_d = 0.25 * dia;
+      for (std::size_t k = 0; k < d.size(); ++k) {
+        const double e = std::hypot(d.x_px[k] - x, d.y_px[k] - y);
+        if (d.population[k] == p && e < best_d) {
+          best_d = e;
+          best = static_cast<int>(k);
+        }
+      }
+      if (best < 0) continue;
+      ++c->found[p];
+      c->flagged[p] += d.partial[best];
+      c->sum_sq_px[p] += best_d * best_d;
+    }
+    for (std::size_t k = 0; k < d.size(); ++k) {
+      if (d.population[k] != p || !WithinOfBorder(d.x_px[k], d.y_px[k], dia, size)) continue;
+      bool match = false;
+      for (std::size_t i = 0; i < t.beads.size(); ++i)
+        match = match || (t.population[i] == p && std::hypot(t.beads.x_px[i] - d.x_px[k], t.beads.y_px[i] - d.y_px[k]) < 0.25 * dia);
+      c->false_near[p] += !match;
+    }
+  }
+}
+
+// Beads cut by the frame border, found with their own population's label and flagged partial,
+// over 3 seeds x 4 frames of the bidisperse flow. Fixed seeds 1-3 (not HOPPER_TEST_SEED): the
+// glass beads' recall depends on where the chains fall against the walls, and these seeds put a
+// column of touching glass beads 2.3 px from the right wall (seed 3; 64 % found before the
+// border groups, docs/video.md). The 4 false glass detections are opaque beads with less than
+// 45 % of their disc inside, found as the smaller glass bead (as before: no new ones).
+TEST(Populations, BorderCutBeadsFoundAndFlaggedPartial) {
+  const cv::Size size(200, 150);
+  LocateOptions o;
+  o.populations = LargeOpaqueSmallGlass();
+  o.diameter_px = 12.0;
+  BorderCount c;
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    const MixedFlow flow = BidisperseFlow(size, seed);
+    RenderOptions render;
+    std::mt19937_64 rng(seed + 5);
+    for (int f = 0; f < 4; ++f) {
+      const MixedTruth t = flow.At(f * 3.0);
+      CountBorderBeads(t, Locate(RenderMixed(t, {0, 1}, size, render, rng), o), o.populations, size, &c);
+    }
+  }
+  for (int p = 0; p < 2; ++p) {
+    SCOPED_TRACE(o.populations[p].name);
+    ASSERT_GT(c.truth[p], 100);
+    RecordProperty(o.populations[p].name + "_border_found", fmt::format("{}/{}", c.found[p], c.truth[p]));
+    EXPECT_EQ(c.flagged[p], c.found[p]) << "found border-cut beads flagged partial";
+    EXPECT_LE(c.rms_px(p), 0.1);
+  }
+  EXPECT_EQ(c.found[0], c.truth[0]) << "opaque border-cut beads";
+  EXPECT_GE(c.found[1], 0.95 * c.truth[1]) << "glass border-cut beads: " << c.found[1] << " of " << c.truth[1];
+  EXPECT_EQ(c.false_near[0], 0) << "false opaque detections within d of the border";
+  EXPECT_LE(c.false_near[1], 4) << "false glass detections within d of the border";
+}
+
 // A bead of the other population at the same place is a new track, never the continuation.
 TEST(PopulationLinker, TracksNeverChangePopulation) {
   LinkOptions lo;
