@@ -199,7 +199,7 @@ void Frame::FitFromStarts(std::size_t i, const cv::Rect& box, double cx, double 
   ModelBead best = b;
   double best_ss = std::numeric_limits<double>::infinity(), best_misfit = misfit[i];
   for (const double a : {0.0, 0.5, 1.0})
-    for (const double t : {-0.5, 0.0, 0.5}) {
+    for (const double t : {0.0, -0.5, 0.5}) {
       detail::Splat(model, b, -1.0);
       b = first;
       b.x = b.start_x = cx + r * (a * nx - t * ny);
@@ -248,13 +248,12 @@ double ModelEnergy(const Frame& fr, std::size_t i) {
 // A conflict group with a member at the frame border. There the matched filter, reflected at the
 // border, puts maxima between touching beads and at the border pixel, which chain several true
 // beads (a column of glass beads along a wall) into one group, and a large opaque disc fitted
-// across the visible ring leaves less residual than any one glass bead whose neighbours are not
-// modelled. So a border group may keep several beads: (1) one by one, each member fitted in the
-// model of the kept ones (glass members from several starts, Frame::FitFromStarts), the one with
-// the smallest misfit kept among those that lower the group's sum of squared residuals (after the
-// first: by at least half their own model's energy) and whose fitted centre is clear of the kept
-// ones (0.6 (r_i + r_j)); (2) each kept bead in turn taken out and (1) run again from the others,
-// the new set kept when it leaves less residual over the group.
+// across a glass bead's visible ring leaves less residual than that glass bead alone while its
+// neighbours are not modelled. So a border group may keep several beads, one by one: each member
+// not kept is fitted in the model of the kept ones (a glass member from several starts across the
+// visible ring, Frame::FitFromStarts); of those whose fitted centre is clear of the kept ones (0.6
+// (r_i + r_j)) and that lower the group's sum of squared residuals (after the first: by at least
+// half their own model's energy), the one with the smallest misfit is kept.
 class BorderGroup {
  public:
   BorderGroup(Frame& fr, const std::vector<std::size_t>& g, const std::vector<Candidate>& c, const std::vector<Population>& pops)
@@ -270,7 +269,6 @@ class BorderGroup {
     detail::Splat(fr_.model, fr_.beads[i], 1.0);
     fr_.active[i] = 1;
   }
-  double Forward(std::vector<std::size_t>* kept);
   Frame& fr_;
   const std::vector<std::size_t>& g_;
   const std::vector<Candidate>& c_;
@@ -278,77 +276,53 @@ class BorderGroup {
   const cv::Rect box_;
 };
 
+// A member's trial fit is redone only when a newly kept bead comes within its reach (otherwise
+// the residual over its support, hence its fit and what it explains, is unchanged).
 void BorderGroup::Decide() {
   if (box_.area() == 0) return;
   for (const std::size_t i : g_)
     if (fr_.active[i]) Remove(i);
+  struct Trial {
+    bool valid = false;
+    ModelBead bead;
+    double misfit = 0.0, gain = 0.0, energy = 0.0;
+  };
+  std::vector<Trial> trials(g_.size());
   std::vector<std::size_t> kept;
-  double ss = Forward(&kept);
-  for (int round = 0; round < 2; ++round) {
-    bool changed = false;
-    for (std::size_t k = 0; k < kept.size() && !changed; ++k) {
-      const std::vector<std::size_t> before = kept;
-      std::vector<ModelBead> saved;
-      for (const std::size_t i : before) saved.push_back(fr_.beads[i]);
-      const std::vector<double> misfit = fr_.misfit;
-      std::vector<std::size_t> trial = kept;
-      trial.erase(trial.begin() + static_cast<std::ptrdiff_t>(k));
-      Remove(kept[k]);
-      const double ss_trial = Forward(&trial);
-      if (ss_trial < ss * (1.0 - 1e-3)) {
-        kept = trial;
-        ss = ss_trial;
-        changed = true;
-        continue;
-      }
-      for (const std::size_t i : trial) Remove(i);
-      for (std::size_t j = 0; j < before.size(); ++j) {
-        fr_.beads[before[j]] = saved[j];
-        Add(before[j]);
-      }
-      fr_.misfit = misfit;
-    }
-    if (!changed) break;
-  }
-}
-
-// Step (1) of BorderGroup: adds members to `kept` (in the model); the group's SSR after.
-double BorderGroup::Forward(std::vector<std::size_t>* kept) {
-  constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
-  double ss_now = BoxSsr(fr_.n, fr_.model, box_);
   for (;;) {
-    std::size_t best = kNone;
-    double best_misfit = std::numeric_limits<double>::infinity(), best_ss = 0.0;
-    ModelBead best_bead;
-    for (const std::size_t i : g_) {
-      if (std::find(kept->begin(), kept->end(), i) != kept->end()) continue;
-      Add(i);
-      if (fr_.at_border[i] && pops_[c_[i].pop].look == BeadLook::kGlass)
-        fr_.FitFromStarts(i, box_, c_[i].x, c_[i].y);
-      else
-        fr_.Fit(i, 2);
-      bool clear = true;
-      for (const std::size_t j : *kept)
-        clear = clear && std::hypot(fr_.beads[i].x - fr_.beads[j].x, fr_.beads[i].y - fr_.beads[j].y) >=
-                             0.3 * (pops_[c_[i].pop].diameter_px + pops_[c_[j].pop].diameter_px);
-      const double ss = BoxSsr(fr_.n, fr_.model, box_);
-      const bool explains = kept->empty() ? ss < ss_now : ss_now - ss >= 0.5 * ModelEnergy(fr_, i);
-      if (clear && explains && fr_.misfit[i] < best_misfit) {
-        best = i;
-        best_misfit = fr_.misfit[i];
-        best_ss = ss;
-        best_bead = fr_.beads[i];
+    std::size_t best = trials.size();
+    for (std::size_t k = 0; k < g_.size(); ++k) {
+      const std::size_t i = g_[k];
+      if (std::find(kept.begin(), kept.end(), i) != kept.end()) continue;
+      Trial& t = trials[k];
+      if (!t.valid) {
+        const double before = BoxSsr(fr_.n, fr_.model, box_);
+        Add(i);
+        if (fr_.at_border[i] && pops_[c_[i].pop].look == BeadLook::kGlass)
+          fr_.FitFromStarts(i, box_, c_[i].x, c_[i].y);
+        else
+          fr_.Fit(i, 2);
+        t = {true, fr_.beads[i], fr_.misfit[i], before - BoxSsr(fr_.n, fr_.model, box_), ModelEnergy(fr_, i)};
+        Remove(i);
       }
-      Remove(i);
+      bool clear = true;
+      for (const std::size_t j : kept)
+        clear = clear && std::hypot(t.bead.x - fr_.beads[j].x, t.bead.y - fr_.beads[j].y) >=
+                             0.3 * (pops_[c_[i].pop].diameter_px + pops_[c_[j].pop].diameter_px);
+      const bool explains = kept.empty() ? t.gain > 0 : t.gain >= 0.5 * t.energy;
+      if (clear && explains && (best == trials.size() || t.misfit < trials[best].misfit)) best = k;
     }
-    if (best == kNone) break;
-    fr_.beads[best] = best_bead;
-    fr_.misfit[best] = best_misfit;
-    Add(best);
-    kept->push_back(best);
-    ss_now = best_ss;
+    if (best == trials.size()) break;
+    const std::size_t i = g_[best];
+    fr_.beads[i] = trials[best].bead;
+    fr_.misfit[i] = trials[best].misfit;
+    Add(i);
+    kept.push_back(i);
+    for (Trial& t : trials) {
+      const double reach = t.valid ? t.bead.profile->outer + 2.0 * t.bead.profile->radius + fr_.beads[i].profile->outer : 0.0;
+      if (t.valid && std::hypot(t.bead.x - fr_.beads[i].x, t.bead.y - fr_.beads[i].y) < reach) t.valid = false;
+    }
   }
-  return ss_now;
 }
 
 // Step 3: the swap test of each group with several members (at the border: BorderGroup).
