@@ -218,9 +218,10 @@ void CountBorderBeads(const MixedTruth& t, const Detections& d, const std::vecto
 // Beads cut by the frame border, found with their own population's label and flagged partial,
 // over 3 seeds x 4 frames of the bidisperse flow. Fixed seeds 1-3 (not HOPPER_TEST_SEED): the
 // glass beads' recall depends on where the chains fall against the walls, and these seeds put a
-// column of touching glass beads 2.3 px from the right wall (seed 3; 64 % found before the
-// border groups, docs/video.md). The 4 false glass detections are opaque beads with less than
-// 45 % of their disc inside, found as the smaller glass bead (as before: no new ones).
+// column of touching glass beads with their centre 2.8 px inside the right edge (seed 3): 78 of
+// 122 were found before the border groups (docs/video.md, "Known limits"). The 4 false glass
+// detections are opaque beads with less than 45 % of their disc inside, found as the smaller
+// glass bead (as before: no new ones).
 TEST(Populations, BorderCutBeadsFoundAndFlaggedPartial) {
   const cv::Size size(200, 150);
   LocateOptions o;
