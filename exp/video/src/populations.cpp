@@ -169,6 +169,7 @@ struct Frame {
   std::vector<char> active;
   std::vector<double> misfit;
   std::vector<char> at_border;
+  std::vector<ModelBead> initial;  // the candidates as first drawn
   void Fit(std::size_t i, int steps) {
     const double move = at_border[i] ? beads[i].profile->radius : 0.5 * beads[i].profile->radius;
     misfit[i] = detail::FitBead(n, model, &beads[i], at_border[i] ? 6 : steps, move).misfit;
@@ -297,6 +298,9 @@ void BorderGroup::Decide() {
       Trial& t = trials[k];
       if (!t.valid) {
         const double before = BoxSsr(fr_.n, fr_.model, box_);
+        // A member whose amplitude collapsed in an earlier trial (A -> 0 leaves the normal
+        // equations of its centre singular) starts again from its candidate.
+        if (fr_.beads[i].amplitude < 0.25 * fr_.initial[i].amplitude) fr_.beads[i] = fr_.initial[i];
         Add(i);
         if (fr_.at_border[i] && pops_[c_[i].pop].look == BeadLook::kGlass)
           fr_.FitFromStarts(i, box_, c_[i].x, c_[i].y);
@@ -502,7 +506,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
   // 2. Conflict groups and their provisional member.
   const std::vector<std::vector<std::size_t>> groups = ConflictGroups(c, pops);
   Frame fr{n, cv::Mat::zeros(n.size(), CV_32F), {}, std::vector<char>(c.size(), 0), std::vector<double>(c.size(), 0.0),
-           std::vector<char>(c.size(), 0)};
+           std::vector<char>(c.size(), 0), {}};
   fr.beads.resize(c.size());
   std::vector<int> pop_of(c.size());
   for (std::size_t i = 0; i < c.size(); ++i) {
@@ -515,6 +519,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
     const double reach = b.profile->outer;
     fr.at_border[i] = b.x < reach || b.y < reach || b.x > n.cols - 1 - reach || b.y > n.rows - 1 - reach;
   }
+  fr.initial = fr.beads;
   for (const auto& g : groups) {
     std::size_t best = g[0];
     for (const std::size_t i : g)
