@@ -169,31 +169,181 @@ struct Frame {
   std::vector<char> active;
   std::vector<double> misfit;
   std::vector<char> at_border;
+  std::vector<ModelBead> initial;  // the candidates as first drawn
   void Fit(std::size_t i, int steps) {
     const double move = at_border[i] ? beads[i].profile->radius : 0.5 * beads[i].profile->radius;
     misfit[i] = detail::FitBead(n, model, &beads[i], at_border[i] ? 6 : steps, move).misfit;
   }
+  // Bead i (in the model) fitted from several starts across the visible part of its disc: the
+  // candidate (cx, cy) stepped inward along the border normal by 0, r/2, r and along the border by
+  // -r/2, 0, r/2; the one leaving the least sum of squared residuals over `box` is kept.
+  void FitFromStarts(std::size_t i, const cv::Rect& box, double cx, double cy);
   void Sweep() {
     for (std::size_t i = 0; i < beads.size(); ++i)
       if (active[i]) Fit(i, 1);
   }
 };
 
-// Step 3: the swap test of each group with several members.
-void DecideGroups(Frame& fr, const std::vector<std::vector<std::size_t>>& groups) {
+void Frame::FitFromStarts(std::size_t i, const cv::Rect& box, double cx, double cy) {
+  ModelBead& b = beads[i];
+  const double r = b.profile->radius;
+  double nx = cx < r ? 1.0 : (cx > n.cols - 1 - r ? -1.0 : 0.0);
+  double ny = cy < r ? 1.0 : (cy > n.rows - 1 - r ? -1.0 : 0.0);
+  const double len = std::hypot(nx, ny);
+  if (len == 0) {
+    Fit(i, 2);
+    return;
+  }
+  nx /= len;
+  ny /= len;
+  const ModelBead first = b;
+  ModelBead best = b;
+  double best_ss = std::numeric_limits<double>::infinity(), best_misfit = misfit[i];
+  for (const double a : {0.0, 0.5, 1.0})
+    for (const double t : {0.0, -0.5, 0.5}) {
+      detail::Splat(model, b, -1.0);
+      b = first;
+      b.x = b.start_x = cx + r * (a * nx - t * ny);
+      b.y = b.start_y = cy + r * (a * ny + t * nx);
+      detail::Splat(model, b, 1.0);
+      Fit(i, 2);
+      const double ss = BoxSsr(n, model, box);
+      if (ss < best_ss) {
+        best_ss = ss;
+        best = b;
+        best_misfit = misfit[i];
+      }
+    }
+  detail::Splat(model, b, -1.0);
+  b = best;
+  misfit[i] = best_misfit;
+  detail::Splat(model, b, 1.0);
+}
+
+// The box around a group's beads (each bead's support, widened by its radius for a group at the
+// border, where a fit may move that far), within the frame.
+cv::Rect GroupBox(const Frame& fr, const std::vector<std::size_t>& g, bool border) {
+  cv::Rect box;
+  for (const std::size_t i : g) {
+    const ModelBead& b = fr.beads[i];
+    const int o = static_cast<int>(std::ceil(b.profile->outer + (border ? b.profile->radius : 0.0)));
+    const cv::Rect r(static_cast<int>(std::floor(b.x)) - o, static_cast<int>(std::floor(b.y)) - o, 2 * o + 2, 2 * o + 2);
+    box = box.area() > 0 ? (box | r) : r;
+  }
+  return box & cv::Rect(0, 0, fr.n.cols, fr.n.rows);
+}
+
+// Energy of bead i's model in the frame, sum (A P)^2 over its support.
+double ModelEnergy(const Frame& fr, std::size_t i) {
+  const ModelBead& b = fr.beads[i];
+  const int o = static_cast<int>(std::ceil(b.profile->outer));
+  double e = 0.0;
+  for (int y = std::max(0, static_cast<int>(b.y) - o); y <= std::min(fr.n.rows - 1, static_cast<int>(b.y) + o + 1); ++y)
+    for (int x = std::max(0, static_cast<int>(b.x) - o); x <= std::min(fr.n.cols - 1, static_cast<int>(b.x) + o + 1); ++x) {
+      const double p = b.amplitude * b.profile->Value((x - b.x) * (x - b.x) + (y - b.y) * (y - b.y));
+      e += p * p;
+    }
+  return e;
+}
+
+// A conflict group with a member at the frame border. There the matched filter, reflected at the
+// border, puts maxima between touching beads and at the border pixel, which chain several true
+// beads (a column of glass beads along a wall) into one group, and a large opaque disc fitted
+// across a glass bead's visible ring leaves less residual than that glass bead alone while its
+// neighbours are not modelled. So a border group may keep several beads, one by one: each member
+// not kept is fitted in the model of the kept ones (a glass member from several starts across the
+// visible ring, Frame::FitFromStarts); of those whose fitted centre is clear of the kept ones (0.6
+// (r_i + r_j)) and that lower the group's sum of squared residuals (after the first: by at least
+// half their own model's energy), the one with the smallest misfit is kept.
+class BorderGroup {
+ public:
+  BorderGroup(Frame& fr, const std::vector<std::size_t>& g, const std::vector<Candidate>& c, const std::vector<Population>& pops)
+      : fr_(fr), g_(g), c_(c), pops_(pops), box_(GroupBox(fr, g, true)) {}
+  void Decide();
+
+ private:
+  void Remove(std::size_t i) {
+    detail::Splat(fr_.model, fr_.beads[i], -1.0);
+    fr_.active[i] = 0;
+  }
+  void Add(std::size_t i) {
+    detail::Splat(fr_.model, fr_.beads[i], 1.0);
+    fr_.active[i] = 1;
+  }
+  Frame& fr_;
+  const std::vector<std::size_t>& g_;
+  const std::vector<Candidate>& c_;
+  const std::vector<Population>& pops_;
+  const cv::Rect box_;
+};
+
+// A member's trial fit is redone only when a newly kept bead comes within its reach (otherwise
+// the residual over its support, hence its fit and what it explains, is unchanged).
+void BorderGroup::Decide() {
+  if (box_.area() == 0) return;
+  for (const std::size_t i : g_)
+    if (fr_.active[i]) Remove(i);
+  struct Trial {
+    bool valid = false;
+    ModelBead bead;
+    double misfit = 0.0, gain = 0.0, energy = 0.0;
+  };
+  std::vector<Trial> trials(g_.size());
+  std::vector<std::size_t> kept;
+  for (;;) {
+    std::size_t best = trials.size();
+    for (std::size_t k = 0; k < g_.size(); ++k) {
+      const std::size_t i = g_[k];
+      if (std::find(kept.begin(), kept.end(), i) != kept.end()) continue;
+      Trial& t = trials[k];
+      if (!t.valid) {
+        const double before = BoxSsr(fr_.n, fr_.model, box_);
+        // A member whose amplitude collapsed in an earlier trial (A -> 0 leaves the normal
+        // equations of its centre singular) starts again from its candidate.
+        if (fr_.beads[i].amplitude < 0.25 * fr_.initial[i].amplitude) fr_.beads[i] = fr_.initial[i];
+        Add(i);
+        if (fr_.at_border[i] && pops_[c_[i].pop].look == BeadLook::kGlass)
+          fr_.FitFromStarts(i, box_, c_[i].x, c_[i].y);
+        else
+          fr_.Fit(i, 2);
+        t = {true, fr_.beads[i], fr_.misfit[i], before - BoxSsr(fr_.n, fr_.model, box_), ModelEnergy(fr_, i)};
+        Remove(i);
+      }
+      bool clear = true;
+      for (const std::size_t j : kept)
+        clear = clear && std::hypot(t.bead.x - fr_.beads[j].x, t.bead.y - fr_.beads[j].y) >=
+                             0.3 * (pops_[c_[i].pop].diameter_px + pops_[c_[j].pop].diameter_px);
+      const bool explains = kept.empty() ? t.gain > 0 : t.gain >= 0.5 * t.energy;
+      if (clear && explains && (best == trials.size() || t.misfit < trials[best].misfit)) best = k;
+    }
+    if (best == trials.size()) break;
+    const std::size_t i = g_[best];
+    fr_.beads[i] = trials[best].bead;
+    fr_.misfit[i] = trials[best].misfit;
+    Add(i);
+    kept.push_back(i);
+    for (Trial& t : trials) {
+      const double reach = t.valid ? t.bead.profile->outer + 2.0 * t.bead.profile->radius + fr_.beads[i].profile->outer : 0.0;
+      if (t.valid && std::hypot(t.bead.x - fr_.beads[i].x, t.bead.y - fr_.beads[i].y) < reach) t.valid = false;
+    }
+  }
+}
+
+// Step 3: the swap test of each group with several members (at the border: BorderGroup).
+void DecideGroups(Frame& fr, const std::vector<std::vector<std::size_t>>& groups, const std::vector<Candidate>& c,
+                  const std::vector<Population>& pops) {
   for (const auto& g : groups) {
     if (g.size() < 2) continue;
+    bool border = false;
+    for (const std::size_t i : g) border = border || fr.at_border[i];
+    if (border) {
+      BorderGroup(fr, g, c, pops).Decide();
+      continue;
+    }
     std::size_t current = g[0];
     for (const std::size_t i : g)
       if (fr.active[i]) current = i;
-    cv::Rect box;
-    for (const std::size_t i : g) {
-      const ModelBead& b = fr.beads[i];
-      const int o = static_cast<int>(std::ceil(b.profile->outer));
-      const cv::Rect r(static_cast<int>(std::floor(b.x)) - o, static_cast<int>(std::floor(b.y)) - o, 2 * o + 2, 2 * o + 2);
-      box = box.area() > 0 ? (box | r) : r;
-    }
-    box &= cv::Rect(0, 0, fr.n.cols, fr.n.rows);
+    const cv::Rect box = GroupBox(fr, g, false);
     if (box.area() == 0) continue;
     std::size_t best = current;
     double best_ss = std::numeric_limits<double>::infinity();
@@ -356,7 +506,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
   // 2. Conflict groups and their provisional member.
   const std::vector<std::vector<std::size_t>> groups = ConflictGroups(c, pops);
   Frame fr{n, cv::Mat::zeros(n.size(), CV_32F), {}, std::vector<char>(c.size(), 0), std::vector<double>(c.size(), 0.0),
-           std::vector<char>(c.size(), 0)};
+           std::vector<char>(c.size(), 0), {}};
   fr.beads.resize(c.size());
   std::vector<int> pop_of(c.size());
   for (std::size_t i = 0; i < c.size(); ++i) {
@@ -369,6 +519,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
     const double reach = b.profile->outer;
     fr.at_border[i] = b.x < reach || b.y < reach || b.x > n.cols - 1 - reach || b.y > n.rows - 1 - reach;
   }
+  fr.initial = fr.beads;
   for (const auto& g : groups) {
     std::size_t best = g[0];
     for (const std::size_t i : g)
@@ -379,7 +530,7 @@ Detections LocatePopulations(const cv::Mat& normalised, const LocateOptions& o) 
   // 3. Joint fit and the swap test, twice.
   fr.Sweep();
   for (int pass = 0; pass < 2; ++pass) {
-    DecideGroups(fr, groups);
+    DecideGroups(fr, groups, c, pops);
     fr.Sweep();
   }
   for (int sweep = 1; sweep < o.fit_sweeps; ++sweep) fr.Sweep();
