@@ -191,4 +191,17 @@ BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int step
   return fit;
 }
 
+double VisibleFraction(double x, double y, double r, cv::Size size) {
+  const int x0 = static_cast<int>(std::floor(x - r)), x1 = static_cast<int>(std::ceil(x + r));
+  const int y0 = static_cast<int>(std::floor(y - r)), y1 = static_cast<int>(std::ceil(y + r));
+  int all = 0, in = 0;
+  for (int yy = y0; yy <= y1; ++yy)
+    for (int xx = x0; xx <= x1; ++xx) {
+      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
+      ++all;
+      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
+    }
+  return all > 0 ? static_cast<double>(in) / all : 0.0;
+}
+
 }  // namespace hopper::video::detail

@@ -61,4 +61,9 @@ BeadFit FitBead(const cv::Mat& values, cv::Mat& model, ModelBead* bead, int step
 // Misfit of `bead` (in `model`) as it is.
 BeadFit Evaluate(const cv::Mat& values, const cv::Mat& model, const ModelBead& bead);
 
+// Fraction of the disc of radius r around (x, y) inside the frame [-0.5, cols - 0.5) x
+// [-0.5, rows - 0.5), counted on the pixel grid (pixel centres within r): how much of a bead cut
+// by the border is visible (LocateOptions::min_visible).
+double VisibleFraction(double x, double y, double r, cv::Size size);
+
 }  // namespace hopper::video::detail

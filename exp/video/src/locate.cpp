@@ -947,20 +947,6 @@ struct Selected {
   double x, y, signal, misfit;
 };
 
-// Fraction of the disc of radius r around (x, y) inside the frame [-0.5, cols - 0.5) x
-// [-0.5, rows - 0.5), counted on the pixel grid.
-double VisibleFraction(double x, double y, double r, cv::Size size) {
-  const int x0 = FloorInt(x - r), x1 = CeilInt(x + r), y0 = FloorInt(y - r), y1 = CeilInt(y + r);
-  int all = 0, in = 0;
-  for (int yy = y0; yy <= y1; ++yy)
-    for (int xx = x0; xx <= x1; ++xx) {
-      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
-      ++all;
-      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
-    }
-  return all > 0 ? static_cast<double>(in) / all : 0.0;
-}
-
 // The final selection: candidates the bead model does not fit (misfit above the cut) are
 // rejected and counted; then refined positions that converged onto one bead are merged (the
 // stronger kept), margins, the part of a partial bead inside the frame, the ROI and the mask
@@ -996,7 +982,7 @@ Detections SelectBeads(const std::vector<Selected>& c, cv::Size size, const cv::
       continue;
     }
     if (partial_beads && (x < r || y < r || x > size.width - 1 - r || y > size.height - 1 - r)) {
-      if (VisibleFraction(x, y, r, size) < options.min_visible) {
+      if (detail::VisibleFraction(x, y, r, size) < options.min_visible) {
         keep[i] = 0;
         continue;
       }

@@ -411,17 +411,6 @@ std::vector<char> RejectPerPopulation(Frame& fr, const std::vector<int>& pop_of,
   return removed;
 }
 
-double VisibleFraction(double x, double y, double r, cv::Size size) {
-  int all = 0, in = 0;
-  for (int yy = static_cast<int>(std::floor(y - r)); yy <= static_cast<int>(std::ceil(y + r)); ++yy)
-    for (int xx = static_cast<int>(std::floor(x - r)); xx <= static_cast<int>(std::ceil(x + r)); ++xx) {
-      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
-      ++all;
-      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
-    }
-  return all > 0 ? static_cast<double>(in) / all : 0.0;
-}
-
 // Step 5: selection (mask, ROI, margins, partial beads, beads that converged onto one another).
 Detections Select(const Frame& fr, const std::vector<Candidate>& c, const std::vector<char>& rejected, const LocateOptions& o,
                   const cv::Rect& area) {
@@ -445,7 +434,7 @@ Detections Select(const Frame& fr, const std::vector<Candidate>& c, const std::v
       continue;
     std::uint8_t cut = 0;
     if (partial_beads && (b.x < r || b.y < r || b.x > size.width - 1 - r || b.y > size.height - 1 - r)) {
-      if (VisibleFraction(b.x, b.y, r, size) < o.min_visible) continue;
+      if (detail::VisibleFraction(b.x, b.y, r, size) < o.min_visible) continue;
       cut = 1;
     }
     bool duplicate = false;

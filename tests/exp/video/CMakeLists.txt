@@ -19,5 +19,6 @@ hopper_add_test(video_render_test SOURCES render_test.cpp LIBS hopperflow::exp_v
 hopper_add_test(video_fast_filters_test SOURCES fast_filters_test.cpp LIBS hopperflow::exp_video LABELS unit)
 target_include_directories(video_fast_filters_test PRIVATE ${PROJECT_SOURCE_DIR}/exp/video/src)
 hopper_add_test(video_population_test SOURCES population_test.cpp LIBS hopperflow::exp_video LABELS unit)
+target_include_directories(video_population_test PRIVATE ${PROJECT_SOURCE_DIR}/exp/video/src)
 hopper_add_test(video_population_cli_test SOURCES population_cli_test.cpp LIBS hopperflow::exp_video)
 hopper_test_needs_hopper(video_population_cli_test)

@@ -17,6 +17,7 @@
 #include "exp/video/populations.hpp"
 #include "exp/video/synthetic.hpp"
 #include "exp/video/tracking.hpp"
+#include "bead_model.hpp"  // detail::VisibleFraction (exp/video/src)
 #include "test_util.hpp"
 
 namespace hopper::video {
@@ -168,18 +169,6 @@ struct BorderCount {
   double rms_px(int p) const { return found[p] > 0 ? std::sqrt(sum_sq_px[p] / found[p]) : 0.0; }
 };
 
-// Fraction of a disc's pixels (centres within r) inside the frame.
-double DiscInside(double x, double y, double r, cv::Size size) {
-  int all = 0, in = 0;
-  for (int yy = static_cast<int>(std::floor(y - r)); yy <= static_cast<int>(std::ceil(y + r)); ++yy)
-    for (int xx = static_cast<int>(std::floor(x - r)); xx <= static_cast<int>(std::ceil(x + r)); ++xx) {
-      if ((xx - x) * (xx - x) + (yy - y) * (yy - y) > r * r) continue;
-      ++all;
-      in += xx >= 0 && yy >= 0 && xx < size.width && yy < size.height;
-    }
-  return all > 0 ? static_cast<double>(in) / all : 0.0;
-}
-
 bool WithinOfBorder(double x, double y, double distance, cv::Size size) {
   return x < distance || y < distance || x > size.width - 1 - distance || y > size.height - 1 - distance;
 }
@@ -189,7 +178,7 @@ void CountBorderBeads(const MixedTruth& t, const Detections& d, const std::vecto
     const double dia = pops[p].diameter_px;
     for (std::size_t i = 0; i < t.beads.size(); ++i) {
       const double x = t.beads.x_px[i], y = t.beads.y_px[i];
-      if (t.population[i] != p || !WithinOfBorder(x, y, 0.5 * dia, size) || DiscInside(x, y, 0.5 * dia, size) < 0.45) continue;
+      if (t.population[i] != p || !WithinOfBorder(x, y, 0.5 * dia, size) || detail::VisibleFraction(x, y, 0.5 * dia, size) < 0.45) continue;
       ++c->truth[p];
       int best = -1;
       double best_d = 0.25 * dia;
