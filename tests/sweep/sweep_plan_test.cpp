@@ -87,6 +87,27 @@ TEST(SweepPlan, CrossZipCasesSeedsAndRanges) {
   EXPECT_EQ(dotted.keys, (std::vector<std::string>{"geometry.baffle_length_d"}));
 }
 
+// The shipped sweep files load (every case parsed and resolved, as before a run) and expand to
+// the cases their [vary] tables and seeds say: widths x seeds, and (W_B x D) x seeds.
+TEST(SweepPlan, ShippedSweepFilesLoadWithTheirCases) {
+  const std::string dir = test::SourceDir() + "/data_samples/sweeps/";
+  const SweepPlan quick = LoadSweep(dir + "quick_width.toml");
+  EXPECT_EQ(quick.cases.size(), 9u * 2u);
+  const SweepPlan width = LoadSweep(dir + "paper_width.toml");
+  ASSERT_EQ(width.cases.size(), 9u * 2u);
+  EXPECT_NEAR(width.cases[0].scene.geometry.baffle_length_m, 0.001, 1e-12);   // 0.5 d
+  EXPECT_NEAR(width.cases[17].scene.geometry.baffle_length_m, 0.045, 1e-12);  // 22.5 d
+  EXPECT_EQ(width.cases[0].scene.reinject.mode, sim::ReinjectMode::kPeriodic);
+  const SweepPlan outlet = LoadSweep(dir + "paper_outlet.toml");
+  ASSERT_EQ(outlet.cases.size(), 2u * 7u * 2u);
+  EXPECT_NEAR(outlet.cases[0].scene.geometry.outlet_m, 0.008, 1e-12);
+  EXPECT_NEAR(outlet.cases[0].scene.geometry.baffle_length_m, 0.003, 1e-12);   // 1.5 d
+  EXPECT_NEAR(outlet.cases[27].scene.geometry.outlet_m, 0.026, 1e-12);
+  EXPECT_NEAR(outlet.cases[27].scene.geometry.baffle_length_m, 0.030, 1e-12);  // 15 d
+  for (const SweepPlan* plan : {&width, &outlet})
+    for (const SweepCase& c : plan->cases) EXPECT_DOUBLE_EQ(c.scene.time.duration_s, 2.5) << c.index;
+}
+
 TEST(SweepPlan, HashIsTheResolvedSceneSeedAndEngine) {
   // W_B = 5 d = 10 mm (d = 2 mm): written as _d or _mm, one case.
   const SweepPlan d = Parse("seeds = [3]\n[[case]]\n\"geometry.baffle_length_d\" = 5\n");
