@@ -66,16 +66,26 @@ HOPPER_INLINE void RowSums(const cv::Mat& src, int k, std::vector<int>* index, c
   for (int i = 0; i < cols + k - 1; ++i) (*index)[i] = cv::borderInterpolate(i - h, cols, cv::BORDER_REFLECT);
   sums->create(src.size(), CV_32S);
   const int* idx = index->data();
+  // Interior pixels [lo, hi) sum their k neighbours directly (vectorised across x: k loads per
+  // lane instead of a running sum, whose chain is serial); the h pixels at each end go through
+  // the reflected index. Integer sums: the same values either way.
+  const int lo = std::min(h, cols), hi = std::max(lo, cols - h);
   for (int y = 0; y < src.rows; ++y) {
     const std::int16_t* in = src.ptr<std::int16_t>(y);
     int* out = sums->ptr<int>(y);
-    int s = 0;
-    for (int j = 0; j < k; ++j) s += in[idx[j]];
-    out[0] = s;
-    for (int x = 1; x < cols; ++x) {
-      s += in[idx[x + k - 1]] - in[idx[x - 1]];
+    auto reflected = [&](int x) {
+      int s = 0;
+      for (int j = 0; j < k; ++j) s += in[idx[x + j]];
+      return s;
+    };
+    for (int x = 0; x < lo; ++x) out[x] = reflected(x);
+#pragma omp simd
+    for (int x = lo; x < hi; ++x) {
+      int s = 0;
+      for (int j = -h; j <= h; ++j) s += in[x + j];
       out[x] = s;
     }
+    for (int x = hi; x < cols; ++x) out[x] = reflected(x);
   }
 }
 
